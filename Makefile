@@ -1,0 +1,38 @@
+# Thin wrapper around CMake: `make demo` and `make test` are the README's two commands.
+BUILD      ?= build
+BUILD_SAN  ?= build-sanitize
+JOBS       ?= $(shell nproc)
+CMAKE_TYPE ?= Release
+
+.PHONY: all deps configure build demo test test-fast test-sanitize bench clean
+
+all: build
+
+deps:
+	@bash scripts/install-deps.sh
+
+configure: deps
+	@cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(CMAKE_TYPE) > /dev/null
+
+build: configure
+	@cmake --build $(BUILD) -j $(JOBS)
+
+demo: build
+	@mkdir -p out
+	$(BUILD)/demos/fracture-sim run demos/scenes/soft_box_drop.json --out out/soft_box_drop
+
+# The whole suite: the optimised build, then the same tests under ASan + UBSan.
+test: build
+	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+	@$(MAKE) --no-print-directory test-sanitize
+
+test-sanitize: deps
+	@cmake -S . -B $(BUILD_SAN) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBF_SANITIZE=ON -DBF_BUILD_BENCHMARKS=OFF > /dev/null
+	@cmake --build $(BUILD_SAN) -j $(JOBS)
+	@cd $(BUILD_SAN) && ctest --output-on-failure -j $(JOBS)
+
+bench: build
+	$(BUILD)/tests/bf_bench
+
+clean:
+	rm -rf $(BUILD) $(BUILD_SAN) out

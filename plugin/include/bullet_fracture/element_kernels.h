@@ -1,0 +1,184 @@
+#pragma once
+/// \file element_kernels.h
+/// Stateless kernels of one linear tetrahedron (method.md sections 1-3), in the convention of
+/// O'Brien & Hodgins 1999: Green strain without the factor 1/2, eps = F^T F - I, and nodal
+/// force f_k = -(vol/2) F sigma B_k^T, which makes lambda, mu ordinary Lamé constants
+/// (St. Venant–Kirchhoff). Everything here is a pure function: no allocation, no state.
+///
+/// Shape gradients: B (4x3) has row k = rest-space gradient of barycentric coordinate k.
+/// Rows 1..3 are the rows of Dm^-1, Dm = [m1-m0, m2-m0, m3-m0]; row 0 is minus their sum.
+/// The kernels store Dm^-1 (3x3) only.
+
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <Eigen/SVD>
+
+#include "bullet_fracture/types.h"
+
+namespace bf::kernels {
+
+/// Edge matrix [x1-x0, x2-x0, x3-x0] (3x3, metres) of four points.
+inline Mat3 edgeMatrix(const Vec3& x0, const Vec3& x1, const Vec3& x2, const Vec3& x3) {
+  Mat3 d;
+  d.col(0) = x1 - x0;
+  d.col(1) = x2 - x0;
+  d.col(2) = x3 - x0;
+  return d;
+}
+
+/// Signed volume, m^3: positive when (x1-x0, x2-x0, x3-x0) is right-handed.
+inline double signedVolume(const Vec3& x0, const Vec3& x1, const Vec3& x2, const Vec3& x3) {
+  return edgeMatrix(x0, x1, x2, x3).determinant() / 6.0;
+}
+
+/// The full 4x3 B matrix from Dm^-1 (1/m): row 0 = -(sum of rows 1..3).
+inline Mat43 shapeGradients(const Mat3& dmInv) {
+  Mat43 b;
+  b.block<3, 3>(1, 0) = dmInv;
+  b.row(0) = -dmInv.colwise().sum();
+  return b;
+}
+
+/// Deformation gradient F = P B = Ds Dm^-1 (3x3, dimensionless); the same with velocities gives
+/// Fdot (1/s).
+inline Mat3 deformationGradient(const Mat3& ds, const Mat3& dmInv) { return ds * dmInv; }
+
+/// Green strain eps = F^T F - I (papers' convention, no 1/2), symmetric 3x3.
+inline Mat3 greenStrain(const Mat3& F) { return F.transpose() * F - Mat3::Identity(); }
+
+/// Strain rate nu = F^T Fdot + Fdot^T F, 1/s, symmetric 3x3.
+inline Mat3 strainRate(const Mat3& F, const Mat3& Fdot) {
+  const Mat3 a = F.transpose() * Fdot;
+  return a + a.transpose();
+}
+
+/// Elastic stress sigma_e = lambda tr(eps) I + 2 mu eps, Pa.
+inline Mat3 elasticStress(const Mat3& eps, double lambda, double mu) {
+  return lambda * eps.trace() * Mat3::Identity() + 2.0 * mu * eps;
+}
+
+/// Damping stress sigma_v = phi tr(nu) I + 2 psi nu, Pa.
+inline Mat3 dampingStress(const Mat3& nu, double phi, double psi) {
+  return phi * nu.trace() * Mat3::Identity() + 2.0 * psi * nu;
+}
+
+/// Elastic energy per unit rest volume, J/m^3: lambda/8 tr(eps)^2 + mu/4 tr(eps^2).
+inline double elasticEnergyDensity(const Mat3& eps, double lambda, double mu) {
+  const double tr = eps.trace();
+  return lambda / 8.0 * tr * tr + mu / 4.0 * eps.cwiseProduct(eps).sum();
+}
+
+/// Force matrix H = -(vol/2) F sigma Dm^-T (3x3, newtons): column j is the force on corner j+1;
+/// the force on corner 0 is minus the sum of the columns (forces sum to zero).
+inline Mat3 forceMatrix(const Mat3& F, const Mat3& sigma, const Mat3& dmInv, double vol) {
+  return (-0.5 * vol) * (F * sigma) * dmInv.transpose();
+}
+
+/// Nodal forces f_k = -(vol/2) F sigma B_k^T of one element (3x4, newtons, column k = corner k).
+inline Mat34 nodalForces(const Mat3& F, const Mat3& sigma, const Mat3& dmInv, double vol) {
+  const Mat3 h = forceMatrix(F, sigma, dmInv, vol);
+  Mat34 f;
+  f.block<3, 3>(0, 1) = h;
+  f.col(0) = -h.rowwise().sum();
+  return f;
+}
+
+/// Differential of the elastic nodal forces for a corner displacement dX (3x4, metres), at
+/// deformation F (Newton solves, force checks): dF = dDs Dm^-1,
+/// d(eps) = dF^T F + F^T dF, df_k = -(vol/2) (dF sigma + F dsigma) B_k^T. Returns 3x4 newtons.
+inline Mat34 elasticForceDifferential(const Mat3& F, const Mat3& dmInv, double vol, double lambda,
+                                      double mu, const Mat34& dX) {
+  const Mat3 dDs = dX.block<3, 3>(0, 1).colwise() - dX.col(0);
+  const Mat3 dF = dDs * dmInv;
+  const Mat3 eps = greenStrain(F);
+  const Mat3 sigma = elasticStress(eps, lambda, mu);
+  const Mat3 a = dF.transpose() * F;
+  const Mat3 dEps = a + a.transpose();
+  const Mat3 dSigma = elasticStress(dEps, lambda, mu);
+  const Mat3 h = (-0.5 * vol) * (dF * sigma + F * dSigma) * dmInv.transpose();
+  Mat34 df;
+  df.block<3, 3>(0, 1) = h;
+  df.col(0) = -h.rowwise().sum();
+  return df;
+}
+
+/// Principal stresses (ascending, Pa) and directions (columns) of a symmetric stress. Uses
+/// Eigen's iterative solver, which is robust for repeated eigenvalues.
+inline void principalStresses(const Mat3& sigma, Vec3& values, Mat3& directions) {
+  Eigen::SelfAdjointEigenSolver<Mat3> es(sigma);
+  values = es.eigenvalues();
+  directions = es.eigenvectors();
+}
+
+/// Tensile part sigma+ = sum_j max(0, s_j) n_j n_j^T and compressive part sigma- = sigma -
+/// sigma+ of a symmetric stress (method.md section 3, item 1), Pa.
+inline void splitTensileCompressive(const Mat3& sigma, Mat3& tensile, Mat3& compressive) {
+  Vec3 s;
+  Mat3 n;
+  principalStresses(sigma, s, n);
+  tensile.setZero();
+  for (int j = 0; j < 3; ++j)
+    if (s[j] > 0.0) tensile += s[j] * n.col(j) * n.col(j).transpose();
+  compressive = sigma - tensile;
+}
+
+// GCC 12 reports a false "maybe uninitialized" inside Eigen's fixed-size JacobiSVD.
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wmaybe-uninitialized"
+/// F sigma_e (3x3, Pa) for an element near or past inversion: the St. Venant–Kirchhoff stress
+/// of the signed singular values of F clamped from below at g (0 < g < 1), plus the rest
+/// stiffness (lambda + 2 mu) times the overshoot below g, so an inverted element is pushed back
+/// out (after Irving, Teran & Fedkiw 2004). Equals F * elasticStress(greenStrain(F)) whenever
+/// no singular value is below g, so switching to it is continuous. Use it in place of F sigma_e
+/// in forceMatrix().
+inline Mat3 guardedElasticStressProduct(const Mat3& F, double lambda, double mu, double g) {
+  Eigen::JacobiSVD<Mat3> svd(F, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Mat3 U = svd.matrixU(), V = svd.matrixV();
+  Vec3 s = svd.singularValues();
+  // Proper rotations: move a reflection into the smallest singular value (index 2).
+  if (U.determinant() < 0.0) {
+    U.col(2) *= -1.0;
+    s[2] *= -1.0;
+  }
+  if (V.determinant() < 0.0) {
+    V.col(2) *= -1.0;
+    s[2] *= -1.0;
+  }
+  const Vec3 c = s.cwiseMax(g);
+  const Vec3 epsHat = c.cwiseProduct(c) - Vec3::Ones();
+  const double tr = epsHat.sum();
+  Vec3 fs;
+  for (int i = 0; i < 3; ++i) {
+    fs[i] = c[i] * (lambda * tr + 2.0 * mu * epsHat[i]);
+    if (s[i] < g) fs[i] += 2.0 * (lambda + 2.0 * mu) * (s[i] - g);
+  }
+  return U * fs.asDiagonal() * V.transpose();
+}
+#pragma GCC diagnostic pop
+
+/// Scale-free quality of a tetrahedron in [0, 1]: the mean ratio 12 (3|V|)^(2/3) / sum(l^2),
+/// 1 for a regular tetrahedron, 0 for a flat one.
+inline double tetQuality(const Vec3& x0, const Vec3& x1, const Vec3& x2, const Vec3& x3) {
+  const double v = std::abs(signedVolume(x0, x1, x2, x3));
+  const double l2 = (x1 - x0).squaredNorm() + (x2 - x0).squaredNorm() + (x3 - x0).squaredNorm() +
+                    (x2 - x1).squaredNorm() + (x3 - x1).squaredNorm() + (x3 - x2).squaredNorm();
+  if (!(l2 > 0.0)) return 0.0;
+  return 12.0 * std::cbrt(9.0 * v * v) / l2;
+}
+
+/// Smallest altitude of a tetrahedron, metres (3 |V| / largest face area): the length that
+/// bounds the explicit stable step.
+inline double minAltitude(const Vec3& x0, const Vec3& x1, const Vec3& x2, const Vec3& x3) {
+  const double v = std::abs(signedVolume(x0, x1, x2, x3));
+  const double a0 = (x2 - x1).cross(x3 - x1).norm();
+  const double a1 = (x2 - x0).cross(x3 - x0).norm();
+  const double a2 = (x1 - x0).cross(x3 - x0).norm();
+  const double a3 = (x1 - x0).cross(x2 - x0).norm();
+  const double amax = 0.5 * std::max(std::max(a0, a1), std::max(a2, a3));
+  return amax > 0.0 ? 3.0 * v / amax : 0.0;
+}
+
+}  // namespace bf::kernels

@@ -1,0 +1,61 @@
+#pragma once
+/// \file world_def.h
+/// Settings of a simulation world: gravity, ground, integrator. Start from defaultWorldDef()
+/// and change what you need, as with Box2D's b2DefaultWorldDef().
+
+#include <string>
+
+#include "bullet_fracture/types.h"
+
+namespace bf {
+
+/// Explicit time-integration scheme.
+enum class ExplicitScheme {
+  SymplecticEuler,  ///< v += dt a(x, v); x += dt v. One force evaluation per substep.
+  VelocityVerlet,   ///< kick-drift-kick; forces at the half-step velocity. One evaluation.
+};
+
+/// A ground half-space {x : normal . x >= height} that pushes nodes out with a penalty spring
+/// and Coulomb friction.
+struct GroundDef {
+  bool enabled = false;        ///< whether there is a ground at all
+  Vec3 normal{0.0, 1.0, 0.0};  ///< outward unit normal of the ground (normalised on validation)
+  double height = 0.0;         ///< plane offset along the normal, metres
+  double friction = 0.6;       ///< Coulomb friction coefficient, dimensionless (>= 0)
+  /// Penalty stiffness per unit nodal mass, 1/s^2: a resting node sinks g / stiffness
+  /// (1e6: 10 micrometres under 9.81 m/s^2). Its frequency sqrt(stiffness) bounds the step.
+  double stiffness = 1.0e6;
+  double dampingRatio = 0.5;   ///< damping ratio of the penalty spring, dimensionless [0, 1]
+};
+
+/// Time-integration settings.
+struct IntegratorDef {
+  ExplicitScheme scheme = ExplicitScheme::SymplecticEuler;  ///< explicit scheme
+  /// Fixed substep, seconds; 0 picks it from the stability limit times `safety`. A fixed step
+  /// above the limit is the user's choice and may blow up.
+  double fixedDt = 0.0;
+  /// Fraction of the stability limit used for automatic substeps, (0, 1].
+  double safety = 0.5;
+  /// Largest number of substeps in one World::step(); more throws instead of hanging.
+  long maxSubstepsPerStep = 50'000'000;
+};
+
+/// Everything a World needs besides its bodies.
+struct WorldDef {
+  Vec3 gravity{0.0, -9.81, 0.0};  ///< gravitational acceleration, m/s^2
+  GroundDef ground;               ///< optional ground plane
+  IntegratorDef integrator;       ///< time stepping
+  /// Inversion guard: elements whose det F falls below guardSingularValue^3 get their elastic
+  /// force from the singular values of F clamped at this value, with a linear restoring term
+  /// below it (after Irving, Teran & Fedkiw 2004), so an inverted element pushes back out.
+  double guardSingularValue = 0.6;
+};
+
+/// A WorldDef with the defaults above: gravity -9.81 along y, no ground, automatic symplectic
+/// Euler at half the stability limit.
+WorldDef defaultWorldDef();
+
+/// Throws bf::Error naming the field if a setting is not finite or out of range.
+void validateWorldDef(const WorldDef& def);
+
+}  // namespace bf

@@ -1,0 +1,338 @@
+#include "bullet_fracture/fem_body.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include <Eigen/LU>
+
+#include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/error.h"
+
+namespace bf {
+
+namespace {
+
+void requireFiniteVec(const std::string& field, const Vec3& v) {
+  if (!allFinite(v)) throw Error(field + ": every component must be a finite number");
+}
+
+void validateBodyDef(const BodyDef& def) {
+  validateMaterial(def.material, "material");
+  requireFiniteVec("position", def.position);
+  requireFiniteVec("velocity", def.velocity);
+  requireFiniteVec("angular_velocity", def.angularVelocity);
+  if (!allFinite(def.rotation) ||
+      !(def.rotation.transpose() * def.rotation).isApprox(Mat3::Identity(), 1e-9) ||
+      !(def.rotation.determinant() > 0.0))
+    throw Error("rotation: must be a proper rotation matrix");
+  for (std::size_t c = 0; c < def.constraints.size(); ++c) {
+    const NodeConstraintDef& k = def.constraints[c];
+    const std::string where = "constraints[" + std::to_string(c) + "]";
+    requireFiniteVec(where + ".region.min", k.regionMin);
+    requireFiniteVec(where + ".region.max", k.regionMax);
+    requireFiniteVec(where + ".velocity", k.velocity);
+    if (!(k.regionMin.array() <= k.regionMax.array()).all())
+      throw Error(where + ".region: min must not exceed max in any component");
+    if (!std::isfinite(k.start)) throw Error(where + ".start: must be a finite time, seconds");
+    if (std::isnan(k.end) || !(k.end >= k.start))
+      throw Error(where + ".end: must not be before start");
+  }
+}
+
+
+// Largest stable explicit step of a damped oscillator at angular frequency w with damping
+// ratio z: (2 / w) (sqrt(1 + z^2) - z), the central-difference limit.
+double dampedLimit(double w, double z) { return 2.0 / w * (std::sqrt(1.0 + z * z) - z); }
+
+}  // namespace
+
+FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
+  validateBodyDef(def);
+  reoriented_ = prepareMesh(mesh, source).reoriented;
+  name_ = def.name;
+  material_ = def.material;
+  damped_ = material_.phi > 0.0 || material_.psi > 0.0;
+
+  const Eigen::Index n = mesh.nodes.cols();
+  nodes_.restPositions = mesh.nodes;
+  nodes_.positions = (def.rotation * mesh.nodes).colwise() + def.position;
+  nodes_.velocities = Points::Zero(3, n);
+  nodes_.forces = Points::Zero(3, n);
+  nodes_.mass = Eigen::VectorXd::Zero(n);
+
+  const std::size_t ne = mesh.tets.size();
+  rest_.tets = std::move(mesh.tets);
+  rest_.dmInv.resize(ne);
+  rest_.volume.resize(ne);
+  rest_.minAltitude.resize(ne);
+  for (std::size_t e = 0; e < ne; ++e) {
+    const Tet& t = rest_.tets[e];
+    const Points& m = nodes_.restPositions;
+    const Mat3 dm = kernels::edgeMatrix(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
+    rest_.dmInv[e] = dm.inverse();
+    rest_.volume[e] = dm.determinant() / 6.0;
+    rest_.minAltitude[e] = kernels::minAltitude(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
+    const double corner = material_.density * rest_.volume[e] / 4.0;
+    for (int k = 0; k < 4; ++k) nodes_.mass[t[k]] += corner;
+  }
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (!(nodes_.mass[i] > 0.0)) {
+      std::ostringstream s;
+      s << source << ": node " << i + 1 << " belongs to no tetrahedron (it would have no mass)";
+      throw Error(s.str());
+    }
+  nodes_.invMass = nodes_.mass.cwiseInverse();
+  computeStabilityBounds();
+
+  const Vec3 com = centerOfMass();
+  for (Eigen::Index i = 0; i < n; ++i)
+    nodes_.velocities.col(i) =
+        def.velocity + def.angularVelocity.cross(Vec3(nodes_.positions.col(i)) - com);
+
+  driven_.assign(static_cast<std::size_t>(n), 0);
+  for (const NodeConstraintDef& c : def.constraints) {
+    Constraint k;
+    k.def = c;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto p = nodes_.positions.col(i).array();
+      if ((p >= c.regionMin.array()).all() && (p <= c.regionMax.array()).all())
+        k.nodes.push_back(static_cast<std::int32_t>(i));
+    }
+    constraints_.push_back(std::move(k));
+  }
+  surface_ = boundaryFaces(rest_.tets);
+}
+
+void FemBody::computeStabilityBounds() {
+  // Gershgorin bound on the eigenvalues of M^-1/2 K M^-1/2 (K the rest stiffness, M the lumped
+  // masses): omega_max^2 <= max over rows of sum_j |K_ij| / sqrt(M_i M_j). It is an upper bound
+  // on every mesh, tight on regular ones, and not fooled by a sliver whose small altitude is
+  // backed by the mass of its larger neighbours. The damping matrix has the same structure with
+  // (phi, psi) in place of (lambda, mu), so one pass bounds both.
+  const Eigen::Index n = nodes_.positions.cols();
+  Eigen::VectorXd rowK = Eigen::VectorXd::Zero(3 * n);
+  const Eigen::VectorXd invSqrtMass = nodes_.mass.cwiseSqrt().cwiseInverse();
+  for (std::size_t e = 0; e < rest_.tets.size(); ++e) {
+    const Tet& t = rest_.tets[e];
+    const Mat43 b = kernels::shapeGradients(rest_.dmInv[e]);
+    const double vol = rest_.volume[e];
+    for (int i = 0; i < 4; ++i)
+      for (int j = 0; j < 4; ++j) {
+        const Vec3 bi = b.row(i).transpose(), bj = b.row(j).transpose();
+        // K_ij = vol (lambda b_i b_j^T + mu b_j b_i^T + mu (b_i . b_j) I), with lambda, mu
+        // replaced by their magnitudes' weights below so one block serves K and C alike.
+        const Mat3 lamPart = vol * bi * bj.transpose();
+        const Mat3 muPart = vol * (bj * bi.transpose() + bi.dot(bj) * Mat3::Identity());
+        const Mat3 block = (material_.lambda * lamPart + material_.mu * muPart).cwiseAbs();
+        const double w = invSqrtMass[t[i]] * invSqrtMass[t[j]];
+        for (int a = 0; a < 3; ++a) rowK[3 * t[i] + a] += w * block.row(a).sum();
+      }
+  }
+  omegaMaxSq_ = rowK.maxCoeff();
+  // The damping bound scales with the viscous constants as K does with the elastic ones.
+  dampingRatioAtMax_ = 0.0;
+  if (damped_) {
+    const double ratio = (material_.phi + 2.0 * material_.psi) / (material_.lambda + 2.0 * material_.mu);
+    dampingRatioAtMax_ = 0.5 * ratio * std::sqrt(omegaMaxSq_);
+  }
+}
+
+void FemBody::computeForces(const ForceContext& ctx) {
+  Points& f = nodes_.forces;
+  f.setZero();
+  const Points& x = nodes_.positions;
+  const Points& v = nodes_.velocities;
+  const double lambda = material_.lambda, mu = material_.mu;
+  const double phi = material_.phi, psi = material_.psi;
+  const double g = ctx.guardSingularValue;
+  const double guardDet = g * g * g;
+  int guarded = 0;
+  const std::size_t ne = rest_.tets.size();
+  for (std::size_t e = 0; e < ne; ++e) {
+    const Tet& t = rest_.tets[e];
+    const Mat3& dmInv = rest_.dmInv[e];
+    const Vec3 x0 = x.col(t[0]);
+    Mat3 ds;
+    ds.col(0) = x.col(t[1]) - x0;
+    ds.col(1) = x.col(t[2]) - x0;
+    ds.col(2) = x.col(t[3]) - x0;
+    const Mat3 F = ds * dmInv;
+    Mat3 fs;
+    if (F.determinant() < guardDet) {
+      fs = kernels::guardedElasticStressProduct(F, lambda, mu, g);
+      ++guarded;
+    } else {
+      fs = F * kernels::elasticStress(kernels::greenStrain(F), lambda, mu);
+    }
+    if (damped_) {
+      const Vec3 v0 = v.col(t[0]);
+      Mat3 vs;
+      vs.col(0) = v.col(t[1]) - v0;
+      vs.col(1) = v.col(t[2]) - v0;
+      vs.col(2) = v.col(t[3]) - v0;
+      const Mat3 Fdot = vs * dmInv;
+      fs += F * kernels::dampingStress(kernels::strainRate(F, Fdot), phi, psi);
+    }
+    const Mat3 h = (-0.5 * rest_.volume[e]) * fs * dmInv.transpose();
+    f.col(t[1]) += h.col(0);
+    f.col(t[2]) += h.col(1);
+    f.col(t[3]) += h.col(2);
+    f.col(t[0]) -= h.col(0) + h.col(1) + h.col(2);
+  }
+  guarded_ = guarded;
+  if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
+  if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
+}
+
+void FemBody::addGroundForces(const GroundDef& g, double dt) {
+  const Vec3 n = g.normal.normalized();
+  const double k = g.stiffness;
+  const double c = 2.0 * g.dampingRatio * std::sqrt(k);
+  const Eigen::Index nn = nodes_.positions.cols();
+  for (Eigen::Index i = 0; i < nn; ++i) {
+    const double depth = g.height - n.dot(nodes_.positions.col(i));
+    if (depth <= 0.0) continue;
+    const Vec3 vel = nodes_.velocities.col(i);
+    const double vn = n.dot(vel);
+    const double m = nodes_.mass[i];
+    const double fn = std::max(0.0, m * (k * depth - c * vn));
+    Vec3 force = fn * n;
+    const Vec3 vt = vel - vn * n;
+    const double speed = vt.norm();
+    if (speed > 0.0 && g.friction > 0.0) {
+      // Coulomb friction, capped so that on its own it stops the node rather than reversing
+      // it within one substep: slow sliding sticks, as static friction would.
+      const double ft = std::min(g.friction * fn, dt > 0.0 ? m * speed / dt : g.friction * fn);
+      force -= (ft / speed) * vt;
+    }
+    nodes_.forces.col(i) += force;
+  }
+}
+
+void FemBody::applyConstraints(double t) {
+  if (constraints_.empty()) return;
+  std::fill(driven_.begin(), driven_.end(), 0);
+  for (const Constraint& c : constraints_) {
+    if (!(t >= c.def.start && t < c.def.end)) continue;
+    for (std::int32_t i : c.nodes) {
+      driven_[i] = 1;
+      nodes_.velocities.col(i) = c.def.velocity;
+    }
+  }
+}
+
+void FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceContext& ctx) {
+  applyConstraints(t);
+  Points& x = nodes_.positions;
+  Points& v = nodes_.velocities;
+  const Eigen::Index n = x.cols();
+  auto kick = [&](double h) {
+    if (constraints_.empty()) {
+      v.noalias() += nodes_.forces * (h * nodes_.invMass).asDiagonal();
+      return;
+    }
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (!driven_[i]) v.col(i) += (h * nodes_.invMass[i]) * nodes_.forces.col(i);
+  };
+  if (scheme == ExplicitScheme::SymplecticEuler) {
+    computeForces(ctx);
+    kick(dt);
+    x.noalias() += dt * v;
+    forcesValid_ = false;
+    return;
+  }
+  // Velocity Verlet (kick-drift-kick): the closing force is the next step's opening force.
+  if (!forcesValid_) computeForces(ctx);
+  kick(0.5 * dt);
+  x.noalias() += dt * v;
+  computeForces(ctx);
+  kick(0.5 * dt);
+  forcesValid_ = true;
+}
+
+double FemBody::stableTimeStep(const GroundDef* ground) const {
+  double dt = dampedLimit(std::sqrt(omegaMaxSq_), dampingRatioAtMax_);
+  if (ground != nullptr && ground->enabled)
+    dt = std::min(dt, dampedLimit(std::sqrt(ground->stiffness), ground->dampingRatio));
+  return dt;
+}
+
+double FemBody::totalMass() const { return nodes_.mass.sum(); }
+
+Vec3 FemBody::centerOfMass() const { return nodes_.positions * nodes_.mass / totalMass(); }
+
+Vec3 FemBody::linearMomentum() const { return nodes_.velocities * nodes_.mass; }
+
+Vec3 FemBody::angularMomentum() const {
+  Vec3 l = Vec3::Zero();
+  for (Eigen::Index i = 0; i < nodes_.positions.cols(); ++i)
+    l += nodes_.mass[i] * Vec3(nodes_.positions.col(i)).cross(Vec3(nodes_.velocities.col(i)));
+  return l;
+}
+
+double FemBody::kineticEnergy() const {
+  return 0.5 * nodes_.velocities.colwise().squaredNorm().dot(nodes_.mass.transpose());
+}
+
+double FemBody::elasticEnergy() const {
+  double w = 0.0;
+  const Points& x = nodes_.positions;
+  for (std::size_t e = 0; e < rest_.tets.size(); ++e) {
+    const Tet& t = rest_.tets[e];
+    const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) *
+                   rest_.dmInv[e];
+    w += rest_.volume[e] *
+         kernels::elasticEnergyDensity(kernels::greenStrain(F), material_.lambda, material_.mu);
+  }
+  return w;
+}
+
+double FemBody::potentialEnergy(const Vec3& gravity) const {
+  return -(gravity.transpose() * nodes_.positions * nodes_.mass)(0, 0);
+}
+
+double FemBody::minQuality() const {
+  double q = 1.0;
+  const Points& x = nodes_.positions;
+  for (const Tet& t : rest_.tets)
+    q = std::min(q, kernels::tetQuality(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])));
+  return q;
+}
+
+int FemBody::invertedCount() const {
+  int count = 0;
+  const Points& x = nodes_.positions;
+  for (const Tet& t : rest_.tets)
+    if (kernels::signedVolume(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) <= 0.0) ++count;
+  return count;
+}
+
+ElementFields FemBody::elementFields() const {
+  const Eigen::Index ne = elementCount();
+  ElementFields out;
+  out.principalStress.resize(3, ne);
+  out.energyDensity.resize(ne);
+  out.quality.resize(ne);
+  const Points& x = nodes_.positions;
+  const Points& v = nodes_.velocities;
+  for (Eigen::Index e = 0; e < ne; ++e) {
+    const Tet& t = rest_.tets[e];
+    const Mat3& dmInv = rest_.dmInv[e];
+    const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
+    const Mat3 Fdot = kernels::edgeMatrix(v.col(t[0]), v.col(t[1]), v.col(t[2]), v.col(t[3])) * dmInv;
+    const Mat3 eps = kernels::greenStrain(F);
+    const Mat3 sigma = kernels::elasticStress(eps, material_.lambda, material_.mu) +
+                       kernels::dampingStress(kernels::strainRate(F, Fdot), material_.phi,
+                                              material_.psi);
+    Vec3 s;
+    Mat3 dirs;
+    kernels::principalStresses(sigma, s, dirs);
+    out.principalStress.col(e) = s;
+    out.energyDensity[e] = kernels::elasticEnergyDensity(eps, material_.lambda, material_.mu);
+    out.quality[e] = kernels::tetQuality(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3]));
+  }
+  return out;
+}
+
+}  // namespace bf

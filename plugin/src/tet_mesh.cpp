@@ -1,0 +1,159 @@
+#include "bullet_fracture/tet_mesh.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/error.h"
+
+namespace bf {
+
+MeshCheck prepareMesh(TetMesh& mesh, const std::string& source, double degenerateRelativeVolume) {
+  MeshCheck check;
+  const int n = mesh.nodeCount();
+  if (mesh.tets.empty()) throw Error(source + ": the mesh has no tetrahedra");
+  if (!mesh.physicalTag.empty() && mesh.physicalTag.size() != mesh.tets.size())
+    throw Error(source + ": physical tag count does not match the tet count");
+  for (int i = 0; i < n; ++i) {
+    if (!allFinite(mesh.nodes.col(i))) {
+      std::ostringstream s;
+      s << source << ": node " << i + 1 << " has a coordinate that is not a finite number";
+      throw Error(s.str());
+    }
+  }
+  // Regular tet of edge a has volume a^3 / (6 sqrt 2).
+  const double regular = 1.0 / (6.0 * std::sqrt(2.0));
+  for (std::size_t e = 0; e < mesh.tets.size(); ++e) {
+    Tet& t = mesh.tets[e];
+    for (int k = 0; k < 4; ++k) {
+      if (t[k] < 0 || t[k] >= n) {
+        std::ostringstream s;
+        s << source << ": element " << e + 1 << " refers to node " << t[k] + 1
+          << ", outside 1.." << n;
+        throw Error(s.str());
+      }
+      for (int j = 0; j < k; ++j)
+        if (t[j] == t[k]) {
+          std::ostringstream s;
+          s << source << ": element " << e + 1 << " repeats node " << t[k] + 1;
+          throw Error(s.str());
+        }
+    }
+    const Vec3 x0 = mesh.nodes.col(t[0]), x1 = mesh.nodes.col(t[1]), x2 = mesh.nodes.col(t[2]),
+               x3 = mesh.nodes.col(t[3]);
+    const double v = kernels::signedVolume(x0, x1, x2, x3);
+    const double meanEdge = ((x1 - x0).norm() + (x2 - x0).norm() + (x3 - x0).norm() +
+                             (x2 - x1).norm() + (x3 - x1).norm() + (x3 - x2).norm()) /
+                            6.0;
+    const double relative = std::abs(v) / (regular * meanEdge * meanEdge * meanEdge);
+    if (!(relative >= degenerateRelativeVolume)) {
+      std::ostringstream s;
+      s << source << ": element " << e + 1 << " is degenerate (volume " << v
+        << " m^3, relative volume " << relative << " below " << degenerateRelativeVolume << ")";
+      throw Error(s.str());
+    }
+    if (v < 0.0) {
+      std::swap(t[2], t[3]);
+      ++check.reoriented;
+    }
+  }
+  return check;
+}
+
+std::vector<Tri> boundaryFaces(const std::vector<Tet>& tets) {
+  // Faces opposite corners 0..3, wound so the normal points out of a positive tet.
+  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  struct Entry {
+    std::array<std::int32_t, 3> key;
+    Tri face;
+  };
+  std::vector<Entry> all;
+  all.reserve(tets.size() * 4);
+  for (const Tet& t : tets) {
+    for (const auto& f : kFace) {
+      Entry en;
+      en.face = {t[f[0]], t[f[1]], t[f[2]]};
+      en.key = en.face;
+      std::sort(en.key.begin(), en.key.end());
+      all.push_back(en);
+    }
+  }
+  std::sort(all.begin(), all.end(), [](const Entry& a, const Entry& b) {
+    return a.key != b.key ? a.key < b.key : a.face < b.face;
+  });
+  std::vector<Tri> out;
+  for (std::size_t i = 0; i < all.size();) {
+    std::size_t j = i + 1;
+    while (j < all.size() && all[j].key == all[i].key) ++j;
+    if (j - i == 1) out.push_back(all[i].face);
+    i = j;
+  }
+  return out;
+}
+
+MeshStats meshStats(const TetMesh& mesh) {
+  MeshStats st;
+  st.nodes = mesh.nodeCount();
+  st.tets = mesh.tetCount();
+  st.minQuality = mesh.tets.empty() ? 0.0 : 1.0;
+  for (const Tet& t : mesh.tets) {
+    const Vec3 x0 = mesh.nodes.col(t[0]), x1 = mesh.nodes.col(t[1]), x2 = mesh.nodes.col(t[2]),
+               x3 = mesh.nodes.col(t[3]);
+    st.volume += kernels::signedVolume(x0, x1, x2, x3);
+    st.minQuality = std::min(st.minQuality, kernels::tetQuality(x0, x1, x2, x3));
+  }
+  st.surfaceTriangles = static_cast<int>(boundaryFaces(mesh.tets).size());
+  return st;
+}
+
+TetMesh makeBoxMesh(const Vec3& size, const std::array<int, 3>& cells) {
+  for (int a = 0; a < 3; ++a) {
+    if (!std::isfinite(size[a]) || !(size[a] > 0.0)) {
+      std::ostringstream s;
+      s << "mesh.box.size[" << a << "]: must be a positive length in metres (got " << size[a]
+        << ")";
+      throw Error(s.str());
+    }
+    if (cells[a] < 1 || cells[a] > 4096) {
+      std::ostringstream s;
+      s << "mesh.box.cells[" << a << "]: must be an integer from 1 to 4096 (got " << cells[a]
+        << ")";
+      throw Error(s.str());
+    }
+  }
+  const int nx = cells[0] + 1, ny = cells[1] + 1, nz = cells[2] + 1;
+  TetMesh m;
+  m.nodes.resize(3, static_cast<Eigen::Index>(nx) * ny * nz);
+  auto id = [&](int i, int j, int k) { return (k * ny + j) * nx + i; };
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i)
+        m.nodes.col(id(i, j, k)) = Vec3(size[0] * (double(i) / cells[0] - 0.5),
+                                        size[1] * (double(j) / cells[1] - 0.5),
+                                        size[2] * (double(k) / cells[2] - 0.5));
+  static constexpr int kPerm[6][3] = {{0, 1, 2}, {0, 2, 1}, {1, 0, 2},
+                                      {1, 2, 0}, {2, 0, 1}, {2, 1, 0}};
+  m.tets.reserve(static_cast<std::size_t>(cells[0]) * cells[1] * cells[2] * 6);
+  for (int k = 0; k < cells[2]; ++k)
+    for (int j = 0; j < cells[1]; ++j)
+      for (int i = 0; i < cells[0]; ++i)
+        for (const auto& p : kPerm) {
+          std::array<int, 3> c = {i, j, k};
+          Tet t;
+          t[0] = id(c[0], c[1], c[2]);
+          ++c[p[0]];
+          t[1] = id(c[0], c[1], c[2]);
+          ++c[p[1]];
+          t[2] = id(c[0], c[1], c[2]);
+          ++c[p[2]];
+          t[3] = id(c[0], c[1], c[2]);
+          const double v = kernels::signedVolume(m.nodes.col(t[0]), m.nodes.col(t[1]),
+                                                 m.nodes.col(t[2]), m.nodes.col(t[3]));
+          if (v < 0.0) std::swap(t[2], t[3]);
+          m.tets.push_back(t);
+        }
+  return m;
+}
+
+}  // namespace bf

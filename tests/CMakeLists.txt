@@ -1,0 +1,25 @@
+if(BF_BUILD_TESTS)
+  find_package(GTest REQUIRED CONFIG)
+  include(GoogleTest)
+  # One file per module; every *_test.cpp here joins the suite.
+  file(GLOB BF_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+  add_executable(bf_tests ${BF_TEST_SOURCES} support/test_main.cpp)
+  # Tests may see the internals (src/) as well as the public headers.
+  target_include_directories(bf_tests PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src
+                                              ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(bf_tests PRIVATE bullet_fracture bullet_fracture_io GTest::gtest bf_warnings)
+  if(TARGET bf_scene)
+    target_link_libraries(bf_tests PRIVATE bf_scene)
+    target_compile_definitions(bf_tests PRIVATE BF_HAVE_SCENE=1
+      BF_FRACTURE_SIM="$<TARGET_FILE:fracture-sim>")
+  endif()
+  target_compile_definitions(bf_tests PRIVATE BF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endif()
+
+if(BF_BUILD_BENCHMARKS)
+  find_package(benchmark REQUIRED CONFIG)
+  add_executable(bf_bench bench/kernels_bench.cpp)
+  target_include_directories(bf_bench PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(bf_bench PRIVATE bullet_fracture benchmark::benchmark bf_warnings)
+endif()

@@ -1,0 +1,42 @@
+#pragma once
+// Shared test helpers: random irregular meshes, random rotations, tolerances.
+#include <random>
+
+#include <Eigen/Geometry>
+
+#include "bullet_fracture/tet_mesh.h"
+#include "bullet_fracture/types.h"
+
+namespace bf::test {
+
+/// Relative tolerance for quantities that are exact up to round-off in a few hundred flops.
+inline constexpr double kRoundoff = 1e-10;
+
+/// A structured box mesh whose interior nodes are moved at random by up to `jitter` of a cell,
+/// so no two elements share a shape: an irregular mesh with known volume.
+inline TetMesh irregularBox(const Vec3& size, const std::array<int, 3>& cells, double jitter,
+                            unsigned seed) {
+  TetMesh m = makeBoxMesh(size, cells);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  const Vec3 cell(size[0] / cells[0], size[1] / cells[1], size[2] / cells[2]);
+  for (int i = 0; i < m.nodeCount(); ++i) {
+    for (int a = 0; a < 3; ++a) {
+      const double x = m.nodes(a, i);
+      const bool onBoundary = std::abs(std::abs(x) - 0.5 * size[a]) < 1e-9 * size[a];
+      const double d = u(rng) * jitter * cell[a];
+      if (!onBoundary) m.nodes(a, i) = x + d;
+    }
+  }
+  return m;
+}
+
+/// A uniformly random rotation from a fixed-seed generator.
+inline Mat3 randomRotation(std::mt19937& rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
+  q.normalize();
+  return q.toRotationMatrix();
+}
+
+}  // namespace bf::test
