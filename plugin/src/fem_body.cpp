@@ -8,6 +8,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "force_loop.h"
 
 namespace bf {
 
@@ -141,45 +142,20 @@ void FemBody::computeStabilityBounds() {
 void FemBody::computeForces(const ForceContext& ctx) {
   Points& f = nodes_.forces;
   f.setZero();
-  const Points& x = nodes_.positions;
-  const Points& v = nodes_.velocities;
-  const double lambda = material_.lambda, mu = material_.mu;
-  const double phi = material_.phi, psi = material_.psi;
-  const double g = ctx.guardSingularValue;
-  const double guardDet = g * g * g;
-  int guarded = 0;
-  const std::size_t ne = rest_.tets.size();
-  for (std::size_t e = 0; e < ne; ++e) {
-    const Tet& t = rest_.tets[e];
-    const Mat3& dmInv = rest_.dmInv[e];
-    const Vec3 x0 = x.col(t[0]);
-    Mat3 ds;
-    ds.col(0) = x.col(t[1]) - x0;
-    ds.col(1) = x.col(t[2]) - x0;
-    ds.col(2) = x.col(t[3]) - x0;
-    const Mat3 F = ds * dmInv;
-    Mat3 fs;
-    if (F.determinant() < guardDet) {
-      fs = kernels::guardedElasticStressProduct(F, lambda, mu, g);
-      ++guarded;
-    } else {
-      fs = F * kernels::elasticStress(kernels::greenStrain(F), lambda, mu);
-    }
-    if (damped_) {
-      const Vec3 v0 = v.col(t[0]);
-      Mat3 vs;
-      vs.col(0) = v.col(t[1]) - v0;
-      vs.col(1) = v.col(t[2]) - v0;
-      vs.col(2) = v.col(t[3]) - v0;
-      const Mat3 Fdot = vs * dmInv;
-      fs += F * kernels::dampingStress(kernels::strainRate(F, Fdot), phi, psi);
-    }
-    const Mat3 h = (-0.5 * rest_.volume[e]) * fs * dmInv.transpose();
-    f.col(t[1]) += h.col(0);
-    f.col(t[2]) += h.col(1);
-    f.col(t[3]) += h.col(2);
-    f.col(t[0]) -= h.col(0) + h.col(1) + h.col(2);
-  }
+  detail::ForceLoopInput in;
+  in.tets = rest_.tets.data();
+  in.dmInv = rest_.dmInv.data();
+  in.volume = rest_.volume.data();
+  in.x = nodes_.positions.data();
+  in.v = nodes_.velocities.data();
+  in.count = rest_.tets.size();
+  in.lambda = material_.lambda;
+  in.mu = material_.mu;
+  in.phi = material_.phi;
+  in.psi = material_.psi;
+  in.guardSingularValue = ctx.guardSingularValue;
+  const int guarded = damped_ ? detail::accumulateElementForces<true>(in, f.data())
+                              : detail::accumulateElementForces<false>(in, f.data());
   guarded_ = guarded;
   if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
   if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);

@@ -1,0 +1,175 @@
+#pragma once
+// The hot loop of FemBody::computeForces: elastic + damping forces of every element, written
+// out by hand on the symmetric tensors (6 entries, not 9) so one element costs about 170
+// multiply-adds. It computes exactly what element_kernels.h's reference composition computes;
+// tests compare the two. Elements near inversion go through the guard kernel instead.
+
+#include <algorithm>
+#include <cstddef>
+
+#include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/types.h"
+
+namespace bf::detail {
+
+/// Inputs of the loop: rest data and runtime state as flat arrays.
+struct ForceLoopInput {
+  const Tet* tets;        // nTets
+  const Mat3* dmInv;      // nTets
+  const double* volume;   // nTets
+  const double* x;        // positions, 3 x nNodes column-major
+  const double* v;        // velocities, 3 x nNodes column-major
+  std::size_t count;      // nTets
+  double lambda, mu, phi, psi;
+  double guardSingularValue;
+};
+
+// The reference path for one element near or past inversion: guard kernel for the elastic
+// part, reference kernels for damping. Writes H = -(vol/2) FS Dm^-T (3x3, column j = corner j+1).
+template <bool Damped>
+void guardedElementH(const ForceLoopInput& in, std::size_t e, const Mat3& F, double h[9]) {
+  const Tet& t = in.tets[e];
+  Mat3 fs = kernels::guardedElasticStressProduct(F, in.lambda, in.mu, in.guardSingularValue);
+  if (Damped) {
+    const double* q = in.v;
+    const Mat3 vs = kernels::edgeMatrix(Eigen::Map<const Vec3>(q + 3 * t[0]), Eigen::Map<const Vec3>(q + 3 * t[1]),
+                                        Eigen::Map<const Vec3>(q + 3 * t[2]), Eigen::Map<const Vec3>(q + 3 * t[3]));
+    fs += F * kernels::dampingStress(kernels::strainRate(F, vs * in.dmInv[e]), in.phi, in.psi);
+  }
+  const Mat3 hm = kernels::forceMatrix(Mat3::Identity(), fs, in.dmInv[e], in.volume[e]);
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) h[r * 3 + c] = hm(r, c);
+}
+
+/// Adds every element's internal force to f (3 x nNodes, column-major). Returns the number of
+/// elements the inversion guard handled. Elements go in batches: gather corner differences
+/// into small structure-of-arrays buffers, do the arithmetic in a loop the compiler
+/// vectorises across elements, then scatter.
+template <bool Damped>
+int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
+  constexpr int B = 8;
+  const double lambda = in.lambda, twoMu = 2.0 * in.mu, phi = in.phi, twoPsi = 2.0 * in.psi;
+  const double g = in.guardSingularValue, guardDet = g * g * g;
+  const double* __restrict x = in.x;
+  const double* __restrict v = in.v;
+  int guarded = 0;
+  alignas(64) double ds[9][B], vs[9][B], mi[9][B], kv[B], H[9][B], det[B], Fb[9][B];
+  for (std::size_t e0 = 0; e0 < in.count; e0 += B) {
+    const int nb = static_cast<int>(std::min<std::size_t>(B, in.count - e0));
+    // Gather. A short last batch repeats its last element; its results are not scattered.
+    for (int j = 0; j < B; ++j) {
+      const std::size_t e = e0 + static_cast<std::size_t>(j < nb ? j : nb - 1);
+      const Tet& t = in.tets[e];
+      const double* m = in.dmInv[e].data();
+      for (int k = 0; k < 9; ++k) mi[k][j] = m[k];
+      kv[j] = -0.5 * in.volume[e];
+      const double* p0 = x + 3 * t[0];
+      const double* p1 = x + 3 * t[1];
+      const double* p2 = x + 3 * t[2];
+      const double* p3 = x + 3 * t[3];
+      for (int r = 0; r < 3; ++r) {
+        ds[r * 3 + 0][j] = p1[r] - p0[r];
+        ds[r * 3 + 1][j] = p2[r] - p0[r];
+        ds[r * 3 + 2][j] = p3[r] - p0[r];
+      }
+      if (Damped) {
+        const double* q0 = v + 3 * t[0];
+        const double* q1 = v + 3 * t[1];
+        const double* q2 = v + 3 * t[2];
+        const double* q3 = v + 3 * t[3];
+        for (int r = 0; r < 3; ++r) {
+          vs[r * 3 + 0][j] = q1[r] - q0[r];
+          vs[r * 3 + 1][j] = q2[r] - q0[r];
+          vs[r * 3 + 2][j] = q3[r] - q0[r];
+        }
+      }
+    }
+    // Arithmetic, element j in lane j. m[c * 3 + r] = Dm^-1(r, c) (column-major).
+    for (int j = 0; j < B; ++j) {
+      double F[3][3], D[3][3];
+      for (int r = 0; r < 3; ++r)
+        for (int c = 0; c < 3; ++c)
+          F[r][c] = ds[r * 3 + 0][j] * mi[c * 3 + 0][j] + ds[r * 3 + 1][j] * mi[c * 3 + 1][j] +
+                    ds[r * 3 + 2][j] * mi[c * 3 + 2][j];
+      det[j] = F[0][0] * (F[1][1] * F[2][2] - F[1][2] * F[2][1]) -
+               F[0][1] * (F[1][0] * F[2][2] - F[1][2] * F[2][0]) +
+               F[0][2] * (F[1][0] * F[2][1] - F[1][1] * F[2][0]);
+      // Green strain eps = F^T F - I, symmetric: six entries.
+      const double c00 = F[0][0] * F[0][0] + F[1][0] * F[1][0] + F[2][0] * F[2][0] - 1.0;
+      const double c11 = F[0][1] * F[0][1] + F[1][1] * F[1][1] + F[2][1] * F[2][1] - 1.0;
+      const double c22 = F[0][2] * F[0][2] + F[1][2] * F[1][2] + F[2][2] * F[2][2] - 1.0;
+      const double c01 = F[0][0] * F[0][1] + F[1][0] * F[1][1] + F[2][0] * F[2][1];
+      const double c02 = F[0][0] * F[0][2] + F[1][0] * F[1][2] + F[2][0] * F[2][2];
+      const double c12 = F[0][1] * F[0][2] + F[1][1] * F[1][2] + F[2][1] * F[2][2];
+      const double diag = lambda * (c00 + c11 + c22);
+      double s00 = diag + twoMu * c00, s11 = diag + twoMu * c11, s22 = diag + twoMu * c22;
+      double s01 = twoMu * c01, s02 = twoMu * c02, s12 = twoMu * c12;
+      if (Damped) {
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c)
+            D[r][c] = vs[r * 3 + 0][j] * mi[c * 3 + 0][j] + vs[r * 3 + 1][j] * mi[c * 3 + 1][j] +
+                      vs[r * 3 + 2][j] * mi[c * 3 + 2][j];
+        // nu = F^T Fdot + Fdot^T F = G + G^T with G = F^T Fdot.
+        const double g00 = F[0][0] * D[0][0] + F[1][0] * D[1][0] + F[2][0] * D[2][0];
+        const double g11 = F[0][1] * D[0][1] + F[1][1] * D[1][1] + F[2][1] * D[2][1];
+        const double g22 = F[0][2] * D[0][2] + F[1][2] * D[1][2] + F[2][2] * D[2][2];
+        const double g01 = F[0][0] * D[0][1] + F[1][0] * D[1][1] + F[2][0] * D[2][1];
+        const double g10 = F[0][1] * D[0][0] + F[1][1] * D[1][0] + F[2][1] * D[2][0];
+        const double g02 = F[0][0] * D[0][2] + F[1][0] * D[1][2] + F[2][0] * D[2][2];
+        const double g20 = F[0][2] * D[0][0] + F[1][2] * D[1][0] + F[2][2] * D[2][0];
+        const double g12 = F[0][1] * D[0][2] + F[1][1] * D[1][2] + F[2][1] * D[2][2];
+        const double g21 = F[0][2] * D[0][1] + F[1][2] * D[1][1] + F[2][2] * D[2][1];
+        const double n00 = 2.0 * g00, n11 = 2.0 * g11, n22 = 2.0 * g22;
+        const double vdiag = phi * (n00 + n11 + n22);
+        s00 += vdiag + twoPsi * n00;
+        s11 += vdiag + twoPsi * n11;
+        s22 += vdiag + twoPsi * n22;
+        s01 += twoPsi * (g01 + g10);
+        s02 += twoPsi * (g02 + g20);
+        s12 += twoPsi * (g12 + g21);
+      }
+      // Fold -(vol/2) into the stress once, then H = F S Dm^-T.
+      const double k = kv[j];
+      s00 *= k, s11 *= k, s22 *= k, s01 *= k, s02 *= k, s12 *= k;
+      for (int r = 0; r < 3; ++r) {
+        const double a = F[r][0] * s00 + F[r][1] * s01 + F[r][2] * s02;
+        const double b = F[r][0] * s01 + F[r][1] * s11 + F[r][2] * s12;
+        const double c = F[r][0] * s02 + F[r][1] * s12 + F[r][2] * s22;
+        H[r * 3 + 0][j] = a * mi[0][j] + b * mi[3][j] + c * mi[6][j];
+        H[r * 3 + 1][j] = a * mi[1][j] + b * mi[4][j] + c * mi[7][j];
+        H[r * 3 + 2][j] = a * mi[2][j] + b * mi[5][j] + c * mi[8][j];
+        Fb[r * 3 + 0][j] = F[r][0];
+        Fb[r * 3 + 1][j] = F[r][1];
+        Fb[r * 3 + 2][j] = F[r][2];
+      }
+    }
+    // Scatter; elements near inversion are redone through the guard first.
+    for (int j = 0; j < nb; ++j) {
+      const std::size_t e = e0 + static_cast<std::size_t>(j);
+      const Tet& t = in.tets[e];
+      double h[9];
+      if (det[j] < guardDet) {
+        Mat3 F;
+        for (int r = 0; r < 3; ++r)
+          for (int c = 0; c < 3; ++c) F(r, c) = Fb[r * 3 + c][j];
+        guardedElementH<Damped>(in, e, F, h);
+        ++guarded;
+      } else {
+        for (int k = 0; k < 9; ++k) h[k] = H[k][j];
+      }
+      double* f0 = f + 3 * t[0];
+      double* f1 = f + 3 * t[1];
+      double* f2 = f + 3 * t[2];
+      double* f3 = f + 3 * t[3];
+      for (int r = 0; r < 3; ++r) {
+        f1[r] += h[r * 3 + 0];
+        f2[r] += h[r * 3 + 1];
+        f3[r] += h[r * 3 + 2];
+        f0[r] -= h[r * 3 + 0] + h[r * 3 + 1] + h[r * 3 + 2];
+      }
+    }
+  }
+  return guarded;
+}
+
+}  // namespace bf::detail
