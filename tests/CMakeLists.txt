@@ -15,6 +15,11 @@ if(BF_BUILD_TESTS)
   endif()
   target_compile_definitions(bf_tests PRIVATE BF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+
+  # Replaces the global operator new to count allocations, so it is its own executable.
+  add_executable(bf_alloc_test alloc/step_allocation_test.cpp support/test_main.cpp)
+  target_link_libraries(bf_alloc_test PRIVATE bullet_fracture GTest::gtest bf_warnings)
+  gtest_discover_tests(bf_alloc_test DISCOVERY_TIMEOUT 60)
 endif()
 
 if(BF_BUILD_BENCHMARKS)
