@@ -12,6 +12,9 @@ namespace {
 std::atomic<long> g_allocations{0};  // test-only instrumentation, not project state
 }
 
+// GCC sees malloc/free behind a replaced new/delete pair and warns; the pair is consistent.
+#pragma GCC diagnostic ignored "-Wmismatched-new-delete"
+
 void* operator new(std::size_t n) {
   ++g_allocations;
   if (void* p = std::malloc(n ? n : 1)) return p;

@@ -1,0 +1,17 @@
+# The scene format and the headless runner `fracture-sim`, on top of the core and its I/O.
+find_package(nlohmann_json 3 REQUIRED CONFIG)
+
+# Scene parsing and running, a library so the tests can drive it in-process.
+add_library(bf_scene STATIC
+  scene/scene.cpp
+  scene/run.cpp
+)
+target_include_directories(bf_scene PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bf_scene
+  PUBLIC bullet_fracture bullet_fracture_io nlohmann_json::nlohmann_json
+  PRIVATE bf_warnings)
+
+add_executable(fracture-sim fracture_sim.cpp)
+target_link_libraries(fracture-sim PRIVATE bf_scene bf_warnings)
+# `make demo` calls build/demos/fracture-sim: keep it there whatever the generator's default.
+set_target_properties(fracture-sim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})

@@ -1,0 +1,307 @@
+#include "scene/run.h"
+
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <optional>
+
+#include "bullet_fracture/error.h"
+#include "bullet_fracture/io/mesh_readers.h"
+#include "bullet_fracture/io/mesh_writers.h"
+
+namespace bf::scene {
+
+namespace {
+
+namespace fs = std::filesystem;
+using json = nlohmann::json;
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+void makeDirectory(const std::string& dir) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) throw Error(dir + ": cannot create directory: " + ec.message());
+}
+
+// isfinite per value: Eigen's allFinite() computes x - x, which would raise FE_INVALID on an
+// infinity (the tests trap it) before the check could report it.
+bool finite(const Points& p) {
+  const double* d = p.data();
+  for (Eigen::Index i = 0; i < p.size(); ++i)
+    if (!std::isfinite(d[i])) return false;
+  return true;
+}
+
+bool worldFinite(const World& w) {
+  for (const auto& b : w.bodies())
+    if (!finite(b->nodes().positions) || !finite(b->nodes().velocities)) return false;
+  return true;
+}
+
+json number(double v) { return std::isfinite(v) ? json(v) : json(nullptr); }
+
+// A count, or null when unknown (negative).
+json count(int n) { return n >= 0 ? json(n) : json(nullptr); }
+
+json vec(const Vec3& v) { return json::array({number(v.x()), number(v.y()), number(v.z())}); }
+
+std::string frameFile(const std::string& body, int frame, const char* ext) {
+  char digits[16];
+  std::snprintf(digits, sizeof digits, "%05d", frame);
+  return body + "_" + digits + ext;
+}
+
+// One body's output for one frame; returns the .vtu file name (empty if none).
+std::string writeFrame(const FemBody& b, const OutputDef& out, const std::string& dir, int frame) {
+  const Points& x = b.nodes().positions;
+  if (out.obj) io::writeObj((fs::path(dir) / frameFile(b.name(), frame, ".obj")).string(), x,
+                            b.surface(), b.name());
+  if (out.ply)
+    io::writePly((fs::path(dir) / frameFile(b.name(), frame, ".ply")).string(), x, b.surface());
+  if (!out.vtu) return {};
+  const ElementFields f = b.elementFields();
+  const Points& v = b.nodes().velocities;
+  std::vector<io::Field> cells = {
+      {"principal_stress", 3,
+       std::vector<double>(f.principalStress.data(),
+                           f.principalStress.data() + f.principalStress.size())},
+      {"strain_energy_density", 1,
+       std::vector<double>(f.energyDensity.data(), f.energyDensity.data() + f.energyDensity.size())},
+      {"quality", 1, std::vector<double>(f.quality.data(), f.quality.data() + f.quality.size())}};
+  std::vector<io::Field> points = {
+      {"velocity", 3, std::vector<double>(v.data(), v.data() + v.size())}};
+  const std::string name = frameFile(b.name(), frame, ".vtu");
+  io::writeVtu((fs::path(dir) / name).string(), x, b.rest().tets, cells, points);
+  return name;
+}
+
+// Final numbers; a NaN state skips everything that would do arithmetic on it (the SVDs of
+// elasticEnergy() and friends on NaN input are not worth the risk).
+void finalState(const World& w, bool healthy, RunSummary& s) {
+  s.nodesFinal = s.tetsFinal = s.invertedTetsFinal = 0;
+  s.massFinal = 0.0;
+  s.linearMomentumFinal.setZero();
+  s.kineticEnergyFinal = s.elasticEnergyFinal = 0.0;
+  s.minQualityFinal = std::numeric_limits<double>::infinity();
+  s.lowestPointFinal = std::numeric_limits<double>::infinity();
+  s.bodies.clear();
+  for (const auto& bp : w.bodies()) {
+    const FemBody& b = *bp;
+    BodySummary bs;
+    bs.name = b.name();
+    bs.nodes = b.nodeCount();
+    bs.tets = b.elementCount();
+    bs.mass = b.totalMass();
+    s.nodesFinal += bs.nodes;
+    s.tetsFinal += bs.tets;
+    s.massFinal += bs.mass;
+    if (healthy) {
+      const Vec3 p = b.linearMomentum();
+      bs.centroid = b.centerOfMass();
+      bs.velocity = p / bs.mass;
+      bs.minQuality = b.minQuality();
+      bs.inverted = b.invertedCount();
+      s.linearMomentumFinal += p;
+      s.kineticEnergyFinal += b.kineticEnergy();
+      s.elasticEnergyFinal += b.elasticEnergy();
+      s.minQualityFinal = std::min(s.minQualityFinal, bs.minQuality);
+      s.invertedTetsFinal += bs.inverted;
+      s.lowestPointFinal = std::min(s.lowestPointFinal, b.nodes().positions.row(1).minCoeff());
+    } else {
+      bs.centroid = bs.velocity = Vec3::Constant(kNaN);
+      bs.minQuality = kNaN;
+      bs.inverted = -1;  // unknown
+    }
+    s.bodies.push_back(bs);
+  }
+  if (!healthy) {
+    s.linearMomentumFinal = Vec3::Constant(kNaN);
+    s.kineticEnergyFinal = s.elasticEnergyFinal = s.minQualityFinal = s.lowestPointFinal = kNaN;
+    s.invertedTetsFinal = -1;
+  }
+  s.steps = w.substepCount();
+  s.simTime = w.time();
+  s.stateHash = stateHash(w);
+}
+
+void writeSummary(const std::string& path, const json& j) {
+  std::ofstream out(path);
+  out << j.dump(2) << '\n';
+  out.close();
+  if (!out) throw Error(path + ": cannot write summary");
+}
+
+// "\rframe 12/120  t = 0.200 s  ETA 3.1 s" on a terminal; nothing when piped or logged.
+class Progress {
+ public:
+  explicit Progress(bool wanted) : on_(wanted && isatty(STDERR_FILENO) == 1) {}
+  void update(int frame, int frames, double simTime, double elapsed) const {
+    if (!on_) return;
+    const double eta = frame > 0 ? elapsed / frame * (frames - frame) : 0.0;
+    std::fprintf(stderr, "\rframe %d/%d  t = %.3f s  ETA %.1f s   ", frame, frames, simTime, eta);
+    std::fflush(stderr);
+  }
+  void finish() const {
+    if (on_) std::fputc('\n', stderr);
+  }
+
+ private:
+  bool on_;
+};
+
+}  // namespace
+
+json summaryToJson(const RunSummary& s) {
+  json bodies = json::array();
+  for (const BodySummary& b : s.bodies)
+    bodies.push_back({{"name", b.name},
+                      {"nodes", b.nodes},
+                      {"tets", b.tets},
+                      {"mass", number(b.mass)},
+                      {"centroid_final", vec(b.centroid)},
+                      {"velocity_final", vec(b.velocity)},
+                      {"min_quality_final", number(b.minQuality)},
+                      {"inverted_tets_final", count(b.inverted)}});
+  char hash[32];
+  std::snprintf(hash, sizeof hash, "%016llx", static_cast<unsigned long long>(s.stateHash));
+  return json{{"nodes_initial", s.nodesInitial},
+              {"tets_initial", s.tetsInitial},
+              {"nodes_final", s.nodesFinal},
+              {"tets_final", s.tetsFinal},
+              {"mass_initial", number(s.massInitial)},
+              {"mass_final", number(s.massFinal)},
+              {"linear_momentum_final", vec(s.linearMomentumFinal)},
+              {"kinetic_energy_final", number(s.kineticEnergyFinal)},
+              {"elastic_energy_final", number(s.elasticEnergyFinal)},
+              {"steps", s.steps},
+              {"substep_s", number(s.substep)},
+              {"frames", s.frames},
+              {"frames_done", s.framesDone},
+              {"frames_written", s.framesWritten},
+              {"sim_time_s", number(s.simTime)},
+              {"wall_time_s", number(s.wallTime)},
+              {"nan_detected", s.nanDetected},
+              {"nan_frame", s.nanFrame >= 0 ? json(s.nanFrame) : json(nullptr)},
+              {"min_quality_final", number(s.minQualityFinal)},
+              {"inverted_tets_final", count(s.invertedTetsFinal)},
+              {"lowest_point_final", number(s.lowestPointFinal)},
+              {"state_hash", hash},
+              {"bodies", bodies}};
+}
+
+std::uint64_t stateHash(const World& world) {
+  std::uint64_t h = 14695981039346656037ull;  // FNV-1a 64 offset basis
+  auto mix = [&h](const Points& p) {
+    const auto* bytes = reinterpret_cast<const unsigned char*>(p.data());
+    const std::size_t n = static_cast<std::size_t>(p.size()) * sizeof(double);
+    for (std::size_t i = 0; i < n; ++i) {
+      h ^= bytes[i];
+      h *= 1099511628211ull;  // FNV prime
+    }
+  };
+  for (const auto& b : world.bodies()) {
+    mix(b->nodes().positions);
+    mix(b->nodes().velocities);
+  }
+  return h;
+}
+
+TetMesh loadMesh(const MeshSource& source, const std::string& workDir) {
+  switch (source.kind) {
+    case MeshSource::Kind::Box:
+      return makeBoxMesh(source.boxSize, source.boxCells);
+    case MeshSource::Kind::File:
+      return io::readMeshFile(source.path);
+    case MeshSource::Kind::Geo:
+      makeDirectory(workDir);
+      return io::meshGeoWithGmsh(source.path, source.geoSize, workDir);
+  }
+  throw Error("scene: unknown mesh kind");
+}
+
+std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& workDir) {
+  auto world = std::make_unique<World>(scene.world);
+  for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
+    const SceneBody& b = scene.bodies[i];
+    // Mesh errors name the file, or the scene key for a generated box.
+    const std::string source = b.mesh.kind == MeshSource::Kind::Box
+                                   ? "bodies[" + std::to_string(i) + "].mesh.box"
+                                   : b.mesh.path;
+    world->addBody(loadMesh(b.mesh, workDir), b.def, source);
+  }
+  return world;
+}
+
+RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunOptions& options) {
+  const auto t0 = std::chrono::steady_clock::now();
+  auto elapsed = [&t0] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  };
+  if (options.writeFiles) makeDirectory(outDir);
+  std::unique_ptr<World> world = buildWorld(scene, (fs::path(outDir) / "gmsh").string());
+
+  RunSummary s;
+  s.frames = scene.frameCount();
+  s.substep = world->substep();
+  for (const auto& b : world->bodies()) {
+    s.nodesInitial += b->nodeCount();
+    s.tetsInitial += b->elementCount();
+    s.massInitial += b->totalMass();
+  }
+
+  std::vector<io::PvdSeries> series;
+  if (options.writeFiles && scene.output.vtu)
+    for (const auto& b : world->bodies())
+      series.emplace_back((fs::path(outDir) / (b->name() + ".pvd")).string());
+  const double frameDt = 1.0 / scene.fps;
+  auto output = [&](int frame) {
+    if (!options.writeFiles) return;
+    const auto& bodies = world->bodies();
+    for (std::size_t i = 0; i < bodies.size(); ++i) {
+      const std::string vtu = writeFrame(*bodies[i], scene.output, outDir, frame);
+      if (!vtu.empty()) {
+        series[i].add(frame * frameDt, vtu);
+        series[i].write();  // rewritten each time so an interrupted run still has an index
+      }
+    }
+    ++s.framesWritten;
+  };
+
+  const Progress progress(options.progress);
+  std::optional<Error> failure;
+  try {
+    output(0);
+    for (int f = 1; f <= s.frames; ++f) {
+      world->step(frameDt);
+      s.framesDone = f;
+      if (!worldFinite(*world)) {
+        s.nanDetected = true;
+        s.nanFrame = f;
+        break;
+      }
+      if (f % scene.output.everyFrames == 0 || f == s.frames) output(f);
+      progress.update(f, s.frames, world->time(), elapsed());
+    }
+  } catch (const Error& e) {
+    failure = e;  // summarise what was reached, then report
+  }
+  progress.finish();
+
+  finalState(*world, !s.nanDetected && worldFinite(*world), s);
+  s.wallTime = elapsed();
+  if (options.writeFiles) {
+    json j = summaryToJson(s);
+    if (failure) j["error"] = failure->what();
+    writeSummary((fs::path(outDir) / "summary.json").string(), j);
+  }
+  if (failure) throw *failure;
+  return s;
+}
+
+}  // namespace bf::scene

@@ -1,0 +1,89 @@
+#pragma once
+/// \file run.h
+/// Runs a SceneDef headless: builds the world, steps it frame by frame, writes meshes and a
+/// summary. What `fracture-sim run` does, callable in-process for tests.
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "bullet_fracture/tet_mesh.h"
+#include "bullet_fracture/types.h"
+#include "bullet_fracture/world.h"
+#include "scene/scene.h"
+
+namespace bf::scene {
+
+/// How runScene() behaves apart from the scene itself.
+struct RunOptions {
+  bool progress = true;    ///< progress line on stderr (only if stderr is a terminal)
+  bool writeFiles = true;  ///< write meshes, .pvd and summary.json into the output folder
+};
+
+/// Final numbers of one body.
+struct BodySummary {
+  std::string name;               ///< body name
+  int nodes = 0;                  ///< node count
+  int tets = 0;                   ///< tet count
+  double mass = 0.0;              ///< total mass, kg
+  Vec3 centroid{0.0, 0.0, 0.0};   ///< centre of mass, metres
+  Vec3 velocity{0.0, 0.0, 0.0};   ///< momentum / mass, m/s
+  double minQuality = 0.0;        ///< smallest tet quality
+  int inverted = 0;               ///< tets with det F <= 0 (-1 after a NaN: unknown)
+};
+
+/// What a run did and where it ended. World quantities are sums (or minima) over bodies.
+/// Energies, qualities and motion are NaN when the run stopped on a NaN.
+struct RunSummary {
+  int nodesInitial = 0;            ///< nodes at the start
+  int tetsInitial = 0;             ///< tets at the start
+  int nodesFinal = 0;              ///< nodes at the end
+  int tetsFinal = 0;               ///< tets at the end
+  double massInitial = 0.0;        ///< total mass at the start, kg
+  double massFinal = 0.0;          ///< total mass at the end, kg
+  Vec3 linearMomentumFinal{0.0, 0.0, 0.0};  ///< total momentum, kg m/s
+  double kineticEnergyFinal = 0.0;  ///< joules
+  double elasticEnergyFinal = 0.0;  ///< joules
+  std::int64_t steps = 0;          ///< substeps taken
+  double substep = 0.0;            ///< substep length the world used, seconds
+  int frames = 0;                  ///< frames requested (round(duration * fps))
+  int framesDone = 0;              ///< frames simulated (less than frames after a NaN)
+  int framesWritten = 0;           ///< frames whose meshes were written
+  double simTime = 0.0;            ///< simulated time reached, seconds
+  double wallTime = 0.0;           ///< wall-clock time of the run, seconds
+  bool nanDetected = false;        ///< a position or velocity became non-finite
+  int nanFrame = -1;               ///< frame at whose end it was found, or -1
+  double minQualityFinal = 0.0;    ///< smallest tet quality over all bodies
+  int invertedTetsFinal = 0;       ///< inverted tets over all bodies (-1 after a NaN)
+  double lowestPointFinal = 0.0;   ///< lowest y of any node, metres
+  std::uint64_t stateHash = 0;     ///< stateHash() of the final world
+  std::vector<BodySummary> bodies; ///< per body, in scene order
+};
+
+/// summary.json content: the RunSummary under snake_case keys (non-finite numbers and unknown
+/// counts as null, state_hash as a 16-digit hex string).
+nlohmann::json summaryToJson(const RunSummary& s);
+
+/// FNV-1a 64 over the raw bytes of every body's positions, then velocities, in body order:
+/// equal hashes mean bit-identical states.
+std::uint64_t stateHash(const World& world);
+
+/// Makes the mesh of a body (in its own frame). Geo sources are meshed by gmsh into
+/// `workDir`, which is created if needed. Throws bf::Error naming the file.
+TetMesh loadMesh(const MeshSource& source, const std::string& workDir);
+
+/// A world with every body of the scene added (gmsh output goes to `workDir`).
+std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& workDir);
+
+/// Runs the scene: frame 0, then round(duration * fps) steps of 1/fps seconds. With
+/// writeFiles, writes into `outDir` (created if needed) per body `<name>_<frame:05d>.obj|ply|vtu`
+/// every output.everyFrames frames plus frame 0 and the last frame, `<name>.pvd` indexing the
+/// .vtu files, and summary.json (also after a NaN stop). Stops at the first frame that ends
+/// with a non-finite position or velocity (nanDetected). Throws bf::Error for bad meshes,
+/// unwritable files or a step exceeding the substep limit (summary.json is still written).
+RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunOptions& options);
+
+}  // namespace bf::scene

@@ -1,0 +1,505 @@
+#include "scene/scene.h"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <initializer_list>
+#include <limits>
+#include <set>
+#include <sstream>
+
+#include <nlohmann/json.hpp>
+
+#include "bullet_fracture/error.h"
+#include "bullet_fracture/material.h"
+
+namespace bf::scene {
+
+namespace {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+// ---- Key paths and typed accessors -------------------------------------------------------
+// Every accessor takes the full key path so that every message names it; nlohmann's own
+// exceptions (which do not know the path) are never allowed to escape.
+
+std::string join(const std::string& path, const std::string& key) {
+  return path.empty() ? key : path + "." + key;
+}
+
+std::string item(const std::string& path, std::size_t i) {
+  return path + "[" + std::to_string(i) + "]";
+}
+
+// The value as written, shortened, for "(got ...)".
+std::string shown(const json& j) {
+  std::string s = j.dump();
+  if (s.size() > 40) s = s.substr(0, 37) + "...";
+  return s;
+}
+
+[[noreturn]] void fail(const std::string& path, const std::string& rule) {
+  throw Error(path + ": " + rule);
+}
+
+[[noreturn]] void failGot(const std::string& path, const std::string& rule, const json& j) {
+  fail(path, rule + " (got " + shown(j) + ")");
+}
+
+void requireObject(const json& j, const std::string& path) {
+  if (!j.is_object()) failGot(path.empty() ? std::string("scene") : path, "must be an object", j);
+}
+
+// Rejects keys outside `allowed`: a misspelt key must not be silently ignored.
+void checkKeys(const json& obj, const std::string& path,
+               std::initializer_list<const char*> allowed) {
+  for (auto it = obj.begin(); it != obj.end(); ++it) {
+    bool ok = false;
+    for (const char* a : allowed) ok = ok || it.key() == a;
+    if (ok) continue;
+    std::string list;
+    for (const char* a : allowed) list += (list.empty() ? "" : ", ") + std::string(a);
+    fail(join(path, it.key()), "unknown key (allowed here: " + list + ")");
+  }
+}
+
+// A finite number. Bools are not numbers in nlohmann::json, so `true` is rejected too.
+double number(const json& j, const std::string& path) {
+  if (!j.is_number()) failGot(path, "must be a number", j);
+  const double v = j.get<double>();
+  if (!std::isfinite(v)) failGot(path, "must be a finite number", j);
+  return v;
+}
+
+double positive(const json& j, const std::string& path, const std::string& unit) {
+  const double v = number(j, path);
+  if (!(v > 0.0)) failGot(path, "must be positive, " + unit, j);
+  return v;
+}
+
+double nonNegative(const json& j, const std::string& path, const std::string& unit) {
+  const double v = number(j, path);
+  if (!(v >= 0.0)) failGot(path, "must be non-negative, " + unit, j);
+  return v;
+}
+
+// An integer-valued number in [lo, hi] (2.0 is accepted, 2.5 is not).
+long long integer(const json& j, const std::string& path, long long lo, long long hi) {
+  const double v = number(j, path);
+  if (std::floor(v) != v) failGot(path, "must be an integer", j);
+  if (v < static_cast<double>(lo)) failGot(path, "must be at least " + std::to_string(lo), j);
+  if (v > static_cast<double>(hi)) failGot(path, "must be at most " + std::to_string(hi), j);
+  return static_cast<long long>(v);
+}
+
+std::string text(const json& j, const std::string& path) {
+  if (!j.is_string()) failGot(path, "must be a string", j);
+  return j.get<std::string>();
+}
+
+Vec3 vec3(const json& j, const std::string& path) {
+  if (!j.is_array() || j.size() != 3) failGot(path, "must be an array of 3 numbers", j);
+  Vec3 v;
+  for (std::size_t a = 0; a < 3; ++a) v[static_cast<Eigen::Index>(a)] = number(j[a], item(path, a));
+  return v;
+}
+
+// ---- Sections ----------------------------------------------------------------------------
+
+Material preset(const std::string& name, const std::string& path) {
+  const auto& names = materialPresetNames();
+  for (const auto& n : names)
+    if (n == name) return materialPreset(name);
+  std::string list;
+  for (const auto& n : names) list += (list.empty() ? "" : ", ") + n;
+  fail(path, "unknown material preset '" + name + "' (known: " + list + ")");
+}
+
+// A preset name, or an object overriding a preset's constants. (E, nu) and (lambda, mu) are
+// two parametrisations of the same two constants, so mixing them would be ambiguous.
+Material parseMaterial(const json& j, const std::string& path) {
+  if (j.is_string()) return preset(j.get<std::string>(), path);
+  if (!j.is_object()) failGot(path, "must be a preset name or an object", j);
+  checkKeys(j, path,
+            {"base", "density", "youngs_modulus", "poisson_ratio", "lambda", "mu", "phi", "psi"});
+  Material m = j.contains("base") ? preset(text(j["base"], join(path, "base")), join(path, "base"))
+                                  : materialPreset("rubber");
+  if (j.contains("density")) m.density = positive(j["density"], join(path, "density"), "kg/m^3");
+  const bool hasE = j.contains("youngs_modulus"), hasNu = j.contains("poisson_ratio");
+  const bool hasLambda = j.contains("lambda"), hasMu = j.contains("mu");
+  if ((hasE || hasNu) && (hasLambda || hasMu))
+    fail(join(path, hasLambda ? "lambda" : "mu"),
+         "cannot be combined with youngs_modulus/poisson_ratio: give either (youngs_modulus, "
+         "poisson_ratio) or (lambda, mu)");
+  if (hasE || hasNu) {
+    // The constant not given keeps the base preset's value.
+    const double e = hasE ? positive(j["youngs_modulus"], join(path, "youngs_modulus"), "Pa")
+                          : m.youngsModulus();
+    double nu = m.poissonRatio();
+    if (hasNu) {
+      const std::string p = join(path, "poisson_ratio");
+      nu = number(j["poisson_ratio"], p);
+      if (!(nu > -1.0 && nu < 0.5)) failGot(p, "must lie in (-1, 0.5), dimensionless", j["poisson_ratio"]);
+    }
+    m.mu = e / (2.0 * (1.0 + nu));
+    m.lambda = e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu));
+  }
+  if (hasLambda) m.lambda = number(j["lambda"], join(path, "lambda"));
+  if (hasMu) m.mu = positive(j["mu"], join(path, "mu"), "Pa");
+  if (j.contains("phi")) m.phi = nonNegative(j["phi"], join(path, "phi"), "Pa*s");
+  if (j.contains("psi")) m.psi = nonNegative(j["psi"], join(path, "psi"), "Pa*s");
+  validateMaterial(m, path);  // e.g. lambda + 2/3 mu > 0
+  return m;
+}
+
+std::string resolvePath(const std::string& sceneDir, const std::string& p) {
+  const fs::path file(p);
+  if (file.is_absolute() || sceneDir.empty()) return file.lexically_normal().string();
+  return (fs::path(sceneDir) / file).lexically_normal().string();
+}
+
+std::string existingFile(const json& j, const std::string& path, const std::string& sceneDir,
+                         std::initializer_list<const char*> extensions) {
+  const std::string given = text(j, path);
+  if (given.empty()) fail(path, "must be a non-empty path");
+  const std::string ext = fs::path(given).extension().string();
+  bool ok = false;
+  std::string list;
+  for (const char* e : extensions) {
+    ok = ok || ext == e;
+    list += (list.empty() ? "" : ", ") + std::string(e);
+  }
+  if (!ok) fail(path, "unsupported file type '" + given + "' (expected " + list + ")");
+  const std::string resolved = resolvePath(sceneDir, given);
+  std::error_code ec;
+  if (!fs::is_regular_file(resolved, ec)) fail(path, "file not found: " + resolved);
+  return resolved;
+}
+
+MeshSource parseMesh(const json& j, const std::string& path, const std::string& sceneDir) {
+  requireObject(j, path);
+  checkKeys(j, path, {"box", "file", "geo", "size"});
+  const int kinds = int(j.contains("box")) + int(j.contains("file")) + int(j.contains("geo"));
+  if (kinds != 1)
+    fail(path, "must give exactly one of box, file, geo (got " + std::to_string(kinds) + ")");
+  MeshSource m;
+  if (j.contains("size") && !j.contains("geo"))
+    fail(join(path, "size"), "only allowed with geo (the box size goes in box.size)");
+  if (j.contains("box")) {
+    const std::string bp = join(path, "box");
+    const json& b = j["box"];
+    requireObject(b, bp);
+    checkKeys(b, bp, {"size", "cells"});
+    if (!b.contains("size")) fail(join(bp, "size"), "missing (required)");
+    if (!b.contains("cells")) fail(join(bp, "cells"), "missing (required)");
+    m.kind = MeshSource::Kind::Box;
+    const std::string sp = join(bp, "size"), cp = join(bp, "cells");
+    m.boxSize = vec3(b["size"], sp);
+    if (!b["cells"].is_array() || b["cells"].size() != 3)
+      failGot(cp, "must be an array of 3 integers", b["cells"]);
+    for (std::size_t a = 0; a < 3; ++a) {
+      const auto ai = static_cast<Eigen::Index>(a);
+      if (!(m.boxSize[ai] > 0.0)) failGot(item(sp, a), "must be positive, metres", b["size"][a]);
+      m.boxCells[a] = static_cast<int>(integer(b["cells"][a], item(cp, a), 1, 4096));
+    }
+    // Guard against a typo allocating gigabytes: 2e6 cells are 12e6 tets.
+    const double total = double(m.boxCells[0]) * m.boxCells[1] * m.boxCells[2];
+    if (total > 2e6) failGot(cp, "more than 2,000,000 cells in total", b["cells"]);
+  } else if (j.contains("file")) {
+    m.kind = MeshSource::Kind::File;
+    m.path = existingFile(j["file"], join(path, "file"), sceneDir, {".msh", ".node", ".ele"});
+  } else {
+    m.kind = MeshSource::Kind::Geo;
+    if (!j.contains("size")) fail(join(path, "size"), "missing (required with geo), metres");
+    m.geoSize = positive(j["size"], join(path, "size"), "metres");
+    m.path = existingFile(j["geo"], join(path, "geo"), sceneDir, {".geo"});
+  }
+  return m;
+}
+
+NodeConstraintDef parseConstraint(const json& j, const std::string& path) {
+  requireObject(j, path);
+  checkKeys(j, path, {"region", "velocity", "start", "end"});
+  NodeConstraintDef c;
+  const std::string rp = join(path, "region");
+  if (!j.contains("region")) fail(rp, "missing (required)");
+  const json& r = j["region"];
+  requireObject(r, rp);
+  checkKeys(r, rp, {"min", "max"});
+  if (!r.contains("min")) fail(join(rp, "min"), "missing (required)");
+  if (!r.contains("max")) fail(join(rp, "max"), "missing (required)");
+  c.regionMin = vec3(r["min"], join(rp, "min"));
+  c.regionMax = vec3(r["max"], join(rp, "max"));
+  for (int a = 0; a < 3; ++a)
+    if (!(c.regionMin[a] <= c.regionMax[a]))
+      fail(item(join(rp, "min"), static_cast<std::size_t>(a)),
+           "must not exceed region.max[" + std::to_string(a) + "]");
+  if (j.contains("velocity")) c.velocity = vec3(j["velocity"], join(path, "velocity"));
+  if (j.contains("start")) c.start = number(j["start"], join(path, "start"));
+  if (j.contains("end") && !j["end"].is_null()) {
+    c.end = number(j["end"], join(path, "end"));
+    if (!(c.end >= c.start)) failGot(join(path, "end"), "must not be before start", j["end"]);
+  }
+  return c;
+}
+
+SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
+                    const std::string& sceneDir) {
+  requireObject(j, path);
+  checkKeys(j, path,
+            {"name", "mesh", "material", "position", "rotation_deg", "velocity",
+             "angular_velocity", "constraints"});
+  SceneBody b;
+  b.def = defaultBodyDef();
+  b.def.name = "body" + std::to_string(i);
+  if (j.contains("name")) {
+    b.def.name = text(j["name"], join(path, "name"));
+    if (!isSafeName(b.def.name))
+      failGot(join(path, "name"),
+              "must be 1 to 64 letters, digits, '_' or '-' (it is used in file names)", j["name"]);
+  }
+  if (!j.contains("mesh")) fail(join(path, "mesh"), "missing (required)");
+  b.mesh = parseMesh(j["mesh"], join(path, "mesh"), sceneDir);
+  b.def.material = j.contains("material") ? parseMaterial(j["material"], join(path, "material"))
+                                          : materialPreset("rubber");
+  if (j.contains("position")) b.def.position = vec3(j["position"], join(path, "position"));
+  if (j.contains("rotation_deg"))
+    b.def.rotation = rotationFromEulerDegrees(vec3(j["rotation_deg"], join(path, "rotation_deg")));
+  if (j.contains("velocity")) b.def.velocity = vec3(j["velocity"], join(path, "velocity"));
+  if (j.contains("angular_velocity"))
+    b.def.angularVelocity = vec3(j["angular_velocity"], join(path, "angular_velocity"));
+  if (j.contains("constraints")) {
+    const std::string cp = join(path, "constraints");
+    if (!j["constraints"].is_array()) failGot(cp, "must be an array", j["constraints"]);
+    for (std::size_t k = 0; k < j["constraints"].size(); ++k)
+      b.def.constraints.push_back(parseConstraint(j["constraints"][k], item(cp, k)));
+  }
+  return b;
+}
+
+IntegratorDef parseIntegrator(const json& j) {
+  const std::string path = "integrator";
+  requireObject(j, path);
+  checkKeys(j, path, {"type", "dt", "safety", "scheme", "max_substeps"});
+  IntegratorDef in;
+  if (j.contains("type")) {
+    const std::string t = text(j["type"], "integrator.type");
+    if (t == "implicit")
+      fail("integrator.type", "'implicit' is not available yet (use \"explicit\")");
+    if (t != "explicit") fail("integrator.type", "unknown type '" + t + "' (known: explicit)");
+  }
+  if (j.contains("dt") && !j["dt"].is_null())
+    in.fixedDt = positive(j["dt"], "integrator.dt", "seconds (or null for automatic)");
+  if (j.contains("safety")) {
+    in.safety = number(j["safety"], "integrator.safety");
+    if (!(in.safety > 0.0 && in.safety <= 1.0))
+      failGot("integrator.safety", "must lie in (0, 1]", j["safety"]);
+  }
+  if (j.contains("scheme")) {
+    const std::string s = text(j["scheme"], "integrator.scheme");
+    if (s == "symplectic_euler") {
+      in.scheme = ExplicitScheme::SymplecticEuler;
+    } else if (s == "velocity_verlet") {
+      in.scheme = ExplicitScheme::VelocityVerlet;
+    } else {
+      fail("integrator.scheme",
+           "unknown scheme '" + s + "' (known: symplectic_euler, velocity_verlet)");
+    }
+  }
+  if (j.contains("max_substeps"))
+    in.maxSubstepsPerStep = static_cast<long>(
+        integer(j["max_substeps"], "integrator.max_substeps", 1, 1'000'000'000'000LL));
+  return in;
+}
+
+GroundDef parseGround(const json& j) {
+  const std::string path = "ground";
+  requireObject(j, path);
+  checkKeys(j, path, {"height", "friction", "stiffness", "damping_ratio", "normal"});
+  GroundDef g;
+  g.enabled = true;
+  if (j.contains("height")) g.height = number(j["height"], "ground.height");
+  if (j.contains("friction")) g.friction = nonNegative(j["friction"], "ground.friction", "dimensionless");
+  if (j.contains("stiffness")) g.stiffness = positive(j["stiffness"], "ground.stiffness", "1/s^2");
+  if (j.contains("damping_ratio")) {
+    g.dampingRatio = number(j["damping_ratio"], "ground.damping_ratio");
+    if (!(g.dampingRatio >= 0.0 && g.dampingRatio <= 1.0))
+      failGot("ground.damping_ratio", "must lie in [0, 1]", j["damping_ratio"]);
+  }
+  if (j.contains("normal")) {
+    g.normal = vec3(j["normal"], "ground.normal");
+    if (!(g.normal.norm() > 1e-12)) failGot("ground.normal", "must be a non-zero vector", j["normal"]);
+    g.normal.normalize();
+  }
+  return g;
+}
+
+OutputDef parseOutput(const json& j) {
+  requireObject(j, "output");
+  checkKeys(j, "output", {"every_frames", "meshes"});
+  OutputDef o;
+  if (j.contains("every_frames"))
+    o.everyFrames = static_cast<int>(integer(j["every_frames"], "output.every_frames", 1, 1'000'000'000));
+  if (j.contains("meshes")) {
+    const json& m = j["meshes"];
+    if (!m.is_array()) failGot("output.meshes", "must be an array of format names", m);
+    o.obj = o.ply = o.vtu = false;
+    for (std::size_t i = 0; i < m.size(); ++i) {
+      const std::string p = item("output.meshes", i);
+      const std::string f = text(m[i], p);
+      if (f == "obj") {
+        o.obj = true;
+      } else if (f == "ply") {
+        o.ply = true;
+      } else if (f == "vtu") {
+        o.vtu = true;
+      } else {
+        fail(p, "unknown mesh format '" + f + "' (known: obj, ply, vtu)");
+      }
+    }
+  }
+  return o;
+}
+
+// nlohmann::json keeps the last of repeated keys; a scene with two "material" entries would
+// silently lose one, so duplicates are rejected while parsing, with their path.
+class DuplicateKeyCheck {
+ public:
+  bool operator()(int /*depth*/, json::parse_event_t event, json& parsed) {
+    using E = json::parse_event_t;
+    switch (event) {
+      case E::object_start:
+      case E::array_start:
+        countElement();
+        frames_.push_back({event == E::array_start, 0, {}, {}});
+        break;
+      case E::object_end:
+      case E::array_end:
+        if (!frames_.empty()) frames_.pop_back();
+        break;
+      case E::key:
+        if (!frames_.empty()) {
+          Frame& f = frames_.back();
+          const std::string k = parsed.get<std::string>();
+          if (!f.keys.insert(k).second) {
+            std::string p;
+            for (std::size_t i = 0; i + 1 < frames_.size(); ++i) p = segment(p, frames_[i]);
+            fail(join(p, k), "duplicate key");
+          }
+          f.key = k;
+        }
+        break;
+      case E::value:
+        countElement();
+        break;
+    }
+    return true;
+  }
+
+ private:
+  struct Frame {
+    bool array;
+    std::size_t count;  // elements seen so far (arrays)
+    std::string key;    // current key (objects)
+    std::set<std::string> keys;
+  };
+  static std::string segment(const std::string& p, const Frame& f) {
+    return f.array ? item(p, f.count - 1) : join(p, f.key);
+  }
+  void countElement() {
+    if (!frames_.empty() && frames_.back().array) ++frames_.back().count;
+  }
+  std::vector<Frame> frames_;
+};
+
+}  // namespace
+
+bool isSafeName(const std::string& name) {
+  if (name.empty() || name.size() > 64) return false;
+  for (const char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+int SceneDef::frameCount() const { return static_cast<int>(std::lround(duration * fps)); }
+
+SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
+                    const std::string& source) {
+  json root;
+  try {
+    root = json::parse(jsonText, DuplicateKeyCheck{}, /*allow_exceptions=*/true,
+                       /*ignore_comments=*/true);
+  } catch (const json::parse_error& e) {
+    // what() is "[json.exception.parse_error.101] parse error at line L, column C: ...".
+    std::string detail = e.what();
+    const std::string marker = "parse error at ";
+    const auto at = detail.find(marker);
+    if (at != std::string::npos) detail = detail.substr(at + marker.size());
+    throw Error(source + ": JSON parse error at byte " + std::to_string(e.byte) + ": " + detail);
+  } catch (const json::exception& e) {
+    // e.g. out_of_range 406 for a number too large for a double (1e400).
+    std::string detail = e.what();
+    const auto close = detail.find("] ");
+    if (close != std::string::npos) detail = detail.substr(close + 2);
+    throw Error(source + ": JSON error: " + detail);
+  }
+  requireObject(root, "");
+  checkKeys(root, "",
+            {"description", "duration", "fps", "gravity", "integrator", "ground", "bodies",
+             "output", "guard_singular_value"});
+  SceneDef s;
+  s.sceneDir = sceneDir;
+  if (root.contains("description")) text(root["description"], "description");
+  if (root.contains("duration")) s.duration = positive(root["duration"], "duration", "seconds");
+  if (root.contains("fps")) s.fps = static_cast<int>(integer(root["fps"], "fps", 1, 1'000'000));
+  // Checked on the product before frameCount() rounds it to an int.
+  if (s.duration * s.fps > 1e8) fail("duration", "more than 1e8 frames at this fps");
+  if (s.frameCount() < 1)
+    fail("duration", "shorter than half a frame (1/fps); no frame would be simulated");
+  if (root.contains("gravity")) s.world.gravity = vec3(root["gravity"], "gravity");
+  if (root.contains("integrator")) s.world.integrator = parseIntegrator(root["integrator"]);
+  if (root.contains("ground")) s.world.ground = parseGround(root["ground"]);
+  if (root.contains("guard_singular_value"))
+    s.world.guardSingularValue = number(root["guard_singular_value"], "guard_singular_value");
+  if (root.contains("output")) s.output = parseOutput(root["output"]);
+
+  if (!root.contains("bodies")) fail("bodies", "missing (required)");
+  const json& bodies = root["bodies"];
+  if (!bodies.is_array()) failGot("bodies", "must be an array of bodies", bodies);
+  if (bodies.empty()) fail("bodies", "must contain at least one body");
+  for (std::size_t i = 0; i < bodies.size(); ++i) {
+    SceneBody b = parseBody(bodies[i], item("bodies", i), i, sceneDir);
+    for (std::size_t k = 0; k < s.bodies.size(); ++k)
+      if (s.bodies[k].def.name == b.def.name)
+        fail(item("bodies", i) + ".name",
+             "duplicate body name '" + b.def.name + "' (also bodies[" + std::to_string(k) +
+                 "]; names must be unique since they name the output files)");
+    s.bodies.push_back(std::move(b));
+  }
+  validateWorldDef(s.world);  // its messages name the keys too ("integrator.safety", ...)
+  return s;
+}
+
+SceneDef loadScene(const std::string& path) {
+  std::error_code ec;
+  if (!fs::is_regular_file(path, ec)) throw Error(path + ": no such scene file");
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw Error(path + ": cannot open scene file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  if (in.bad()) throw Error(path + ": cannot read scene file");
+  const std::string dir = fs::path(path).parent_path().string();
+  try {
+    return parseScene(text.str(), dir, path);
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    if (msg.rfind(path + ":", 0) == 0) throw;  // already names the file (parse errors)
+    throw Error(path + ": " + msg);
+  }
+}
+
+}  // namespace bf::scene

@@ -1,0 +1,320 @@
+// The headless runner: determinism, the files and summary it writes, free-fall physics, and
+// the fracture-sim command line (run as a child process).
+#ifdef BF_HAVE_SCENE
+
+#include "scene/run.h"
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "bullet_fracture/error.h"
+#include "bullet_fracture/tet_mesh.h"
+#include "scene/scene.h"
+
+namespace bf::scene {
+namespace {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+// A small tilted rubber box dropped onto the ground: contact, deformation and rotation in a
+// few hundred substeps.
+json smallDrop() {
+  return json::parse(R"({
+    "duration": 0.2, "fps": 60,
+    "ground": {"height": 0.0, "friction": 0.5},
+    "bodies": [{
+      "name": "cube",
+      "mesh": {"box": {"size": [0.1, 0.1, 0.1], "cells": [2, 2, 2]}},
+      "material": {"base": "rubber", "youngs_modulus": 2e5, "psi": 20},
+      "position": [0, 0.07, 0], "rotation_deg": [10, 0, 20],
+      "velocity": [0.2, -0.5, 0], "angular_velocity": [0, 1, 0]
+    }],
+    "output": {"every_frames": 2, "meshes": ["obj", "ply", "vtu"]}
+  })");
+}
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+class RunnerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("bf_runner_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  fs::path dir_;
+};
+
+TEST_F(RunnerTest, SameSceneTwiceIsBitIdentical) {
+  const SceneDef scene = parseScene(smallDrop().dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  opt.writeFiles = false;
+  const RunSummary a = runScene(scene, (dir_ / "a").string(), opt);
+  const RunSummary b = runScene(scene, (dir_ / "b").string(), opt);
+  EXPECT_EQ(a.stateHash, b.stateHash);
+  // The run moved the state: the hash is not that of the initial world.
+  EXPECT_NE(a.stateHash, stateHash(*buildWorld(scene, dir_.string())));
+  json ja = summaryToJson(a), jb = summaryToJson(b);
+  ja.erase("wall_time_s");
+  jb.erase("wall_time_s");
+  EXPECT_EQ(ja.dump(), jb.dump());  // dump() round-trips doubles exactly
+  EXPECT_EQ(a.kineticEnergyFinal, b.kineticEnergyFinal);
+  EXPECT_EQ(a.elasticEnergyFinal, b.elasticEnergyFinal);
+  EXPECT_EQ(a.linearMomentumFinal, b.linearMomentumFinal);
+  EXPECT_EQ(a.steps, b.steps);
+  // writeFiles = false writes nothing at all.
+  EXPECT_FALSE(fs::exists(dir_ / "a" / "summary.json"));
+}
+
+TEST_F(RunnerTest, WritesFramesSeriesAndSummary) {
+  const SceneDef scene = parseScene(smallDrop().dump(), "");
+  const fs::path out = dir_ / "out";
+  RunOptions opt;
+  opt.progress = false;
+  const RunSummary s = runScene(scene, out.string(), opt);
+  ASSERT_FALSE(s.nanDetected);
+
+  const int frames = scene.frameCount();
+  const int every = scene.output.everyFrames;
+  ASSERT_EQ(frames % every, 0);  // so the last frame is a multiple too
+  const int expected = frames / every + 1;
+  EXPECT_EQ(s.framesWritten, expected);
+  const std::string pvd = slurp(out / "cube.pvd");
+  int found = 0;
+  for (int f = 0; f <= frames; ++f) {
+    char stem[32];
+    std::snprintf(stem, sizeof stem, "cube_%05d", f);
+    const bool wanted = f % every == 0;
+    for (const char* ext : {".obj", ".ply", ".vtu"})
+      EXPECT_EQ(fs::exists(out / (std::string(stem) + ext)), wanted) << stem << ext;
+    const bool listed = pvd.find(std::string("\"") + stem + ".vtu\"") != std::string::npos;
+    EXPECT_EQ(listed, wanted) << stem;
+    found += wanted;
+  }
+  EXPECT_EQ(found, expected);
+  const std::string vtu = slurp(out / "cube_00002.vtu");
+  for (const char* field : {"principal_stress", "strain_energy_density", "quality", "velocity"})
+    EXPECT_NE(vtu.find(std::string("Name=\"") + field + "\""), std::string::npos) << field;
+
+  const json j = json::parse(slurp(out / "summary.json"));
+  for (const char* key :
+       {"nodes_initial", "tets_initial", "nodes_final", "tets_final", "mass_initial", "mass_final",
+        "linear_momentum_final", "kinetic_energy_final", "elastic_energy_final", "steps",
+        "sim_time_s", "wall_time_s", "nan_detected", "min_quality_final", "inverted_tets_final",
+        "lowest_point_final", "bodies"})
+    EXPECT_TRUE(j.contains(key)) << key;
+  const TetMesh mesh = makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2});
+  EXPECT_EQ(j["nodes_initial"].get<int>(), mesh.nodeCount());
+  EXPECT_EQ(j["tets_initial"].get<int>(), mesh.tetCount());
+  EXPECT_EQ(j["nodes_final"].get<int>(), mesh.nodeCount());
+  EXPECT_EQ(j["tets_final"].get<int>(), mesh.tetCount());
+  EXPECT_EQ(j["mass_final"].get<double>(), j["mass_initial"].get<double>());
+  EXPECT_NEAR(j["mass_initial"].get<double>(), 0.001 * scene.bodies[0].def.material.density, 1e-12);
+  EXPECT_EQ(j["linear_momentum_final"].size(), 3u);
+  EXPECT_FALSE(j["nan_detected"].get<bool>());
+  EXPECT_GT(j["steps"].get<long>(), frames);
+  EXPECT_NEAR(j["sim_time_s"].get<double>(), scene.duration, 1e-9);
+  EXPECT_GE(j["kinetic_energy_final"].get<double>(), 0.0);
+  EXPECT_GE(j["elastic_energy_final"].get<double>(), 0.0);
+  EXPECT_GT(j["min_quality_final"].get<double>(), 0.0);
+  // The ground holds it: no node far below the plane.
+  EXPECT_GT(j["lowest_point_final"].get<double>(), -0.01);
+  ASSERT_EQ(j["bodies"].size(), 1u);
+  EXPECT_EQ(j["bodies"][0]["name"], "cube");
+  EXPECT_EQ(j["bodies"][0]["centroid_final"].size(), 3u);
+  EXPECT_EQ(j["bodies"][0]["velocity_final"].size(), 3u);
+}
+
+TEST_F(RunnerTest, LastFrameIsWrittenWhenNotAMultiple) {
+  json sc = smallDrop();
+  sc["duration"] = 0.1;  // 6 frames
+  sc["output"] = {{"every_frames", 4}, {"meshes", {"obj"}}};
+  const SceneDef scene = parseScene(sc.dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  const RunSummary s = runScene(scene, dir_.string(), opt);
+  EXPECT_EQ(s.framesWritten, 3);
+  for (const char* f : {"cube_00000.obj", "cube_00004.obj", "cube_00006.obj"})
+    EXPECT_TRUE(fs::exists(dir_ / f)) << f;
+  EXPECT_FALSE(fs::exists(dir_ / "cube_00002.obj"));
+  EXPECT_FALSE(fs::exists(dir_ / "cube.pvd"));  // the series indexes .vtu files only
+  EXPECT_TRUE(fs::exists(dir_ / "summary.json"));
+}
+
+TEST_F(RunnerTest, FreeFallMatchesGravity) {
+  // No ground, no deformation: the centre of mass falls as a point. Symplectic Euler makes the
+  // velocity exact for constant acceleration and the position off by g T dt / 2.
+  json sc = smallDrop();
+  sc.erase("ground");
+  sc["bodies"][0]["velocity"] = {0, 0, 0};
+  sc["bodies"][0]["angular_velocity"] = {0, 0, 0};
+  const SceneDef scene = parseScene(sc.dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  opt.writeFiles = false;
+  const RunSummary s = runScene(scene, dir_.string(), opt);
+  const double g = 9.81, t = s.simTime;
+  ASSERT_EQ(s.bodies.size(), 1u);
+  EXPECT_NEAR(s.bodies[0].velocity.y(), -g * t, 1e-9);
+  EXPECT_NEAR(s.bodies[0].velocity.x(), 0.0, 1e-12);
+  const double dy = s.bodies[0].centroid.y() - 0.07;
+  EXPECT_NEAR(dy, -0.5 * g * t * t, g * t * s.substep);
+  EXPECT_NEAR(s.linearMomentumFinal.y(), -s.massFinal * g * t, 1e-9 * s.massFinal);
+  EXPECT_NEAR(s.elasticEnergyFinal, 0.0, 1e-12);
+}
+
+TEST_F(RunnerTest, BadMeshFileNamesTheFile) {
+  const fs::path mesh = dir_ / "bad.msh";
+  std::ofstream(mesh) << "not a mesh\n";
+  json sc = smallDrop();
+  sc["bodies"][0]["mesh"] = {{"file", mesh.string()}};
+  const SceneDef scene = parseScene(sc.dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  opt.writeFiles = false;
+  try {
+    runScene(scene, dir_.string(), opt);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(mesh.string()), std::string::npos) << e.what();
+  }
+}
+
+// ---- The command line -----------------------------------------------------------------------
+
+struct Result {
+  int status = -1;
+  std::string out, err;
+};
+
+// Runs fracture-sim with `args` (already shell-quoted where needed), capturing both streams.
+Result sim(const std::string& args, const fs::path& dir) {
+  const fs::path out = dir / "stdout.txt", err = dir / "stderr.txt";
+  const std::string cmd = std::string("'") + BF_FRACTURE_SIM + "' " + args + " >'" +
+                          out.string() + "' 2>'" + err.string() + "'";
+  const int raw = std::system(cmd.c_str());
+  Result r;
+  r.status = WIFEXITED(raw) ? WEXITSTATUS(raw) : -1;
+  r.out = slurp(out);
+  r.err = slurp(err);
+  return r;
+}
+
+// Tiny MSH 2.2 writer (test-only): nodes and 4-node tets, 1-based.
+void writeMsh22(const fs::path& p, const TetMesh& m) {
+  std::ofstream f(p);
+  f.precision(17);
+  f << "$MeshFormat\n2.2 0 8\n$EndMeshFormat\n$Nodes\n" << m.nodeCount() << "\n";
+  for (int i = 0; i < m.nodeCount(); ++i)
+    f << i + 1 << " " << m.nodes(0, i) << " " << m.nodes(1, i) << " " << m.nodes(2, i) << "\n";
+  f << "$EndNodes\n$Elements\n" << m.tetCount() << "\n";
+  for (int e = 0; e < m.tetCount(); ++e) {
+    const Tet& t = m.tets[static_cast<std::size_t>(e)];
+    f << e + 1 << " 4 2 1 1 " << t[0] + 1 << " " << t[1] + 1 << " " << t[2] + 1 << " " << t[3] + 1
+      << "\n";
+  }
+  f << "$EndElements\n";
+}
+
+// The CLI tests need the executable, which building bf_tests alone does not make.
+class RunnerCli : public RunnerTest {
+ protected:
+  void SetUp() override {
+    RunnerTest::SetUp();
+    ASSERT_TRUE(fs::exists(BF_FRACTURE_SIM))
+        << BF_FRACTURE_SIM << " is missing: build the fracture-sim target";
+  }
+};
+
+TEST_F(RunnerCli, InfoPrintsMeshStatistics) {
+  const TetMesh m = makeBoxMesh(Vec3(0.2, 0.1, 0.3), {2, 3, 1});
+  const fs::path file = dir_ / "box.msh";
+  writeMsh22(file, m);
+  const Result r = sim("info '" + file.string() + "'", dir_);
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json j = json::parse(r.out);
+  EXPECT_EQ(j["nodes"].get<int>(), m.nodeCount());
+  EXPECT_EQ(j["tets"].get<int>(), m.tetCount());
+  EXPECT_NEAR(j["volume"].get<double>(), 0.2 * 0.1 * 0.3, 1e-12);
+  EXPECT_EQ(j["surface_triangles"].get<int>(), static_cast<int>(boundaryFaces(m.tets).size()));
+  EXPECT_EQ(j["reoriented"].get<int>(), 0);
+  EXPECT_GT(j["min_quality"].get<double>(), 0.0);
+  EXPECT_LE(j["min_quality"].get<double>(), 1.0);
+}
+
+TEST_F(RunnerCli, InfoReportsAMissingFile) {
+  const std::string missing = (dir_ / "nowhere.msh").string();
+  const Result r = sim("info '" + missing + "'", dir_);
+  EXPECT_NE(r.status, 0);
+  EXPECT_NE(r.err.find(missing), std::string::npos) << r.err;
+}
+
+TEST_F(RunnerCli, RunRejectsAnUnknownKey) {
+  json sc = smallDrop();
+  sc["bodies"][0]["materail"] = "rubber";
+  const fs::path scene = dir_ / "typo.json";
+  std::ofstream(scene) << sc.dump(2);
+  const Result r = sim("run '" + scene.string() + "' --out '" + (dir_ / "o").string() + "'", dir_);
+  EXPECT_EQ(r.status, 1);
+  EXPECT_NE(r.err.find("bodies[0].materail"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("fracture-sim: "), std::string::npos) << r.err;
+}
+
+TEST_F(RunnerCli, RunWritesSummaryAndExitsZero) {
+  json sc = smallDrop();
+  sc["duration"] = 0.05;
+  const fs::path scene = dir_ / "ok.json";
+  std::ofstream(scene) << sc.dump(2);
+  const fs::path out = dir_ / "o";
+  const Result r = sim("run '" + scene.string() + "' --out '" + out.string() + "' --quiet", dir_);
+  ASSERT_EQ(r.status, 0) << r.err;
+  const json j = json::parse(slurp(out / "summary.json"));
+  EXPECT_FALSE(j["nan_detected"].get<bool>());
+  EXPECT_TRUE(fs::exists(out / "cube.pvd"));
+}
+
+TEST_F(RunnerCli, ExitCodesForUsageHelpAndNaN) {
+  EXPECT_EQ(sim("", dir_).status, 2);
+  EXPECT_EQ(sim("frobnicate", dir_).status, 2);
+  EXPECT_EQ(sim("run", dir_).status, 2);
+  EXPECT_EQ(sim("run x.json --bogus", dir_).status, 2);
+  const Result help = sim("--help", dir_);
+  EXPECT_EQ(help.status, 0);
+  EXPECT_NE(help.out.find("fracture-sim run"), std::string::npos);
+  // A fixed step a thousand times above glass's stability limit blows up within a frame.
+  const json sc = json::parse(R"({"duration": 0.5, "integrator": {"dt": 1e-3},
+    "bodies": [{"mesh": {"box": {"size": [0.1, 0.1, 0.1], "cells": [2, 2, 2]}},
+                "material": "glass", "angular_velocity": [0, 0, 5]}]})");
+  const fs::path scene = dir_ / "nan.json";
+  std::ofstream(scene) << sc.dump();
+  const fs::path out = dir_ / "nan";
+  const Result r = sim("run '" + scene.string() + "' --out '" + out.string() + "'", dir_);
+  EXPECT_EQ(r.status, 3) << r.err;
+  const json j = json::parse(slurp(out / "summary.json"));
+  EXPECT_TRUE(j["nan_detected"].get<bool>());
+  EXPECT_TRUE(j["kinetic_energy_final"].is_null());
+}
+
+}  // namespace
+}  // namespace bf::scene
+
+#endif  // BF_HAVE_SCENE

@@ -1,0 +1,449 @@
+// The scene format: a valid scene gives the right SceneDef; every unknown key and every bad
+// value is rejected with a bf::Error naming the full key path.
+#ifdef BF_HAVE_SCENE
+
+#include "scene/scene.h"
+
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "bullet_fracture/error.h"
+#include "bullet_fracture/material.h"
+
+namespace bf::scene {
+namespace {
+
+using json = nlohmann::json;
+namespace fs = std::filesystem;
+
+// A scene using every key once (mesh from a box, so no file is needed).
+json fullScene() {
+  return json::parse(R"({
+    "description": "test",
+    "duration": 0.5, "fps": 30, "gravity": [0, -9.81, 0.5],
+    "integrator": {"type": "explicit", "dt": null, "safety": 0.4,
+                   "scheme": "velocity_verlet", "max_substeps": 1000000},
+    "ground": {"height": -0.1, "friction": 0.3, "stiffness": 2e6, "damping_ratio": 0.25,
+               "normal": [0, 2, 0]},
+    "guard_singular_value": 0.5,
+    "bodies": [{
+      "name": "slab",
+      "mesh": {"box": {"size": [0.5, 0.05, 0.4], "cells": [10, 1, 8]}},
+      "material": {"base": "glass", "youngs_modulus": 1e7},
+      "position": [0, 0.5, 0], "rotation_deg": [0, 90, 0],
+      "velocity": [1, 0, 0], "angular_velocity": [0, 0, 2],
+      "constraints": [{"region": {"min": [-1, -1, -1], "max": [1, 0.01, 1]},
+                       "velocity": [0, 0.1, 0], "start": 0.1, "end": null}]
+    }],
+    "output": {"every_frames": 3, "meshes": ["ply", "vtu"]}
+  })");
+}
+
+// The message of the bf::Error that parsing `j` throws ("" if it does not throw).
+std::string errorOf(const json& j, const std::string& sceneDir = "") {
+  try {
+    parseScene(j.dump(), sceneDir);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+TEST(Scene, MinimalSceneGetsTheDocumentedDefaults) {
+  const SceneDef s =
+      parseScene(R"({"bodies": [{"mesh": {"box": {"size": [0.1, 0.2, 0.3], "cells": [1, 2, 3]}}}]})", "");
+  EXPECT_EQ(s.duration, 1.0);
+  EXPECT_EQ(s.fps, 60);
+  EXPECT_EQ(s.frameCount(), 60);
+  EXPECT_EQ(s.world.gravity, Vec3(0, -9.81, 0));
+  EXPECT_FALSE(s.world.ground.enabled);
+  EXPECT_EQ(s.world.integrator.fixedDt, 0.0);
+  EXPECT_EQ(s.world.integrator.scheme, ExplicitScheme::SymplecticEuler);
+  ASSERT_EQ(s.bodies.size(), 1u);
+  const SceneBody& b = s.bodies[0];
+  EXPECT_EQ(b.def.name, "body0");
+  EXPECT_EQ(b.mesh.kind, MeshSource::Kind::Box);
+  EXPECT_EQ(b.mesh.boxSize, Vec3(0.1, 0.2, 0.3));
+  EXPECT_EQ(b.mesh.boxCells, (std::array<int, 3>{1, 2, 3}));
+  const Material rubber = materialPreset("rubber");
+  EXPECT_EQ(b.def.material.mu, rubber.mu);
+  EXPECT_EQ(b.def.material.lambda, rubber.lambda);
+  EXPECT_EQ(b.def.position, Vec3::Zero());
+  EXPECT_TRUE(b.def.rotation.isIdentity(0.0));
+  EXPECT_TRUE(b.def.constraints.empty());
+  EXPECT_EQ(s.output.everyFrames, 1);
+  EXPECT_TRUE(s.output.obj);
+  EXPECT_FALSE(s.output.ply);
+  EXPECT_TRUE(s.output.vtu);
+}
+
+TEST(Scene, FullSceneSetsEveryField) {
+  const SceneDef s = parseScene(fullScene().dump(), "");
+  EXPECT_EQ(s.duration, 0.5);
+  EXPECT_EQ(s.fps, 30);
+  EXPECT_EQ(s.frameCount(), 15);
+  EXPECT_EQ(s.world.gravity, Vec3(0, -9.81, 0.5));
+  EXPECT_EQ(s.world.integrator.safety, 0.4);
+  EXPECT_EQ(s.world.integrator.scheme, ExplicitScheme::VelocityVerlet);
+  EXPECT_EQ(s.world.integrator.maxSubstepsPerStep, 1000000);
+  EXPECT_EQ(s.world.guardSingularValue, 0.5);
+  const GroundDef& g = s.world.ground;
+  EXPECT_TRUE(g.enabled);
+  EXPECT_EQ(g.height, -0.1);
+  EXPECT_EQ(g.friction, 0.3);
+  EXPECT_EQ(g.stiffness, 2e6);
+  EXPECT_EQ(g.dampingRatio, 0.25);
+  EXPECT_NEAR((g.normal - Vec3(0, 1, 0)).norm(), 0.0, 1e-15);  // normalised
+  ASSERT_EQ(s.bodies.size(), 1u);
+  const BodyDef& d = s.bodies[0].def;
+  EXPECT_EQ(d.name, "slab");
+  EXPECT_EQ(d.position, Vec3(0, 0.5, 0));
+  EXPECT_EQ(d.velocity, Vec3(1, 0, 0));
+  EXPECT_EQ(d.angularVelocity, Vec3(0, 0, 2));
+  // 90 degrees about y takes x to -z.
+  EXPECT_NEAR((d.rotation * Vec3::UnitX() - Vec3(0, 0, -1)).norm(), 0.0, 1e-12);
+  // E replaced, nu and density kept from the glass preset.
+  const Material glass = materialPreset("glass");
+  EXPECT_NEAR(d.material.youngsModulus(), 1e7, 1e-6);
+  EXPECT_NEAR(d.material.poissonRatio(), glass.poissonRatio(), 1e-12);
+  EXPECT_EQ(d.material.density, glass.density);
+  EXPECT_EQ(d.material.psi, glass.psi);
+  ASSERT_EQ(d.constraints.size(), 1u);
+  const NodeConstraintDef& c = d.constraints[0];
+  EXPECT_EQ(c.regionMin, Vec3(-1, -1, -1));
+  EXPECT_EQ(c.regionMax, Vec3(1, 0.01, 1));
+  EXPECT_EQ(c.velocity, Vec3(0, 0.1, 0));
+  EXPECT_EQ(c.start, 0.1);
+  EXPECT_TRUE(std::isinf(c.end));
+  EXPECT_EQ(s.output.everyFrames, 3);
+  EXPECT_FALSE(s.output.obj);
+  EXPECT_TRUE(s.output.ply);
+  EXPECT_TRUE(s.output.vtu);
+}
+
+TEST(Scene, MaterialAsPresetNameOrLameConstants) {
+  json j = fullScene();
+  j["bodies"][0]["material"] = "adobe";
+  const Material adobe = materialPreset("adobe");
+  const Material a = parseScene(j.dump(), "").bodies[0].def.material;
+  EXPECT_EQ(a.mu, adobe.mu);
+  EXPECT_EQ(a.density, adobe.density);
+  j["bodies"][0]["material"] = {{"lambda", 3e5}, {"mu", 2e5}, {"phi", 1}, {"psi", 2}, {"density", 900}};
+  const Material m = parseScene(j.dump(), "").bodies[0].def.material;
+  EXPECT_EQ(m.lambda, 3e5);
+  EXPECT_EQ(m.mu, 2e5);
+  EXPECT_EQ(m.phi, 1.0);
+  EXPECT_EQ(m.psi, 2.0);
+  EXPECT_EQ(m.density, 900.0);
+  // Only nu given: E comes from the base preset.
+  j["bodies"][0]["material"] = {{"base", "rubber"}, {"poisson_ratio", 0.3}};
+  const Material r = parseScene(j.dump(), "").bodies[0].def.material;
+  EXPECT_NEAR(r.youngsModulus(), materialPreset("rubber").youngsModulus(), 1e-6);
+  EXPECT_NEAR(r.poissonRatio(), 0.3, 1e-12);
+}
+
+TEST(Scene, IntegratorDtAndNullEnd) {
+  json j = fullScene();
+  j["integrator"]["dt"] = 1e-4;
+  j["bodies"][0]["constraints"][0]["end"] = 0.25;
+  const SceneDef s = parseScene(j.dump(), "");
+  EXPECT_EQ(s.world.integrator.fixedDt, 1e-4);
+  EXPECT_EQ(s.bodies[0].def.constraints[0].end, 0.25);
+  j["output"]["meshes"] = json::array();
+  const SceneDef none = parseScene(j.dump(), "");
+  EXPECT_FALSE(none.output.obj || none.output.ply || none.output.vtu);
+}
+
+// ---- Unknown keys ---------------------------------------------------------------------------
+
+struct UnknownKeyCase {
+  const char* label;
+  std::function<json&(json&)> object;  // the object the stray key is put into
+  const char* path;                    // full path of the stray key "typo"
+};
+
+class SceneUnknownKey : public ::testing::TestWithParam<UnknownKeyCase> {};
+
+TEST_P(SceneUnknownKey, IsRejectedWithItsPath) {
+  json j = fullScene();
+  GetParam().object(j)["typo"] = 1;
+  const std::string msg = errorOf(j);
+  EXPECT_NE(msg.find(std::string(GetParam().path) + ": unknown key"), std::string::npos) << msg;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    SceneKeys, SceneUnknownKey,
+    ::testing::Values(
+        UnknownKeyCase{"top", [](json& j) -> json& { return j; }, "typo"},
+        UnknownKeyCase{"integrator", [](json& j) -> json& { return j["integrator"]; }, "integrator.typo"},
+        UnknownKeyCase{"ground", [](json& j) -> json& { return j["ground"]; }, "ground.typo"},
+        UnknownKeyCase{"body", [](json& j) -> json& { return j["bodies"][0]; }, "bodies[0].typo"},
+        UnknownKeyCase{"mesh", [](json& j) -> json& { return j["bodies"][0]["mesh"]; },
+                       "bodies[0].mesh.typo"},
+        UnknownKeyCase{"box", [](json& j) -> json& { return j["bodies"][0]["mesh"]["box"]; },
+                       "bodies[0].mesh.box.typo"},
+        UnknownKeyCase{"material", [](json& j) -> json& { return j["bodies"][0]["material"]; },
+                       "bodies[0].material.typo"},
+        UnknownKeyCase{"constraint",
+                       [](json& j) -> json& { return j["bodies"][0]["constraints"][0]; },
+                       "bodies[0].constraints[0].typo"},
+        UnknownKeyCase{"region",
+                       [](json& j) -> json& { return j["bodies"][0]["constraints"][0]["region"]; },
+                       "bodies[0].constraints[0].region.typo"},
+        UnknownKeyCase{"output", [](json& j) -> json& { return j["output"]; }, "output.typo"}),
+    [](const ::testing::TestParamInfo<UnknownKeyCase>& i) { return std::string(i.param.label); });
+
+TEST(Scene, MisspeltBodyKeyIsNamed) {
+  json j = fullScene();
+  j["bodies"][0]["materail"] = j["bodies"][0]["material"];
+  EXPECT_NE(errorOf(j).find("bodies[0].materail: unknown key"), std::string::npos) << errorOf(j);
+}
+
+// ---- Bad values -----------------------------------------------------------------------------
+
+struct BadValueCase {
+  const char* label;
+  std::function<void(json&)> edit;
+  const char* path;  // the message must start with "<path>:"
+};
+
+class SceneBadValue : public ::testing::TestWithParam<BadValueCase> {};
+
+TEST_P(SceneBadValue, IsRejectedWithItsPath) {
+  json j = fullScene();
+  GetParam().edit(j);
+  const std::string msg = errorOf(j);
+  EXPECT_EQ(msg.rfind(std::string(GetParam().path) + ":", 0), 0u) << "message: " << msg;
+}
+
+json& body(json& j) { return j["bodies"][0]; }
+json& material(json& j) { return j["bodies"][0]["material"]; }
+json& box(json& j) { return j["bodies"][0]["mesh"]["box"]; }
+json& constraint(json& j) { return j["bodies"][0]["constraints"][0]; }
+
+INSTANTIATE_TEST_SUITE_P(
+    SceneValues, SceneBadValue,
+    ::testing::Values(
+        BadValueCase{"DurationNegative", [](json& j) { j["duration"] = -1; }, "duration"},
+        BadValueCase{"DurationZero", [](json& j) { j["duration"] = 0; }, "duration"},
+        BadValueCase{"DurationString", [](json& j) { j["duration"] = "2"; }, "duration"},
+        BadValueCase{"DurationBool", [](json& j) { j["duration"] = true; }, "duration"},
+        BadValueCase{"DurationBelowAFrame", [](json& j) { j["duration"] = 0.001; }, "duration"},
+        BadValueCase{"FpsZero", [](json& j) { j["fps"] = 0; }, "fps"},
+        BadValueCase{"FpsFractional", [](json& j) { j["fps"] = 2.5; }, "fps"},
+        BadValueCase{"FpsString", [](json& j) { j["fps"] = "60"; }, "fps"},
+        BadValueCase{"GravityShort", [](json& j) { j["gravity"] = {0, -9.81}; }, "gravity"},
+        BadValueCase{"GravityString", [](json& j) { j["gravity"][1] = "down"; }, "gravity[1]"},
+        BadValueCase{"SafetyZero", [](json& j) { j["integrator"]["safety"] = 0; }, "integrator.safety"},
+        BadValueCase{"SafetyAboveOne", [](json& j) { j["integrator"]["safety"] = 1.5; },
+                     "integrator.safety"},
+        BadValueCase{"SafetyString", [](json& j) { j["integrator"]["safety"] = "half"; },
+                     "integrator.safety"},
+        BadValueCase{"DtNegative", [](json& j) { j["integrator"]["dt"] = -1e-4; }, "integrator.dt"},
+        BadValueCase{"DtZero", [](json& j) { j["integrator"]["dt"] = 0; }, "integrator.dt"},
+        BadValueCase{"DtString", [](json& j) { j["integrator"]["dt"] = "auto"; }, "integrator.dt"},
+        BadValueCase{"TypeImplicit", [](json& j) { j["integrator"]["type"] = "implicit"; },
+                     "integrator.type"},
+        BadValueCase{"TypeUnknown", [](json& j) { j["integrator"]["type"] = "magic"; },
+                     "integrator.type"},
+        BadValueCase{"SchemeUnknown", [](json& j) { j["integrator"]["scheme"] = "rk4"; },
+                     "integrator.scheme"},
+        BadValueCase{"MaxSubstepsZero", [](json& j) { j["integrator"]["max_substeps"] = 0; },
+                     "integrator.max_substeps"},
+        BadValueCase{"FrictionNegative", [](json& j) { j["ground"]["friction"] = -0.1; },
+                     "ground.friction"},
+        BadValueCase{"DampingRatioAboveOne", [](json& j) { j["ground"]["damping_ratio"] = 2; },
+                     "ground.damping_ratio"},
+        BadValueCase{"GroundNormalZero", [](json& j) { j["ground"]["normal"] = {0, 0, 0}; },
+                     "ground.normal"},
+        BadValueCase{"GroundNotObject", [](json& j) { j["ground"] = true; }, "ground"},
+        BadValueCase{"GuardAboveOne", [](json& j) { j["guard_singular_value"] = 1.5; },
+                     "guard_singular_value"},
+        BadValueCase{"SizeNegative", [](json& j) { box(j)["size"][1] = -0.05; },
+                     "bodies[0].mesh.box.size[1]"},
+        BadValueCase{"SizeZero", [](json& j) { box(j)["size"][0] = 0; }, "bodies[0].mesh.box.size[0]"},
+        BadValueCase{"SizeString", [](json& j) { box(j)["size"] = "big"; }, "bodies[0].mesh.box.size"},
+        BadValueCase{"CellsZero", [](json& j) { box(j)["cells"][0] = 0; }, "bodies[0].mesh.box.cells[0]"},
+        BadValueCase{"CellsFractional", [](json& j) { box(j)["cells"][2] = 2.5; },
+                     "bodies[0].mesh.box.cells[2]"},
+        BadValueCase{"CellsMissing", [](json& j) { box(j).erase("cells"); }, "bodies[0].mesh.box.cells"},
+        BadValueCase{"DensityNegative", [](json& j) { material(j)["density"] = -5; },
+                     "bodies[0].material.density"},
+        BadValueCase{"DensityString", [](json& j) { material(j)["density"] = "heavy"; },
+                     "bodies[0].material.density"},
+        BadValueCase{"YoungsModulusNegative", [](json& j) { material(j)["youngs_modulus"] = -3; },
+                     "bodies[0].material.youngs_modulus"},
+        BadValueCase{"YoungsModulusZero", [](json& j) { material(j)["youngs_modulus"] = 0; },
+                     "bodies[0].material.youngs_modulus"},
+        BadValueCase{"PoissonHalf", [](json& j) { material(j)["poisson_ratio"] = 0.5; },
+                     "bodies[0].material.poisson_ratio"},
+        BadValueCase{"PoissonMinusOne", [](json& j) { material(j)["poisson_ratio"] = -1; },
+                     "bodies[0].material.poisson_ratio"},
+        BadValueCase{"YoungWithLambda", [](json& j) { material(j)["lambda"] = 1e5; },
+                     "bodies[0].material.lambda"},
+        BadValueCase{"MuNegative",
+                     [](json& j) { material(j) = {{"mu", -1}}; }, "bodies[0].material.mu"},
+        BadValueCase{"PsiNegative", [](json& j) { material(j)["psi"] = -1; }, "bodies[0].material.psi"},
+        BadValueCase{"BulkNegative", [](json& j) { material(j) = {{"lambda", -1e6}, {"mu", 1e5}}; },
+                     "bodies[0].material.lambda"},
+        BadValueCase{"UnknownPreset", [](json& j) { material(j) = "unobtainium"; }, "bodies[0].material"},
+        BadValueCase{"UnknownBase", [](json& j) { material(j)["base"] = "cheese"; },
+                     "bodies[0].material.base"},
+        BadValueCase{"MaterialNumber", [](json& j) { material(j) = 5; }, "bodies[0].material"},
+        BadValueCase{"UnknownMeshKind", [](json& j) { body(j)["mesh"] = {{"sphere", 1}}; },
+                     "bodies[0].mesh.sphere"},
+        BadValueCase{"NoMeshKind", [](json& j) { body(j)["mesh"] = json::object(); }, "bodies[0].mesh"},
+        BadValueCase{"TwoMeshKinds", [](json& j) { body(j)["mesh"]["file"] = "a.msh"; }, "bodies[0].mesh"},
+        BadValueCase{"MissingMesh", [](json& j) { body(j).erase("mesh"); }, "bodies[0].mesh"},
+        BadValueCase{"MissingFile", [](json& j) { body(j)["mesh"] = {{"file", "no/such/mesh.msh"}}; },
+                     "bodies[0].mesh.file"},
+        BadValueCase{"FileWrongExtension", [](json& j) { body(j)["mesh"] = {{"file", "mesh.stl"}}; },
+                     "bodies[0].mesh.file"},
+        BadValueCase{"GeoWithoutSize", [](json& j) { body(j)["mesh"] = {{"geo", "x.geo"}}; },
+                     "bodies[0].mesh.size"},
+        BadValueCase{"GeoMissing", [](json& j) { body(j)["mesh"] = {{"geo", "x.geo"}, {"size", 0.01}}; },
+                     "bodies[0].mesh.geo"},
+        BadValueCase{"SizeWithBox", [](json& j) { body(j)["mesh"]["size"] = 0.01; }, "bodies[0].mesh.size"},
+        BadValueCase{"PositionNull", [](json& j) { body(j)["position"] = nullptr; }, "bodies[0].position"},
+        BadValueCase{"RotationString", [](json& j) { body(j)["rotation_deg"][2] = "90"; },
+                     "bodies[0].rotation_deg[2]"},
+        BadValueCase{"NameWithSpace", [](json& j) { body(j)["name"] = "my slab"; }, "bodies[0].name"},
+        BadValueCase{"NameWithSlash", [](json& j) { body(j)["name"] = "../x"; }, "bodies[0].name"},
+        BadValueCase{"NameEmpty", [](json& j) { body(j)["name"] = ""; }, "bodies[0].name"},
+        BadValueCase{"DuplicateName", [](json& j) { j["bodies"].push_back(j["bodies"][0]); },
+                     "bodies[1].name"},
+        BadValueCase{"DefaultNameClash",
+                     [](json& j) {
+                       j["bodies"].push_back(j["bodies"][0]);
+                       j["bodies"][0]["name"] = "body1";
+                       j["bodies"][1].erase("name");
+                     },
+                     "bodies[1].name"},
+        BadValueCase{"BodiesEmpty", [](json& j) { j["bodies"] = json::array(); }, "bodies"},
+        BadValueCase{"BodiesMissing", [](json& j) { j.erase("bodies"); }, "bodies"},
+        BadValueCase{"BodyNotObject", [](json& j) { j["bodies"][0] = 3; }, "bodies[0]"},
+        BadValueCase{"EndBeforeStart", [](json& j) { constraint(j)["end"] = 0.05; },
+                     "bodies[0].constraints[0].end"},
+        BadValueCase{"StartString", [](json& j) { constraint(j)["start"] = "now"; },
+                     "bodies[0].constraints[0].start"},
+        BadValueCase{"RegionMinAboveMax",
+                     [](json& j) { constraint(j)["region"]["min"][1] = 0.5; },
+                     "bodies[0].constraints[0].region.min[1]"},
+        BadValueCase{"RegionMissing", [](json& j) { constraint(j).erase("region"); },
+                     "bodies[0].constraints[0].region"},
+        BadValueCase{"ConstraintsNotArray", [](json& j) { body(j)["constraints"] = json::object(); },
+                     "bodies[0].constraints"},
+        BadValueCase{"EveryFramesZero", [](json& j) { j["output"]["every_frames"] = 0; },
+                     "output.every_frames"},
+        BadValueCase{"EveryFramesFractional", [](json& j) { j["output"]["every_frames"] = 1.5; },
+                     "output.every_frames"},
+        BadValueCase{"UnknownOutputMesh", [](json& j) { j["output"]["meshes"] = {"obj", "stl"}; },
+                     "output.meshes[1]"},
+        BadValueCase{"OutputMeshesString", [](json& j) { j["output"]["meshes"] = "obj"; },
+                     "output.meshes"}),
+    [](const ::testing::TestParamInfo<BadValueCase>& i) { return std::string(i.param.label); });
+
+// ---- Text-level errors and files ----------------------------------------------------------
+
+TEST(Scene, SyntaxErrorGivesSourceAndByte) {
+  try {
+    parseScene("{\"duration\": 1,\n \"fps\" 60}", "", "my.json");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    const std::string msg = e.what();
+    EXPECT_EQ(msg.rfind("my.json: JSON parse error at byte ", 0), 0u) << msg;
+  }
+}
+
+TEST(Scene, DuplicateKeyIsNamed) {
+  try {
+    parseScene(R"({"bodies": [{"mesh": {"box": {"size": [1, 1, 1], "cells": [1, 1, 1]}},
+                               "name": "a", "name": "b"}]})", "");
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("bodies[0].name: duplicate key"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Scene, CommentsAreAllowed) {
+  const SceneDef s = parseScene(R"({
+    // a comment
+    "fps": 24, /* another */
+    "bodies": [{"mesh": {"box": {"size": [1, 1, 1], "cells": [1, 1, 1]}}}]})", "");
+  EXPECT_EQ(s.fps, 24);
+}
+
+class SceneFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("bf_scene_test_" + std::to_string(getpid()) + "_" +
+            ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    fs::remove_all(dir_);
+    fs::create_directories(dir_ / "meshes");
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  void write(const fs::path& p, const std::string& text) {
+    std::ofstream(p) << text;
+  }
+  fs::path dir_;
+};
+
+TEST_F(SceneFiles, FilePathsAreRelativeToTheSceneFile) {
+  write(dir_ / "meshes" / "tet.msh", "placeholder: only existence is checked when parsing\n");
+  write(dir_ / "scene.json", R"({"bodies": [{"mesh": {"file": "meshes/tet.msh"}}]})");
+  const SceneDef s = loadScene((dir_ / "scene.json").string());
+  ASSERT_EQ(s.bodies.size(), 1u);
+  EXPECT_EQ(s.bodies[0].mesh.kind, MeshSource::Kind::File);
+  EXPECT_TRUE(fs::equivalent(s.bodies[0].mesh.path, dir_ / "meshes" / "tet.msh"));
+  EXPECT_EQ(s.sceneDir, dir_.string());
+}
+
+TEST_F(SceneFiles, LoadErrorsStartWithThePath) {
+  const std::string path = (dir_ / "scene.json").string();
+  write(path, R"({"bodies": [{"mesh": {"file": "missing.msh"}}]})");
+  try {
+    loadScene(path);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(path + ": bodies[0].mesh.file: file not found", 0), 0u)
+        << e.what();
+  }
+  write(path, "{ \"fps\": ");
+  try {
+    loadScene(path);
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind(path + ": JSON parse error at byte", 0), 0u) << e.what();
+  }
+  EXPECT_THROW(loadScene((dir_ / "nope.json").string()), Error);
+}
+
+TEST(Scene, DemoSceneIsValid) {
+  const SceneDef s = loadScene(std::string(BF_SOURCE_DIR) + "/demos/scenes/soft_box_drop.json");
+  EXPECT_TRUE(s.world.ground.enabled);
+  ASSERT_EQ(s.bodies.size(), 1u);
+  EXPECT_EQ(s.bodies[0].mesh.kind, MeshSource::Kind::Box);
+  EXPECT_EQ(s.output.everyFrames, 2);
+  EXPECT_TRUE(s.output.obj && s.output.vtu);
+}
+
+TEST(Scene, SafeNames) {
+  EXPECT_TRUE(isSafeName("slab_2-b"));
+  EXPECT_FALSE(isSafeName(""));
+  EXPECT_FALSE(isSafeName("a.b"));
+  EXPECT_FALSE(isSafeName(std::string(65, 'a')));
+}
+
+}  // namespace
+}  // namespace bf::scene
+
+#endif  // BF_HAVE_SCENE
