@@ -5,6 +5,8 @@ add_library(bullet_fracture STATIC
   src/defs.cpp
   src/fem_body.cpp
   src/world.cpp
+  src/fracture.cpp
+  src/remesher.cpp
 )
 target_include_directories(bullet_fracture PUBLIC include PRIVATE src)
 target_link_libraries(bullet_fracture PUBLIC Eigen3::Eigen PRIVATE bf_warnings)

@@ -27,6 +27,18 @@ void validateBodyDef(const BodyDef& def) {
       !(def.rotation.transpose() * def.rotation).isApprox(Mat3::Identity(), 1e-9) ||
       !(def.rotation.determinant() > 0.0))
     throw Error("rotation: must be a proper rotation matrix");
+  const FractureDef& fr = def.fracture;
+  if (fr.maxSplitsPerStep < 1) throw Error("fracture.max_splits_per_step: must be at least 1");
+  if (fr.maxCrackTipRounds < 0) throw Error("fracture.max_crack_tip_rounds: must be at least 0");
+  auto inRange = [](const char* field, double v, double lo, double hi, bool loOpen) {
+    if (!std::isfinite(v) || v > hi || v < lo || (loOpen && v == lo) || v == hi)
+      throw Error(std::string(field) + ": out of range");
+  };
+  inRange("fracture.snap_distance", fr.snapDistance, 0.0, 0.5, false);
+  inRange("fracture.snap_edge", fr.snapEdge, 0.0, 0.5, false);
+  inRange("fracture.quality_floor", fr.qualityFloor, 0.0, 1.0, true);
+  if (!std::isfinite(fr.candidateMargin) || !(fr.candidateMargin > 0.0 && fr.candidateMargin <= 1.0))
+    throw Error("fracture.candidate_margin: must lie in (0, 1]");
   for (std::size_t c = 0; c < def.constraints.size(); ++c) {
     const NodeConstraintDef& k = def.constraints[c];
     const std::string where = "constraints[" + std::to_string(c) + "]";
@@ -67,6 +79,9 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
   rest_.dmInv.resize(ne);
   rest_.volume.resize(ne);
   rest_.minAltitude.resize(ne);
+  rest_.gradNorm.resize(ne);
+  rest_.originalFaces.assign(ne, 0);
+  incident_.assign(static_cast<std::size_t>(n), {});
   for (std::size_t e = 0; e < ne; ++e) {
     const Tet& t = rest_.tets[e];
     const Points& m = nodes_.restPositions;
@@ -74,9 +89,15 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
     rest_.dmInv[e] = dm.inverse();
     rest_.volume[e] = dm.determinant() / 6.0;
     rest_.minAltitude[e] = kernels::minAltitude(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
+    rest_.gradNorm[e] = kernels::shapeGradients(rest_.dmInv[e]).rowwise().norm().maxCoeff();
     const double corner = material_.density * rest_.volume[e] / 4.0;
-    for (int k = 0; k < 4; ++k) nodes_.mass[t[k]] += corner;
+    for (int k = 0; k < 4; ++k) {
+      nodes_.mass[t[k]] += corner;
+      incident_[t[k]].push_back(static_cast<std::int32_t>(e));  // ascending e: lists sorted
+    }
   }
+  for (const BoundaryFace& f : boundaryFacesOwned(rest_.tets))
+    rest_.originalFaces[f.element] |= static_cast<std::uint8_t>(1u << f.slot);
   for (Eigen::Index i = 0; i < n; ++i)
     if (!(nodes_.mass[i] > 0.0)) {
       std::ostringstream s;
@@ -102,41 +123,59 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
     }
     constraints_.push_back(std::move(k));
   }
-  surface_ = boundaryFaces(rest_.tets);
+  fractureDef_ = def.fracture;
+  fractureActive_ = fractureDef_.enabled && material_.breakable();
+  elementBound_.assign(ne, std::numeric_limits<double>::infinity());
+  pieceOf_.assign(ne, 0);
+  pieceSize_.assign(1, static_cast<std::int32_t>(ne));
+  pieceCount_ = 1;
+  std::vector<std::int32_t> all(ne);
+  for (std::size_t e = 0; e < ne; ++e) all[e] = static_cast<std::int32_t>(e);
+  relabelPieces(all);  // an input mesh may already be in several pieces
 }
 
-void FemBody::computeStabilityBounds() {
-  // Gershgorin bound on the eigenvalues of M^-1/2 K M^-1/2 (K the rest stiffness, M the lumped
-  // masses): omega_max^2 <= max over rows of sum_j |K_ij| / sqrt(M_i M_j). It is an upper bound
-  // on every mesh, tight on regular ones, and not fooled by a sliver whose small altitude is
-  // backed by the mass of its larger neighbours. The damping matrix has the same structure with
-  // (phi, psi) in place of (lambda, mu), so one pass bounds both.
-  const Eigen::Index n = nodes_.positions.cols();
-  Eigen::VectorXd rowK = Eigen::VectorXd::Zero(3 * n);
-  const Eigen::VectorXd invSqrtMass = nodes_.mass.cwiseSqrt().cwiseInverse();
-  for (std::size_t e = 0; e < rest_.tets.size(); ++e) {
+// Gershgorin bound on the eigenvalues of M^-1/2 K M^-1/2 (K the rest stiffness, M the lumped
+// masses): omega_max^2 <= max over rows of sum_j |K_ij| / sqrt(M_i M_j). It is an upper bound
+// on every mesh, tight on regular ones, and not fooled by a sliver whose small altitude is
+// backed by the mass of its larger neighbours. The damping matrix has the same structure with
+// (phi, psi) in place of (lambda, mu), so one bound serves both. Rows are per node, so a
+// fracture pass recomputes only the rows around what it changed.
+double FemBody::gershgorinRow(std::int32_t node) const {
+  Vec3 row = Vec3::Zero();
+  const double invSqrtMi = 1.0 / std::sqrt(nodes_.mass[node]);
+  for (std::int32_t e : incident_[node]) {
     const Tet& t = rest_.tets[e];
     const Mat43 b = kernels::shapeGradients(rest_.dmInv[e]);
     const double vol = rest_.volume[e];
-    for (int i = 0; i < 4; ++i)
-      for (int j = 0; j < 4; ++j) {
-        const Vec3 bi = b.row(i).transpose(), bj = b.row(j).transpose();
-        // K_ij = vol (lambda b_i b_j^T + mu b_j b_i^T + mu (b_i . b_j) I), with lambda, mu
-        // replaced by their magnitudes' weights below so one block serves K and C alike.
-        const Mat3 lamPart = vol * bi * bj.transpose();
-        const Mat3 muPart = vol * (bj * bi.transpose() + bi.dot(bj) * Mat3::Identity());
-        const Mat3 block = (material_.lambda * lamPart + material_.mu * muPart).cwiseAbs();
-        const double w = invSqrtMass[t[i]] * invSqrtMass[t[j]];
-        for (int a = 0; a < 3; ++a) rowK[3 * t[i] + a] += w * block.row(a).sum();
-      }
+    int ki = 0;
+    while (t[ki] != node) ++ki;
+    const Vec3 bi = b.row(ki).transpose();
+    for (int j = 0; j < 4; ++j) {
+      const Vec3 bj = b.row(j).transpose();
+      // K_ij = vol (lambda b_i b_j^T + mu b_j b_i^T + mu (b_i . b_j) I)
+      const Mat3 block = (vol * (material_.lambda * bi * bj.transpose() +
+                                 material_.mu * (bj * bi.transpose() + bi.dot(bj) * Mat3::Identity())))
+                             .cwiseAbs();
+      row += (invSqrtMi / std::sqrt(nodes_.mass[t[j]])) * block.rowwise().sum();
+    }
   }
-  omegaMaxSq_ = rowK.maxCoeff();
-  // The damping bound scales with the viscous constants as K does with the elastic ones.
+  return row.maxCoeff();
+}
+
+void FemBody::refreshStabilityBound() {
+  omegaMaxSq_ = gershgorin_.size() > 0 ? gershgorin_.maxCoeff() : 0.0;
   dampingRatioAtMax_ = 0.0;
   if (damped_) {
     const double ratio = (material_.phi + 2.0 * material_.psi) / (material_.lambda + 2.0 * material_.mu);
     dampingRatioAtMax_ = 0.5 * ratio * std::sqrt(omegaMaxSq_);
   }
+}
+
+void FemBody::computeStabilityBounds() {
+  const Eigen::Index n = nodes_.positions.cols();
+  gershgorin_.resize(n);
+  for (Eigen::Index i = 0; i < n; ++i) gershgorin_[i] = gershgorinRow(static_cast<std::int32_t>(i));
+  refreshStabilityBound();
 }
 
 void FemBody::computeForces(const ForceContext& ctx) {
@@ -154,8 +193,15 @@ void FemBody::computeForces(const ForceContext& ctx) {
   in.phi = material_.phi;
   in.psi = material_.psi;
   in.guardSingularValue = ctx.guardSingularValue;
-  const int guarded = damped_ ? detail::accumulateElementForces<true>(in, f.data())
-                              : detail::accumulateElementForces<false>(in, f.data());
+  in.gradNorm = rest_.gradNorm.data();
+  in.bound = fractureActive_ ? elementBound_.data() : nullptr;
+  int guarded = 0;
+  if (fractureActive_)
+    guarded = damped_ ? detail::accumulateElementForces<true, true>(in, f.data())
+                      : detail::accumulateElementForces<false, true>(in, f.data());
+  else
+    guarded = damped_ ? detail::accumulateElementForces<true, false>(in, f.data())
+                      : detail::accumulateElementForces<false, false>(in, f.data());
   guarded_ = guarded;
   if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
   if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
@@ -198,7 +244,7 @@ void FemBody::applyConstraints(double t) {
   }
 }
 
-void FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceContext& ctx) {
+bool FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceContext& ctx) {
   applyConstraints(t);
   Points& x = nodes_.positions;
   Points& v = nodes_.velocities;
@@ -216,7 +262,7 @@ void FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceCon
     kick(dt);
     x.noalias() += dt * v;
     forcesValid_ = false;
-    return;
+    return fractureActive_ && fracturePass() > 0;
   }
   // Velocity Verlet (kick-drift-kick): the closing force is the next step's opening force.
   if (!forcesValid_) computeForces(ctx);
@@ -225,6 +271,7 @@ void FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceCon
   computeForces(ctx);
   kick(0.5 * dt);
   forcesValid_ = true;
+  return fractureActive_ && fracturePass() > 0;
 }
 
 double FemBody::stableTimeStep(const GroundDef* ground) const {

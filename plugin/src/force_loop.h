@@ -5,6 +5,7 @@
 // tests compare the two. Elements near inversion go through the guard kernel instead.
 
 #include <algorithm>
+#include <cmath>
 #include <cstddef>
 
 #include "bullet_fracture/element_kernels.h"
@@ -22,6 +23,8 @@ struct ForceLoopInput {
   std::size_t count;      // nTets
   double lambda, mu, phi, psi;
   double guardSingularValue;
+  const double* gradNorm;  // max_k |B_k| per element (nTets), used when Bound
+  double* bound;           // out, per element (nTets), when Bound: see FemBody::elementBound_
 };
 
 // The reference path for one element near or past inversion: guard kernel for the elastic
@@ -45,7 +48,7 @@ void guardedElementH(const ForceLoopInput& in, std::size_t e, const Mat3& F, dou
 /// elements the inversion guard handled. Elements go in batches: gather corner differences
 /// into small structure-of-arrays buffers, do the arithmetic in a loop the compiler
 /// vectorises across elements, then scatter.
-template <bool Damped>
+template <bool Damped, bool Bound>
 int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
   constexpr int B = 8;
   const double lambda = in.lambda, twoMu = 2.0 * in.mu, phi = in.phi, twoPsi = 2.0 * in.psi;
@@ -53,7 +56,7 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
   const double* __restrict x = in.x;
   const double* __restrict v = in.v;
   int guarded = 0;
-  alignas(64) double ds[9][B], vs[9][B], mi[9][B], kv[B], H[9][B], det[B], Fb[9][B];
+  alignas(64) double ds[9][B], vs[9][B], mi[9][B], kv[B], H[9][B], det[B], Fb[9][B], bnd[B];
   for (std::size_t e0 = 0; e0 < in.count; e0 += B) {
     const int nb = static_cast<int>(std::min<std::size_t>(B, in.count - e0));
     // Gather. A short last batch repeats its last element; its results are not scattered.
@@ -128,6 +131,12 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
         s02 += twoPsi * (g02 + g20);
         s12 += twoPsi * (g12 + g21);
       }
+      if (Bound) {
+        // (vol/2) |F| |sigma| (Frobenius): bounds each corner's separation contribution.
+        const double f2 = c00 + c11 + c22 + 3.0;
+        const double s2 = s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12);
+        bnd[j] = -kv[j] * std::sqrt(f2 * s2);
+      }
       // Fold -(vol/2) into the stress once, then H = F S Dm^-T.
       const double k = kv[j];
       s00 *= k, s11 *= k, s22 *= k, s01 *= k, s02 *= k, s12 *= k;
@@ -157,6 +166,7 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
       } else {
         for (int k = 0; k < 9; ++k) h[k] = H[k][j];
       }
+      if (Bound) in.bound[e] = bnd[j] * in.gradNorm[e];
       double* f0 = f + 3 * t[0];
       double* f1 = f + 3 * t[1];
       double* f2 = f + 3 * t[2];

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/Eigenvalues>
+
 #include "bullet_fracture/error.h"
 
 namespace bf {
@@ -11,6 +13,17 @@ double Material::youngsModulus() const { return mu * (3.0 * lambda + 2.0 * mu) /
 double Material::poissonRatio() const { return lambda / (2.0 * (lambda + mu)); }
 double Material::dilatationalWaveSpeed() const { return std::sqrt((lambda + 2.0 * mu) / density); }
 double Material::barWaveSpeed() const { return std::sqrt(youngsModulus() / density); }
+
+bool Material::breakable() const { return anisotropicToughness || std::isfinite(toughness); }
+
+double Material::toughnessAlong(const Vec3& n) const {
+  return anisotropicToughness ? n.dot(toughnessTensor * n) : toughness;
+}
+
+double Material::minToughness() const {
+  if (!anisotropicToughness) return toughness;
+  return Eigen::SelfAdjointEigenSolver<Mat3>(toughnessTensor, Eigen::EigenvaluesOnly).eigenvalues()[0];
+}
 
 namespace {
 
@@ -39,6 +52,17 @@ void validateMaterial(const Material& m, const std::string& where) {
     fail(where + ".lambda", m.lambda, "lambda + 2/3 mu must be positive (bulk modulus > 0)");
   if (!(m.phi >= 0.0)) fail(where + ".phi", m.phi, "damping must be non-negative, Pa*s");
   if (!(m.psi >= 0.0)) fail(where + ".psi", m.psi, "damping must be non-negative, Pa*s");
+  if (std::isnan(m.toughness) || !(m.toughness > 0.0))
+    fail(where + ".toughness", m.toughness, "must be positive, newtons (or infinite: unbreakable)");
+  if (m.anisotropicToughness) {
+    const Mat3& t = m.toughnessTensor;
+    if (!allFinite(t))
+      throw Error(where + ".toughness_tensor: every entry must be a finite number, newtons");
+    if (!(t - t.transpose()).isZero(1e-12 * t.cwiseAbs().maxCoeff()))
+      throw Error(where + ".toughness_tensor: must be symmetric");
+    const double lmin = Eigen::SelfAdjointEigenSolver<Mat3>(t, Eigen::EigenvaluesOnly).eigenvalues()[0];
+    if (!(lmin > 0.0)) fail(where + ".toughness_tensor", lmin, "must be positive definite (smallest eigenvalue)");
+  }
 }
 
 Material materialFromLame(double density, double lambda, double mu, double phi, double psi) {

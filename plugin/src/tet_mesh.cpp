@@ -61,34 +61,43 @@ MeshCheck prepareMesh(TetMesh& mesh, const std::string& source, double degenerat
   return check;
 }
 
-std::vector<Tri> boundaryFaces(const std::vector<Tet>& tets) {
+std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
   // Faces opposite corners 0..3, wound so the normal points out of a positive tet.
   static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
   struct Entry {
     std::array<std::int32_t, 3> key;
-    Tri face;
+    BoundaryFace face;
   };
   std::vector<Entry> all;
   all.reserve(tets.size() * 4);
-  for (const Tet& t : tets) {
-    for (const auto& f : kFace) {
+  for (std::size_t e = 0; e < tets.size(); ++e) {
+    const Tet& t = tets[e];
+    for (int k = 0; k < 4; ++k) {
       Entry en;
-      en.face = {t[f[0]], t[f[1]], t[f[2]]};
-      en.key = en.face;
+      en.face.tri = {t[kFace[k][0]], t[kFace[k][1]], t[kFace[k][2]]};
+      en.face.element = static_cast<std::int32_t>(e);
+      en.face.slot = k;
+      en.key = en.face.tri;
       std::sort(en.key.begin(), en.key.end());
       all.push_back(en);
     }
   }
   std::sort(all.begin(), all.end(), [](const Entry& a, const Entry& b) {
-    return a.key != b.key ? a.key < b.key : a.face < b.face;
+    return a.key != b.key ? a.key < b.key : a.face.element < b.face.element;
   });
-  std::vector<Tri> out;
+  std::vector<BoundaryFace> out;
   for (std::size_t i = 0; i < all.size();) {
     std::size_t j = i + 1;
     while (j < all.size() && all[j].key == all[i].key) ++j;
     if (j - i == 1) out.push_back(all[i].face);
     i = j;
   }
+  return out;
+}
+
+std::vector<Tri> boundaryFaces(const std::vector<Tet>& tets) {
+  std::vector<Tri> out;
+  for (const BoundaryFace& f : boundaryFacesOwned(tets)) out.push_back(f.tri);
   return out;
 }
 

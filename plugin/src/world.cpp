@@ -36,29 +36,44 @@ void World::step(double dt) {
     time_ += dt;
     return;
   }
-  const double h = substep();
-  // The small tolerance keeps a frame that is an exact multiple of h from taking one extra.
-  const double count = std::ceil(dt / h * (1.0 - 1e-12));
-  if (!(count <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
-    std::ostringstream s;
-    s << "World::step: " << count << " substeps of " << h << " s needed for " << dt
-      << " s, more than integrator.max_substeps = " << def_.integrator.maxSubstepsPerStep;
-    throw Error(s.str());
-  }
-  const long n = std::max(1L, static_cast<long>(count));
-  const double hs = dt / static_cast<double>(n);
   ForceContext ctx;
   ctx.gravity = def_.gravity;
   ctx.ground = &def_.ground;
-  ctx.dt = hs;
   ctx.guardSingularValue = def_.guardSingularValue;
-  const double t0 = time_;
-  for (long i = 0; i < n; ++i) {
-    const double t = t0 + static_cast<double>(i) * hs;
-    for (auto& b : bodies_) b->substep(t, hs, def_.integrator.scheme, ctx);
+  const double tEnd = time_ + dt;
+  double start = time_, remaining = dt;
+  long taken = 0;
+  // Equal substeps over what is left of the interval; re-planned when a fracture made the
+  // stability limit shorter than the substep in use.
+  while (remaining > 0.0) {
+    const double h = substep();
+    // The small tolerance keeps an exact multiple of h from taking one extra substep.
+    const double count = std::ceil(remaining / h * (1.0 - 1e-12));
+    if (!(count + static_cast<double>(taken) <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
+      std::ostringstream s;
+      s << "World::step: " << count + static_cast<double>(taken) << " substeps of " << h
+        << " s needed for " << dt << " s, more than integrator.max_substeps = "
+        << def_.integrator.maxSubstepsPerStep;
+      throw Error(s.str());
+    }
+    const long n = std::max(1L, static_cast<long>(count));
+    const double hs = remaining / static_cast<double>(n);
+    ctx.dt = hs;
+    long i = 0;
+    bool replan = false;
+    while (i < n && !replan) {
+      const double t = start + static_cast<double>(i) * hs;
+      bool changed = false;
+      for (auto& b : bodies_) changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
+      ++i;
+      replan = changed && i < n && hs > substep();
+    }
+    taken += i;
+    substeps_ += i;
+    start += static_cast<double>(i) * hs;
+    remaining = i == n ? 0.0 : tEnd - start;
   }
-  substeps_ += n;
-  time_ = t0 + dt;
+  time_ = tEnd;
 }
 
 }  // namespace bf

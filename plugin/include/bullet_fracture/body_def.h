@@ -22,6 +22,30 @@ struct NodeConstraintDef {
   double end = std::numeric_limits<double>::infinity();  ///< time it stops applying, seconds
 };
 
+/// Fracture settings of a body (O'Brien & Hodgins 1999, sections 3-4 of method.md). A body
+/// whose material is unbreakable, or with `enabled` false, runs no fracture pass at all.
+struct FractureDef {
+  bool enabled = true;  ///< false: never fractures, whatever the toughness
+  /// Most node splits per body per substep, crack-tip re-evaluations included (>= 1).
+  int maxSplitsPerStep = 64;
+  /// Rounds of re-evaluating the new crack-front nodes within one substep, so a fast crack can
+  /// cross several elements in one step (>= 0; 0: only nodes found at the start of the pass).
+  int maxCrackTipRounds = 8;
+  /// A vertex closer to the fracture plane than this fraction of its distance to the splitting
+  /// node is snapped onto the plane (the plane passes through it), in [0, 0.5).
+  double snapDistance = 0.05;
+  /// An edge crossing closer to an end than this fraction of the edge snaps to that end, so no
+  /// sliver is cut off, in [0, 0.5).
+  double snapEdge = 0.1;
+  /// No element of kernels::tetQuality below this is created; a split that would make one is
+  /// snapped further or, failing that, not made. In (0, 1).
+  double qualityFloor = 0.02;
+  /// Nodes whose cheap upper bound on the separation eigenvalue (from the last force
+  /// evaluation, one substep old) is below this fraction of the smallest toughness are skipped,
+  /// in (0, 1]. Smaller is more conservative.
+  double candidateMargin = 0.5;
+};
+
 /// Settings of a deformable body.
 struct BodyDef {
   std::string name = "body";            ///< label for output
@@ -31,6 +55,7 @@ struct BodyDef {
   Vec3 velocity{0.0, 0.0, 0.0};         ///< initial linear velocity, m/s
   Vec3 angularVelocity{0.0, 0.0, 0.0};  ///< initial angular velocity about the centre of mass, rad/s
   std::vector<NodeConstraintDef> constraints;  ///< pinned or driven node regions
+  FractureDef fracture;                 ///< fracture settings (used if the material can break)
 };
 
 /// A BodyDef with the defaults above (a 1000 kg/m^3, 1 MPa shear solid at the origin, at rest).

@@ -25,7 +25,43 @@ struct ElementRest {
   std::vector<Mat3> dmInv;         ///< Dm^-1 = rows 1..3 of B, 1/m (nTets)
   std::vector<double> volume;      ///< rest volume, m^3 (nTets)
   std::vector<double> minAltitude; ///< smallest rest altitude, metres (nTets)
+  std::vector<double> gradNorm;    ///< largest |B_k| over the corners, 1/m (nTets)
+  /// Bit k set: the face opposite corner k lies on the original (uncracked) surface (nTets).
+  std::vector<std::uint8_t> originalFaces;
 };
+
+/// What one fracture pass changed, so output, contact and adapters can update incrementally.
+/// Element indices stay valid: a split element keeps its index for one of its parts, the
+/// others are appended; nodes are only appended.
+struct MeshChange {
+  std::vector<std::int32_t> newNodes;         ///< nodes created (sorted)
+  std::vector<std::int32_t> changedNodes;     ///< existing nodes whose mass or elements changed (sorted)
+  std::vector<std::int32_t> newElements;      ///< elements appended (sorted)
+  std::vector<std::int32_t> changedElements;  ///< existing elements whose corners changed (sorted)
+  int splits = 0;                             ///< node splits (fracture events) in the pass
+  /// True if nothing changed.
+  bool empty() const { return splits == 0 && newElements.empty() && changedElements.empty(); }
+};
+
+/// Running totals of a body's fracture.
+struct FractureStats {
+  long events = 0;          ///< node splits (each is one crack advance)
+  long elementsSplit = 0;   ///< element bisections made to cut elements along crack planes
+  long rejected = 0;        ///< splits not made because they would create a poor element
+  long passes = 0;          ///< fracture passes run (substeps that checked for fracture)
+};
+
+/// One connected piece of a body (a shard once it has broken off).
+struct PieceInfo {
+  int tets = 0;                  ///< element count
+  double mass = 0.0;             ///< kg
+  Vec3 centroid{0.0, 0.0, 0.0};  ///< centre of mass, metres
+  Vec3 velocity{0.0, 0.0, 0.0};  ///< momentum / mass, m/s
+};
+
+namespace detail {
+class Remesher;
+}
 
 /// Per-node state. Rest positions and masses are rest data; the rest changes every substep.
 struct NodeState {
@@ -88,8 +124,38 @@ class FemBody {
 
   /// Evaluates internal (elastic + damping), gravity and ground forces into nodes().forces.
   void computeForces(const ForceContext& ctx);
-  /// Advances by one substep dt (seconds) at time t (seconds) with the given scheme.
-  void substep(double t, double dt, ExplicitScheme scheme, const ForceContext& ctx);
+  /// Advances by one substep dt (seconds) at time t (seconds) with the given scheme, then runs
+  /// the fracture pass if the body can break. Returns true if the mesh changed (the stable
+  /// step may then be shorter).
+  bool substep(double t, double dt, ExplicitScheme scheme, const ForceContext& ctx);
+
+  /// Whether this body runs a fracture pass (breakable material and fracture enabled).
+  bool canFracture() const { return fractureActive_; }
+  /// Fracture settings.
+  const FractureDef& fractureDef() const { return fractureDef_; }
+  /// The fracture pass (method.md sections 3-4) at the current state: separation tensors at
+  /// candidate nodes, splits where the largest eigenvalue exceeds the toughness, crack-tip
+  /// re-evaluation, then rest data, masses, stability bound and pieces updated for what
+  /// changed. Returns the number of splits. Does nothing on an unbreakable body.
+  int fracturePass();
+  /// Separation tensor of a node at the current state (symmetric 3x3, newtons).
+  Mat3 separationTensor(int node) const;
+  /// Splits `node` along the plane through it with world-space unit normal `normal`, cutting
+  /// the elements the plane passes through (the building block of fracturePass, public for
+  /// tools and tests). Returns false, changing nothing, if the plane separates nothing or the
+  /// split would create an element below the quality floor. Updates everything a fracture
+  /// pass updates; lastChange() reports this split alone.
+  bool splitNode(int node, const Vec3& normal);
+  /// What the last fracture pass (or splitNode call) changed.
+  const MeshChange& lastChange() const { return change_; }
+  /// Running fracture totals.
+  const FractureStats& fractureStats() const { return stats_; }
+  /// Number of connected pieces.
+  int pieceCount() const { return pieceCount_; }
+  /// Piece of each element (nTets), 0 .. pieceCount()-1.
+  const std::vector<std::int32_t>& pieceOf() const { return pieceOf_; }
+  /// Mass, centroid, velocity and size of every piece, in piece order.
+  std::vector<PieceInfo> pieces() const;
 
   /// Largest stable explicit substep without a safety factor, seconds: the smaller of the
   /// central-difference limit of the highest mode (bounded from above by Gershgorin's theorem
@@ -118,8 +184,13 @@ class FemBody {
   int guardedLastEvaluation() const { return guarded_; }
   /// Per-element stresses, energy density and quality at the current state.
   ElementFields elementFields() const;
-  /// Boundary triangles of the rest topology (outward winding).
-  const std::vector<Tri>& surface() const { return surface_; }
+  /// Boundary triangles of the current topology (outward winding), crack faces included.
+  const std::vector<Tri>& surface() const;
+  /// Per surface() triangle: 1 if it is a crack face (made by fracture), 0 if it lies on the
+  /// original surface.
+  const std::vector<std::uint8_t>& surfaceIsCrack() const;
+  /// Element owning each surface() triangle.
+  const std::vector<std::int32_t>& surfaceElement() const;
 
  private:
   struct Constraint {
@@ -127,9 +198,19 @@ class FemBody {
     std::vector<std::int32_t> nodes;  // sorted node indices inside the region at creation
   };
 
+  friend class detail::Remesher;
+
   void computeStabilityBounds();
+  double gershgorinRow(std::int32_t node) const;
+  void refreshStabilityBound();
   void applyConstraints(double t);
   void addGroundForces(const GroundDef& g, double dt);
+  void rebuildSurface() const;
+  void relabelPieces(const std::vector<std::int32_t>& seeds);
+  void finishChange();
+  double nodeBoundFromForces(std::int32_t node) const;
+  bool evaluateNode(std::int32_t node, Vec3& normal, double& excess) const;
+  void elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) const;
 
   std::string name_;
   Material material_;
@@ -138,12 +219,30 @@ class FemBody {
   NodeState nodes_;
   std::vector<Constraint> constraints_;
   std::vector<std::uint8_t> driven_;  // per node: 1 while a constraint prescribes its velocity
-  std::vector<Tri> surface_;
+  std::vector<std::vector<std::int32_t>> incident_;  // node -> elements, sorted
+  Eigen::VectorXd gershgorin_;       // per node: largest Gershgorin row sum, 1/s^2
   double omegaMaxSq_ = 0.0;          // bound on the largest squared angular frequency, 1/s^2
   double dampingRatioAtMax_ = 0.0;   // damping ratio of that mode
   bool damped_ = false;
   bool forcesValid_ = false;  // Verlet reuses the force of the previous substep
   int guarded_ = 0;
+
+  // Fracture. elementBound_ is written by the force loop: an upper bound on any corner's
+  // contribution to a separation eigenvalue, (vol/2) |F| |sigma| max|B_k|.
+  FractureDef fractureDef_;
+  bool fractureActive_ = false;
+  std::vector<double> elementBound_;
+  std::vector<double> nodeBound_;               // scratch of the pass, per node
+  std::vector<std::int32_t> candidates_;        // scratch of the pass
+  std::vector<std::int32_t> pieceOf_;
+  std::vector<std::int32_t> pieceSize_;  // elements per piece
+  int pieceCount_ = 1;
+  MeshChange change_;
+  FractureStats stats_;
+  mutable bool surfaceDirty_ = true;
+  mutable std::vector<Tri> surface_;
+  mutable std::vector<std::uint8_t> surfaceCrack_;
+  mutable std::vector<std::int32_t> surfaceElement_;
 };
 
 }  // namespace bf

@@ -4,8 +4,11 @@
 /// convention of O'Brien & Hodgins 1999: lambda and mu are the ordinary Lamé constants,
 /// phi and psi their viscous counterparts.
 
+#include <limits>
 #include <string>
 #include <vector>
+
+#include "bullet_fracture/types.h"
 
 namespace bf {
 
@@ -17,6 +20,13 @@ struct Material {
   double mu = 1.0e6;        ///< shear modulus, Pa (> 0)
   double phi = 0.0;         ///< dilatational damping, Pa·s (>= 0)
   double psi = 0.0;         ///< shear damping, Pa·s (>= 0)
+  /// Fracture toughness tau, newtons (the papers' units: a node splits where the largest
+  /// eigenvalue of its separation tensor exceeds it). +infinity: unbreakable. (> 0)
+  double toughness = std::numeric_limits<double>::infinity();
+  /// Anisotropic toughness: if set, tau(n) = n^T T n for the fracture plane's unit normal n in
+  /// material (rest) space, T symmetric positive definite, newtons; `toughness` is then ignored.
+  bool anisotropicToughness = false;
+  Mat3 toughnessTensor = Mat3::Zero();  ///< T, newtons (used when anisotropicToughness)
 
   /// Young's modulus E = mu (3 lambda + 2 mu) / (lambda + mu), Pa.
   double youngsModulus() const;
@@ -26,6 +36,12 @@ struct Material {
   double dilatationalWaveSpeed() const;
   /// Thin-bar wave speed sqrt(E / rho), m/s.
   double barWaveSpeed() const;
+  /// Whether the material can break at all (finite toughness in some direction).
+  bool breakable() const;
+  /// Toughness for a fracture plane with unit normal `n` in material space, newtons.
+  double toughnessAlong(const Vec3& n) const;
+  /// Smallest toughness over all plane directions, newtons (lower bound used to skip nodes).
+  double minToughness() const;
 };
 
 /// Throws bf::Error naming the field ("<where>.density", ...) if a constant is not finite or

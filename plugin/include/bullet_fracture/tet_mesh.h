@@ -42,6 +42,16 @@ MeshCheck prepareMesh(TetMesh& mesh, const std::string& source,
 /// (normal pointing out of the tet), sorted so the order depends only on the connectivity.
 std::vector<Tri> boundaryFaces(const std::vector<Tet>& tets);
 
+/// A boundary triangle with the tet it belongs to.
+struct BoundaryFace {
+  Tri tri;                 ///< corners, outward winding
+  std::int32_t element;    ///< owning tet
+  std::int32_t slot;       ///< corner of that tet the face is opposite to (0..3)
+};
+
+/// boundaryFaces() with the owner of each face, in the same order.
+std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets);
+
 /// Summary numbers of a mesh (what `fracture-sim info` prints).
 struct MeshStats {
   int nodes = 0;              ///< node count

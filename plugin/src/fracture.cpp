@@ -1,0 +1,294 @@
+// The fracture pass of FemBody (method.md sections 3-4): separation tensors, the split
+// criterion, crack-tip re-evaluation, and the bookkeeping after a change (stability bound,
+// pieces, surface).
+#include <algorithm>
+#include <cmath>
+#include <tuple>
+
+#include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/fem_body.h"
+#include "bullet_fracture/separation.h"
+#include "remesher.h"
+
+namespace bf {
+
+namespace {
+
+void sortUnique(std::vector<std::int32_t>& v) {
+  std::sort(v.begin(), v.end());
+  v.erase(std::unique(v.begin(), v.end()), v.end());
+}
+
+}  // namespace
+
+void FemBody::elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) const {
+  const Tet& t = rest_.tets[e];
+  const Mat3& dmInv = rest_.dmInv[e];
+  const Points& x = nodes_.positions;
+  const Points& v = nodes_.velocities;
+  const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
+  Mat3 sigma = kernels::elasticStress(kernels::greenStrain(F), material_.lambda, material_.mu);
+  if (damped_) {
+    const Mat3 Fdot = kernels::edgeMatrix(v.col(t[0]), v.col(t[1]), v.col(t[2]), v.col(t[3])) * dmInv;
+    sigma += kernels::dampingStress(kernels::strainRate(F, Fdot), material_.phi, material_.psi);
+  }
+  Mat3 tensile, compressive;
+  kernels::splitTensileCompressive(sigma, tensile, compressive);
+  hTotal = kernels::forceMatrix(F, sigma, dmInv, rest_.volume[e]);
+  hTensile = kernels::forceMatrix(F, tensile, dmInv, rest_.volume[e]);
+}
+
+Mat3 FemBody::separationTensor(int node) const {
+  kernels::SeparationAccumulator acc;
+  for (std::int32_t e : incident_[node]) {
+    Mat3 h, hp;
+    elementForceParts(e, h, hp);
+    const Tet& t = rest_.tets[e];
+    int k = 0;
+    while (t[k] != node) ++k;
+    // Column j of H is the force on corner j + 1; corner 0 takes minus their sum.
+    const Vec3 f = k == 0 ? Vec3(-h.rowwise().sum()) : Vec3(h.col(k - 1));
+    const Vec3 fp = k == 0 ? Vec3(-hp.rowwise().sum()) : Vec3(hp.col(k - 1));
+    acc.add(fp, f - fp);
+  }
+  return acc.tensor();
+}
+
+bool FemBody::evaluateNode(std::int32_t node, Vec3& normal, double& excess) const {
+  Vec3 values;
+  Mat3 vectors;
+  kernels::symmetricEigen(separationTensor(node), values, vectors);
+  excess = 0.0;
+  if (!(values[2] > 0.0)) return false;
+  // Anisotropic toughness is given in material space: a plane normal (a covector) maps back
+  // with F^T, F the volume-weighted mean deformation gradient around the node.
+  Mat3 Fmean = Mat3::Zero();
+  if (material_.anisotropicToughness) {
+    const Points& x = nodes_.positions;
+    double w = 0.0;
+    for (std::int32_t e : incident_[node]) {
+      const Tet& t = rest_.tets[e];
+      Fmean += rest_.volume[e] *
+               (kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * rest_.dmInv[e]);
+      w += rest_.volume[e];
+    }
+    Fmean /= w;
+  }
+  bool found = false;
+  for (int k = 2; k >= 0; --k) {
+    if (!(values[k] > 0.0)) break;
+    const Vec3 n = vectors.col(k);
+    double tau = material_.toughness;
+    if (material_.anisotropicToughness) {
+      const Vec3 m = Fmean.transpose() * n;
+      tau = material_.toughnessAlong(m.norm() > 0.0 ? Vec3(m.normalized()) : n);
+    }
+    const double over = values[k] - tau;
+    if (over > excess) {
+      excess = over;
+      normal = n;
+      found = true;
+    }
+  }
+  return found;
+}
+
+bool FemBody::splitNode(int node, const Vec3& normal) {
+  change_ = MeshChange{};
+  std::vector<std::int32_t> front;
+  if (node < 0 || node >= nodeCount() || !allFinite(normal) || !(normal.norm() > 0.0)) return false;
+  detail::Remesher remesher(*this);
+  if (!remesher.splitNode(node, normal.normalized(), front)) return false;
+  finishChange();
+  return true;
+}
+
+int FemBody::fracturePass() {
+  change_ = MeshChange{};
+  if (!fractureActive_) return 0;
+  ++stats_.passes;
+  const Eigen::Index n = nodes_.positions.cols();
+  // Cheap filter: a node's separation eigenvalue is at most the sum of its elements' bounds.
+  nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
+  for (std::size_t e = 0; e < rest_.tets.size(); ++e)
+    for (std::int32_t v : rest_.tets[e]) nodeBound_[v] += elementBound_[e];
+  const double threshold = fractureDef_.candidateMargin * material_.minToughness();
+  candidates_.clear();
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (nodeBound_[i] >= threshold) candidates_.push_back(static_cast<std::int32_t>(i));
+  if (candidates_.empty()) return 0;
+
+  detail::Remesher remesher(*this);
+  std::vector<std::int32_t> front, nextFront;
+  int splits = 0;
+  std::vector<std::tuple<double, std::int32_t, Vec3>> over;  // (excess, node, normal)
+  auto splitOver = [&](const std::vector<std::int32_t>& nodes) {
+    over.clear();
+    for (std::int32_t v : nodes) {
+      Vec3 normal;
+      double excess = 0.0;
+      if (evaluateNode(v, normal, excess)) over.emplace_back(excess, v, normal);
+    }
+    // Most overstressed first; ties by node index, so the order is deterministic.
+    std::sort(over.begin(), over.end(), [](const auto& a, const auto& b) {
+      return std::get<0>(a) != std::get<0>(b) ? std::get<0>(a) > std::get<0>(b)
+                                              : std::get<1>(a) < std::get<1>(b);
+    });
+    for (const auto& [excess0, v, normal0] : over) {
+      if (splits >= fractureDef_.maxSplitsPerStep) return;
+      // Earlier splits may have relieved this node or changed its plane: look again.
+      Vec3 normal;
+      double excess = 0.0;
+      if (!evaluateNode(v, normal, excess)) continue;
+      if (remesher.splitNode(v, normal, front)) {
+        ++splits;
+        nextFront.insert(nextFront.end(), front.begin(), front.end());
+      }
+    }
+  };
+  splitOver(candidates_);
+  // Crack tips: the new edge nodes on the front may split again in the same step.
+  for (int round = 0; round < fractureDef_.maxCrackTipRounds && !nextFront.empty() &&
+                      splits < fractureDef_.maxSplitsPerStep;
+       ++round) {
+    std::vector<std::int32_t> tips;
+    tips.swap(nextFront);
+    sortUnique(tips);
+    splitOver(tips);
+  }
+  if (!change_.empty()) finishChange();
+  return splits;
+}
+
+void FemBody::finishChange() {
+  sortUnique(change_.newNodes);
+  sortUnique(change_.newElements);
+  sortUnique(change_.changedElements);
+  sortUnique(change_.changedNodes);
+  const auto firstNew = static_cast<std::int32_t>(nodeCount() - static_cast<int>(change_.newNodes.size()));
+  change_.changedNodes.erase(std::remove_if(change_.changedNodes.begin(), change_.changedNodes.end(),
+                                            [&](std::int32_t v) { return v >= firstNew; }),
+                             change_.changedNodes.end());
+  // Stability rows depend on the elements around a node and the masses of their corners:
+  // recompute them for every node sharing an element with a touched node.
+  std::vector<std::int32_t> rows;
+  for (const auto* list : {&change_.newNodes, &change_.changedNodes})
+    for (std::int32_t v : *list)
+      for (std::int32_t e : incident_[v])
+        for (std::int32_t w : rest_.tets[e]) rows.push_back(w);
+  sortUnique(rows);
+  for (std::int32_t v : rows) gershgorin_[v] = gershgorinRow(v);
+  refreshStabilityBound();
+  std::vector<std::int32_t> seeds = change_.changedElements;
+  seeds.insert(seeds.end(), change_.newElements.begin(), change_.newElements.end());
+  relabelPieces(seeds);
+  driven_.resize(static_cast<std::size_t>(nodeCount()), 0);
+  for (auto& c : constraints_) sortUnique(c.nodes);
+  surfaceDirty_ = true;
+  forcesValid_ = false;
+}
+
+void FemBody::relabelPieces(const std::vector<std::int32_t>& seeds) {
+  // Pieces are sets of elements joined through shared nodes. Only a piece holding a changed
+  // element can have come apart: flood-fill from those elements only. If the first component
+  // found is the whole piece, nothing came apart. Otherwise every component found gets a new
+  // number and the part not reached (which holds no changed element) keeps the old one; if
+  // everything was reached, the first component keeps it.
+  const std::size_t ne = rest_.tets.size();
+  std::vector<std::uint8_t> visited(ne, 0);
+  std::vector<std::int32_t> stack;
+  std::vector<std::pair<std::int32_t, std::vector<std::int32_t>>> found;  // (piece, elements)
+  std::vector<std::int32_t> sorted = seeds;
+  sortUnique(sorted);
+  for (std::int32_t seed : sorted) {
+    if (visited[seed]) continue;
+    std::vector<std::int32_t> component;
+    stack.assign(1, seed);
+    visited[seed] = 1;
+    while (!stack.empty()) {
+      const std::int32_t e = stack.back();
+      stack.pop_back();
+      component.push_back(e);
+      for (std::int32_t v : rest_.tets[e])
+        for (std::int32_t f : incident_[v])
+          if (!visited[f]) {
+            visited[f] = 1;
+            stack.push_back(f);
+          }
+    }
+    found.emplace_back(pieceOf_[seed], std::move(component));
+  }
+  std::vector<std::int32_t> involved;
+  for (const auto& [piece, elems] : found) involved.push_back(piece);
+  sortUnique(involved);
+  for (std::int32_t piece : involved) {
+    std::int32_t covered = 0, count = 0;
+    for (const auto& [p, elems] : found)
+      if (p == piece) {
+        covered += static_cast<std::int32_t>(elems.size());
+        ++count;
+      }
+    if (count == 1 && covered == pieceSize_[piece]) continue;
+    bool keepFirst = covered == pieceSize_[piece];
+    for (auto& [p, elems] : found) {
+      if (p != piece) continue;
+      if (keepFirst) {
+        keepFirst = false;
+        continue;
+      }
+      const std::int32_t id = pieceCount_++;
+      pieceSize_.push_back(static_cast<std::int32_t>(elems.size()));
+      pieceSize_[piece] -= static_cast<std::int32_t>(elems.size());
+      for (std::int32_t e : elems) pieceOf_[e] = id;
+    }
+  }
+}
+
+std::vector<PieceInfo> FemBody::pieces() const {
+  std::vector<PieceInfo> out(static_cast<std::size_t>(pieceCount_));
+  std::vector<Vec3> momentum(out.size(), Vec3::Zero()), moment(out.size(), Vec3::Zero());
+  for (std::int32_t p : pieceOf_) ++out[p].tets;
+  for (int v = 0; v < nodeCount(); ++v) {
+    if (incident_[v].empty()) continue;
+    const std::int32_t p = pieceOf_[incident_[v].front()];
+    const double m = nodes_.mass[v];
+    out[p].mass += m;
+    momentum[p] += m * nodes_.velocities.col(v);
+    moment[p] += m * nodes_.positions.col(v);
+  }
+  for (std::size_t p = 0; p < out.size(); ++p)
+    if (out[p].mass > 0.0) {
+      out[p].centroid = moment[p] / out[p].mass;
+      out[p].velocity = momentum[p] / out[p].mass;
+    }
+  return out;
+}
+
+void FemBody::rebuildSurface() const {
+  surface_.clear();
+  surfaceCrack_.clear();
+  surfaceElement_.clear();
+  for (const BoundaryFace& f : boundaryFacesOwned(rest_.tets)) {
+    surface_.push_back(f.tri);
+    surfaceElement_.push_back(f.element);
+    surfaceCrack_.push_back((rest_.originalFaces[f.element] >> f.slot) & 1u ? 0 : 1);
+  }
+  surfaceDirty_ = false;
+}
+
+const std::vector<Tri>& FemBody::surface() const {
+  if (surfaceDirty_) rebuildSurface();
+  return surface_;
+}
+
+const std::vector<std::uint8_t>& FemBody::surfaceIsCrack() const {
+  if (surfaceDirty_) rebuildSurface();
+  return surfaceCrack_;
+}
+
+const std::vector<std::int32_t>& FemBody::surfaceElement() const {
+  if (surfaceDirty_) rebuildSurface();
+  return surfaceElement_;
+}
+
+}  // namespace bf

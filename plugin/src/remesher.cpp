@@ -1,0 +1,391 @@
+#include "remesher.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/error.h"
+
+namespace bf::detail {
+
+namespace {
+
+int slotOf(const Tet& t, std::int32_t v) {
+  for (int k = 0; k < 4; ++k)
+    if (t[k] == v) return k;
+  return -1;
+}
+
+void insertSorted(std::vector<std::int32_t>& list, std::int32_t v) {
+  auto it = std::lower_bound(list.begin(), list.end(), v);
+  if (it == list.end() || *it != v) list.insert(it, v);
+}
+
+void eraseSorted(std::vector<std::int32_t>& list, std::int32_t v) {
+  auto it = std::lower_bound(list.begin(), list.end(), v);
+  if (it != list.end() && *it == v) list.erase(it);
+}
+
+}  // namespace
+
+int Remesher::signOf(std::int32_t v) const {
+  auto it = std::lower_bound(linkNodes_.begin(), linkNodes_.end(), v);
+  if (it == linkNodes_.end() || *it != v) return 0;
+  return linkSign_[static_cast<std::size_t>(it - linkNodes_.begin())];
+}
+
+void Remesher::gatherLink(std::int32_t node, const Vec3& normal) {
+  linkNodes_.clear();
+  for (std::int32_t e : b_.incident_[node])
+    for (std::int32_t v : b_.rest_.tets[e])
+      if (v != node) linkNodes_.push_back(v);
+  std::sort(linkNodes_.begin(), linkNodes_.end());
+  linkNodes_.erase(std::unique(linkNodes_.begin(), linkNodes_.end()), linkNodes_.end());
+  const Vec3 p = b_.nodes_.positions.col(node);
+  const double snap = b_.fractureDef_.snapDistance;
+  linkDist_.resize(linkNodes_.size());
+  linkSign_.resize(linkNodes_.size());
+  for (std::size_t i = 0; i < linkNodes_.size(); ++i) {
+    const Vec3 r = Vec3(b_.nodes_.positions.col(linkNodes_[i])) - p;
+    const double d = normal.dot(r);
+    linkDist_[i] = d;
+    // Snap by angle: a vertex nearly in the plane, seen from the node, lies on it.
+    linkSign_[i] = std::abs(d) <= snap * r.norm() ? 0 : (d > 0.0 ? 1 : -1);
+  }
+}
+
+bool Remesher::planCuts(std::int32_t node) {
+  auto index = [&](std::int32_t v) {
+    return static_cast<std::size_t>(std::lower_bound(linkNodes_.begin(), linkNodes_.end(), v) - linkNodes_.begin());
+  };
+  const double snapEdge = b_.fractureDef_.snapEdge;
+  // Snapping one crossing to an end removes the crossings of every edge at that end, so
+  // repeat until stable (each round snaps at least one vertex, so it ends).
+  for (bool changed = true; changed;) {
+    changed = false;
+    cuts_.clear();
+    for (std::int32_t e : b_.incident_[node]) {
+      const Tet& t = b_.rest_.tets[e];
+      for (int i = 0; i < 4; ++i)
+        for (int j = i + 1; j < 4; ++j) {
+          std::int32_t a = t[i], c = t[j];
+          if (a == node || c == node) continue;
+          if (a > c) std::swap(a, c);
+          const std::size_t ia = index(a), ic = index(c);
+          if (linkSign_[ia] * linkSign_[ic] >= 0) continue;
+          const double tt = linkDist_[ia] / (linkDist_[ia] - linkDist_[ic]);
+          if (tt < snapEdge) {
+            linkSign_[ia] = 0;
+            changed = true;
+          } else if (tt > 1.0 - snapEdge) {
+            linkSign_[ic] = 0;
+            changed = true;
+          } else {
+            cuts_.push_back({a, c, tt});
+          }
+        }
+    }
+  }
+  std::sort(cuts_.begin(), cuts_.end(), [](const Cut& x, const Cut& y) {
+    return x.a != y.a ? x.a < y.a : x.b < y.b;
+  });
+  cuts_.erase(std::unique(cuts_.begin(), cuts_.end(),
+                          [](const Cut& x, const Cut& y) { return x.a == y.a && x.b == y.b; }),
+              cuts_.end());
+  // Something must lie on each side for the plane to separate anything.
+  bool pos = false, neg = false;
+  for (std::int32_t e : b_.incident_[node])
+    for (std::int32_t v : b_.rest_.tets[e]) {
+      if (v == node) continue;
+      const int s = signOf(v);
+      pos = pos || s > 0;
+      neg = neg || s < 0;
+    }
+  return pos && neg;
+}
+
+Vec3 Remesher::restOf(std::int32_t v, std::int32_t firstNewNode) const {
+  if (v < firstNewNode) return b_.nodes_.restPositions.col(v);
+  const Cut& c = cuts_[static_cast<std::size_t>(v - firstNewNode)];
+  const Vec3 ma = b_.nodes_.restPositions.col(c.a), mb = b_.nodes_.restPositions.col(c.b);
+  return ma + c.t * (mb - ma);
+}
+
+void Remesher::bisectLocal(std::int32_t firstNewNode) {
+  // Every tet incident to the node or containing a cut edge: those are all a bisection touches.
+  std::vector<std::int32_t> ids = b_.incident_[linkOwner_];
+  for (const Cut& c : cuts_) {
+    const auto& la = b_.incident_[c.a];
+    const auto& lb = b_.incident_[c.b];
+    std::set_intersection(la.begin(), la.end(), lb.begin(), lb.end(), std::back_inserter(ids));
+  }
+  std::sort(ids.begin(), ids.end());
+  ids.erase(std::unique(ids.begin(), ids.end()), ids.end());
+  local_.clear();
+  for (std::int32_t e : ids) local_.push_back({e, b_.rest_.tets[e], b_.rest_.originalFaces[e]});
+  // Bisect the cut edges one after another; each splits every local tet holding that edge.
+  for (std::size_t k = 0; k < cuts_.size(); ++k) {
+    const std::int32_t p = firstNewNode + static_cast<std::int32_t>(k);
+    const std::size_t n = local_.size();
+    for (std::size_t i = 0; i < n; ++i) {
+      const int sa = slotOf(local_[i].v, cuts_[k].a), sb = slotOf(local_[i].v, cuts_[k].b);
+      if (sa < 0 || sb < 0) continue;
+      LocalTet second = local_[i];
+      local_[i].v[sa] = p;  // the part towards b
+      local_[i].original = static_cast<std::uint8_t>(local_[i].original & ~(1u << sb));
+      second.v[sb] = p;     // the part towards a
+      second.original = static_cast<std::uint8_t>(second.original & ~(1u << sa));
+      local_.push_back(second);
+    }
+  }
+}
+
+double Remesher::worstLocalQuality(int& worstIndex) const {
+  const std::int32_t firstNew = b_.nodeCount();
+  double worst = 1.0;
+  worstIndex = -1;
+  for (std::size_t i = 0; i < local_.size(); ++i) {
+    const Tet& t = local_[i].v;
+    if (*std::max_element(t.begin(), t.end()) < firstNew) continue;  // unchanged
+    const double q = kernels::tetQuality(restOf(t[0], firstNew), restOf(t[1], firstNew),
+                                         restOf(t[2], firstNew), restOf(t[3], firstNew));
+    if (q < worst) {
+      worst = q;
+      worstIndex = static_cast<int>(i);
+    }
+  }
+  return worst;
+}
+
+bool Remesher::splitNode(std::int32_t node, const Vec3& normal, std::vector<std::int32_t>& front) {
+  front.clear();
+  if (b_.incident_[node].empty()) return false;
+  linkOwner_ = node;
+  gatherLink(node, normal);
+  const std::int32_t firstNew = b_.nodeCount();
+  constexpr int kAttempts = 6;
+  for (int attempt = 0;; ++attempt) {
+    if (!planCuts(node)) return false;
+    bisectLocal(firstNew);
+    int worst = -1;
+    if (worstLocalQuality(worst) >= b_.fractureDef_.qualityFloor) break;
+    // Snap the crossing of the worst new tet that lies nearest an end of its edge, and retry.
+    double best = 2.0;
+    std::int32_t snapVertex = -1;
+    for (std::int32_t v : local_[static_cast<std::size_t>(worst)].v) {
+      if (v < firstNew) continue;
+      const Cut& c = cuts_[static_cast<std::size_t>(v - firstNew)];
+      const double toEnd = std::min(c.t, 1.0 - c.t);
+      if (toEnd < best) {
+        best = toEnd;
+        snapVertex = c.t < 0.5 ? c.a : c.b;
+      }
+    }
+    if (snapVertex < 0 || attempt + 1 == kAttempts) {
+      ++b_.stats_.rejected;
+      return false;
+    }
+    linkSign_[static_cast<std::size_t>(std::lower_bound(linkNodes_.begin(), linkNodes_.end(), snapVertex) -
+                                       linkNodes_.begin())] = 0;
+  }
+  // Sides of the tets around the node: new nodes lie on the plane (sign 0).
+  bool pos = false, neg = false;
+  for (const LocalTet& lt : local_) {
+    if (slotOf(lt.v, node) < 0) continue;
+    int side = 0;
+    for (std::int32_t v : lt.v)
+      if (v != node && v < firstNew && signOf(v) != 0) side = signOf(v);
+    pos = pos || side >= 0;
+    neg = neg || side < 0;
+  }
+  if (!(pos && neg)) return false;
+  commit(node, firstNew, front);
+  return true;
+}
+
+std::int32_t Remesher::duplicateNode(std::int32_t v) {
+  NodeState& ns = b_.nodes_;
+  const Eigen::Index n = ns.positions.cols();
+  ns.restPositions.conservativeResize(3, n + 1);
+  ns.positions.conservativeResize(3, n + 1);
+  ns.velocities.conservativeResize(3, n + 1);
+  ns.forces.conservativeResize(3, n + 1);
+  ns.mass.conservativeResize(n + 1);
+  ns.invMass.conservativeResize(n + 1);
+  b_.gershgorin_.conservativeResize(n + 1);
+  ns.restPositions.col(n) = ns.restPositions.col(v);
+  ns.positions.col(n) = ns.positions.col(v);
+  ns.velocities.col(n) = ns.velocities.col(v);
+  ns.forces.col(n).setZero();
+  ns.mass[n] = 0.0;
+  ns.invMass[n] = 0.0;
+  b_.gershgorin_[n] = b_.gershgorin_[v];
+  b_.incident_.emplace_back();
+  b_.driven_.push_back(b_.driven_[static_cast<std::size_t>(v)]);
+  const auto id = static_cast<std::int32_t>(n);
+  for (auto& c : b_.constraints_)
+    if (std::binary_search(c.nodes.begin(), c.nodes.end(), v)) c.nodes.push_back(id);
+  b_.change_.newNodes.push_back(id);
+  touchedNodes_.push_back(v);
+  touchedNodes_.push_back(id);
+  return id;
+}
+
+void Remesher::detach(std::int32_t e) {
+  for (std::int32_t v : b_.rest_.tets[e]) {
+    eraseSorted(b_.incident_[v], e);
+    touchedNodes_.push_back(v);
+  }
+}
+
+void Remesher::attach(std::int32_t e) {
+  for (std::int32_t v : b_.rest_.tets[e]) {
+    insertSorted(b_.incident_[v], e);
+    touchedNodes_.push_back(v);
+  }
+}
+
+void Remesher::refreshElementRest(std::int32_t e) {
+  ElementRest& r = b_.rest_;
+  const Tet& t = r.tets[e];
+  const Points& m = b_.nodes_.restPositions;
+  const Mat3 dm = kernels::edgeMatrix(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
+  r.dmInv[e] = dm.inverse();
+  r.volume[e] = dm.determinant() / 6.0;
+  r.minAltitude[e] = kernels::minAltitude(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
+  r.gradNorm[e] = kernels::shapeGradients(r.dmInv[e]).rowwise().norm().maxCoeff();
+  // Not yet evaluated by the force loop: never skip its nodes in the next pass.
+  b_.elementBound_[e] = std::numeric_limits<double>::infinity();
+}
+
+void Remesher::setElement(std::int32_t e, const Tet& t, std::uint8_t original) {
+  detach(e);
+  b_.rest_.tets[e] = t;
+  b_.rest_.originalFaces[e] = original;
+  attach(e);
+  refreshElementRest(e);
+  b_.change_.changedElements.push_back(e);
+}
+
+std::int32_t Remesher::appendElement(const Tet& t, std::uint8_t original, std::int32_t piece) {
+  ElementRest& r = b_.rest_;
+  const auto e = static_cast<std::int32_t>(r.tets.size());
+  r.tets.push_back(t);
+  r.dmInv.emplace_back();
+  r.volume.push_back(0.0);
+  r.minAltitude.push_back(0.0);
+  r.gradNorm.push_back(0.0);
+  r.originalFaces.push_back(original);
+  b_.pieceOf_.push_back(piece);
+  ++b_.pieceSize_[piece];
+  b_.elementBound_.push_back(0.0);
+  attach(e);
+  refreshElementRest(e);
+  b_.change_.newElements.push_back(e);
+  return e;
+}
+
+void Remesher::relumpMass(const std::vector<std::int32_t>& nodes) {
+  const double rho = b_.material_.density;
+  for (std::int32_t v : nodes) {
+    double m = 0.0;
+    for (std::int32_t e : b_.incident_[v]) m += b_.rest_.volume[e];
+    if (!(m > 0.0)) throw Error("fracture: internal error, node left without elements");
+    b_.nodes_.mass[v] = rho * m / 4.0;
+    b_.nodes_.invMass[v] = 1.0 / b_.nodes_.mass[v];
+  }
+}
+
+void Remesher::commit(std::int32_t node, std::int32_t firstNew, std::vector<std::int32_t>& front) {
+  touchedNodes_.clear();
+  // New crack-front nodes where the plane crosses edges: rest position, position and velocity
+  // interpolate with the same parameter (each element is affine), which keeps momentum exact.
+  NodeState& ns = b_.nodes_;
+  for (const Cut& c : cuts_) {
+    const std::int32_t p = duplicateNode(c.a);
+    for (auto& k : b_.constraints_)  // driven only if both ends are
+      if (!k.nodes.empty() && k.nodes.back() == p &&
+          !std::binary_search(k.nodes.begin(), k.nodes.end() - 1, c.b))
+        k.nodes.pop_back();
+    b_.driven_[static_cast<std::size_t>(p)] = 0;
+    ns.restPositions.col(p) = (1.0 - c.t) * ns.restPositions.col(c.a) + c.t * ns.restPositions.col(c.b);
+    ns.positions.col(p) = (1.0 - c.t) * ns.positions.col(c.a) + c.t * ns.positions.col(c.b);
+    ns.velocities.col(p) = (1.0 - c.t) * ns.velocities.col(c.a) + c.t * ns.velocities.col(c.b);
+    front.push_back(p);
+  }
+  if (ns.positions.cols() != firstNew + static_cast<Eigen::Index>(cuts_.size()))
+    throw Error("fracture: internal error, node numbering out of step");
+  const std::int32_t twin = duplicateNode(node);
+  // Tets on the negative side of the plane take the twin.
+  for (LocalTet& lt : local_) {
+    const int s = slotOf(lt.v, node);
+    if (s < 0) continue;
+    int side = 0;
+    for (std::int32_t v : lt.v)
+      if (v != node && v < firstNew && signOf(v) != 0) side = signOf(v);
+    if (side < 0) lt.v[s] = twin;
+  }
+  // Write back: the first part of each element keeps its index, the others are appended.
+  std::vector<std::int32_t> seen;
+  for (const LocalTet& lt : local_) {
+    if (std::binary_search(seen.begin(), seen.end(), lt.parent)) {
+      appendElement(lt.v, lt.original, b_.pieceOf_[lt.parent]);
+      ++b_.stats_.elementsSplit;
+      continue;
+    }
+    insertSorted(seen, lt.parent);
+    if (lt.v != b_.rest_.tets[lt.parent] || lt.original != b_.rest_.originalFaces[lt.parent])
+      setElement(lt.parent, lt.v, lt.original);
+  }
+  std::sort(touchedNodes_.begin(), touchedNodes_.end());
+  touchedNodes_.erase(std::unique(touchedNodes_.begin(), touchedNodes_.end()), touchedNodes_.end());
+  relumpMass(touchedNodes_);
+  for (std::int32_t v : touchedNodes_)
+    if (v < firstNew) b_.change_.changedNodes.push_back(v);
+  splitFans(node);
+  splitFans(twin);
+  ++b_.stats_.events;
+  ++b_.change_.splits;
+}
+
+void Remesher::splitFans(std::int32_t v) {
+  // Tets around v that share a face through v form a fan; after a cut, the tets left on one
+  // copy of a node may form several fans meeting only at the node. Each fan gets its own copy
+  // so pieces stay manifold instead of hanging together at a point.
+  const std::vector<std::int32_t> inc = b_.incident_[v];
+  const std::size_t m = inc.size();
+  std::vector<std::size_t> comp(m);
+  for (std::size_t i = 0; i < m; ++i) comp[i] = i;
+  auto find = [&](std::size_t i) {
+    while (comp[i] != i) i = comp[i] = comp[comp[i]];
+    return i;
+  };
+  for (std::size_t i = 0; i < m; ++i)
+    for (std::size_t j = i + 1; j < m; ++j) {
+      int shared = 0;
+      for (std::int32_t a : b_.rest_.tets[inc[i]])
+        if (a != v && slotOf(b_.rest_.tets[inc[j]], a) >= 0) ++shared;
+      if (shared >= 2) {
+        const std::size_t ri = find(i), rj = find(j);
+        if (ri != rj) comp[std::max(ri, rj)] = std::min(ri, rj);
+      }
+    }
+  touchedNodes_.clear();
+  bool split = false;
+  std::vector<std::int32_t> copyOf(m, -1);  // per root
+  for (std::size_t i = 0; i < m; ++i) {
+    const std::size_t r = find(i);
+    if (r == find(0)) continue;  // the fan of the lowest element keeps v
+    if (copyOf[r] < 0) copyOf[r] = duplicateNode(v);
+    Tet t = b_.rest_.tets[inc[i]];
+    t[slotOf(t, v)] = copyOf[r];
+    setElement(inc[i], t, b_.rest_.originalFaces[inc[i]]);
+    split = true;
+  }
+  if (!split) return;
+  std::sort(touchedNodes_.begin(), touchedNodes_.end());
+  touchedNodes_.erase(std::unique(touchedNodes_.begin(), touchedNodes_.end()), touchedNodes_.end());
+  relumpMass(touchedNodes_);
+}
+
+}  // namespace bf::detail
