@@ -89,7 +89,8 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
     rest_.dmInv[e] = dm.inverse();
     rest_.volume[e] = dm.determinant() / 6.0;
     rest_.minAltitude[e] = kernels::minAltitude(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
-    rest_.gradNorm[e] = kernels::shapeGradients(rest_.dmInv[e]).rowwise().norm().maxCoeff();
+    const Eigen::Vector4d g = kernels::shapeGradients(rest_.dmInv[e]).rowwise().norm();
+    rest_.gradNorm[e] = {g[0], g[1], g[2], g[3]};
     const double corner = material_.density * rest_.volume[e] / 4.0;
     for (int k = 0; k < 4; ++k) {
       nodes_.mass[t[k]] += corner;
@@ -193,7 +194,6 @@ void FemBody::computeForces(const ForceContext& ctx) {
   in.phi = material_.phi;
   in.psi = material_.psi;
   in.guardSingularValue = ctx.guardSingularValue;
-  in.gradNorm = rest_.gradNorm.data();
   in.bound = fractureActive_ ? elementBound_.data() : nullptr;
   int guarded = 0;
   if (fractureActive_)

@@ -23,7 +23,6 @@ struct ForceLoopInput {
   std::size_t count;      // nTets
   double lambda, mu, phi, psi;
   double guardSingularValue;
-  const double* gradNorm;  // max_k |B_k| per element (nTets), used when Bound
   double* bound;           // out, per element (nTets), when Bound: see FemBody::elementBound_
 };
 
@@ -132,10 +131,15 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
         s12 += twoPsi * (g12 + g21);
       }
       if (Bound) {
-        // (vol/2) |F| |sigma| (Frobenius): bounds each corner's separation contribution.
-        const double f2 = c00 + c11 + c22 + 3.0;
-        const double s2 = s00 * s00 + s11 * s11 + s22 * s22 + 2.0 * (s01 * s01 + s02 * s02 + s12 * s12);
-        bnd[j] = -kv[j] * std::sqrt(f2 * s2);
+        // (vol/2) |F|_2 |sigma|_2, each spectral norm bounded by the largest absolute row sum
+        // (of F^T F for F): times |B_k| it bounds corner k's separation contribution.
+        const double r0 = std::abs(c00 + 1.0) + std::abs(c01) + std::abs(c02);
+        const double r1 = std::abs(c01) + std::abs(c11 + 1.0) + std::abs(c12);
+        const double r2 = std::abs(c02) + std::abs(c12) + std::abs(c22 + 1.0);
+        const double q0 = std::abs(s00) + std::abs(s01) + std::abs(s02);
+        const double q1 = std::abs(s01) + std::abs(s11) + std::abs(s12);
+        const double q2 = std::abs(s02) + std::abs(s12) + std::abs(s22);
+        bnd[j] = -kv[j] * std::sqrt(std::max(std::max(r0, r1), r2)) * std::max(std::max(q0, q1), q2);
       }
       // Fold -(vol/2) into the stress once, then H = F S Dm^-T.
       const double k = kv[j];
@@ -166,7 +170,7 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
       } else {
         for (int k = 0; k < 9; ++k) h[k] = H[k][j];
       }
-      if (Bound) in.bound[e] = bnd[j] * in.gradNorm[e];
+      if (Bound) in.bound[e] = bnd[j];
       double* f0 = f + 3 * t[0];
       double* f1 = f + 3 * t[1];
       double* f2 = f + 3 * t[2];

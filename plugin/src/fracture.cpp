@@ -32,17 +32,27 @@ void FemBody::elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) co
     const Mat3 Fdot = kernels::edgeMatrix(v.col(t[0]), v.col(t[1]), v.col(t[2]), v.col(t[3])) * dmInv;
     sigma += kernels::dampingStress(kernels::strainRate(F, Fdot), material_.phi, material_.psi);
   }
-  Mat3 tensile, compressive;
-  kernels::splitTensileCompressive(sigma, tensile, compressive);
   hTotal = kernels::forceMatrix(F, sigma, dmInv, rest_.volume[e]);
-  hTensile = kernels::forceMatrix(F, tensile, dmInv, rest_.volume[e]);
+  hTensile = kernels::forceMatrix(F, kernels::tensilePart(sigma), dmInv, rest_.volume[e]);
 }
 
-Mat3 FemBody::separationTensor(int node) const {
+Mat3 FemBody::separationTensor(int node) const { return separationAt(node, false); }
+
+Mat3 FemBody::separationAt(std::int32_t node, bool cached) const {
   kernels::SeparationAccumulator acc;
   for (std::int32_t e : incident_[node]) {
     Mat3 h, hp;
-    elementForceParts(e, h, hp);
+    if (cached) {
+      // Within one pass the state is fixed: each element's parts are computed once.
+      if (partsStamp_[e] != passStamp_) {
+        elementForceParts(e, partsTotal_[e], partsTensile_[e]);
+        partsStamp_[e] = passStamp_;
+      }
+      h = partsTotal_[e];
+      hp = partsTensile_[e];
+    } else {
+      elementForceParts(e, h, hp);
+    }
     const Tet& t = rest_.tets[e];
     int k = 0;
     while (t[k] != node) ++k;
@@ -57,7 +67,7 @@ Mat3 FemBody::separationTensor(int node) const {
 bool FemBody::evaluateNode(std::int32_t node, Vec3& normal, double& excess) const {
   Vec3 values;
   Mat3 vectors;
-  kernels::symmetricEigen(separationTensor(node), values, vectors);
+  kernels::symmetricEigen(separationAt(node, true), values, vectors);
   excess = 0.0;
   if (!(values[2] > 0.0)) return false;
   // Anisotropic toughness is given in material space: a plane normal (a covector) maps back
@@ -98,8 +108,38 @@ bool FemBody::splitNode(int node, const Vec3& normal) {
   std::vector<std::int32_t> front;
   if (node < 0 || node >= nodeCount() || !allFinite(normal) || !(normal.norm() > 0.0)) return false;
   detail::Remesher remesher(*this);
-  if (!remesher.splitNode(node, normal.normalized(), front)) return false;
+  if (!splitResolvingPinches(remesher, node, normal.normalized(), front)) return false;
   finishChange();
+  return true;
+}
+
+bool FemBody::splitResolvingPinches(detail::Remesher& remesher, std::int32_t node, const Vec3& normal,
+                                    std::vector<std::int32_t>& front) {
+  if (!remesher.splitNode(node, normal, front)) return false;
+  // Where the crack front reached the surface, two parts may touch along an edge only: open
+  // the crack through the front node there with the same plane (bounded: each split can
+  // expose new such edges near the surface).
+  auto pending = remesher.pinchedEdges();
+  decltype(pending) more;
+  std::vector<std::int32_t> tips;
+  for (int round = 0; round < 32; ++round) {
+    if (pending.empty()) {
+      // Edits far apart can still meet: a last look over everything touched.
+      remesher.findPinchesInAllTouched();
+      pending = remesher.pinchedEdges();
+      if (pending.empty()) break;
+    }
+    more.clear();
+    for (const auto& [other, v] : pending) {
+      if (remesher.splitNode(v, normal, tips)) {
+        front.insert(front.end(), tips.begin(), tips.end());
+      } else if (!remesher.separatePinch(other, v)) {
+        continue;
+      }
+      more.insert(more.end(), remesher.pinchedEdges().begin(), remesher.pinchedEdges().end());
+    }
+    pending.swap(more);
+  }
   return true;
 }
 
@@ -107,15 +147,20 @@ int FemBody::fracturePass() {
   change_ = MeshChange{};
   if (!fractureActive_) return 0;
   ++stats_.passes;
+  ++passStamp_;
+  partsStamp_.resize(rest_.tets.size(), 0);
+  partsTotal_.resize(rest_.tets.size());
+  partsTensile_.resize(rest_.tets.size());
   const Eigen::Index n = nodes_.positions.cols();
   // Cheap filter: a node's separation eigenvalue is at most the sum of its elements' bounds.
   nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
   for (std::size_t e = 0; e < rest_.tets.size(); ++e)
-    for (std::int32_t v : rest_.tets[e]) nodeBound_[v] += elementBound_[e];
+    for (int k = 0; k < 4; ++k) nodeBound_[rest_.tets[e][k]] += elementBound_[e] * rest_.gradNorm[e][k];
   const double threshold = fractureDef_.candidateMargin * material_.minToughness();
   candidates_.clear();
   for (Eigen::Index i = 0; i < n; ++i)
     if (nodeBound_[i] >= threshold) candidates_.push_back(static_cast<std::int32_t>(i));
+  stats_.candidates += static_cast<long>(candidates_.size());
   if (candidates_.empty()) return 0;
 
   detail::Remesher remesher(*this);
@@ -140,7 +185,7 @@ int FemBody::fracturePass() {
       Vec3 normal;
       double excess = 0.0;
       if (!evaluateNode(v, normal, excess)) continue;
-      if (remesher.splitNode(v, normal, front)) {
+      if (splitResolvingPinches(remesher, v, normal, front)) {
         ++splits;
         nextFront.insert(nextFront.end(), front.begin(), front.end());
       }
@@ -169,6 +214,12 @@ void FemBody::finishChange() {
   change_.changedNodes.erase(std::remove_if(change_.changedNodes.begin(), change_.changedNodes.end(),
                                             [&](std::int32_t v) { return v >= firstNew; }),
                              change_.changedNodes.end());
+  const auto firstNewElement =
+      static_cast<std::int32_t>(elementCount() - static_cast<int>(change_.newElements.size()));
+  change_.changedElements.erase(
+      std::remove_if(change_.changedElements.begin(), change_.changedElements.end(),
+                     [&](std::int32_t e) { return e >= firstNewElement; }),
+      change_.changedElements.end());
   // Stability rows depend on the elements around a node and the masses of their corners:
   // recompute them for every node sharing an element with a touched node.
   std::vector<std::int32_t> rows;

@@ -159,6 +159,7 @@ double Remesher::worstLocalQuality(int& worstIndex) const {
 
 bool Remesher::splitNode(std::int32_t node, const Vec3& normal, std::vector<std::int32_t>& front) {
   front.clear();
+  pinched_.clear();
   if (b_.incident_[node].empty()) return false;
   linkOwner_ = node;
   gatherLink(node, normal);
@@ -253,9 +254,16 @@ void Remesher::refreshElementRest(std::int32_t e) {
   r.dmInv[e] = dm.inverse();
   r.volume[e] = dm.determinant() / 6.0;
   r.minAltitude[e] = kernels::minAltitude(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3]));
-  r.gradNorm[e] = kernels::shapeGradients(r.dmInv[e]).rowwise().norm().maxCoeff();
+  const Eigen::Vector4d g = kernels::shapeGradients(r.dmInv[e]).rowwise().norm();
+  r.gradNorm[e] = {g[0], g[1], g[2], g[3]};
   // Not yet evaluated by the force loop: never skip its nodes in the next pass.
   b_.elementBound_[e] = std::numeric_limits<double>::infinity();
+  if (static_cast<std::size_t>(e) < b_.partsStamp_.size()) b_.partsStamp_[e] = 0;
+  else {
+    b_.partsStamp_.resize(static_cast<std::size_t>(e) + 1, 0);
+    b_.partsTotal_.resize(static_cast<std::size_t>(e) + 1);
+    b_.partsTensile_.resize(static_cast<std::size_t>(e) + 1);
+  }
 }
 
 void Remesher::setElement(std::int32_t e, const Tet& t, std::uint8_t original) {
@@ -274,7 +282,7 @@ std::int32_t Remesher::appendElement(const Tet& t, std::uint8_t original, std::i
   r.dmInv.emplace_back();
   r.volume.push_back(0.0);
   r.minAltitude.push_back(0.0);
-  r.gradNorm.push_back(0.0);
+  r.gradNorm.push_back({0.0, 0.0, 0.0, 0.0});
   r.originalFaces.push_back(original);
   b_.pieceOf_.push_back(piece);
   ++b_.pieceSize_[piece];
@@ -342,10 +350,124 @@ void Remesher::commit(std::int32_t node, std::int32_t firstNew, std::vector<std:
   relumpMass(touchedNodes_);
   for (std::int32_t v : touchedNodes_)
     if (v < firstNew) b_.change_.changedNodes.push_back(v);
-  splitFans(node);
-  splitFans(twin);
+  // Any node whose elements changed may now join parts that meet only at it (or along an
+  // edge through it): give each fan its own copy.
+  std::vector<std::int32_t> around = touchedNodes_;
+  for (std::int32_t v : around) splitFans(v);
+  (void)twin;
+  findPinchedEdges(around, firstNew);
   ++b_.stats_.events;
   ++b_.change_.splits;
+}
+
+int Remesher::ringGroups(std::int32_t u, std::int32_t w, std::vector<std::int32_t>& ring,
+                         std::vector<int>& group) const {
+  // The tets around edge (u, w), grouped by shared faces (u, w, x).
+  ring.clear();
+  const auto& lu = b_.incident_[u];
+  const auto& lw = b_.incident_[w];
+  std::set_intersection(lu.begin(), lu.end(), lw.begin(), lw.end(), std::back_inserter(ring));
+  group.assign(ring.size(), -1);
+  int groups = 0;
+  std::vector<std::size_t> stack;
+  for (std::size_t i = 0; i < ring.size(); ++i) {
+    if (group[i] >= 0) continue;
+    stack.assign(1, i);
+    group[i] = groups;
+    while (!stack.empty()) {
+      const std::size_t a = stack.back();
+      stack.pop_back();
+      for (std::size_t c = 0; c < ring.size(); ++c) {
+        if (group[c] >= 0) continue;
+        int shared = 0;
+        for (std::int32_t x : b_.rest_.tets[ring[a]])
+          if (slotOf(b_.rest_.tets[ring[c]], x) >= 0) ++shared;
+        if (shared >= 3) {
+          group[c] = groups;
+          stack.push_back(c);
+        }
+      }
+    }
+    ++groups;
+  }
+  return groups;
+}
+
+void Remesher::findPinchesInAllTouched() {
+  std::sort(allTouched_.begin(), allTouched_.end());
+  allTouched_.erase(std::unique(allTouched_.begin(), allTouched_.end()), allTouched_.end());
+  const std::vector<std::int32_t> around = std::move(allTouched_);
+  allTouched_.clear();
+  findPinchedEdges(around, b_.nodeCount());
+  allTouched_.clear();
+}
+
+void Remesher::findPinchedEdges(const std::vector<std::int32_t>& around, std::int32_t firstNew) {
+  // An edge is pinched if the tets around it fall into groups that share no face through the
+  // edge: two parts touching along a line. Checked for the edges between touched nodes.
+  pinched_.clear();
+  allTouched_.insert(allTouched_.end(), around.begin(), around.end());
+  std::vector<std::int32_t> ring;
+  std::vector<int> group;
+  for (std::int32_t u : around)
+    for (std::int32_t e : b_.incident_[u])
+      for (std::int32_t w : b_.rest_.tets[e]) {
+        if (w <= u || !std::binary_search(around.begin(), around.end(), w)) continue;
+        if (ringGroups(u, w, ring, group) < 2 || ring.front() != e) continue;  // once per edge
+        if (w >= firstNew || u < firstNew) pinched_.emplace_back(u, w);
+        else pinched_.emplace_back(w, u);
+      }
+  std::sort(pinched_.begin(), pinched_.end());
+  pinched_.erase(std::unique(pinched_.begin(), pinched_.end()), pinched_.end());
+}
+
+bool Remesher::separatePinch(std::int32_t other, std::int32_t node) {
+  std::vector<std::int32_t> ring;
+  std::vector<int> group;
+  if (ringGroups(other, node, ring, group) < 2) {
+    pinched_.clear();
+    return false;
+  }
+  // Multi-source breadth-first search over the fan of `node`: group 0 of the ring on one side,
+  // the other groups on the other; every tet joins the side that reaches it first.
+  const std::vector<std::int32_t> inc = b_.incident_[node];
+  std::vector<int> side(inc.size(), -1);
+  std::vector<std::size_t> queue;
+  for (std::size_t i = 0; i < inc.size(); ++i) {
+    const auto it = std::find(ring.begin(), ring.end(), inc[i]);
+    if (it == ring.end()) continue;
+    side[i] = group[static_cast<std::size_t>(it - ring.begin())] == 0 ? 0 : 1;
+    queue.push_back(i);
+  }
+  for (std::size_t head = 0; head < queue.size(); ++head) {
+    const std::size_t a = queue[head];
+    for (std::size_t c = 0; c < inc.size(); ++c) {
+      if (side[c] >= 0) continue;
+      int shared = 0;
+      for (std::int32_t x : b_.rest_.tets[inc[a]])
+        if (x != node && slotOf(b_.rest_.tets[inc[c]], x) >= 0) ++shared;
+      if (shared >= 2) {
+        side[c] = side[a];
+        queue.push_back(c);
+      }
+    }
+  }
+  touchedNodes_.clear();
+  const std::int32_t twin = duplicateNode(node);
+  for (std::size_t i = 0; i < inc.size(); ++i) {
+    if (side[i] != 1) continue;  // unreached tets (other fans) stay; splitFans sorts them out
+    Tet t = b_.rest_.tets[inc[i]];
+    t[slotOf(t, node)] = twin;
+    setElement(inc[i], t, b_.rest_.originalFaces[inc[i]]);
+  }
+  std::sort(touchedNodes_.begin(), touchedNodes_.end());
+  touchedNodes_.erase(std::unique(touchedNodes_.begin(), touchedNodes_.end()), touchedNodes_.end());
+  relumpMass(touchedNodes_);
+  for (std::int32_t v : touchedNodes_) b_.change_.changedNodes.push_back(v);
+  std::vector<std::int32_t> around = touchedNodes_;
+  for (std::int32_t v : around) splitFans(v);
+  findPinchedEdges(around, b_.nodeCount());
+  return true;
 }
 
 void Remesher::splitFans(std::int32_t v) {
@@ -383,6 +505,8 @@ void Remesher::splitFans(std::int32_t v) {
     split = true;
   }
   if (!split) return;
+  for (std::int32_t w : touchedNodes_) b_.change_.changedNodes.push_back(w);
+  allTouched_.insert(allTouched_.end(), touchedNodes_.begin(), touchedNodes_.end());
   std::sort(touchedNodes_.begin(), touchedNodes_.end());
   touchedNodes_.erase(std::unique(touchedNodes_.begin(), touchedNodes_.end()), touchedNodes_.end());
   relumpMass(touchedNodes_);

@@ -22,6 +22,22 @@ class Remesher {
   /// new crack-front nodes (the edge crossings).
   bool splitNode(std::int32_t node, const Vec3& normal, std::vector<std::int32_t>& front);
 
+  /// Separates the parts that touch only along edge (other, node) by giving one side a copy
+  /// of `node`, without cutting any element: the tets around `node` go to the nearer of the
+  /// two sides of the pinch (breadth-first over shared faces), so the crack follows existing
+  /// faces there. The fallback when splitNode cannot make a clean cut. Returns false if the
+  /// edge is no longer pinched.
+  bool separatePinch(std::int32_t other, std::int32_t node);
+
+  /// Edges (other, node) of the region the last edit touched along which two parts meet only
+  /// at that edge (the crack front has reached the surface there); `node` is the end to split
+  /// (a new crack-front node where there is one). FemBody opens them, a bounded number of times.
+  const std::vector<std::pair<std::int32_t, std::int32_t>>& pinchedEdges() const { return pinched_; }
+
+  /// Looks for pinched edges among every node any edit touched since the last call (edits far
+  /// apart can still meet), leaving them in pinchedEdges(); clears the record.
+  void findPinchesInAllTouched();
+
  private:
   struct LocalTet {
     std::int32_t parent;  // element it came from
@@ -41,6 +57,8 @@ class Remesher {
   Vec3 restOf(std::int32_t v, std::int32_t firstNewNode) const;
   void commit(std::int32_t node, std::int32_t firstNewNode, std::vector<std::int32_t>& front);
   void splitFans(std::int32_t v);
+  void findPinchedEdges(const std::vector<std::int32_t>& around, std::int32_t firstNew);
+  int ringGroups(std::int32_t u, std::int32_t w, std::vector<std::int32_t>& ring, std::vector<int>& group) const;
   std::int32_t duplicateNode(std::int32_t v);
   void setElement(std::int32_t e, const Tet& t, std::uint8_t original);
   std::int32_t appendElement(const Tet& t, std::uint8_t original, std::int32_t piece);
@@ -58,6 +76,8 @@ class Remesher {
   std::vector<Cut> cuts_;
   std::vector<LocalTet> local_;
   std::vector<std::int32_t> touchedNodes_;
+  std::vector<std::pair<std::int32_t, std::int32_t>> pinched_;
+  std::vector<std::int32_t> allTouched_;
 };
 
 }  // namespace bf::detail

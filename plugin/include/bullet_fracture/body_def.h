@@ -33,13 +33,13 @@ struct FractureDef {
   int maxCrackTipRounds = 8;
   /// A vertex closer to the fracture plane than this fraction of its distance to the splitting
   /// node is snapped onto the plane (the plane passes through it), in [0, 0.5).
-  double snapDistance = 0.05;
+  double snapDistance = 0.2;
   /// An edge crossing closer to an end than this fraction of the edge snaps to that end, so no
   /// sliver is cut off, in [0, 0.5).
-  double snapEdge = 0.1;
+  double snapEdge = 0.25;
   /// No element of kernels::tetQuality below this is created; a split that would make one is
   /// snapped further or, failing that, not made. In (0, 1).
-  double qualityFloor = 0.02;
+  double qualityFloor = 0.1;
   /// Nodes whose cheap upper bound on the separation eigenvalue (from the last force
   /// evaluation, one substep old) is below this fraction of the smallest toughness are skipped,
   /// in (0, 1]. Smaller is more conservative.

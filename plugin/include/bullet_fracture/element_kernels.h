@@ -12,6 +12,7 @@
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
@@ -105,23 +106,53 @@ inline Mat34 elasticForceDifferential(const Mat3& F, const Mat3& dmInv, double v
   return df;
 }
 
-/// Principal stresses (ascending, Pa) and directions (columns) of a symmetric stress. Uses
-/// Eigen's iterative solver, which is robust for repeated eigenvalues.
-inline void principalStresses(const Mat3& sigma, Vec3& values, Mat3& directions) {
-  Eigen::SelfAdjointEigenSolver<Mat3> es(sigma);
+/// Eigen-decomposition of a symmetric 3x3 tensor: eigenvalues ascending, unit eigenvectors
+/// as columns. Eigen's iterative QR solver: robust for repeated eigenvalues (Eigen's closed
+/// form is not: its eigenvectors for a repeated eigenvalue come from normalising a zero
+/// cross product).
+inline void symmetricEigen(const Mat3& s, Vec3& values, Mat3& vectors) {
+  Eigen::SelfAdjointEigenSolver<Mat3> es(s);
   values = es.eigenvalues();
-  directions = es.eigenvectors();
+  vectors = es.eigenvectors();
 }
 
-/// Tensile part sigma+ = sum_j max(0, s_j) n_j n_j^T and compressive part sigma- = sigma -
-/// sigma+ of a symmetric stress (method.md section 3, item 1), Pa.
+/// Tensile part sigma+ = sum_j max(0, s_j) n_j n_j^T of a symmetric stress (Pa); the
+/// compressive part is sigma - sigma+. Gershgorin discs settle the all-tensile and
+/// all-compressive cases at once. Otherwise only the eigenvalues are needed (closed form):
+/// with one positive eigenvalue s3, sigma+ = s3 (sigma - s1)(sigma - s2) / ((s3 - s1)(s3 - s2));
+/// with one negative s1, sigma+ = sigma - s1 (sigma - s2)(sigma - s3) / ((s1 - s2)(s1 - s3)).
+/// Both are stable, repeated eigenvalues included: the eigenvalue in front never exceeds the
+/// gap it is divided by, because the others lie on the other side of zero.
+inline Mat3 tensilePart(const Mat3& sigma) {
+  double upper = -std::numeric_limits<double>::infinity();
+  double lower = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i) {
+    const double r = std::abs(sigma(i, (i + 1) % 3)) + std::abs(sigma(i, (i + 2) % 3));
+    upper = std::max(upper, sigma(i, i) + r);
+    lower = std::min(lower, sigma(i, i) - r);
+  }
+  if (upper <= 0.0) return Mat3::Zero();
+  if (lower >= 0.0) return sigma;
+  Eigen::SelfAdjointEigenSolver<Mat3> es;
+  es.computeDirect(sigma, Eigen::EigenvaluesOnly);
+  const Vec3 s = es.eigenvalues();  // ascending
+  const Mat3 I = Mat3::Identity();
+  if (s[2] <= 0.0) return Mat3::Zero();
+  if (s[0] >= 0.0) return sigma;
+  if (s[1] <= 0.0)
+    return s[2] * ((sigma - s[0] * I) * (sigma - s[1] * I)) / ((s[2] - s[0]) * (s[2] - s[1]));
+  return sigma - s[0] * ((sigma - s[1] * I) * (sigma - s[2] * I)) / ((s[0] - s[1]) * (s[0] - s[2]));
+}
+
+/// Principal stresses (ascending, Pa) and directions (columns) of a symmetric stress.
+inline void principalStresses(const Mat3& sigma, Vec3& values, Mat3& directions) {
+  symmetricEigen(sigma, values, directions);
+}
+
+/// Tensile part sigma+ and compressive part sigma- = sigma - sigma+ of a symmetric stress
+/// (method.md section 3, item 1), Pa.
 inline void splitTensileCompressive(const Mat3& sigma, Mat3& tensile, Mat3& compressive) {
-  Vec3 s;
-  Mat3 n;
-  principalStresses(sigma, s, n);
-  tensile.setZero();
-  for (int j = 0; j < 3; ++j)
-    if (s[j] > 0.0) tensile += s[j] * n.col(j) * n.col(j).transpose();
+  tensile = tensilePart(sigma);
   compressive = sigma - tensile;
 }
 

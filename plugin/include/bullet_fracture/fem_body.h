@@ -4,6 +4,7 @@
 /// rest data (topology, Dm^-1, rest volume, material) apart from runtime state (positions,
 /// velocities, forces), each as its own array, and steps them with an explicit scheme.
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -25,7 +26,7 @@ struct ElementRest {
   std::vector<Mat3> dmInv;         ///< Dm^-1 = rows 1..3 of B, 1/m (nTets)
   std::vector<double> volume;      ///< rest volume, m^3 (nTets)
   std::vector<double> minAltitude; ///< smallest rest altitude, metres (nTets)
-  std::vector<double> gradNorm;    ///< largest |B_k| over the corners, 1/m (nTets)
+  std::vector<std::array<double, 4>> gradNorm;  ///< |B_k| of each corner, 1/m (nTets)
   /// Bit k set: the face opposite corner k lies on the original (uncracked) surface (nTets).
   std::vector<std::uint8_t> originalFaces;
 };
@@ -49,6 +50,7 @@ struct FractureStats {
   long elementsSplit = 0;   ///< element bisections made to cut elements along crack planes
   long rejected = 0;        ///< splits not made because they would create a poor element
   long passes = 0;          ///< fracture passes run (substeps that checked for fracture)
+  long candidates = 0;      ///< nodes whose separation tensor the passes evaluated
 };
 
 /// One connected piece of a body (a shard once it has broken off).
@@ -210,6 +212,9 @@ class FemBody {
   void finishChange();
   double nodeBoundFromForces(std::int32_t node) const;
   bool evaluateNode(std::int32_t node, Vec3& normal, double& excess) const;
+  Mat3 separationAt(std::int32_t node, bool cached) const;
+  bool splitResolvingPinches(detail::Remesher& remesher, std::int32_t node, const Vec3& normal,
+                             std::vector<std::int32_t>& front);
   void elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) const;
 
   std::string name_;
@@ -227,13 +232,17 @@ class FemBody {
   bool forcesValid_ = false;  // Verlet reuses the force of the previous substep
   int guarded_ = 0;
 
-  // Fracture. elementBound_ is written by the force loop: an upper bound on any corner's
-  // contribution to a separation eigenvalue, (vol/2) |F| |sigma| max|B_k|.
+  // Fracture. elementBound_ is written by the force loop: (vol/2) |F|_2 |sigma|_2 (bounded);
+  // times |B_k| it bounds corner k's contribution to that node's separation eigenvalue.
   FractureDef fractureDef_;
   bool fractureActive_ = false;
   std::vector<double> elementBound_;
   std::vector<double> nodeBound_;               // scratch of the pass, per node
   std::vector<std::int32_t> candidates_;        // scratch of the pass
+  // Per-element force parts of the current pass (H and H+, see forceMatrix), by stamp.
+  mutable std::vector<std::uint32_t> partsStamp_;
+  mutable std::vector<Mat3> partsTotal_, partsTensile_;
+  std::uint32_t passStamp_ = 0;
   std::vector<std::int32_t> pieceOf_;
   std::vector<std::int32_t> pieceSize_;  // elements per piece
   int pieceCount_ = 1;

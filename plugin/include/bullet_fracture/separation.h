@@ -5,7 +5,11 @@
 /// Stateless kernels.
 
 #include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
 
+#include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/types.h"
 
 namespace bf::kernels {
@@ -41,13 +45,5 @@ class SeparationAccumulator {
   Mat3 outerTensile_ = Mat3::Zero();
   Mat3 outerCompressive_ = Mat3::Zero();
 };
-
-/// Eigen-decomposition of a symmetric 3x3 tensor: eigenvalues ascending, unit eigenvectors
-/// as columns. Eigen's iterative Jacobi-QR solver: robust for repeated eigenvalues.
-inline void symmetricEigen(const Mat3& s, Vec3& values, Mat3& vectors) {
-  Eigen::SelfAdjointEigenSolver<Mat3> es(s);
-  values = es.eigenvalues();
-  vectors = es.eigenvectors();
-}
 
 }  // namespace bf::kernels

@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <charconv>
+#include <cstdint>
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
@@ -91,6 +92,24 @@ void checkIndices(const std::string& path, const std::vector<Element>& elements,
       }
 }
 
+/// Throws unless `flags` is null or has one entry per face.
+void checkFlags(const std::string& path, const std::vector<Tri>& faces,
+                const std::vector<std::uint8_t>* flags) {
+  if (!flags || flags->size() == faces.size()) return;
+  std::string msg = path + ": crack flags: ";
+  appendInt(msg, static_cast<long long>(flags->size()));
+  msg += " given for ";
+  appendInt(msg, static_cast<long long>(faces.size()));
+  throw Error(msg + " faces");
+}
+
+/// `s` with blanks replaced by '_': an OBJ name or file name must be one token.
+std::string blankless(std::string s) {
+  for (char& c : s)
+    if (c == ' ' || c == '\t' || c == '\n' || c == '\r') c = '_';
+  return s;
+}
+
 void appendPositions(std::string& out, const Points& positions, const char* prefix) {
   for (Eigen::Index i = 0; i < positions.cols(); ++i) {
     out += prefix;
@@ -137,48 +156,80 @@ void appendFieldArrays(std::string& out, const std::string& path, const char* ki
 }  // namespace
 
 void writeObj(const std::string& path, const Points& positions, const std::vector<Tri>& faces,
-              const std::string& group) {
+              const std::string& group, const std::vector<std::uint8_t>* crackFlags,
+              const std::string& mtllib) {
   checkIndices(path, faces, positions.cols(), "face");
+  checkFlags(path, faces, crackFlags);
   // A space would split the name into several OBJ groups.
-  std::string name = group.empty() ? std::string("surface") : group;
-  for (char& c : name)
-    if (c == ' ' || c == '\t' || c == '\n' || c == '\r') c = '_';
+  std::string name = blankless(group.empty() ? std::string("surface") : group);
   std::string out;
-  out.reserve(static_cast<std::size_t>(positions.cols()) * 64 + faces.size() * 24 + 128);
+  out.reserve(static_cast<std::size_t>(positions.cols()) * 64 + faces.size() * 24 + 256);
   out += "# Bullet Fracture surface: ";
   appendInt(out, positions.cols());
   out += " vertices, ";
   appendInt(out, static_cast<long long>(faces.size()));
-  out += " triangles\no " + name + "\ng " + name + "\n";
+  out += " triangles\n";
+  if (!mtllib.empty()) out += "mtllib " + blankless(mtllib) + "\n";
+  out += "o " + name + "\n";
+  if (!crackFlags) out += "g " + name + "\n";
   // Every position is written, referenced or not, so indices match the caller's numbering.
   appendPositions(out, positions, "v ");
-  for (const Tri& t : faces) {
-    out += 'f';
-    for (const auto idx : t) {
-      out += ' ';
-      appendInt(out, static_cast<long long>(idx) + 1);
+  auto appendFaces = [&](int flag) {
+    for (std::size_t f = 0; f < faces.size(); ++f) {
+      if (crackFlags && ((*crackFlags)[f] != 0 ? 1 : 0) != flag) continue;
+      out += 'f';
+      for (const auto idx : faces[f]) {
+        out += ' ';
+        appendInt(out, static_cast<long long>(idx) + 1);
+      }
+      out += '\n';
     }
-    out += '\n';
+  };
+  if (!crackFlags) {
+    appendFaces(0);
+  } else {
+    std::size_t cracks = 0;
+    for (const std::uint8_t c : *crackFlags) cracks += c != 0 ? 1 : 0;
+    if (cracks < faces.size()) {
+      out += "g surface\nusemtl surface\n";
+      appendFaces(0);
+    }
+    if (cracks > 0) {
+      out += "g crack\nusemtl crack\n";
+      appendFaces(1);
+    }
   }
   writeText(path, path, out);
 }
 
-void writePly(const std::string& path, const Points& positions, const std::vector<Tri>& faces) {
+void writeCrackMtl(const std::string& path) {
+  writeText(path, path,
+            "# Bullet Fracture materials: original surface and crack faces\n"
+            "newmtl surface\nKa 0 0 0\nKd 0.8 0.8 0.8\nKs 0 0 0\nd 1\nillum 1\n\n"
+            "newmtl crack\nKa 0 0 0\nKd 0.9 0.35 0.15\nKs 0 0 0\nd 1\nillum 1\n");
+}
+
+void writePly(const std::string& path, const Points& positions, const std::vector<Tri>& faces,
+              const std::vector<std::uint8_t>* crackFlags) {
   checkIndices(path, faces, positions.cols(), "face");
+  checkFlags(path, faces, crackFlags);
   std::string out;
-  out.reserve(static_cast<std::size_t>(positions.cols()) * 64 + faces.size() * 24 + 256);
+  out.reserve(static_cast<std::size_t>(positions.cols()) * 64 + faces.size() * 26 + 256);
   out += "ply\nformat ascii 1.0\ncomment Bullet Fracture surface\nelement vertex ";
   appendInt(out, positions.cols());
   out += "\nproperty double x\nproperty double y\nproperty double z\nelement face ";
   appendInt(out, static_cast<long long>(faces.size()));
-  out += "\nproperty list uchar int vertex_indices\nend_header\n";
+  out += "\nproperty list uchar int vertex_indices\n";
+  if (crackFlags) out += "property uchar crack\n";
+  out += "end_header\n";
   appendPositions(out, positions, "");
-  for (const Tri& t : faces) {
+  for (std::size_t f = 0; f < faces.size(); ++f) {
     out += '3';
-    for (const auto idx : t) {
+    for (const auto idx : faces[f]) {
       out += ' ';
       appendInt(out, idx);
     }
+    if (crackFlags) out += (*crackFlags)[f] != 0 ? " 1" : " 0";
     out += '\n';
   }
   writeText(path, path, out);

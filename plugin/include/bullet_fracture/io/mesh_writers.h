@@ -4,6 +4,7 @@
 /// UnstructuredGrid (.vtu) with per-element and per-node fields, and a ParaView .pvd series.
 /// Every error (a file that cannot be written) is a bf::Error naming the path.
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -21,11 +22,26 @@ struct Field {
 };
 
 /// Triangle surface as Wavefront OBJ (1-based "v" and "f" lines), `group` as an "o"/"g" name.
+/// With `crackFlags` (one per face, 0 = original surface, 1 = crack face; size checked) the
+/// faces are split into two groups so a renderer can shade fresh fracture surfaces apart:
+/// "g surface" + "usemtl surface" with the flag-0 faces, then "g crack" + "usemtl crack" with
+/// the flag-1 faces (each in input order; an empty group is left out), and `group` is only the
+/// "o" name. A non-empty `mtllib` adds "mtllib <mtllib>" (a file name relative to the OBJ, e.g.
+/// one written by writeCrackMtl()); without it the usemtl names are still written.
 void writeObj(const std::string& path, const Points& positions, const std::vector<Tri>& faces,
-              const std::string& group = "surface");
+              const std::string& group = "surface",
+              const std::vector<std::uint8_t>* crackFlags = nullptr,
+              const std::string& mtllib = "");
 
-/// Triangle surface as ASCII PLY (vertex x y z as double, face vertex_indices).
-void writePly(const std::string& path, const Points& positions, const std::vector<Tri>& faces);
+/// The material library the crack-flagged OBJ refers to: "surface" (light grey) and "crack"
+/// (orange-red, so fresh fracture surfaces stand out), diffuse colours only.
+void writeCrackMtl(const std::string& path);
+
+/// Triangle surface as ASCII PLY (vertex x y z as double, face vertex_indices). With
+/// `crackFlags` (one per face, size checked) each face also gets a `property uchar crack`
+/// (1 = crack face, 0 = original surface).
+void writePly(const std::string& path, const Points& positions, const std::vector<Tri>& faces,
+              const std::vector<std::uint8_t>* crackFlags = nullptr);
 
 /// Volume mesh as VTK XML UnstructuredGrid, ASCII, cell type 10 (VTK_TETRA), with cell fields
 /// (one item per tet) and point fields (one item per node). Field sizes are checked.

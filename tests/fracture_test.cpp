@@ -1,0 +1,239 @@
+// Brittle fracture: the separation tensor on analytic cases, cracks that follow the stress,
+// mesh validity after many splits, toughness, determinism.
+#include <cmath>
+#include <algorithm>
+#include <array>
+#include <map>
+#include <random>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/fem_body.h"
+#include "bullet_fracture/separation.h"
+#include "bullet_fracture/world.h"
+#include "support/helpers.h"
+
+namespace bf {
+namespace {
+
+constexpr double kDeg = M_PI / 180.0;
+
+BodyDef breakable(double E, double nu, double psi, double toughness) {
+  BodyDef d = defaultBodyDef();
+  d.material = materialFromYoung(1000.0, E, nu, 0.0, psi);
+  d.material.toughness = toughness;
+  return d;
+}
+
+// Largest eigenvalue and its eigenvector.
+std::pair<double, Vec3> leading(const Mat3& s) {
+  Vec3 v;
+  Mat3 w;
+  kernels::symmetricEigen(s, v, w);
+  return {v[2], w.col(2)};
+}
+
+int nodeNearest(const FemBody& b, const Vec3& p) {
+  int best = 0;
+  for (int i = 0; i < b.nodeCount(); ++i)
+    if ((b.nodes().positions.col(i) - p).norm() < (b.nodes().positions.col(best) - p).norm()) best = i;
+  return best;
+}
+
+TEST(SeparationTensor, UniaxialTensionPointsAlongTheAxis) {
+  FemBody bar(test::irregularBox(Vec3(0.4, 0.1, 0.1), {8, 2, 2}, 0.25, 3), breakable(1e6, 0.3, 0, 1e9));
+  // Uniaxial stress: stretch x by 1 %, contract the sides by nu of that.
+  const Mat3 A = Vec3(1.01, 1 - 0.003, 1 - 0.003).asDiagonal();
+  bar.positions() = A * bar.nodes().restPositions;
+  const int mid = nodeNearest(bar, Vec3(0, 0, 0));
+  const auto [value, dir] = leading(bar.separationTensor(mid));
+  EXPECT_GT(value, 0.0);
+  EXPECT_LT(std::acos(std::min(1.0, std::abs(dir.x()))), 1.0 * kDeg) << dir.transpose();
+}
+
+TEST(SeparationTensor, UniformCompressionHasNoPositiveEigenvalue) {
+  FemBody box(test::irregularBox(Vec3(0.1, 0.1, 0.1), {3, 3, 3}, 0.25, 4), breakable(1e6, 0.3, 0, 1e9));
+  box.positions() = 0.98 * box.nodes().restPositions;
+  const int mid = nodeNearest(box, Vec3(0, 0, 0));
+  const Mat3 s = box.separationTensor(mid);
+  const auto [value, dir] = leading(s);
+  // Scale: the compressive forces on the node are of order |sigma| h^2.
+  const double scale = 1e6 * 0.02 * 0.033 * 0.033;
+  EXPECT_LT(value, 1e-9 * scale) << s;
+  EXPECT_LT(Vec3(Eigen::SelfAdjointEigenSolver<Mat3>(s).eigenvalues()).minCoeff(), -1e-3 * scale);
+}
+
+TEST(SeparationTensor, ANodePulledOneWayHasNearZeroSeparation) {
+  // One element: every force on a node comes from one side, so S = 0 exactly.
+  TetMesh one;
+  one.nodes.resize(3, 4);
+  one.nodes << 0, 1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1;
+  one.tets = {{0, 1, 2, 3}};
+  FemBody tet(one, breakable(1e6, 0.3, 0, 1e9));
+  tet.positions().col(1) = Vec3(1.2, 0.1, 0.0);
+  for (int k = 0; k < 4; ++k) EXPECT_LT(tet.separationTensor(k).norm(), 1e-12 * 1e6) << "node " << k;
+  // Several elements all pulling a node the same way: the end node of a stretched bar, which
+  // its elements only accelerate, separates far less than a node inside the bar.
+  FemBody bar(makeBoxMesh(Vec3(0.4, 0.1, 0.1), {8, 2, 2}), breakable(1e6, 0.3, 0, 1e9));
+  bar.positions() = Mat3(Vec3(1.01, 0.997, 0.997).asDiagonal()) * bar.nodes().restPositions;
+  const double inside = leading(bar.separationTensor(nodeNearest(bar, Vec3(0, 0, 0)))).first;
+  const double end = leading(bar.separationTensor(nodeNearest(bar, Vec3(0.2, 0, 0)))).first;
+  EXPECT_LT(end, 0.05 * inside) << "end " << end << " inside " << inside;
+}
+
+// A bar pulled apart by velocity-driven end regions.
+struct PulledBar {
+  World world{[] {
+    WorldDef wd = defaultWorldDef();
+    wd.gravity = Vec3::Zero();
+    return wd;
+  }()};
+  FemBody* bar = nullptr;
+  explicit PulledBar(bool fracture, double toughness = 2.0) {
+    BodyDef def = breakable(1e5, 0.25, 5.0, toughness);
+    def.fracture.enabled = fracture;
+    for (double side : {-1.0, 1.0}) {
+      NodeConstraintDef c;
+      c.regionMin = Vec3(side > 0 ? 0.19 : -1.0, -1, -1);
+      c.regionMax = Vec3(side > 0 ? 1.0 : -0.19, 1, 1);
+      c.velocity = Vec3(0.2 * side, 0, 0);
+      def.constraints.push_back(c);
+    }
+    bar = &world.addBody(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 2, 2}, 0.2, 7), def);
+  }
+};
+
+TEST(BrittleFracture, PulledBarBreaksAcrossItsAxis) {
+  PulledBar s(true);
+  for (int f = 0; f < 30 && s.bar->pieceCount() < 2; ++f) s.world.step(1.0 / 120.0);
+  ASSERT_GE(s.bar->pieceCount(), 2);
+  EXPECT_GT(s.bar->fractureStats().events, 0);
+  // Crack faces in rest space: their area-weighted mean normal (signed towards +x).
+  const auto& faces = s.bar->surface();
+  const auto& crack = s.bar->surfaceIsCrack();
+  const Points& m = s.bar->nodes().restPositions;
+  Vec3 sum = Vec3::Zero();
+  for (std::size_t i = 0; i < faces.size(); ++i) {
+    if (!crack[i]) continue;
+    Vec3 n = (Vec3(m.col(faces[i][1])) - Vec3(m.col(faces[i][0]))).cross(Vec3(m.col(faces[i][2])) - Vec3(m.col(faces[i][0])));
+    if (n.x() < 0) n = -n;
+    sum += n;
+  }
+  ASSERT_GT(sum.norm(), 0.0);
+  EXPECT_LT(std::acos(sum.normalized().x()), 5.0 * kDeg) << sum.normalized().transpose();
+}
+
+TEST(BrittleFracture, DisabledOrUnbreakableNeverBreaksAndRunsNoPass) {
+  PulledBar off(false);
+  PulledBar tough(true, std::numeric_limits<double>::infinity());
+  for (int f = 0; f < 30; ++f) {
+    off.world.step(1.0 / 120.0);
+    tough.world.step(1.0 / 120.0);
+  }
+  for (const FemBody* b : {off.bar, tough.bar}) {
+    EXPECT_FALSE(b->canFracture());
+    EXPECT_EQ(b->pieceCount(), 1);
+    EXPECT_EQ(b->fractureStats().passes, 0);
+    EXPECT_EQ(b->fractureStats().events, 0);
+  }
+}
+
+// Enclosed volume and closedness of each piece's boundary.
+void expectManifoldPieces(const FemBody& b) {
+  const auto& faces = b.surface();
+  const auto& owner = b.surfaceElement();
+  const Points& m = b.nodes().restPositions;
+  std::vector<double> enclosed(static_cast<std::size_t>(b.pieceCount()), 0.0), volume(enclosed.size(), 0.0);
+  std::vector<std::map<std::pair<int, int>, int>> directed(enclosed.size());
+  for (std::size_t i = 0; i < faces.size(); ++i) {
+    const int p = b.pieceOf()[owner[i]];
+    const Tri& f = faces[i];
+    enclosed[p] += Vec3(m.col(f[0])).dot(Vec3(m.col(f[1])).cross(Vec3(m.col(f[2])))) / 6.0;
+    for (int k = 0; k < 3; ++k) ++directed[p][{f[k], f[(k + 1) % 3]}];
+  }
+  for (int e = 0; e < b.elementCount(); ++e) volume[b.pieceOf()[e]] += b.rest().volume[e];
+  for (std::size_t p = 0; p < enclosed.size(); ++p) {
+    EXPECT_NEAR(enclosed[p], volume[p], 1e-9 * volume[p]) << "piece " << p;
+    for (const auto& [edge, count] : directed[p]) {
+      ASSERT_EQ(count, 1) << "piece " << p << " edge " << edge.first << "-" << edge.second;
+      ASSERT_EQ(directed[p].count({edge.second, edge.first}), 1u)
+          << "piece " << p << " open or inconsistently wound at edge " << edge.first << "-" << edge.second;
+    }
+  }
+}
+
+TEST(BrittleFracture, MeshStaysValidAfterAThousandForcedSplits) {
+  BodyDef def = breakable(1e5, 0.3, 0.0, 1e9);
+  FemBody b(test::irregularBox(Vec3(0.2, 0.2, 0.2), {4, 4, 4}, 0.25, 71), def);
+  std::mt19937 rng(72);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < b.nodeCount(); ++i)
+    for (int a = 0; a < 3; ++a) b.velocities()(a, i) = u(rng);
+  const double mass0 = b.totalMass();
+  const Vec3 p0 = b.linearMomentum();
+  int done = 0, tried = 0;
+  while (done < 1000 && tried < 20000) {
+    ++tried;
+    const int node = std::uniform_int_distribution<int>(0, b.nodeCount() - 1)(rng);
+    const Vec3 n = Vec3(u(rng), u(rng), u(rng));
+    const int nodesBefore = b.nodeCount(), elemsBefore = b.elementCount();
+    if (!b.splitNode(node, n)) {
+      ASSERT_EQ(b.nodeCount(), nodesBefore);
+      ASSERT_EQ(b.elementCount(), elemsBefore);
+      continue;
+    }
+    ++done;
+    // The change report lists exactly what was appended.
+    const MeshChange& c = b.lastChange();
+    ASSERT_EQ(static_cast<int>(c.newNodes.size()), b.nodeCount() - nodesBefore);
+    ASSERT_EQ(static_cast<int>(c.newElements.size()), b.elementCount() - elemsBefore);
+    if (!c.newNodes.empty()) {
+      ASSERT_EQ(c.newNodes.front(), nodesBefore);
+    }
+    for (std::int32_t e : c.changedElements) ASSERT_LT(e, elemsBefore);
+    if (getenv("BF_DEBUG_EVERY")) {
+      expectManifoldPieces(b);
+      if (HasFatalFailure() || HasNonfatalFailure()) {
+        printf("failed after split %d (node %d)\n", done, node);
+        return;
+      }
+    }
+  }
+  ASSERT_EQ(done, 1000) << "only " << done << " of " << tried << " random splits could be made";
+  // Orientation and quality of every element, in rest and world space.
+  for (int e = 0; e < b.elementCount(); ++e) {
+    const Tet& t = b.rest().tets[e];
+    const Points& m = b.nodes().restPositions;
+    const Points& x = b.nodes().positions;
+    ASSERT_GT(kernels::signedVolume(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3])), 0.0) << e;
+    ASSERT_GT(kernels::signedVolume(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])), 0.0) << e;
+    ASSERT_GE(kernels::tetQuality(m.col(t[0]), m.col(t[1]), m.col(t[2]), m.col(t[3])), def.fracture.qualityFloor) << e;
+  }
+  // Every face is shared by at most two tets (no hanging nodes: see the closed surfaces below).
+  std::map<std::array<int, 3>, int> faceCount;
+  for (const Tet& t : b.rest().tets)
+    for (int k = 0; k < 4; ++k) {
+      std::array<int, 3> f = {t[(k + 1) % 4], t[(k + 2) % 4], t[(k + 3) % 4]};
+      std::sort(f.begin(), f.end());
+      ++faceCount[f];
+    }
+  for (const auto& [f, count] : faceCount) ASSERT_LE(count, 2);
+  expectManifoldPieces(b);
+  EXPECT_NEAR(b.totalMass(), mass0, 1e-12 * mass0);
+  EXPECT_LT((b.linearMomentum() - p0).norm(), 1e-12 * (p0.norm() + mass0));
+  EXPECT_GT(b.pieceCount(), 1);
+  // Piece bookkeeping adds up.
+  double pieceMass = 0;
+  int pieceTets = 0;
+  for (const PieceInfo& p : b.pieces()) {
+    pieceMass += p.mass;
+    pieceTets += p.tets;
+  }
+  EXPECT_NEAR(pieceMass, mass0, 1e-12 * mass0);
+  EXPECT_EQ(pieceTets, b.elementCount());
+}
+
+}  // namespace
+}  // namespace bf
