@@ -235,5 +235,98 @@ TEST(BrittleFracture, MeshStaysValidAfterAThousandForcedSplits) {
   EXPECT_EQ(pieceTets, b.elementCount());
 }
 
+// A small slab dropped flat from 30 cm onto the ground; returns its piece count after 0.4 s.
+int slabPieces(double toughness) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  World world(wd);
+  BodyDef def = breakable(1e5, 0.25, 5.0, toughness);
+  def.position = Vec3(0, 0.3, 0);
+  FemBody& slab = world.addBody(makeBoxMesh(Vec3(0.15, 0.02, 0.15), {6, 1, 6}), def);
+  for (int f = 0; f < 24; ++f) world.step(1.0 / 60.0);
+  EXPECT_TRUE(slab.nodes().positions.allFinite());
+  return slab.pieceCount();
+}
+
+TEST(BrittleFracture, LowerToughnessNeverMakesFewerPieces) {
+  // The papers' toughness sweep: from unbreakable-in-practice down to shattering.
+  const std::vector<double> toughness = {100.0, 2.0, 1.0, 0.8};
+  std::vector<int> pieces;
+  for (double t : toughness) pieces.push_back(slabPieces(t));
+  EXPECT_EQ(pieces.front(), 1) << "the toughest slab must survive the drop";
+  EXPECT_GE(pieces.back(), 5) << "the most brittle slab must shatter";
+  for (std::size_t i = 1; i < pieces.size(); ++i)
+    EXPECT_GE(pieces[i], pieces[i - 1]) << "toughness " << toughness[i] << " gave fewer pieces than "
+                                        << toughness[i - 1];
+}
+
+std::uint64_t hashState(const FemBody& b) {
+  std::uint64_t h = 1469598103934665603ull;
+  auto mix = [&](const double* d, std::size_t n) {
+    const auto* p = reinterpret_cast<const unsigned char*>(d);
+    for (std::size_t i = 0; i < n * sizeof(double); ++i) h = (h ^ p[i]) * 1099511628211ull;
+  };
+  mix(b.nodes().positions.data(), static_cast<std::size_t>(b.nodes().positions.size()));
+  mix(b.nodes().velocities.data(), static_cast<std::size_t>(b.nodes().velocities.size()));
+  for (const Tet& t : b.rest().tets)
+    for (std::int32_t v : t) h = (h ^ static_cast<std::uint64_t>(v)) * 1099511628211ull;
+  return h;
+}
+
+TEST(BrittleFracture, RunsWithFractureAreBitIdentical) {
+  std::uint64_t hashes[2];
+  for (auto& h : hashes) {
+    PulledBar s(true);
+    for (int f = 0; f < 20; ++f) s.world.step(1.0 / 120.0);
+    ASSERT_GT(s.bar->fractureStats().events, 0);
+    h = hashState(*s.bar);
+  }
+  EXPECT_EQ(hashes[0], hashes[1]);
+}
+
+TEST(BrittleFracture, CrackTipsSplitAgainInTheSameStep) {
+  // A bar stretched well past its toughness everywhere: one pass with crack-tip rounds makes
+  // more splits than one that only looks at the nodes found at its start, and some of them at
+  // nodes the pass itself created.
+  auto onePass = [](int rounds) {
+    BodyDef def = breakable(1e5, 0.25, 0.0, 0.05);
+    def.fracture.maxCrackTipRounds = rounds;
+    def.fracture.maxSplitsPerStep = 1000;
+    FemBody bar(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 2, 2}, 0.2, 7), def);
+    const int nodes0 = bar.nodeCount();
+    bar.positions() = Mat3(Vec3(1.05, 0.99, 0.99).asDiagonal()) * bar.nodes().restPositions;
+    ForceContext ctx;
+    bar.computeForces(ctx);  // the force loop supplies the cheap bounds the pass filters with
+    const int splits = bar.fracturePass();
+    return std::make_pair(splits, bar.nodeCount() - nodes0);
+  };
+  const auto [withoutTips, nodesWithout] = onePass(0);
+  const auto [withTips, nodesWith] = onePass(8);
+  EXPECT_GT(withoutTips, 0);
+  EXPECT_GT(withTips, withoutTips);
+  EXPECT_GT(nodesWith, nodesWithout);
+}
+
+TEST(BrittleFracture, AnisotropicToughnessBreaksAlongTheWeakPlaneOnly) {
+  // Toughness tensor weak for planes normal to x (the bar's axis), strong for others; the
+  // same bar with the weak direction along z instead does not crack under the same stretch.
+  BodyDef def = breakable(1e5, 0.25, 0.0, 1.0);
+  def.material.anisotropicToughness = true;
+  def.material.toughnessTensor = Vec3(0.05, 100.0, 100.0).asDiagonal();
+  FemBody weakAlongAxis(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 2, 2}, 0.2, 7), def);
+  def.material.toughnessTensor = Vec3(100.0, 100.0, 0.05).asDiagonal();
+  FemBody strongAlongAxis(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 2, 2}, 0.2, 7), def);
+  int splits[2];
+  int i = 0;
+  for (FemBody* b : {&weakAlongAxis, &strongAlongAxis}) {
+    b->positions() = Mat3(Vec3(1.02, 0.995, 0.995).asDiagonal()) * b->nodes().restPositions;
+    ForceContext ctx;
+    b->computeForces(ctx);
+    splits[i++] = b->fracturePass();
+  }
+  EXPECT_GT(splits[0], 0) << "weak across the axis: the stretched bar must crack";
+  EXPECT_EQ(splits[1], 0) << "strong across the axis: it must not";
+}
+
 }  // namespace
 }  // namespace bf

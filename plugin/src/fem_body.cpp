@@ -126,6 +126,7 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
   }
   fractureDef_ = def.fracture;
   fractureActive_ = fractureDef_.enabled && material_.breakable();
+  minToughness_ = material_.minToughness();
   elementBound_.assign(ne, std::numeric_limits<double>::infinity());
   pieceOf_.assign(ne, 0);
   pieceSize_.assign(1, static_cast<std::int32_t>(ne));

@@ -3,6 +3,7 @@
 // pieces, surface).
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <tuple>
 
 #include "bullet_fracture/element_kernels.h"
@@ -65,10 +66,17 @@ Mat3 FemBody::separationAt(std::int32_t node, bool cached) const {
 }
 
 bool FemBody::evaluateNode(std::int32_t node, Vec3& normal, double& excess) const {
+  const Mat3 S = separationAt(node, true);
+  excess = 0.0;
+  // Gershgorin: no eigenvalue exceeds the largest diagonal entry plus its row's off-diagonal
+  // magnitudes; below the smallest toughness there is nothing to decompose.
+  double upper = -std::numeric_limits<double>::infinity();
+  for (int i = 0; i < 3; ++i)
+    upper = std::max(upper, S(i, i) + std::abs(S(i, (i + 1) % 3)) + std::abs(S(i, (i + 2) % 3)));
+  if (!(upper > minToughness_)) return false;
   Vec3 values;
   Mat3 vectors;
-  kernels::symmetricEigen(separationAt(node, true), values, vectors);
-  excess = 0.0;
+  kernels::symmetricEigen(S, values, vectors);
   if (!(values[2] > 0.0)) return false;
   // Anisotropic toughness is given in material space: a plane normal (a covector) maps back
   // with F^T, F the volume-weighted mean deformation gradient around the node.
@@ -156,7 +164,7 @@ int FemBody::fracturePass() {
   nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
   for (std::size_t e = 0; e < rest_.tets.size(); ++e)
     for (int k = 0; k < 4; ++k) nodeBound_[rest_.tets[e][k]] += elementBound_[e] * rest_.gradNorm[e][k];
-  const double threshold = fractureDef_.candidateMargin * material_.minToughness();
+  const double threshold = fractureDef_.candidateMargin * minToughness_;
   candidates_.clear();
   for (Eigen::Index i = 0; i < n; ++i)
     if (nodeBound_[i] >= threshold) candidates_.push_back(static_cast<std::int32_t>(i));

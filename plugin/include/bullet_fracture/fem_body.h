@@ -236,6 +236,7 @@ class FemBody {
   // times |B_k| it bounds corner k's contribution to that node's separation eigenvalue.
   FractureDef fractureDef_;
   bool fractureActive_ = false;
+  double minToughness_ = 0.0;  // smallest toughness over plane directions, newtons
   std::vector<double> elementBound_;
   std::vector<double> nodeBound_;               // scratch of the pass, per node
   std::vector<std::int32_t> candidates_;        // scratch of the pass
