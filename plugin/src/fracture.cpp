@@ -247,60 +247,79 @@ void FemBody::finishChange() {
   forcesValid_ = false;
 }
 
-void FemBody::relabelPieces(const std::vector<std::int32_t>& seeds) {
-  // Pieces are sets of elements joined through shared nodes. Only a piece holding a changed
-  // element can have come apart: flood-fill from those elements only. If the first component
-  // found is the whole piece, nothing came apart. Otherwise every component found gets a new
-  // number and the part not reached (which holds no changed element) keeps the old one; if
-  // everything was reached, the first component keeps it.
+void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
+  // Pieces are sets of elements joined through shared nodes. A piece can only have come apart
+  // around the nodes a change touched, and every part of it holds an element incident to one
+  // of those nodes: the seeds. Breadth-first searches start from every seed at once, one
+  // element per search in turn; searches that meet are merged. When one merged search is left
+  // in a piece, the piece is whole; a search that runs out of elements first has found a
+  // complete separate part, which gets a new number. So the cost follows the smaller side of
+  // a crack, not the size of the body.
   const std::size_t ne = rest_.tets.size();
-  std::vector<std::uint8_t> visited(ne, 0);
-  std::vector<std::int32_t> stack;
-  std::vector<std::pair<std::int32_t, std::vector<std::int32_t>>> found;  // (piece, elements)
-  std::vector<std::int32_t> sorted = seeds;
-  sortUnique(sorted);
-  for (std::int32_t seed : sorted) {
-    if (visited[seed]) continue;
-    std::vector<std::int32_t> component;
-    stack.assign(1, seed);
-    visited[seed] = 1;
-    while (!stack.empty()) {
-      const std::int32_t e = stack.back();
-      stack.pop_back();
-      component.push_back(e);
-      for (std::int32_t v : rest_.tets[e])
-        for (std::int32_t f : incident_[v])
-          if (!visited[f]) {
-            visited[f] = 1;
-            stack.push_back(f);
+  if (bfsLabel_.size() < ne) bfsLabel_.resize(ne, -1);
+  // Seeds: every element around a touched node.
+  std::vector<std::int32_t> seeds;
+  for (std::int32_t e : seedElements)
+    for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
+  sortUnique(seeds);
+  std::vector<std::int32_t> pieces;
+  for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
+  sortUnique(pieces);
+  std::vector<std::int32_t> visitedAll;
+  for (std::int32_t piece : pieces) {
+    std::vector<std::vector<std::int32_t>> queue;  // per search: every element it visited
+    std::vector<std::size_t> head;
+    for (std::int32_t e : seeds) {
+      if (pieceOf_[e] != piece || bfsLabel_[e] >= 0) continue;
+      bfsLabel_[e] = static_cast<int>(queue.size());
+      queue.push_back({e});
+      head.push_back(0);
+      visitedAll.push_back(e);
+    }
+    const int n = static_cast<int>(queue.size());
+    std::vector<int> parent(n), active(n, 1);  // union-find; searches not yet dry per set
+    for (int k = 0; k < n; ++k) parent[k] = k;
+    auto find = [&](int k) {
+      while (parent[k] != k) k = parent[k] = parent[parent[k]];
+      return k;
+    };
+    int live = n;  // sets neither merged away nor complete
+    while (live > 1) {
+      for (int k = 0; k < n && live > 1; ++k) {
+        if (head[k] >= queue[k].size()) continue;
+        const std::int32_t e = queue[k][head[k]++];
+        for (std::int32_t v : rest_.tets[e])
+          for (std::int32_t f : incident_[v]) {
+            const int other = bfsLabel_[f];
+            if (other < 0) {
+              bfsLabel_[f] = k;
+              queue[k].push_back(f);
+              visitedAll.push_back(f);
+              continue;
+            }
+            const int a = find(k), c = find(other);
+            if (a == c) continue;
+            parent[std::max(a, c)] = std::min(a, c);
+            active[std::min(a, c)] += active[std::max(a, c)];
+            --live;
           }
-    }
-    found.emplace_back(pieceOf_[seed], std::move(component));
-  }
-  std::vector<std::int32_t> involved;
-  for (const auto& [piece, elems] : found) involved.push_back(piece);
-  sortUnique(involved);
-  for (std::int32_t piece : involved) {
-    std::int32_t covered = 0, count = 0;
-    for (const auto& [p, elems] : found)
-      if (p == piece) {
-        covered += static_cast<std::int32_t>(elems.size());
-        ++count;
+        if (head[k] < queue[k].size()) continue;
+        // This search ran dry; if its whole set has, the set is a complete part of its own.
+        const int r = find(k);
+        if (--active[r] > 0 || live <= 1) continue;
+        const std::int32_t id = pieceCount_++;
+        pieceSize_.push_back(0);
+        for (int j = 0; j < n; ++j) {
+          if (find(j) != r) continue;
+          for (std::int32_t f : queue[j]) pieceOf_[f] = id;
+          pieceSize_[id] += static_cast<std::int32_t>(queue[j].size());
+        }
+        pieceSize_[piece] -= pieceSize_[id];
+        --live;
       }
-    if (count == 1 && covered == pieceSize_[piece]) continue;
-    bool keepFirst = covered == pieceSize_[piece];
-    for (auto& [p, elems] : found) {
-      if (p != piece) continue;
-      if (keepFirst) {
-        keepFirst = false;
-        continue;
-      }
-      const std::int32_t id = pieceCount_++;
-      pieceSize_.push_back(static_cast<std::int32_t>(elems.size()));
-      pieceSize_[piece] -= static_cast<std::int32_t>(elems.size());
-      for (std::int32_t e : elems) pieceOf_[e] = id;
     }
   }
+  for (std::int32_t e : visitedAll) bfsLabel_[e] = -1;
 }
 
 std::vector<PieceInfo> FemBody::pieces() const {

@@ -246,6 +246,7 @@ class FemBody {
   std::uint32_t passStamp_ = 0;
   std::vector<std::int32_t> pieceOf_;
   std::vector<std::int32_t> pieceSize_;  // elements per piece
+  std::vector<int> bfsLabel_;            // scratch of relabelPieces, -1 between calls
   int pieceCount_ = 1;
   MeshChange change_;
   FractureStats stats_;
