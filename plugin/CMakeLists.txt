@@ -11,6 +11,8 @@ add_library(bullet_fracture STATIC
 target_include_directories(bullet_fracture PUBLIC include PRIVATE src)
 target_link_libraries(bullet_fracture PUBLIC Eigen3::Eigen PRIVATE bf_warnings)
 target_compile_features(bullet_fracture PUBLIC cxx_std_17)
+# Lets the compiler vectorise sqrt in the force loop; the core never reads errno.
+target_compile_options(bullet_fracture PRIVATE -fno-math-errno)
 
 # File formats are adapters: a separate library on top of the core.
 add_library(bullet_fracture_io STATIC
