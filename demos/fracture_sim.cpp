@@ -145,9 +145,10 @@ int run(const std::vector<std::string>& args) {
     return 3;
   }
   std::printf("%s: %d frames (%.3f s simulated, %lld substeps of %.3g s) in %.2f s wall; "
-              "%d frames written to %s\n",
+              "%d pieces, %ld fracture events; %d frames written to %s\n",
               scenePath.c_str(), s.framesDone, s.simTime, static_cast<long long>(s.steps),
-              s.substep, s.wallTime, s.framesWritten, outDir.c_str());
+              s.substep, s.wallTime, s.piecesFinal, s.fractureEvents, s.framesWritten,
+              outDir.c_str());
   return 0;
 }
 

@@ -5,6 +5,7 @@
 #include <charconv>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <limits>
@@ -363,6 +364,170 @@ TEST_F(MeshWritersSurface, PlyHeaderCountsAndEnclosedVolume) {
     for (int a = 0; a < 3; ++a) ASSERT_EQ(s.v[i][a], m.nodes(a, i)) << "node " << i;
   expectClosedAndOriented(s);
   EXPECT_NEAR(enclosedVolume(s), kBoxVolume, 1e-12 * kBoxVolume);
+}
+
+/// An OBJ written with crack flags, read back: faces per group, and the material each group
+/// uses ("usemtl" must follow its "g" line before any face).
+struct GroupedObj {
+  std::string object, mtllib;
+  std::vector<Vec3> v;
+  std::map<std::string, std::vector<Tri>> groups;
+  std::map<std::string, std::string> material;  // group -> usemtl
+  std::vector<std::string> order;               // groups in file order
+};
+
+GroupedObj parseGroupedObj(const std::string& text) {
+  GroupedObj o;
+  std::istringstream in(text);
+  std::string group, mtl;
+  int line = 0;
+  for (std::string l; std::getline(in, l);) {
+    ++line;
+    const std::vector<std::string> t = tokens(l);
+    if (t.empty() || t[0][0] == '#') continue;
+    if (t[0] == "v" && t.size() == 4) {
+      o.v.emplace_back(toDouble(t[1]), toDouble(t[2]), toDouble(t[3]));
+    } else if (t[0] == "f" && t.size() == 4) {
+      EXPECT_FALSE(group.empty()) << "face outside a group, line " << line;
+      EXPECT_EQ(o.material[group], mtl) << "face before its group's usemtl, line " << line;
+      o.groups[group].push_back({static_cast<int>(toInt(t[1]) - 1),
+                                 static_cast<int>(toInt(t[2]) - 1),
+                                 static_cast<int>(toInt(t[3]) - 1)});
+    } else if (t[0] == "o" && t.size() == 2) {
+      o.object = t[1];
+    } else if (t[0] == "g" && t.size() == 2) {
+      group = t[1];
+      mtl.clear();
+      EXPECT_EQ(o.groups.count(group), 0u) << "group " << group << " opened twice";
+      o.groups[group];
+      o.order.push_back(group);
+    } else if (t[0] == "usemtl" && t.size() == 2) {
+      mtl = t[1];
+      o.material[group] = mtl;
+    } else if (t[0] == "mtllib" && t.size() == 2) {
+      EXPECT_TRUE(o.v.empty()) << "mtllib after the vertices";
+      o.mtllib = t[1];
+    } else {
+      ADD_FAILURE() << "unexpected OBJ line " << line << ": " << l;
+    }
+  }
+  return o;
+}
+
+// Flags for a box surface: every third face a "crack" face.
+std::vector<std::uint8_t> someCracks(std::size_t n) {
+  std::vector<std::uint8_t> flags(n, 0);
+  for (std::size_t f = 0; f < n; f += 3) flags[f] = 1;
+  return flags;
+}
+
+TEST_F(MeshWritersSurface, ObjWithCrackFlagsPutsCrackFacesInTheirOwnGroup) {
+  const bf::TetMesh m = bf::test::irregularBox(kBoxSize, {2, 2, 3}, 0.3, 5u);
+  const std::vector<Tri> faces = bf::boundaryFaces(m.tets);
+  const std::vector<std::uint8_t> flags = someCracks(faces.size());
+  std::vector<Tri> wantSurface, wantCrack;
+  for (std::size_t f = 0; f < faces.size(); ++f) (flags[f] ? wantCrack : wantSurface).push_back(faces[f]);
+  ASSERT_FALSE(wantCrack.empty());
+  ASSERT_FALSE(wantSurface.empty());
+  const std::string path = file("cracked.obj");
+  bf::io::writeObj(path, m.nodes, faces, "my body", &flags, "fracture.mtl");
+  const GroupedObj o = parseGroupedObj(readAll(path));
+  EXPECT_EQ(o.object, "my_body");
+  EXPECT_EQ(o.mtllib, "fracture.mtl");
+  EXPECT_EQ(static_cast<int>(o.v.size()), m.nodeCount());
+  EXPECT_EQ(o.order, (std::vector<std::string>{"surface", "crack"}));
+  EXPECT_EQ(o.material.at("surface"), "surface");
+  EXPECT_EQ(o.material.at("crack"), "crack");
+  EXPECT_EQ(o.groups.at("surface"), wantSurface);  // each group keeps the input order
+  EXPECT_EQ(o.groups.at("crack"), wantCrack);
+  // Together they are still the whole closed surface.
+  Surface all{o.v, wantSurface};
+  all.f.insert(all.f.end(), wantCrack.begin(), wantCrack.end());
+  expectClosedAndOriented(all);
+  EXPECT_NEAR(enclosedVolume(all), kBoxVolume, 1e-12 * kBoxVolume);
+}
+
+TEST_F(MeshWritersSurface, ObjLeavesAnEmptyGroupOutAndMtllibIsOptional) {
+  const bf::TetMesh m = bf::makeBoxMesh(kBoxSize, {1, 1, 1});
+  const std::vector<Tri> faces = bf::boundaryFaces(m.tets);
+  const std::string path = file("flags.obj");
+  const std::vector<std::uint8_t> none(faces.size(), 0), every(faces.size(), 1);
+  bf::io::writeObj(path, m.nodes, faces, "b", &none);
+  GroupedObj o = parseGroupedObj(readAll(path));
+  EXPECT_EQ(o.mtllib, "");
+  EXPECT_EQ(o.order, std::vector<std::string>{"surface"});
+  EXPECT_EQ(o.groups.at("surface"), faces);
+  bf::io::writeObj(path, m.nodes, faces, "b", &every);
+  o = parseGroupedObj(readAll(path));
+  EXPECT_EQ(o.order, std::vector<std::string>{"crack"});
+  EXPECT_EQ(o.groups.at("crack"), faces);
+  EXPECT_EQ(o.material.at("crack"), "crack");
+}
+
+TEST_F(MeshWritersSurface, CrackMtlDefinesBothMaterials) {
+  const std::string path = file("fracture.mtl");
+  bf::io::writeCrackMtl(path);
+  std::map<std::string, std::vector<double>> kd;
+  std::istringstream in(readAll(path));
+  std::string current;
+  for (std::string l; std::getline(in, l);) {
+    const std::vector<std::string> t = tokens(l);
+    if (t.size() == 2 && t[0] == "newmtl") current = t[1];
+    if (t.size() == 4 && t[0] == "Kd")
+      for (int c = 1; c < 4; ++c) kd[current].push_back(toDouble(t[c]));
+  }
+  ASSERT_EQ(kd.size(), 2u);
+  ASSERT_EQ(kd["surface"].size(), 3u);
+  ASSERT_EQ(kd["crack"].size(), 3u);
+  EXPECT_NE(kd["surface"], kd["crack"]) << "the two must be told apart";
+}
+
+TEST_F(MeshWritersSurface, PlyWithCrackFlagsHasAPerFaceCrackProperty) {
+  const bf::TetMesh m = bf::test::irregularBox(kBoxSize, {2, 1, 2}, 0.3, 9u);
+  const std::vector<Tri> faces = bf::boundaryFaces(m.tets);
+  const std::vector<std::uint8_t> flags = someCracks(faces.size());
+  const std::string path = file("cracked.ply");
+  bf::io::writePly(path, m.nodes, faces, &flags);
+  std::istringstream in(readAll(path));
+  std::vector<std::string> props;
+  long long nv = -1, nf = -1;
+  std::string l;
+  while (std::getline(in, l) && l != "end_header") {
+    const std::vector<std::string> t = tokens(l);
+    if (t.size() == 3 && t[0] == "element") (t[1] == "vertex" ? nv : nf) = toInt(t[2]);
+    if (!t.empty() && t[0] == "property") props.push_back(l);
+  }
+  const std::vector<std::string> wantProps = {
+      "property double x", "property double y", "property double z",
+      "property list uchar int vertex_indices", "property uchar crack"};
+  EXPECT_EQ(props, wantProps);
+  ASSERT_EQ(nv, m.nodeCount());
+  ASSERT_EQ(nf, static_cast<long long>(faces.size()));
+  for (long long i = 0; i < nv; ++i) std::getline(in, l);
+  std::size_t cracks = 0;
+  for (std::size_t f = 0; f < faces.size(); ++f) {
+    ASSERT_TRUE(std::getline(in, l));
+    const std::vector<std::string> t = tokens(l);
+    ASSERT_EQ(t.size(), 5u) << l;
+    EXPECT_EQ(t[0], "3");
+    EXPECT_EQ((Tri{static_cast<int>(toInt(t[1])), static_cast<int>(toInt(t[2])),
+                   static_cast<int>(toInt(t[3]))}),
+              faces[f]);
+    EXPECT_EQ(toInt(t[4]), flags[f]) << "face " << f;
+    cracks += toInt(t[4]) == 1;
+  }
+  EXPECT_EQ(cracks, faces.size() / 3 + (faces.size() % 3 != 0));
+}
+
+TEST_F(MeshWritersErrors, CrackFlagsOfTheWrongSizeThrow) {
+  const bf::TetMesh m = bf::makeBoxMesh(kBoxSize, {1, 1, 1});
+  const std::vector<Tri> faces = bf::boundaryFaces(m.tets);
+  const std::vector<std::uint8_t> shortFlags(faces.size() - 1, 0);
+  const std::string obj = file("bad.obj"), ply = file("bad.ply");
+  EXPECT_THROW(bf::io::writeObj(obj, m.nodes, faces, "b", &shortFlags), bf::Error);
+  EXPECT_THROW(bf::io::writePly(ply, m.nodes, faces, &shortFlags), bf::Error);
+  EXPECT_FALSE(fs::exists(obj));
+  EXPECT_FALSE(fs::exists(ply));
 }
 
 TEST_F(MeshWritersVtu, MeshAndFieldsRoundTrip) {

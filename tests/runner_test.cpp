@@ -7,6 +7,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -40,6 +41,24 @@ json smallDrop() {
       "velocity": [0.2, -0.5, 0], "angular_velocity": [0, 1, 0]
     }],
     "output": {"every_frames": 2, "meshes": ["obj", "ply", "vtu"]}
+  })");
+}
+
+// A small soft bar with a finite toughness pulled apart by its driven ends, no gravity: it
+// must break within a few thousand substeps.
+json pulledBar() {
+  return json::parse(R"({
+    "duration": 0.3, "fps": 30, "gravity": [0, 0, 0],
+    "bodies": [{
+      "name": "bar",
+      "mesh": {"box": {"size": [0.2, 0.04, 0.04], "cells": [8, 1, 1]}},
+      "material": {"base": "rubber", "youngs_modulus": 1e5, "poisson_ratio": 0.25, "psi": 5,
+                   "toughness": 1.0},
+      "constraints": [
+        {"region": {"min": [-1, -1, -1], "max": [-0.0749, 1, 1]}, "velocity": [-0.2, 0, 0]},
+        {"region": {"min": [0.0749, -1, -1], "max": [1, 1, 1]}, "velocity": [0.2, 0, 0]}]
+    }],
+    "output": {"every_frames": 3, "meshes": ["obj", "ply", "vtu"]}
   })");
 }
 
@@ -196,6 +215,149 @@ TEST_F(RunnerTest, BadMeshFileNamesTheFile) {
     FAIL() << "no error";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find(mesh.string()), std::string::npos) << e.what();
+  }
+}
+
+// ---- Fracture ------------------------------------------------------------------------------
+
+TEST_F(RunnerTest, FractureRunTwiceIsBitIdenticalAndConservesMass) {
+  const SceneDef scene = parseScene(pulledBar().dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  opt.writeFiles = false;
+  const RunSummary a = runScene(scene, (dir_ / "a").string(), opt);
+  const RunSummary b = runScene(scene, (dir_ / "b").string(), opt);
+  ASSERT_FALSE(a.nanDetected);
+  EXPECT_EQ(a.stateHash, b.stateHash);
+  json ja = summaryToJson(a), jb = summaryToJson(b);
+  ja.erase("wall_time_s");
+  jb.erase("wall_time_s");
+  EXPECT_EQ(ja.dump(), jb.dump());
+
+  EXPECT_GE(ja["pieces_final"].get<int>(), 2);
+  EXPECT_GT(ja["fracture_events"].get<long>(), 0);
+  EXPECT_GT(ja["fracture_passes"].get<long>(), 0);
+  EXPECT_GE(ja["elements_split"].get<long>(), 0);
+  EXPECT_GT(ja["tets_final"].get<int>(), ja["tets_initial"].get<int>() - 1);
+  const json& pieces = ja["pieces"];
+  ASSERT_EQ(static_cast<int>(pieces.size()), ja["pieces_final"].get<int>());
+  double pieceMass = 0.0;
+  int pieceTets = 0;
+  for (const json& p : pieces) {
+    EXPECT_EQ(p["body"], "bar");
+    EXPECT_GT(p["tets"].get<int>(), 0);
+    EXPECT_GT(p["mass"].get<double>(), 0.0);
+    EXPECT_EQ(p["centroid"].size(), 3u);
+    EXPECT_EQ(p["velocity"].size(), 3u);
+    pieceMass += p["mass"].get<double>();
+    pieceTets += p["tets"].get<int>();
+  }
+  EXPECT_EQ(pieceTets, ja["tets_final"].get<int>());
+  const double massFinal = ja["mass_final"].get<double>();
+  const double massInitial = ja["mass_initial"].get<double>();
+  EXPECT_NEAR(pieceMass, massFinal, 1e-12 * massFinal);
+  EXPECT_NEAR(massFinal, massInitial, 1e-12 * massInitial);
+  ASSERT_EQ(ja["bodies"].size(), 1u);
+  EXPECT_EQ(ja["bodies"][0]["pieces"], ja["pieces_final"]);
+  EXPECT_EQ(ja["bodies"][0]["fracture_events"], ja["fracture_events"]);
+  // Pulled apart along x: the two end pieces move apart.
+  double vmin = 0.0, vmax = 0.0;
+  for (const json& p : pieces) {
+    vmin = std::min(vmin, p["velocity"][0].get<double>());
+    vmax = std::max(vmax, p["velocity"][0].get<double>());
+  }
+  EXPECT_LT(vmin, -0.1);
+  EXPECT_GT(vmax, 0.1);
+}
+
+TEST_F(RunnerTest, FractureFalseKeepsTheBarWhole) {
+  json sc = pulledBar();
+  sc["bodies"][0]["fracture"] = false;
+  RunOptions opt;
+  opt.progress = false;
+  opt.writeFiles = false;
+  const json j = summaryToJson(runScene(parseScene(sc.dump(), ""), dir_.string(), opt));
+  EXPECT_EQ(j["pieces_final"].get<int>(), 1);
+  EXPECT_EQ(j["fracture_events"].get<long>(), 0);
+  EXPECT_EQ(j["fracture_passes"].get<long>(), 0);
+  EXPECT_EQ(j["elements_split"].get<long>(), 0);
+  EXPECT_EQ(j["tets_final"], j["tets_initial"]);
+  ASSERT_EQ(j["pieces"].size(), 1u);
+  EXPECT_EQ(j["pieces"][0]["tets"], j["tets_final"]);
+  EXPECT_EQ(j["pieces"][0]["mass"].get<double>(), j["mass_final"].get<double>());
+}
+
+TEST_F(RunnerTest, FractureOutputMarksCrackFacesAndPieces) {
+  const SceneDef scene = parseScene(pulledBar().dump(), "");
+  const fs::path out = dir_ / "out";
+  RunOptions opt;
+  opt.progress = false;
+  const RunSummary s = runScene(scene, out.string(), opt);
+  ASSERT_GE(s.piecesFinal, 2);
+  char stem[32];
+  std::snprintf(stem, sizeof stem, "bar_%05d", scene.frameCount());
+  // OBJ: crack faces in their own group, with the shared material library.
+  EXPECT_TRUE(fs::exists(out / "fracture.mtl"));
+  const std::string obj = slurp(out / (std::string(stem) + ".obj"));
+  EXPECT_NE(obj.find("mtllib fracture.mtl\n"), std::string::npos);
+  EXPECT_NE(obj.find("g surface\nusemtl surface\n"), std::string::npos);
+  EXPECT_NE(obj.find("g crack\nusemtl crack\n"), std::string::npos);
+  const std::string obj0 = slurp(out / "bar_00000.obj");
+  EXPECT_EQ(obj0.find("g crack"), std::string::npos) << "no crack faces before the run";
+  // PLY: the per-face crack property, some faces set.
+  const std::string ply = slurp(out / (std::string(stem) + ".ply"));
+  EXPECT_NE(ply.find("property uchar crack\n"), std::string::npos);
+  // VTU: piece ids up to pieces - 1 and crack-face counts.
+  const std::string vtu = slurp(out / (std::string(stem) + ".vtu"));
+  for (const char* field : {"piece", "crack_faces"})
+    EXPECT_NE(vtu.find(std::string("Name=\"") + field + "\""), std::string::npos) << field;
+  const auto values = [&vtu](const std::string& name) {
+    const std::size_t at = vtu.find("Name=\"" + name + "\"");
+    const std::size_t begin = vtu.find('>', at) + 1;
+    std::istringstream in(vtu.substr(begin, vtu.find('<', begin) - begin));
+    std::vector<double> v;
+    for (double x; in >> x;) v.push_back(x);
+    return v;
+  };
+  const std::vector<double> piece = values("piece"), crackFaces = values("crack_faces");
+  ASSERT_EQ(static_cast<int>(piece.size()), s.tetsFinal);
+  ASSERT_EQ(static_cast<int>(crackFaces.size()), s.tetsFinal);
+  EXPECT_EQ(*std::max_element(piece.begin(), piece.end()), s.piecesFinal - 1);
+  EXPECT_EQ(*std::min_element(piece.begin(), piece.end()), 0.0);
+  double crackTotal = 0.0;
+  for (double c : crackFaces) crackTotal += c;
+  EXPECT_GT(crackTotal, 0.0);
+  // Every crack face of the OBJ is counted once by its element.
+  std::size_t objCrackFaces = 0;
+  for (std::size_t at = obj.find("g crack\n"); at != std::string::npos && at < obj.size();) {
+    at = obj.find("\nf ", at);
+    if (at == std::string::npos) break;
+    ++objCrackFaces;
+    ++at;
+  }
+  EXPECT_EQ(static_cast<double>(objCrackFaces), crackTotal);
+  const json j = json::parse(slurp(out / "summary.json"));
+  EXPECT_EQ(j["pieces"].size(), static_cast<std::size_t>(s.piecesFinal));
+}
+
+// Every shipped scene builds (the notched bar's .geo is meshed by gmsh, if installed) into a
+// world whose bodies can fracture; running them is left to `make` targets, they take seconds.
+TEST_F(RunnerTest, ShippedFractureScenesBuild) {
+  const bool haveGmsh = std::system("command -v gmsh > /dev/null 2>&1") == 0;
+  for (const char* name : {"bar_pull", "notched_bar", "glass_slab_drop"}) {
+    const SceneDef scene =
+        loadScene(std::string(BF_SOURCE_DIR) + "/demos/scenes/" + name + ".json");
+    const bool geo = scene.bodies[0].mesh.kind == MeshSource::Kind::Geo;
+    if (geo && !haveGmsh) continue;
+    const auto world = buildWorld(scene, (dir_ / name).string());
+    ASSERT_EQ(world->bodies().size(), 1u) << name;
+    const FemBody& b = *world->bodies()[0];
+    EXPECT_TRUE(b.canFracture()) << name;
+    EXPECT_EQ(b.pieceCount(), 1) << name;
+    if (geo) {
+      EXPECT_GT(b.elementCount(), 500) << name;
+      EXPECT_LT(b.elementCount(), 5000) << name << ": keep the demo small";
+    }
   }
 }
 

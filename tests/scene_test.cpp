@@ -46,6 +46,9 @@ json fullScene() {
   })");
 }
 
+json& body(json& j) { return j["bodies"][0]; }
+json& material(json& j) { return j["bodies"][0]["material"]; }
+
 // The message of the bf::Error that parsing `j` throws ("" if it does not throw).
 std::string errorOf(const json& j, const std::string& sceneDir = "") {
   try {
@@ -161,6 +164,65 @@ TEST(Scene, IntegratorDtAndNullEnd) {
   EXPECT_FALSE(none.output.obj || none.output.ply || none.output.vtu);
 }
 
+TEST(Scene, ToughnessAndFractureKeys) {
+  json j = fullScene();
+  // The presets are unbreakable unless the scene says otherwise.
+  const SceneDef plain = parseScene(j.dump(), "");
+  EXPECT_TRUE(std::isinf(plain.bodies[0].def.material.toughness));
+  EXPECT_FALSE(plain.bodies[0].def.material.breakable());
+  const FractureDef defaults;
+  EXPECT_TRUE(plain.bodies[0].def.fracture.enabled);
+  EXPECT_EQ(plain.bodies[0].def.fracture.maxSplitsPerStep, defaults.maxSplitsPerStep);
+
+  material(j)["toughness"] = 2.5;
+  body(j)["fracture"] = {{"enabled", true},          {"max_splits_per_step", 7},
+                         {"max_crack_tip_rounds", 0}, {"snap_distance", 0.0},
+                         {"snap_edge", 0.3},          {"quality_floor", 0.05},
+                         {"candidate_margin", 1.0}};
+  const SceneDef s = parseScene(j.dump(), "");
+  const BodyDef& d = s.bodies[0].def;
+  EXPECT_EQ(d.material.toughness, 2.5);
+  EXPECT_FALSE(d.material.anisotropicToughness);
+  EXPECT_TRUE(d.material.breakable());
+  EXPECT_TRUE(d.fracture.enabled);
+  EXPECT_EQ(d.fracture.maxSplitsPerStep, 7);
+  EXPECT_EQ(d.fracture.maxCrackTipRounds, 0);
+  EXPECT_EQ(d.fracture.snapDistance, 0.0);
+  EXPECT_EQ(d.fracture.snapEdge, 0.3);
+  EXPECT_EQ(d.fracture.qualityFloor, 0.05);
+  EXPECT_EQ(d.fracture.candidateMargin, 1.0);
+
+  // "infinite" and null both mean unbreakable.
+  for (const json& unbreakable : {json("infinite"), json(nullptr)}) {
+    material(j)["toughness"] = unbreakable;
+    const Material m = parseScene(j.dump(), "").bodies[0].def.material;
+    EXPECT_TRUE(std::isinf(m.toughness) && m.toughness > 0.0) << unbreakable;
+    EXPECT_FALSE(m.breakable());
+  }
+
+  // The bool form switches fracture off (or on) and leaves the rest at the defaults.
+  body(j)["fracture"] = false;
+  const FractureDef off = parseScene(j.dump(), "").bodies[0].def.fracture;
+  EXPECT_FALSE(off.enabled);
+  EXPECT_EQ(off.snapEdge, defaults.snapEdge);
+  body(j)["fracture"] = {{"enabled", false}};
+  EXPECT_FALSE(parseScene(j.dump(), "").bodies[0].def.fracture.enabled);
+  body(j)["fracture"] = true;
+  EXPECT_TRUE(parseScene(j.dump(), "").bodies[0].def.fracture.enabled);
+}
+
+TEST(Scene, ToughnessTensorIsReadByRows) {
+  json j = fullScene();
+  material(j)["toughness_tensor"] = {{4, 1, 0}, {1, 3, 0.5}, {0, 0.5, 2}};
+  const Material m = parseScene(j.dump(), "").bodies[0].def.material;
+  EXPECT_TRUE(m.anisotropicToughness);
+  EXPECT_TRUE(m.breakable());
+  Mat3 want;
+  want << 4, 1, 0, 1, 3, 0.5, 0, 0.5, 2;
+  EXPECT_EQ(m.toughnessTensor, want);
+  EXPECT_EQ(m.toughnessAlong(Vec3::UnitX()), 4.0);
+}
+
 // ---- Unknown keys ---------------------------------------------------------------------------
 
 struct UnknownKeyCase {
@@ -197,7 +259,13 @@ INSTANTIATE_TEST_SUITE_P(
         UnknownKeyCase{"region",
                        [](json& j) -> json& { return j["bodies"][0]["constraints"][0]["region"]; },
                        "bodies[0].constraints[0].region.typo"},
-        UnknownKeyCase{"output", [](json& j) -> json& { return j["output"]; }, "output.typo"}),
+        UnknownKeyCase{"output", [](json& j) -> json& { return j["output"]; }, "output.typo"},
+        UnknownKeyCase{"fracture",
+                       [](json& j) -> json& {
+                         j["bodies"][0]["fracture"] = json::object();
+                         return j["bodies"][0]["fracture"];
+                       },
+                       "bodies[0].fracture.typo"}),
     [](const ::testing::TestParamInfo<UnknownKeyCase>& i) { return std::string(i.param.label); });
 
 TEST(Scene, MisspeltBodyKeyIsNamed) {
@@ -223,8 +291,6 @@ TEST_P(SceneBadValue, IsRejectedWithItsPath) {
   EXPECT_EQ(msg.rfind(std::string(GetParam().path) + ":", 0), 0u) << "message: " << msg;
 }
 
-json& body(json& j) { return j["bodies"][0]; }
-json& material(json& j) { return j["bodies"][0]["material"]; }
 json& box(json& j) { return j["bodies"][0]["mesh"]["box"]; }
 json& constraint(json& j) { return j["bodies"][0]["constraints"][0]; }
 
@@ -347,7 +413,87 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"UnknownOutputMesh", [](json& j) { j["output"]["meshes"] = {"obj", "stl"}; },
                      "output.meshes[1]"},
         BadValueCase{"OutputMeshesString", [](json& j) { j["output"]["meshes"] = "obj"; },
-                     "output.meshes"}),
+                     "output.meshes"},
+        // Fracture.
+        BadValueCase{"ToughnessNegative", [](json& j) { material(j)["toughness"] = -1; },
+                     "bodies[0].material.toughness"},
+        BadValueCase{"ToughnessZero", [](json& j) { material(j)["toughness"] = 0; },
+                     "bodies[0].material.toughness"},
+        BadValueCase{"ToughnessSoft", [](json& j) { material(j)["toughness"] = "soft"; },
+                     "bodies[0].material.toughness"},
+        BadValueCase{"ToughnessBool", [](json& j) { material(j)["toughness"] = true; },
+                     "bodies[0].material.toughness"},
+        BadValueCase{"ToughnessWithTensor",
+                     [](json& j) {
+                       material(j)["toughness"] = 5;
+                       material(j)["toughness_tensor"] = {{1, 0, 0}, {0, 1, 0}, {0, 0, 1}};
+                     },
+                     "bodies[0].material.toughness"},
+        BadValueCase{"TensorNotSymmetric",
+                     [](json& j) {
+                       material(j)["toughness_tensor"] = {{2, 1, 0}, {0, 2, 0}, {0, 0, 2}};
+                     },
+                     "bodies[0].material.toughness_tensor"},
+        BadValueCase{"TensorNotPositiveDefinite",
+                     [](json& j) {
+                       material(j)["toughness_tensor"] = {{1, 0, 0}, {0, -1, 0}, {0, 0, 1}};
+                     },
+                     "bodies[0].material.toughness_tensor"},
+        BadValueCase{"TensorIndefinite",
+                     [](json& j) {
+                       material(j)["toughness_tensor"] = {{1, 2, 0}, {2, 1, 0}, {0, 0, 1}};
+                     },
+                     "bodies[0].material.toughness_tensor"},
+        BadValueCase{"TensorTwoRows",
+                     [](json& j) { material(j)["toughness_tensor"] = {{1, 0, 0}, {0, 1, 0}}; },
+                     "bodies[0].material.toughness_tensor"},
+        BadValueCase{"TensorShortRow",
+                     [](json& j) {
+                       material(j)["toughness_tensor"] = {{1, 0, 0}, {0, 1}, {0, 0, 1}};
+                     },
+                     "bodies[0].material.toughness_tensor[1]"},
+        BadValueCase{"TensorEntryString",
+                     [](json& j) {
+                       material(j)["toughness_tensor"] = {{1, 0, 0}, {0, 1, 0}, {0, "x", 1}};
+                     },
+                     "bodies[0].material.toughness_tensor[2][1]"},
+        BadValueCase{"FractureNumber", [](json& j) { body(j)["fracture"] = 1; }, "bodies[0].fracture"},
+        BadValueCase{"FractureUnknownKey",
+                     [](json& j) { body(j)["fracture"] = {{"max_splits", 4}}; },
+                     "bodies[0].fracture.max_splits"},
+        BadValueCase{"FractureEnabledString",
+                     [](json& j) { body(j)["fracture"] = {{"enabled", "yes"}}; },
+                     "bodies[0].fracture.enabled"},
+        BadValueCase{"MaxSplitsZero",
+                     [](json& j) { body(j)["fracture"] = {{"max_splits_per_step", 0}}; },
+                     "bodies[0].fracture.max_splits_per_step"},
+        BadValueCase{"MaxSplitsFractional",
+                     [](json& j) { body(j)["fracture"] = {{"max_splits_per_step", 2.5}}; },
+                     "bodies[0].fracture.max_splits_per_step"},
+        BadValueCase{"CrackTipRoundsNegative",
+                     [](json& j) { body(j)["fracture"] = {{"max_crack_tip_rounds", -1}}; },
+                     "bodies[0].fracture.max_crack_tip_rounds"},
+        BadValueCase{"SnapDistanceHalf",
+                     [](json& j) { body(j)["fracture"] = {{"snap_distance", 0.5}}; },
+                     "bodies[0].fracture.snap_distance"},
+        BadValueCase{"SnapEdgeTooLarge",
+                     [](json& j) { body(j)["fracture"] = {{"snap_edge", 0.7}}; },
+                     "bodies[0].fracture.snap_edge"},
+        BadValueCase{"SnapEdgeNegative",
+                     [](json& j) { body(j)["fracture"] = {{"snap_edge", -0.1}}; },
+                     "bodies[0].fracture.snap_edge"},
+        BadValueCase{"QualityFloorZero",
+                     [](json& j) { body(j)["fracture"] = {{"quality_floor", 0}}; },
+                     "bodies[0].fracture.quality_floor"},
+        BadValueCase{"QualityFloorOne",
+                     [](json& j) { body(j)["fracture"] = {{"quality_floor", 1}}; },
+                     "bodies[0].fracture.quality_floor"},
+        BadValueCase{"CandidateMarginZero",
+                     [](json& j) { body(j)["fracture"] = {{"candidate_margin", 0}}; },
+                     "bodies[0].fracture.candidate_margin"},
+        BadValueCase{"CandidateMarginAboveOne",
+                     [](json& j) { body(j)["fracture"] = {{"candidate_margin", 1.5}}; },
+                     "bodies[0].fracture.candidate_margin"}),
     [](const ::testing::TestParamInfo<BadValueCase>& i) { return std::string(i.param.label); });
 
 // ---- Text-level errors and files ----------------------------------------------------------
@@ -434,6 +580,28 @@ TEST(Scene, DemoSceneIsValid) {
   EXPECT_EQ(s.bodies[0].mesh.kind, MeshSource::Kind::Box);
   EXPECT_EQ(s.output.everyFrames, 2);
   EXPECT_TRUE(s.output.obj && s.output.vtu);
+}
+
+// Every scene shipped in demos/scenes parses (geo meshes are only checked to exist here; the
+// runner tests and `make demo` mesh them).
+TEST(Scene, ShippedScenesAreValid) {
+  const fs::path dir = fs::path(BF_SOURCE_DIR) / "demos" / "scenes";
+  int scenes = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.path().extension() != ".json") continue;
+    ++scenes;
+    EXPECT_NO_THROW(loadScene(entry.path().string())) << entry.path();
+  }
+  EXPECT_GE(scenes, 4);
+  const SceneDef bar = loadScene((dir / "bar_pull.json").string());
+  EXPECT_TRUE(bar.bodies[0].def.material.breakable());
+  EXPECT_EQ(bar.world.gravity, Vec3::Zero());
+  const SceneDef notch = loadScene((dir / "notched_bar.json").string());
+  EXPECT_EQ(notch.bodies[0].mesh.kind, MeshSource::Kind::Geo);
+  EXPECT_TRUE(notch.bodies[0].def.material.breakable());
+  const SceneDef slab = loadScene((dir / "glass_slab_drop.json").string());
+  EXPECT_TRUE(slab.world.ground.enabled);
+  EXPECT_TRUE(slab.bodies[0].def.material.breakable());
 }
 
 TEST(Scene, SafeNames) {

@@ -57,15 +57,27 @@ std::string frameFile(const std::string& body, int frame, const char* ext) {
   return body + "_" + digits + ext;
 }
 
+// The material library every OBJ of a run refers to (written once per output folder).
+constexpr const char* kMtlFile = "fracture.mtl";
+
 // One body's output for one frame; returns the .vtu file name (empty if none).
 std::string writeFrame(const FemBody& b, const OutputDef& out, const std::string& dir, int frame) {
   const Points& x = b.nodes().positions;
+  const std::vector<std::uint8_t>& crack = b.surfaceIsCrack();
   if (out.obj) io::writeObj((fs::path(dir) / frameFile(b.name(), frame, ".obj")).string(), x,
-                            b.surface(), b.name());
+                            b.surface(), b.name(), &crack, kMtlFile);
   if (out.ply)
-    io::writePly((fs::path(dir) / frameFile(b.name(), frame, ".ply")).string(), x, b.surface());
+    io::writePly((fs::path(dir) / frameFile(b.name(), frame, ".ply")).string(), x, b.surface(),
+                 &crack);
   if (!out.vtu) return {};
   const ElementFields f = b.elementFields();
+  // Piece id and the number of crack faces each element owns: lets ParaView colour shards and
+  // find the crack front without the surface files.
+  const std::vector<std::int32_t>& pieceOf = b.pieceOf();
+  std::vector<double> crackFaces(pieceOf.size(), 0.0);
+  const std::vector<std::int32_t>& owner = b.surfaceElement();
+  for (std::size_t t = 0; t < owner.size(); ++t)
+    if (crack[t] != 0) crackFaces[static_cast<std::size_t>(owner[t])] += 1.0;
   const Points& v = b.nodes().velocities;
   std::vector<io::Field> cells = {
       {"principal_stress", 3,
@@ -73,7 +85,9 @@ std::string writeFrame(const FemBody& b, const OutputDef& out, const std::string
                            f.principalStress.data() + f.principalStress.size())},
       {"strain_energy_density", 1,
        std::vector<double>(f.energyDensity.data(), f.energyDensity.data() + f.energyDensity.size())},
-      {"quality", 1, std::vector<double>(f.quality.data(), f.quality.data() + f.quality.size())}};
+      {"quality", 1, std::vector<double>(f.quality.data(), f.quality.data() + f.quality.size())},
+      {"piece", 1, std::vector<double>(pieceOf.begin(), pieceOf.end())},
+      {"crack_faces", 1, std::move(crackFaces)}};
   std::vector<io::Field> points = {
       {"velocity", 3, std::vector<double>(v.data(), v.data() + v.size())}};
   const std::string name = frameFile(b.name(), frame, ".vtu");
@@ -83,7 +97,27 @@ std::string writeFrame(const FemBody& b, const OutputDef& out, const std::string
 
 // Final numbers; a NaN state skips everything that would do arithmetic on it (the SVDs of
 // elasticEnergy() and friends on NaN input are not worth the risk).
+// Piece sizes and masses only, from rest data: what is known after a NaN. Masses are summed
+// node by node in index order, as FemBody::pieces() does.
+std::vector<PieceInfo> piecesWithoutMotion(const FemBody& b) {
+  std::vector<PieceInfo> out(static_cast<std::size_t>(b.pieceCount()));
+  const std::vector<std::int32_t>& pieceOf = b.pieceOf();
+  std::vector<std::int32_t> nodePiece(static_cast<std::size_t>(b.nodeCount()), -1);
+  for (std::size_t e = 0; e < pieceOf.size(); ++e) {
+    ++out[static_cast<std::size_t>(pieceOf[e])].tets;
+    for (const auto v : b.rest().tets[e]) nodePiece[static_cast<std::size_t>(v)] = pieceOf[e];
+  }
+  for (std::size_t v = 0; v < nodePiece.size(); ++v)
+    if (nodePiece[v] >= 0)
+      out[static_cast<std::size_t>(nodePiece[v])].mass += b.nodes().mass[static_cast<Eigen::Index>(v)];
+  for (PieceInfo& p : out) p.centroid = p.velocity = Vec3::Constant(kNaN);
+  return out;
+}
+
 void finalState(const World& w, bool healthy, RunSummary& s) {
+  s.piecesFinal = 0;
+  s.fractureEvents = s.elementsSplit = s.fracturePasses = 0;
+  s.pieces.clear();
   s.nodesFinal = s.tetsFinal = s.invertedTetsFinal = 0;
   s.massFinal = 0.0;
   s.linearMomentumFinal.setZero();
@@ -118,6 +152,19 @@ void finalState(const World& w, bool healthy, RunSummary& s) {
       bs.minQuality = kNaN;
       bs.inverted = -1;  // unknown
     }
+    const FractureStats& st = b.fractureStats();
+    bs.pieces = b.pieceCount();
+    bs.fractureEvents = st.events;
+    bs.elementsSplit = st.elementsSplit;
+    bs.fracturePasses = st.passes;
+    bs.fractureRejected = st.rejected;
+    bs.fractureCandidates = st.candidates;
+    s.piecesFinal += bs.pieces;
+    s.fractureEvents += st.events;
+    s.elementsSplit += st.elementsSplit;
+    s.fracturePasses += st.passes;
+    for (const PieceInfo& p : healthy ? b.pieces() : piecesWithoutMotion(b))
+      s.pieces.push_back({b.name(), p.tets, p.mass, p.centroid, p.velocity});
     s.bodies.push_back(bs);
   }
   if (!healthy) {
@@ -167,7 +214,20 @@ json summaryToJson(const RunSummary& s) {
                       {"centroid_final", vec(b.centroid)},
                       {"velocity_final", vec(b.velocity)},
                       {"min_quality_final", number(b.minQuality)},
-                      {"inverted_tets_final", count(b.inverted)}});
+                      {"inverted_tets_final", count(b.inverted)},
+                      {"pieces", b.pieces},
+                      {"fracture_events", b.fractureEvents},
+                      {"elements_split", b.elementsSplit},
+                      {"fracture_passes", b.fracturePasses},
+                      {"fracture_rejected", b.fractureRejected},
+                      {"fracture_candidates", b.fractureCandidates}});
+  json pieces = json::array();
+  for (const PieceSummary& p : s.pieces)
+    pieces.push_back({{"body", p.body},
+                      {"tets", p.tets},
+                      {"mass", number(p.mass)},
+                      {"centroid", vec(p.centroid)},
+                      {"velocity", vec(p.velocity)}});
   char hash[32];
   std::snprintf(hash, sizeof hash, "%016llx", static_cast<unsigned long long>(s.stateHash));
   return json{{"nodes_initial", s.nodesInitial},
@@ -192,7 +252,12 @@ json summaryToJson(const RunSummary& s) {
               {"inverted_tets_final", count(s.invertedTetsFinal)},
               {"lowest_point_final", number(s.lowestPointFinal)},
               {"state_hash", hash},
-              {"bodies", bodies}};
+              {"pieces_final", s.piecesFinal},
+              {"fracture_events", s.fractureEvents},
+              {"elements_split", s.elementsSplit},
+              {"fracture_passes", s.fracturePasses},
+              {"bodies", bodies},
+              {"pieces", pieces}};
 }
 
 std::uint64_t stateHash(const World& world) {
@@ -243,7 +308,10 @@ RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunO
   auto elapsed = [&t0] {
     return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   };
-  if (options.writeFiles) makeDirectory(outDir);
+  if (options.writeFiles) {
+    makeDirectory(outDir);
+    if (scene.output.obj) io::writeCrackMtl((fs::path(outDir) / kMtlFile).string());
+  }
   std::unique_ptr<World> world = buildWorld(scene, (fs::path(outDir) / "gmsh").string());
 
   RunSummary s;

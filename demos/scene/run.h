@@ -33,6 +33,21 @@ struct BodySummary {
   Vec3 velocity{0.0, 0.0, 0.0};   ///< momentum / mass, m/s
   double minQuality = 0.0;        ///< smallest tet quality
   int inverted = 0;               ///< tets with det F <= 0 (-1 after a NaN: unknown)
+  int pieces = 1;                 ///< connected pieces (FemBody::pieceCount())
+  long fractureEvents = 0;        ///< node splits so far (FractureStats::events)
+  long elementsSplit = 0;         ///< element bisections so far (FractureStats::elementsSplit)
+  long fracturePasses = 0;        ///< fracture passes run (FractureStats::passes)
+  long fractureRejected = 0;      ///< splits refused by the quality floor (FractureStats::rejected)
+  long fractureCandidates = 0;    ///< separation tensors evaluated (FractureStats::candidates)
+};
+
+/// One connected piece of a body at the end of the run.
+struct PieceSummary {
+  std::string body;               ///< name of the body it belongs to
+  int tets = 0;                   ///< element count
+  double mass = 0.0;              ///< kg
+  Vec3 centroid{0.0, 0.0, 0.0};   ///< centre of mass, metres (NaN after a NaN stop)
+  Vec3 velocity{0.0, 0.0, 0.0};   ///< momentum / mass, m/s (NaN after a NaN stop)
 };
 
 /// What a run did and where it ended. World quantities are sums (or minima) over bodies.
@@ -60,7 +75,12 @@ struct RunSummary {
   int invertedTetsFinal = 0;       ///< inverted tets over all bodies (-1 after a NaN)
   double lowestPointFinal = 0.0;   ///< lowest y of any node, metres
   std::uint64_t stateHash = 0;     ///< stateHash() of the final world
+  int piecesFinal = 0;             ///< connected pieces over all bodies
+  long fractureEvents = 0;         ///< node splits over all bodies
+  long elementsSplit = 0;          ///< element bisections over all bodies
+  long fracturePasses = 0;         ///< fracture passes over all bodies
   std::vector<BodySummary> bodies; ///< per body, in scene order
+  std::vector<PieceSummary> pieces;  ///< every piece, body by body in scene order, then piece id
 };
 
 /// summary.json content: the RunSummary under snake_case keys (non-finite numbers and unknown

@@ -105,6 +105,42 @@ Vec3 vec3(const json& j, const std::string& path) {
   return v;
 }
 
+// A 3x3 matrix as an array of three rows of three numbers.
+Mat3 mat3(const json& j, const std::string& path) {
+  if (!j.is_array() || j.size() != 3)
+    failGot(path, "must be an array of 3 rows of 3 numbers", j);
+  Mat3 m;
+  for (std::size_t r = 0; r < 3; ++r) {
+    const Vec3 row = vec3(j[r], item(path, r));
+    m.row(static_cast<Eigen::Index>(r)) = row.transpose();
+  }
+  return m;
+}
+
+bool boolean(const json& j, const std::string& path) {
+  if (!j.is_boolean()) failGot(path, "must be true or false", j);
+  return j.get<bool>();
+}
+
+// A number in [lo, hi) or (lo, hi) or (lo, hi] as the flags say; `range` spells it for the
+// message.
+double inRange(const json& j, const std::string& path, double lo, bool loOpen, double hi,
+               bool hiOpen, const std::string& range) {
+  const double v = number(j, path);  // finite, so the comparisons below are safe
+  const bool ok = (loOpen ? v > lo : v >= lo) && (hiOpen ? v < hi : v <= hi);
+  if (!ok) failGot(path, "must lie in " + range, j);
+  return v;
+}
+
+// Fracture toughness: a positive number of newtons, or "infinite"/null for unbreakable.
+double toughness(const json& j, const std::string& path) {
+  if (j.is_null() || (j.is_string() && j.get<std::string>() == "infinite"))
+    return std::numeric_limits<double>::infinity();
+  if (!j.is_number())
+    failGot(path, "must be a positive number, newtons, or \"infinite\"/null (unbreakable)", j);
+  return positive(j, path, "newtons (or \"infinite\"/null for unbreakable)");
+}
+
 // ---- Sections ----------------------------------------------------------------------------
 
 Material preset(const std::string& name, const std::string& path) {
@@ -122,7 +158,8 @@ Material parseMaterial(const json& j, const std::string& path) {
   if (j.is_string()) return preset(j.get<std::string>(), path);
   if (!j.is_object()) failGot(path, "must be a preset name or an object", j);
   checkKeys(j, path,
-            {"base", "density", "youngs_modulus", "poisson_ratio", "lambda", "mu", "phi", "psi"});
+            {"base", "density", "youngs_modulus", "poisson_ratio", "lambda", "mu", "phi", "psi",
+             "toughness", "toughness_tensor"});
   Material m = j.contains("base") ? preset(text(j["base"], join(path, "base")), join(path, "base"))
                                   : materialPreset("rubber");
   if (j.contains("density")) m.density = positive(j["density"], join(path, "density"), "kg/m^3");
@@ -149,7 +186,17 @@ Material parseMaterial(const json& j, const std::string& path) {
   if (hasMu) m.mu = positive(j["mu"], join(path, "mu"), "Pa");
   if (j.contains("phi")) m.phi = nonNegative(j["phi"], join(path, "phi"), "Pa*s");
   if (j.contains("psi")) m.psi = nonNegative(j["psi"], join(path, "psi"), "Pa*s");
-  validateMaterial(m, path);  // e.g. lambda + 2/3 mu > 0
+  // The tensor replaces the scalar (Material ignores `toughness` then), so giving both would
+  // leave one silently unused.
+  if (j.contains("toughness") && j.contains("toughness_tensor"))
+    fail(join(path, "toughness"),
+         "cannot be combined with toughness_tensor: give either a scalar toughness or a tensor");
+  if (j.contains("toughness")) m.toughness = toughness(j["toughness"], join(path, "toughness"));
+  if (j.contains("toughness_tensor")) {
+    m.toughnessTensor = mat3(j["toughness_tensor"], join(path, "toughness_tensor"));
+    m.anisotropicToughness = true;
+  }
+  validateMaterial(m, path);  // e.g. lambda + 2/3 mu > 0; tensor symmetric positive definite
   return m;
 }
 
@@ -244,12 +291,46 @@ NodeConstraintDef parseConstraint(const json& j, const std::string& path) {
   return c;
 }
 
+// `false`/`true`, or an object overriding FractureDef's defaults field by field.
+FractureDef parseFracture(const json& j, const std::string& path) {
+  FractureDef f;
+  if (j.is_boolean()) {
+    f.enabled = j.get<bool>();
+    return f;
+  }
+  if (!j.is_object()) failGot(path, "must be true, false or an object", j);
+  checkKeys(j, path,
+            {"enabled", "max_splits_per_step", "max_crack_tip_rounds", "snap_distance",
+             "snap_edge", "quality_floor", "candidate_margin"});
+  constexpr long long kMaxInt = std::numeric_limits<int>::max();
+  if (j.contains("enabled")) f.enabled = boolean(j["enabled"], join(path, "enabled"));
+  if (j.contains("max_splits_per_step"))
+    f.maxSplitsPerStep = static_cast<int>(
+        integer(j["max_splits_per_step"], join(path, "max_splits_per_step"), 1, kMaxInt));
+  if (j.contains("max_crack_tip_rounds"))
+    f.maxCrackTipRounds = static_cast<int>(
+        integer(j["max_crack_tip_rounds"], join(path, "max_crack_tip_rounds"), 0, kMaxInt));
+  if (j.contains("snap_distance"))
+    f.snapDistance = inRange(j["snap_distance"], join(path, "snap_distance"), 0.0, false, 0.5,
+                             true, "[0, 0.5), a fraction");
+  if (j.contains("snap_edge"))
+    f.snapEdge = inRange(j["snap_edge"], join(path, "snap_edge"), 0.0, false, 0.5, true,
+                         "[0, 0.5), a fraction of the edge");
+  if (j.contains("quality_floor"))
+    f.qualityFloor = inRange(j["quality_floor"], join(path, "quality_floor"), 0.0, true, 1.0,
+                             true, "(0, 1)");
+  if (j.contains("candidate_margin"))
+    f.candidateMargin = inRange(j["candidate_margin"], join(path, "candidate_margin"), 0.0, true,
+                                1.0, false, "(0, 1]");
+  return f;
+}
+
 SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
                     const std::string& sceneDir) {
   requireObject(j, path);
   checkKeys(j, path,
             {"name", "mesh", "material", "position", "rotation_deg", "velocity",
-             "angular_velocity", "constraints"});
+             "angular_velocity", "constraints", "fracture"});
   SceneBody b;
   b.def = defaultBodyDef();
   b.def.name = "body" + std::to_string(i);
@@ -275,6 +356,7 @@ SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
     for (std::size_t k = 0; k < j["constraints"].size(); ++k)
       b.def.constraints.push_back(parseConstraint(j["constraints"][k], item(cp, k)));
   }
+  if (j.contains("fracture")) b.def.fracture = parseFracture(j["fracture"], join(path, "fracture"));
   return b;
 }
 
