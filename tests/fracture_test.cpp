@@ -261,16 +261,11 @@ TEST(BrittleFracture, LowerToughnessNeverMakesFewerPieces) {
 }
 
 std::uint64_t hashState(const FemBody& b) {
-  std::uint64_t h = 1469598103934665603ull;
-  auto mix = [&](const double* d, std::size_t n) {
-    const auto* p = reinterpret_cast<const unsigned char*>(d);
-    for (std::size_t i = 0; i < n * sizeof(double); ++i) h = (h ^ p[i]) * 1099511628211ull;
-  };
-  mix(b.nodes().positions.data(), static_cast<std::size_t>(b.nodes().positions.size()));
-  mix(b.nodes().velocities.data(), static_cast<std::size_t>(b.nodes().velocities.size()));
-  for (const Tet& t : b.rest().tets)
-    for (std::int32_t v : t) h = (h ^ static_cast<std::uint64_t>(v)) * 1099511628211ull;
-  return h;
+  const Points& x = b.nodes().positions;
+  const Points& v = b.nodes().velocities;
+  std::uint64_t h = test::fnv1a(x.data(), sizeof(double) * static_cast<std::size_t>(x.size()));
+  h = test::fnv1a(v.data(), sizeof(double) * static_cast<std::size_t>(v.size()), h);
+  return test::fnv1a(b.rest().tets.data(), sizeof(Tet) * b.rest().tets.size(), h);
 }
 
 TEST(BrittleFracture, RunsWithFractureAreBitIdentical) {

@@ -11,12 +11,6 @@
 namespace bf {
 namespace {
 
-std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 1469598103934665603ull) {
-  const auto* p = static_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
-  return h;
-}
-
 std::uint64_t runAndHash() {
   WorldDef wd = defaultWorldDef();
   wd.ground.enabled = true;
@@ -28,8 +22,8 @@ std::uint64_t runAndHash() {
   world.addBody(test::irregularBox(Vec3(0.1, 0.1, 0.1), {3, 3, 3}, 0.3, 9), def);
   for (int f = 0; f < 20; ++f) world.step(1.0 / 60.0);
   const FemBody& b = *world.bodies()[0];
-  std::uint64_t h = fnv1a(b.nodes().positions.data(), sizeof(double) * b.nodes().positions.size());
-  return fnv1a(b.nodes().velocities.data(), sizeof(double) * b.nodes().velocities.size(), h);
+  std::uint64_t h = test::fnv1a(b.nodes().positions.data(), sizeof(double) * b.nodes().positions.size());
+  return test::fnv1a(b.nodes().velocities.data(), sizeof(double) * b.nodes().velocities.size(), h);
 }
 
 TEST(World, SameInputGivesBitIdenticalState) { EXPECT_EQ(runAndHash(), runAndHash()); }

@@ -16,6 +16,14 @@ int slotOf(const Tet& t, std::int32_t v) {
   return -1;
 }
 
+// Corners of `a` that are also corners of `b`, not counting `except` (-1: count all).
+int sharedCorners(const Tet& a, const Tet& b, std::int32_t except = -1) {
+  int shared = 0;
+  for (std::int32_t x : a)
+    if (x != except && slotOf(b, x) >= 0) ++shared;
+  return shared;
+}
+
 void insertSorted(std::vector<std::int32_t>& list, std::int32_t v) {
   auto it = std::lower_bound(list.begin(), list.end(), v);
   if (it == list.end() || *it != v) list.insert(it, v);
@@ -379,10 +387,7 @@ int Remesher::ringGroups(std::int32_t u, std::int32_t w, std::vector<std::int32_
       stack.pop_back();
       for (std::size_t c = 0; c < ring.size(); ++c) {
         if (group[c] >= 0) continue;
-        int shared = 0;
-        for (std::int32_t x : b_.rest_.tets[ring[a]])
-          if (slotOf(b_.rest_.tets[ring[c]], x) >= 0) ++shared;
-        if (shared >= 3) {
+        if (sharedCorners(b_.rest_.tets[ring[a]], b_.rest_.tets[ring[c]]) >= 3) {
           group[c] = groups;
           stack.push_back(c);
         }
@@ -443,10 +448,7 @@ bool Remesher::separatePinch(std::int32_t other, std::int32_t node) {
     const std::size_t a = queue[head];
     for (std::size_t c = 0; c < inc.size(); ++c) {
       if (side[c] >= 0) continue;
-      int shared = 0;
-      for (std::int32_t x : b_.rest_.tets[inc[a]])
-        if (x != node && slotOf(b_.rest_.tets[inc[c]], x) >= 0) ++shared;
-      if (shared >= 2) {
+      if (sharedCorners(b_.rest_.tets[inc[a]], b_.rest_.tets[inc[c]], node) >= 2) {
         side[c] = side[a];
         queue.push_back(c);
       }
@@ -484,10 +486,7 @@ void Remesher::splitFans(std::int32_t v) {
   };
   for (std::size_t i = 0; i < m; ++i)
     for (std::size_t j = i + 1; j < m; ++j) {
-      int shared = 0;
-      for (std::int32_t a : b_.rest_.tets[inc[i]])
-        if (a != v && slotOf(b_.rest_.tets[inc[j]], a) >= 0) ++shared;
-      if (shared >= 2) {
+      if (sharedCorners(b_.rest_.tets[inc[i]], b_.rest_.tets[inc[j]], v) >= 2) {
         const std::size_t ri = find(i), rj = find(j);
         if (ri != rj) comp[std::max(ri, rj)] = std::min(ri, rj);
       }

@@ -1,5 +1,7 @@
 #pragma once
 // Shared test helpers: random irregular meshes, random rotations, tolerances.
+#include <cstddef>
+#include <cstdint>
 #include <random>
 
 #include <Eigen/Geometry>
@@ -29,6 +31,13 @@ inline TetMesh irregularBox(const Vec3& size, const std::array<int, 3>& cells, d
     }
   }
   return m;
+}
+
+/// FNV-1a 64 over raw bytes, chained through `h`: equal hashes of a state mean bit-identical.
+inline std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 1469598103934665603ull) {
+  const auto* p = static_cast<const unsigned char*>(data);
+  for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
+  return h;
 }
 
 /// A uniformly random rotation from a fixed-seed generator.

@@ -210,7 +210,6 @@ class FemBody {
   void rebuildSurface() const;
   void relabelPieces(const std::vector<std::int32_t>& seeds);
   void finishChange();
-  double nodeBoundFromForces(std::int32_t node) const;
   bool evaluateNode(std::int32_t node, Vec3& normal, double& excess) const;
   Mat3 separationAt(std::int32_t node, bool cached) const;
   bool splitResolvingPinches(detail::Remesher& remesher, std::int32_t node, const Vec3& normal,
