@@ -5,6 +5,7 @@ add_library(bullet_fracture STATIC
   src/defs.cpp
   src/fem_body.cpp
   src/world.cpp
+  src/fem_contact.cpp
   src/implicit_solver.cpp
   src/fracture.cpp
   src/remesher.cpp

@@ -500,5 +500,65 @@ TEST(GeometryOverlap, DistributeForceKeepsForceAndMoment) {
             Eigen::Vector4d::Constant(0.25));
 }
 
+
+// The per-face area vectors of a tet-tet overlap: they close (sum to zero), the first tet's
+// add up to the gradient, and each one is the derivative of the volume under moving that face
+// plane outward along its normal (central differences: the volume is piecewise polynomial in
+// the offset, so the difference is exact up to round-off away from the polynomial's breaks).
+TEST(GeometryOverlap, FaceAreasCloseAndAreFacePlaneDerivatives) {
+  std::mt19937 rng(811);
+  std::uniform_real_distribution<double> v(-1.0, 1.0);
+  static constexpr int kFaces[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  // Moves the plane of face k (opposite corner k) of x outward by delta along its unit normal,
+  // keeping the other three face planes: scales the tet about corner k, which they contain.
+  const auto pushFace = [](Mat34 x, int k, double delta) {
+    const Vec3 p = x.col(kFaces[k][0]);
+    Vec3 n = (x.col(kFaces[k][1]) - p).cross(x.col(kFaces[k][2]) - p).normalized();
+    if (n.dot(x.col(k) - p) > 0.0) n = -n;
+    const double altitude = n.dot(p - x.col(k));
+    const Vec3 apex = x.col(k);
+    for (int j = 0; j < 3; ++j)
+      x.col(kFaces[k][j]) = apex + (1.0 + delta / altitude) * (x.col(kFaces[k][j]) - apex);
+    return std::make_pair(x, n);
+  };
+  int used = 0, smooth = 0, checked = 0;
+  for (int i = 0; i < 3000 && used < 400; ++i) {
+    const double L = 0.5;
+    const Mat34 a = randomTet(rng, Vec3::Zero(), L);
+    const Mat34 b = randomTet(rng, Vec3(0.4 * v(rng), 0.4 * v(rng), 0.4 * v(rng)), L);
+    geometry::TetPairFaceAreas faces;
+    const Overlap o = geometry::tetTetOverlap(a, b, &faces);
+    if (o.volume < 1e-3 * L * L * L) continue;
+    ++used;
+    const Overlap plain = geometry::tetTetOverlap(a, b);
+    EXPECT_EQ(plain.volume, o.volume);
+    Vec3 sumFirst = Vec3::Zero(), sumAll = Vec3::Zero();
+    for (int k = 0; k < 4; ++k) {
+      sumFirst += faces.first[k];
+      sumAll += faces.first[k] + faces.second[k];
+    }
+    EXPECT_LE((sumFirst - o.gradient).norm(), 1e-12 * L * L);
+    EXPECT_LE(sumAll.norm(), 1e-12 * L * L);
+    const double h = 1e-6 * L;
+    for (int side = 0; side < 2; ++side)
+      for (int k = 0; k < 4; ++k) {
+        const auto [plusTet, n] = pushFace(side == 0 ? a : b, k, h);
+        const Mat34 minusTet = pushFace(side == 0 ? a : b, k, -h).first;
+        const double vp = side == 0 ? geometry::tetTetOverlap(plusTet, b).volume
+                                    : geometry::tetTetOverlap(a, plusTet).volume;
+        const double vm = side == 0 ? geometry::tetTetOverlap(minusTet, b).volume
+                                    : geometry::tetTetOverlap(a, minusTet).volume;
+        const Vec3& area = side == 0 ? faces.first[k] : faces.second[k];
+        // The area vector is normal to its face, outward.
+        EXPECT_LE((area - area.dot(n) * n).norm(), 1e-9 * L * L);
+        EXPECT_GE(area.dot(n), -1e-12 * L * L);
+        ++checked;
+        if (std::abs((vp - vm) / (2.0 * h) - area.dot(n)) <= 1e-6 * L * L) ++smooth;
+      }
+  }
+  EXPECT_GE(used, 300);
+  EXPECT_GE(smooth, checked * 99 / 100) << smooth << " of " << checked;
+}
+
 }  // namespace
 }  // namespace bf

@@ -189,6 +189,23 @@ TEST(Scene, ImplicitIntegratorKeys) {
   EXPECT_TRUE(parseScene(j.dump(), "").world.integrator.allowUnstableDt);
 }
 
+TEST(Scene, ContactKeys) {
+  json j = fullScene();
+  const SceneDef d = parseScene(j.dump(), "");
+  const FemContactDef ref;
+  EXPECT_EQ(d.world.contact.enabled, ref.enabled);
+  EXPECT_EQ(d.world.contact.stiffness, ref.stiffness);
+  EXPECT_TRUE(d.bodies[0].def.selfContact);
+  j["contact"] = {{"enabled", false}, {"stiffness", 0.05}, {"damping_ratio", 0.7}, {"friction", 0.2}};
+  j["bodies"][0]["self_contact"] = false;
+  const SceneDef s = parseScene(j.dump(), "");
+  EXPECT_FALSE(s.world.contact.enabled);
+  EXPECT_EQ(s.world.contact.stiffness, 0.05);
+  EXPECT_EQ(s.world.contact.dampingRatio, 0.7);
+  EXPECT_EQ(s.world.contact.friction, 0.2);
+  EXPECT_FALSE(s.bodies[0].def.selfContact);
+}
+
 TEST(Scene, ToughnessAndFractureKeys) {
   json j = fullScene();
   // The presets are unbreakable unless the scene says otherwise.
@@ -410,6 +427,14 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"GroundNormalZero", [](json& j) { j["ground"]["normal"] = {0, 0, 0}; },
                      "ground.normal"},
         BadValueCase{"GroundNotObject", [](json& j) { j["ground"] = true; }, "ground"},
+        BadValueCase{"ContactStiffnessZero", [](json& j) { j["contact"] = {{"stiffness", 0}}; },
+                     "contact.stiffness"},
+        BadValueCase{"ContactFrictionNegative",
+                     [](json& j) { j["contact"] = {{"friction", -1}}; }, "contact.friction"},
+        BadValueCase{"ContactUnknownKey", [](json& j) { j["contact"] = {{"stiff", 1}}; },
+                     "contact.stiff"},
+        BadValueCase{"SelfContactString", [](json& j) { j["bodies"][0]["self_contact"] = "no"; },
+                     "bodies[0].self_contact"},
         BadValueCase{"GuardAboveOne", [](json& j) { j["guard_singular_value"] = 1.5; },
                      "guard_singular_value"},
         BadValueCase{"SizeNegative", [](json& j) { box(j)["size"][1] = -0.05; },

@@ -367,7 +367,8 @@ SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
   requireObject(j, path);
   checkKeys(j, path,
             {"name", "mesh", "material", "position", "rotation_deg", "velocity",
-             "angular_velocity", "constraints", "fracture", "friction", "restitution"});
+             "angular_velocity", "constraints", "fracture", "friction", "restitution",
+             "self_contact"});
   SceneBody b;
   b.def = defaultBodyDef();
   b.def.name = "body" + std::to_string(i);
@@ -394,6 +395,8 @@ SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
       b.def.constraints.push_back(parseConstraint(j["constraints"][k], item(cp, k)));
   }
   if (j.contains("fracture")) b.def.fracture = parseFracture(j["fracture"], join(path, "fracture"));
+  if (j.contains("self_contact"))
+    b.def.selfContact = boolean(j["self_contact"], join(path, "self_contact"));
   if (j.contains("friction"))
     b.friction = nonNegative(j["friction"], join(path, "friction"), "dimensionless");
   if (j.contains("restitution"))
@@ -600,6 +603,22 @@ GroundDef parseGround(const json& j) {
   return g;
 }
 
+FemContactDef parseContact(const json& j) {
+  const std::string path = "contact";
+  requireObject(j, path);
+  checkKeys(j, path, {"enabled", "stiffness", "damping_ratio", "friction"});
+  FemContactDef c;
+  if (j.contains("enabled")) c.enabled = boolean(j["enabled"], "contact.enabled");
+  if (j.contains("stiffness"))
+    c.stiffness = inRange(j["stiffness"], "contact.stiffness", 0.0, true, 1.0, false, "(0, 1]");
+  if (j.contains("damping_ratio"))
+    c.dampingRatio =
+        inRange(j["damping_ratio"], "contact.damping_ratio", 0.0, false, 1.0, false, "[0, 1]");
+  if (j.contains("friction"))
+    c.friction = nonNegative(j["friction"], "contact.friction", "dimensionless");
+  return c;
+}
+
 OutputDef parseOutput(const json& j) {
   requireObject(j, "output");
   checkKeys(j, "output", {"every_frames", "meshes"});
@@ -715,7 +734,7 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
   requireObject(root, "");
   checkKeys(root, "",
             {"description", "duration", "fps", "gravity", "integrator", "ground", "bodies",
-             "output", "guard_singular_value", "rigid_bodies", "bullet"});
+             "output", "guard_singular_value", "rigid_bodies", "bullet", "contact"});
   SceneDef s;
   s.sceneDir = sceneDir;
   if (root.contains("description")) text(root["description"], "description");
@@ -728,6 +747,7 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
   if (root.contains("gravity")) s.world.gravity = vec3(root["gravity"], "gravity");
   if (root.contains("integrator")) s.world.integrator = parseIntegrator(root["integrator"]);
   if (root.contains("ground")) s.world.ground = parseGround(root["ground"]);
+  if (root.contains("contact")) s.world.contact = parseContact(root["contact"]);
   if (root.contains("guard_singular_value"))
     s.world.guardSingularValue = number(root["guard_singular_value"], "guard_singular_value");
   if (root.contains("output")) s.output = parseOutput(root["output"]);

@@ -49,6 +49,14 @@ void validateWorldDef(const WorldDef& def) {
     if (!(g.dampingRatio >= 0.0 && g.dampingRatio <= 1.0))
       fail("ground.damping_ratio", "must lie in [0, 1]", g.dampingRatio);
   }
+  const FemContactDef& c = def.contact;
+  finite("contact.stiffness", c.stiffness);
+  if (!(c.stiffness > 0.0 && c.stiffness <= 1.0)) fail("contact.stiffness", "must lie in (0, 1]", c.stiffness);
+  finite("contact.damping_ratio", c.dampingRatio);
+  if (!(c.dampingRatio >= 0.0 && c.dampingRatio <= 1.0))
+    fail("contact.damping_ratio", "must lie in [0, 1]", c.dampingRatio);
+  finite("contact.friction", c.friction);
+  if (!(c.friction >= 0.0)) fail("contact.friction", "must be non-negative", c.friction);
   const IntegratorDef& in = def.integrator;
   finite("integrator.dt", in.fixedDt);
   if (!(in.fixedDt >= 0.0)) fail("integrator.dt", "must be positive, seconds (or null for automatic)", in.fixedDt);

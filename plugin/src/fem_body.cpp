@@ -66,6 +66,7 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
   validateBodyDef(def);
   reoriented_ = prepareMesh(mesh, source).reoriented;
   name_ = def.name;
+  selfContact_ = def.selfContact;
   material_ = def.material;
   damped_ = material_.phi > 0.0 || material_.psi > 0.0;
   plastic_ = material_.plastic();
@@ -224,6 +225,7 @@ void FemBody::computeForces(const ForceContext& ctx) {
   if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
   // Nodes fracture added since the adapter last wrote the buffer carry no external force.
   if (externalActive_) f.leftCols(external_.cols()) += external_;
+  if (contactActive_) f.leftCols(contact_.cols()) += contact_;
 }
 
 Points& FemBody::externalForces() {

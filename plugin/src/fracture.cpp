@@ -256,6 +256,7 @@ void FemBody::finishChange() {
   for (auto& c : constraints_) sortUnique(c.nodes);
   surfaceDirty_ = true;
   forcesValid_ = false;
+  ++topologyRevision_;
 }
 
 void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {

@@ -393,6 +393,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     internalForces(b, ctx, force_.data());
     if (ctx.gravity != Vec3::Zero()) force_.noalias() += ctx.gravity * m.transpose();
     if (b.externalActive_) force_.leftCols(b.external_.cols()) += b.external_;
+    if (b.contactActive_) force_.leftCols(b.contact_.cols()) += b.contact_;
     force_ += friction_;
     if (ground) addGroundNormal(b, *ctx.ground, it == 0 ? q_ : x, force_.data());
     if (it == 0) {

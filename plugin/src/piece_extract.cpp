@@ -102,6 +102,7 @@ ExtractedPiece FemBody::extractPiece(int piece) {
   compactColumns(nodes_.velocities, out.nodeMap, keptNodes);
   compactColumns(nodes_.forces, out.nodeMap, keptNodes);
   if (externalActive_) compactColumns(external_, out.nodeMap, keptNodes);
+  if (contactActive_) compactColumns(contact_, out.nodeMap, keptNodes);
   Eigen::VectorXd mass(keptNodes), gersh(keptNodes);
   for (Eigen::Index i = 0; i < nn; ++i)
     if (out.nodeMap[i] >= 0) {
@@ -150,6 +151,7 @@ ExtractedPiece FemBody::extractPiece(int piece) {
   relabelPieces(all);
   refreshStabilityBound();
   surfaceDirty_ = true;
+  ++topologyRevision_;
   forcesValid_ = false;
   change_ = MeshChange{};
   return out;

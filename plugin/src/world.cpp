@@ -6,16 +6,22 @@
 #include <sstream>
 
 #include "bullet_fracture/error.h"
+#include "fem_contact.h"
 
 namespace bf {
 
-World::World(const WorldDef& def) : def_(def) {
+World::World(const WorldDef& def) : def_(def), contact_(std::make_unique<detail::FemContact>()) {
   validateWorldDef(def_);
   if (def_.ground.enabled) def_.ground.normal.normalize();
 }
 
+World::~World() = default;
+World::World(World&&) noexcept = default;
+World& World::operator=(World&&) noexcept = default;
+
 FemBody& World::addBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
   bodies_.push_back(std::make_unique<FemBody>(std::move(mesh), def, source));
+  contact_->invalidate();
   return *bodies_.back();
 }
 
@@ -32,6 +38,7 @@ bool World::removeBody(const FemBody& body) {
   for (auto it = bodies_.begin(); it != bodies_.end(); ++it)
     if (it->get() == &body) {
       bodies_.erase(it);
+      contact_->invalidate();
       return true;
     }
   return false;
@@ -81,6 +88,7 @@ void World::stepImplicit(double dt, ForceContext& ctx) {
   for (long i = 0; i < n; ++i) {
     const double t = time_ + static_cast<double>(i) * hs;
     if (listener_ != nullptr) listener_->beforeSubstep(*this, t, hs);
+    contact_->apply(bodies_, def_.contact, hs, contactStats_);
     for (auto& b : bodies_) b->implicitStep(t, hs, def_.integrator, ctx);
     if (listener_ != nullptr) listener_->afterSubstep(*this, t, hs);
     ++substeps_;
@@ -133,6 +141,7 @@ void World::step(double dt) {
       const double t = start + static_cast<double>(i) * hs;
       bool changed = false;
       if (listener_ != nullptr) listener_->beforeSubstep(*this, t, hs);
+      contact_->apply(bodies_, def_.contact, hs, contactStats_);
       for (auto& b : bodies_) changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
       if (listener_ != nullptr) listener_->afterSubstep(*this, t, hs);
       ++i;

@@ -61,6 +61,11 @@ struct BodyDef {
   Vec3 angularVelocity{0.0, 0.0, 0.0};  ///< initial angular velocity about the centre of mass, rad/s
   std::vector<NodeConstraintDef> constraints;  ///< pinned or driven node regions
   FractureDef fracture;                 ///< fracture settings (used if the material can break)
+  /// Contact between this body's own pieces and across its cracks (WorldDef::contact), once
+  /// it has fractured or has more than one piece; a whole, unbroken body never tests itself
+  /// (its own folding is not detected). Contact with other bodies is on
+  /// whenever WorldDef::contact is.
+  bool selfContact = true;
 };
 
 /// A BodyDef with the defaults above (a 1000 kg/m^3, 1 MPa shear solid at the origin, at rest).

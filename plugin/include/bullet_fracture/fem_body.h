@@ -95,6 +95,7 @@ namespace detail {
 class Remesher;
 struct ForceLoopInput;
 class ImplicitSolver;
+class FemContact;
 }
 
 /// Per-node state. Rest positions and masses are rest data; the rest changes every substep.
@@ -287,6 +288,12 @@ class FemBody {
   const std::vector<std::uint8_t>& surfaceIsCrack() const;
   /// Element owning each surface() triangle.
   const std::vector<std::int32_t>& surfaceElement() const;
+  /// Counts changes of the topology (fracture passes or splits that changed the mesh, piece
+  /// extraction): equal values mean the same elements and nodes, so derived per-element data
+  /// (an adapter's broadphase, say) is still valid.
+  std::uint64_t topologyRevision() const { return topologyRevision_; }
+  /// Whether contact between this body's own pieces is on (BodyDef::selfContact).
+  bool selfContact() const { return selfContact_; }
 
  private:
   struct Constraint {
@@ -296,6 +303,7 @@ class FemBody {
 
   friend class detail::Remesher;
   friend class detail::ImplicitSolver;
+  friend class detail::FemContact;
 
   void computeStabilityBounds();
   double gershgorinRow(std::int32_t node) const;
@@ -329,6 +337,11 @@ class FemBody {
   bool forcesValid_ = false;  // Verlet reuses the force of the previous substep
   bool externalActive_ = false;
   Points external_;  // adapters' forces, newtons (3 x nNodes once active)
+  // FEM-FEM contact forces of the current substep, written by detail::FemContact.
+  bool contactActive_ = false;
+  Points contact_;
+  bool selfContact_ = true;
+  std::uint64_t topologyRevision_ = 0;
   // Plasticity: one entry per element, allocated only when the material is plastic.
   bool plastic_ = false;
   std::vector<Mat3> plasticStrain_;

@@ -12,6 +12,20 @@
 namespace bf {
 
 class World;
+namespace detail {
+class FemContact;
+}
+
+/// Running totals of the contact between FEM bodies and pieces (WorldDef::contact).
+struct FemContactStats {
+  long passes = 0;       ///< substeps that looked for contact (0 while nothing can touch)
+  long pairsTested = 0;  ///< tet pairs with overlapping boxes whose overlap was computed
+  long contacts = 0;     ///< tet pairs found overlapping (each substep counted)
+  long treeBuilds = 0;   ///< per-body AABB tree builds (first use and topology changes)
+  /// Largest overlap volume over the smaller tet's rest volume in the last pass,
+  /// dimensionless: how deep the contact lets bodies sink into each other.
+  double lastMaxOverlapRatio = 0.0;
+};
 
 /// Something coupled to the world substep by substep: an adapter that puts contact forces from
 /// another engine's bodies on the FEM nodes and moves those bodies under the reaction. The
@@ -35,6 +49,12 @@ class World {
  public:
   /// Validates `def` (throws bf::Error naming the field).
   explicit World(const WorldDef& def = defaultWorldDef());
+  /// Destructor (out of line: the contact module is private to the library).
+  ~World();
+  /// Not copyable (bodies are owned); movable.
+  World(World&&) noexcept;
+  /// Move assignment.
+  World& operator=(World&&) noexcept;
 
   /// Adds a body made from `mesh` (in its own frame) and `def`; throws bf::Error naming `source`
   /// for a bad mesh or field. The world owns the body; the reference stays valid until the
@@ -69,6 +89,8 @@ class World {
   std::int64_t substepCount() const { return substeps_; }
   /// Settings.
   const WorldDef& def() const { return def_; }
+  /// Running totals of the FEM-FEM contact.
+  const FemContactStats& contactStats() const { return contactStats_; }
   /// Bodies, in the order they were added.
   const std::vector<std::unique_ptr<FemBody>>& bodies() const { return bodies_; }
 
@@ -79,6 +101,8 @@ class World {
   WorldDef def_;
   std::vector<std::unique_ptr<FemBody>> bodies_;
   SubstepListener* listener_ = nullptr;
+  std::unique_ptr<detail::FemContact> contact_;
+  FemContactStats contactStats_;
   double time_ = 0.0;
   std::int64_t substeps_ = 0;
 };

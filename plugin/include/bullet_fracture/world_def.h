@@ -63,11 +63,26 @@ struct IntegratorDef {
   int cgMaxIterations = 1000;
 };
 
+/// Contact between FEM bodies and between the pieces of one body (method.md section 6): where
+/// two tetrahedra overlap, a penalty force proportional to the overlap volume acts at the
+/// overlap's centroid along the contact normal, equal and opposite on the two, with damping
+/// and Coulomb friction. The stiffness is set from the substep so the contact is stable by
+/// construction: for a pair of tets with masses m_a, m_b the force per unit penetration is at
+/// most stiffness * m_eff * (2/h)^2 (m_eff = m_a m_b / (m_a + m_b)), stiffness times the
+/// explicit stability bound of that mass on that spring.
+struct FemContactDef {
+  bool enabled = true;        ///< false: bodies and pieces pass through each other
+  double stiffness = 0.1;     ///< fraction of the substep's stability bound, (0, 1]
+  double dampingRatio = 0.3;  ///< damping ratio of the normal spring, [0, 1]
+  double friction = 0.5;      ///< Coulomb friction coefficient, dimensionless (>= 0)
+};
+
 /// Everything a World needs besides its bodies.
 struct WorldDef {
   Vec3 gravity{0.0, -9.81, 0.0};  ///< gravitational acceleration, m/s^2
   GroundDef ground;               ///< optional ground plane
   IntegratorDef integrator;       ///< time stepping
+  FemContactDef contact;          ///< contact between bodies and between pieces
   /// Inversion guard: elements whose det F falls below guardSingularValue^3 get their elastic
   /// force from the singular values of F clamped at this value, with a linear restoring term
   /// below it (after Irving, Teran & Fedkiw 2004), so an inverted element pushes back out.

@@ -23,8 +23,9 @@
 namespace bf::geometry {
 namespace {
 
-constexpr std::uint8_t kFirst = 0;   // face on the first cell's (the tet's) boundary
-constexpr std::uint8_t kSecond = 1;  // face on the second cell's boundary (a cap)
+// A face's owner: 0..3 for the first cell's (the tet's) face opposite that corner, in the
+// caller's corner numbering; kSecond + p for a cap made by the second cell's plane p.
+constexpr std::uint8_t kSecond = 4;
 
 template <int MaxFaces>
 struct Polyhedron {
@@ -61,7 +62,8 @@ void addLoopEntry(Polyhedron<M>& p, int& n, int vertex) {
 
 // Keeps the part of `in` with n . x - c <= 0, into `out`.
 template <int M>
-Clip clip(const Polyhedron<M>& in, const Vec3& n, double c, Polyhedron<M>& out) {
+Clip clip(const Polyhedron<M>& in, const Vec3& n, double c, std::uint8_t capOwner,
+          Polyhedron<M>& out) {
   using P = Polyhedron<M>;
   std::array<double, P::kMaxVertices> d;
   std::array<std::int8_t, P::kMaxVertices> cls;
@@ -199,7 +201,7 @@ Clip clip(const Polyhedron<M>& in, const Vec3& n, double c, Polyhedron<M>& out) 
       for (int q = 0; q < m; ++q) addLoopEntry(out, nl, ids[q]);
     }
     if (nl - begin >= 3) {
-      out.owner[out.nf] = kSecond;
+      out.owner[out.nf] = capOwner;
       out.start[++out.nf] = static_cast<std::int16_t>(nl);
     } else {
       nl = begin;
@@ -214,9 +216,9 @@ class Clipper {
  public:
   Polyhedron<M>& start() { return a_; }
   // Clips the live polyhedron; false once it is empty.
-  bool apply(const Vec3& n, double c) {
+  bool apply(const Vec3& n, double c, std::uint8_t capOwner = kSecond) {
     if (!cur_) return false;
-    switch (clip(*cur_, n, c, *spare_)) {
+    switch (clip(*cur_, n, c, capOwner, *spare_)) {
       case Clip::kUnchanged:
         return true;
       case Clip::kClipped:
@@ -244,7 +246,8 @@ bool tetPolyhedron(const Mat34& x, const Vec3& origin, Polyhedron<M>& p) {
   for (int k = 0; k < 4; ++k) c[k] = x.col(k) - origin;
   const double det = (c[1] - c[0]).dot((c[2] - c[0]).cross(c[3] - c[0]));
   if (!(std::abs(det) > 0.0)) return false;
-  if (det < 0.0) std::swap(c[2], c[3]);
+  const bool swapped = det < 0.0;
+  if (swapped) std::swap(c[2], c[3]);
   p.nv = 4;
   for (int k = 0; k < 4; ++k) p.v[k] = c[k];
   static constexpr std::int16_t kFaces[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
@@ -252,15 +255,17 @@ bool tetPolyhedron(const Mat34& x, const Vec3& origin, Polyhedron<M>& p) {
   for (int f = 0; f < 4; ++f) {
     p.start[f] = static_cast<std::int16_t>(3 * f);
     for (int j = 0; j < 3; ++j) p.loop[3 * f + j] = kFaces[f][j];
-    p.owner[f] = kFirst;
+    // Face f is opposite (swapped) corner f: corners 2 and 3 trade places if swapped.
+    p.owner[f] = static_cast<std::uint8_t>(swapped && f >= 2 ? 5 - f : f);
   }
   p.start[4] = 12;
   return true;
 }
 
-// Volume, centroid (plus `origin`) and the area vectors of the first cell's faces.
+// Volume, centroid (plus `origin`) and the area vectors of the first cell's faces; with
+// `faces`, also the area vector of every source face (owner indices 0 .. 7).
 template <int M>
-Overlap integrate(const Polyhedron<M>& p, const Vec3& origin) {
+Overlap integrate(const Polyhedron<M>& p, const Vec3& origin, TetPairFaceAreas* faces = nullptr) {
   Overlap o;
   const Vec3 ref = p.v[p.loop[0]];
   double vol6 = 0.0;
@@ -277,7 +282,13 @@ Overlap integrate(const Polyhedron<M>& p, const Vec3& origin) {
       moment += v6 * (a + b + c);
       area += (b - a).cross(c - a);
     }
-    if (p.owner[f] == kFirst) grad += 0.5 * area;
+    if (p.owner[f] < kSecond) grad += 0.5 * area;
+    if (faces != nullptr) {
+      if (p.owner[f] < kSecond)
+        faces->first[p.owner[f]] += 0.5 * area;
+      else if (p.owner[f] < kSecond + 4)
+        faces->second[p.owner[f] - kSecond] += 0.5 * area;
+    }
   }
   if (!(vol6 > 0.0)) return o;
   o.volume = vol6 / 6.0;
@@ -293,12 +304,15 @@ bool tetPlanes(const Mat34& x, const Vec3& origin, std::array<Vec3, 4>& n,
   for (int k = 0; k < 4; ++k) y[k] = x.col(k) - origin;
   const double det = (y[1] - y[0]).dot((y[2] - y[0]).cross(y[3] - y[0]));
   if (!(std::abs(det) > 0.0)) return false;
-  if (det < 0.0) std::swap(y[2], y[3]);
+  const bool swapped = det < 0.0;
+  if (swapped) std::swap(y[2], y[3]);
   static constexpr int kFaces[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
-  for (int f = 0; f < 4; ++f) {
-    const Vec3& a = y[kFaces[f][0]];
-    const Vec3& b = y[kFaces[f][1]];
-    const Vec3& q = y[kFaces[f][2]];
+  for (int g = 0; g < 4; ++g) {
+    // Plane f is the face opposite corner f of the caller's numbering.
+    const int f = swapped && g >= 2 ? 5 - g : g;
+    const Vec3& a = y[kFaces[g][0]];
+    const Vec3& b = y[kFaces[g][1]];
+    const Vec3& q = y[kFaces[g][2]];
     const Vec3 cr = (b - a).cross(q - a);
     const double len = cr.norm();
     if (!(len > 0.0)) return false;
@@ -313,6 +327,11 @@ constexpr int kSmall = 16;  // tet, tet-tet (8 faces at most), tet-box (10), tet
 }  // namespace
 
 Overlap tetTetOverlap(const Mat34& first, const Mat34& second) {
+  return tetTetOverlap(first, second, nullptr);
+}
+
+Overlap tetTetOverlap(const Mat34& first, const Mat34& second, TetPairFaceAreas* faces) {
+  if (faces != nullptr) *faces = TetPairFaceAreas{};
   // Disjoint bounding boxes: nothing to clip.
   const Vec3 lo1 = first.rowwise().minCoeff(), hi1 = first.rowwise().maxCoeff();
   const Vec3 lo2 = second.rowwise().minCoeff(), hi2 = second.rowwise().maxCoeff();
@@ -323,8 +342,10 @@ Overlap tetTetOverlap(const Mat34& first, const Mat34& second) {
   Clipper<kSmall> clipper;
   if (!tetPolyhedron(first, origin, clipper.start()) || !tetPlanes(second, origin, n, c)) return {};
   for (int f = 0; f < 4; ++f)
-    if (!clipper.apply(n[f], c[f])) return {};
-  return integrate(clipper.result(), origin);
+    if (!clipper.apply(n[f], c[f], static_cast<std::uint8_t>(kSecond + f))) return {};
+  const Overlap o = integrate(clipper.result(), origin, faces);
+  if (faces != nullptr && !(o.volume > 0.0)) *faces = TetPairFaceAreas{};
+  return o;
 }
 
 Overlap tetHalfspaceOverlap(const Mat34& tet, const Vec3& normal, double offset) {

@@ -17,6 +17,8 @@
 /// polyhedron is computed relative to the tet's first corner, so the round-off follows the
 /// cells' size, not their distance from the origin.
 
+#include <array>
+
 #include "bullet_fracture/geometry/convex_polytope.h"
 #include "bullet_fracture/types.h"
 
@@ -29,6 +31,17 @@ struct Overlap {
   Vec3 gradient{0.0, 0.0, 0.0};  ///< d(volume)/d(translation of the first cell), m^2
 };
 
+/// Area vectors (m^2) of the overlap polyhedron's faces by the tet face they lie on, for
+/// tetTetOverlap(): first[k] is the sum of (area * outward unit normal) of the polyhedron's
+/// faces on the first tet's face opposite its corner k, second[k] the same for the second
+/// tet. Zero where no face lies there. Since the polyhedron is closed, the eight vectors sum
+/// to zero, and the sum of first[k] is Overlap::gradient. Telling which of these faces lie on
+/// a body's boundary gives the contact normal between two tessellated bodies.
+struct TetPairFaceAreas {
+  std::array<Vec3, 4> first{Vec3::Zero(), Vec3::Zero(), Vec3::Zero(), Vec3::Zero()};   ///< m^2
+  std::array<Vec3, 4> second{Vec3::Zero(), Vec3::Zero(), Vec3::Zero(), Vec3::Zero()};  ///< m^2
+};
+
 /// Most faces the overlap polyhedron of tetPolytopeOverlap() may have: 4 from the tet plus one
 /// per polytope face that actually cuts it. More throws bf::Error.
 inline constexpr int kMaxPolytopeOverlapFaces = 128;
@@ -37,6 +50,9 @@ inline constexpr int kMaxPolytopeOverlapFaces = 128;
 /// round-off: the volume and centroid of (a, b) equal those of (b, a), and the gradients are
 /// opposite.
 Overlap tetTetOverlap(const Mat34& first, const Mat34& second);
+/// tetTetOverlap(first, second), also writing the area vector of every tet face the overlap
+/// touches into `*faces` (all zero if the tets do not overlap; nullptr: not wanted).
+Overlap tetTetOverlap(const Mat34& first, const Mat34& second, TetPairFaceAreas* faces);
 
 /// Overlap of a tetrahedron (3x4, m) with the half-space {x : normal . x <= offset}. `normal`
 /// must be a non-zero vector (it is normalised; `offset` is in metres times |normal|).

@@ -1,0 +1,293 @@
+// FEM-FEM contact forces from tet-tet overlap volumes (fem_contact.h).
+#include "fem_contact.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "bullet_fracture/geometry/overlap.h"
+#include "bullet_fracture/world.h"
+
+namespace bf::detail {
+namespace {
+
+Mat34 corners(const FemBody& b, std::int32_t e) {
+  const Tet& t = b.rest().tets[static_cast<std::size_t>(e)];
+  Mat34 x;
+  for (int k = 0; k < 4; ++k) x.col(k) = b.nodes().positions.col(t[k]);
+  return x;
+}
+
+double largestFaceArea(const Mat34& x) {
+  static constexpr int kFaces[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  double best = 0.0;
+  for (const auto& f : kFaces) {
+    const Vec3 a = x.col(f[1]) - x.col(f[0]), c = x.col(f[2]) - x.col(f[0]);
+    best = std::max(best, 0.5 * a.cross(c).norm());
+  }
+  return best;
+}
+
+// Outward unit normal and offset (n . x on the face, metres) of the face opposite corner k.
+void facePlane(const Mat34& x, int k, Vec3& n, double& c) {
+  static constexpr int kFaces[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  const Vec3 p = x.col(kFaces[k][0]);
+  n = (x.col(kFaces[k][1]) - p).cross(x.col(kFaces[k][2]) - p);
+  if (n.dot(x.col(k) - p) > 0.0) n = -n;  // away from the opposite corner
+  const double len = n.norm();
+  n = len > 0.0 ? Vec3(n / len) : Vec3::Zero();
+  c = n.dot(p);
+}
+
+bool shareNode(const Tet& a, const Tet& b) {
+  for (std::int32_t u : a)
+    for (std::int32_t v : b)
+      if (u == v) return true;
+  return false;
+}
+
+}  // namespace
+
+void FemContact::refresh(BodyCache& c, const FemBody& body) {
+  const auto ne = static_cast<std::size_t>(body.elementCount());
+  const auto& tets = body.rest().tets;
+  c.body = &body;
+  c.revision = body.topologyRevision();
+  c.built = false;
+  c.boundaryFaces.assign(ne, 0);
+  std::vector<std::uint8_t> onBoundary(static_cast<std::size_t>(body.nodeCount()), 0);
+  const auto& surface = body.surface();
+  const auto& owner = body.surfaceElement();
+  for (std::size_t f = 0; f < surface.size(); ++f) {
+    const Tri& tri = surface[f];
+    const Tet& t = tets[static_cast<std::size_t>(owner[f])];
+    for (int k = 0; k < 4; ++k)
+      if (std::find(tri.begin(), tri.end(), t[k]) == tri.end())
+        c.boundaryFaces[static_cast<std::size_t>(owner[f])] |= static_cast<std::uint8_t>(1u << k);
+    for (std::int32_t v : tri) onBoundary[static_cast<std::size_t>(v)] = 1;
+  }
+  c.tets.clear();
+  for (std::size_t e = 0; e < ne; ++e) {
+    bool any = false;
+    for (std::int32_t v : tets[e]) any = any || onBoundary[static_cast<std::size_t>(v)] != 0;
+    if (any) c.tets.push_back(static_cast<std::int32_t>(e));
+  }
+  c.boxes.resize(c.tets.size());
+}
+
+void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
+                       const FemContactDef& def, double h, FemContactStats& stats) {
+  const std::size_t nb = bodies.size();
+  // Contact forces are recomputed from scratch every substep.
+  for (const auto& b : bodies)
+    if (b->contactActive_) b->contact_.setZero();
+  if (!def.enabled) return;
+  self_.resize(nb);
+  std::vector<std::uint8_t>& self = self_;
+  bool any = nb >= 2;
+  for (std::size_t i = 0; i < nb; ++i) {
+    const FemBody& b = *bodies[i];
+    self[i] = b.selfContact() && (b.pieceCount() > 1 || b.fractureStats().events > 0) ? 1 : 0;
+    any = any || self[i] != 0;
+  }
+  if (!any) return;
+  ++stats.passes;
+  stats.lastMaxOverlapRatio = 0.0;
+
+  cache_.resize(nb);
+  for (std::size_t i = 0; i < nb; ++i) {
+    BodyCache& c = cache_[i];
+    const FemBody& b = *bodies[i];
+    if (c.body != &b || c.revision != b.topologyRevision() || c.boundaryFaces.size() !=
+        static_cast<std::size_t>(b.elementCount()))
+      refresh(c, b);
+    for (std::size_t k = 0; k < c.tets.size(); ++k) c.boxes[k] = geometry::aabbOf(corners(b, c.tets[k]));
+    if (c.built) {
+      c.tree.refit(c.boxes);
+    } else {
+      c.tree.build(c.boxes);
+      c.built = true;
+      ++stats.treeBuilds;
+    }
+  }
+
+  for (std::size_t i = 0; i < nb; ++i) {
+    FemBody& a = *bodies[i];
+    const BodyCache& ca = cache_[i];
+    for (std::size_t j = i + 1; j < nb; ++j) {
+      FemBody& b = *bodies[j];
+      const BodyCache& cb = cache_[j];
+      if (!ca.tree.bounds().overlaps(cb.tree.bounds())) continue;
+      ca.tree.pairs(cb.tree, [&](std::int32_t p, std::int32_t q) {
+        gather(a, ca, ca.tets[static_cast<std::size_t>(p)], b, cb, cb.tets[static_cast<std::size_t>(q)],
+               stats);
+      });
+      resolve(a, b, def, h, stats);
+    }
+    if (self[i] == 0) continue;
+    const auto& tets = a.rest().tets;
+    ca.tree.selfPairs(
+        [&](std::int32_t p, std::int32_t q) {
+          gather(a, ca, ca.tets[static_cast<std::size_t>(p)], a, ca, ca.tets[static_cast<std::size_t>(q)],
+                 stats);
+        },
+        [&](std::int32_t p, std::int32_t q) {
+          return !shareNode(tets[static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(p)])],
+                            tets[static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(q)])]);
+        });
+    resolve(a, a, def, h, stats);
+  }
+}
+
+void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ea, const FemBody& b,
+                        const BodyCache& cb, std::int32_t eb, FemContactStats& stats) {
+  ++stats.pairsTested;
+  const Mat34 xa = corners(a, ea), xb = corners(b, eb);
+  geometry::TetPairFaceAreas faces;
+  const geometry::Overlap o = geometry::tetTetOverlap(xa, xb, &faces);
+  if (!(o.volume > 0.0)) return;
+  // Contact normal: the overlap's faces on the two bodies' boundaries (see fem_contact.h).
+  std::uint8_t fa = ca.boundaryFaces[static_cast<std::size_t>(ea)];
+  std::uint8_t fb = cb.boundaryFaces[static_cast<std::size_t>(eb)];
+  if (fa != 0 && fb != 0) {
+    // A boundary face of A lying in a boundary face of B with the same outward normal (two
+    // flush sides) is where both bodies end, not where one pushes into the other: its area
+    // vector cancels against the opposite flush side only in the sum over pairs.
+    const double tol = 1e-9 * (xa.cwiseAbs().maxCoeff() + xb.cwiseAbs().maxCoeff() +
+                               std::sqrt(largestFaceArea(xa)));
+    for (int k = 0; k < 4; ++k) {
+      if (!(fa & (1u << k))) continue;
+      Vec3 nk;
+      double ck;
+      facePlane(xa, k, nk, ck);
+      for (int m = 0; m < 4; ++m) {
+        if (!(fb & (1u << m))) continue;
+        Vec3 nm;
+        double cm;
+        facePlane(xb, m, nm, cm);
+        if (nk.dot(nm) > 1.0 - 1e-9 && std::abs(ck - cm) <= tol) {
+          fa = static_cast<std::uint8_t>(fa & ~(1u << k));
+          fb = static_cast<std::uint8_t>(fb & ~(1u << m));
+        }
+      }
+    }
+  }
+  Hit hit;
+  hit.ea = ea;
+  hit.eb = eb;
+  hit.volume = o.volume;
+  hit.centroid = o.centroid;
+  hit.gradient = o.gradient;
+  hit.normal = Vec3::Zero();
+  for (int k = 0; k < 4; ++k) {
+    if (fa & (1u << k)) hit.normal += faces.first[static_cast<std::size_t>(k)];
+    if (fb & (1u << k)) hit.normal -= faces.second[static_cast<std::size_t>(k)];
+  }
+  hits_.push_back(hit);
+}
+
+void FemContact::resolve(FemBody& a, FemBody& b, const FemContactDef& def, double h,
+                         FemContactStats& stats) {
+  if (hits_.empty()) return;
+  // The pair of bodies' normal: the boundary area vectors of all their overlaps (exact for a
+  // flat patch), for the overlaps that touch no boundary face themselves.
+  Vec3 total = Vec3::Zero(), totalGradient = Vec3::Zero();
+  for (const Hit& hit : hits_) {
+    total += hit.normal;
+    totalGradient += hit.gradient;
+  }
+  for (FemBody* body : {&a, &b}) {
+    if (!body->contactActive_ || body->contact_.cols() != body->nodes().positions.cols()) {
+      const Eigen::Index old = body->contactActive_ ? body->contact_.cols() : 0;
+      body->contact_.conservativeResize(3, body->nodes().positions.cols());
+      if (body->contact_.cols() > old) body->contact_.rightCols(body->contact_.cols() - old).setZero();
+      body->contactActive_ = true;
+    }
+    body->forcesValid_ = false;
+  }
+  const double omega = 2.0 / h;  // explicit stability bound of a spring on m_eff, rad/s
+  // Pass 1: each overlap's normal, corner weights and reduced mass; each node's share of the
+  // pairs pulling on it (the Gershgorin row sum of the pairs' coupling, w_k sum_j |w_j| = 2 w_k,
+  // times m_eff: kg).
+  std::vector<double>& loadA = load_[0];
+  std::vector<double>& loadB = &a == &b ? load_[0] : load_[1];
+  loadA.resize(static_cast<std::size_t>(a.nodeCount()), 0.0);
+  loadB.resize(static_cast<std::size_t>(b.nodeCount()), 0.0);
+  for (Hit& hit : hits_) {
+    const double size2 = std::pow(hit.volume, 2.0 / 3.0);
+    Vec3 n = hit.normal;
+    if (!(n.norm() > 1e-3 * size2)) n = total;
+    if (!(n.norm() > 1e-3 * size2)) n = hit.gradient;
+    if (!(n.norm() > 0.0)) n = totalGradient;
+    hit.meff = 0.0;
+    if (!(n.norm() > 0.0)) continue;
+    hit.normal = n.normalized();
+    const Mat34 xa = corners(a, hit.ea), xb = corners(b, hit.eb);
+    hit.aRef = std::min(largestFaceArea(xa), largestFaceArea(xb));
+    if (!(hit.aRef > 0.0)) continue;
+    const double va0 = a.rest().volume[static_cast<std::size_t>(hit.ea)];
+    const double vb0 = b.rest().volume[static_cast<std::size_t>(hit.eb)];
+    stats.lastMaxOverlapRatio = std::max(stats.lastMaxOverlapRatio, hit.volume / std::min(va0, vb0));
+    const double ma = a.material().density * va0, mb = b.material().density * vb0;
+    hit.meff = ma * mb / (ma + mb);
+    hit.wa = geometry::barycentricCoordinates(xa, hit.centroid);
+    hit.wb = geometry::barycentricCoordinates(xb, hit.centroid);
+    const Tet& ta = a.rest().tets[static_cast<std::size_t>(hit.ea)];
+    const Tet& tb = b.rest().tets[static_cast<std::size_t>(hit.eb)];
+    for (int k = 0; k < 4; ++k) {
+      loadA[static_cast<std::size_t>(ta[k])] += 2.0 * hit.wa[k] * hit.meff;
+      loadB[static_cast<std::size_t>(tb[k])] += 2.0 * hit.wb[k] * hit.meff;
+    }
+  }
+  // A node under many overlaps would see their stiffness and damping add up past its own
+  // stability bound. A pair is scaled by min over its corners of min(1, budget m_node / load),
+  // so on every node the pairs' stiffness adds up to at most beta m_node (2/h)^2 (half the
+  // bound, or less so that their damping adds up to at most h c / m = 0.5).
+  const double beta = def.dampingRatio > 0.0
+                          ? std::min(0.5, std::sqrt(def.stiffness) / (8.0 * def.dampingRatio))
+                          : 0.5;
+  const double budget = beta / def.stiffness;
+  const auto scaleOf = [budget](const FemBody& body, const std::vector<double>& load, const Tet& t) {
+    double sc = 1.0;
+    for (std::int32_t v : t) {
+      const double l = load[static_cast<std::size_t>(v)];
+      if (l > 0.0) sc = std::min(sc, budget * body.nodes().mass[v] / l);
+    }
+    return sc;
+  };
+  // Pass 2: the forces.
+  for (const Hit& hit : hits_) {
+    if (!(hit.meff > 0.0)) continue;
+    ++stats.contacts;
+    const Tet& ta = a.rest().tets[static_cast<std::size_t>(hit.ea)];
+    const Tet& tb = b.rest().tets[static_cast<std::size_t>(hit.eb)];
+    const double scale = std::min(scaleOf(a, loadA, ta), scaleOf(b, loadB, tb));
+    const Vec3& nhat = hit.normal;
+    Vec3 vrel = Vec3::Zero();
+    for (int k = 0; k < 4; ++k)
+      vrel += hit.wa[k] * a.nodes().velocities.col(ta[k]) - hit.wb[k] * b.nodes().velocities.col(tb[k]);
+    const double vn = vrel.dot(nhat);  // > 0: approaching
+    const double m = scale * hit.meff;
+    const double kEff = def.stiffness * m * omega * omega;
+    const double damping = 2.0 * def.dampingRatio * std::sqrt(def.stiffness) * omega * m;
+    const double fn = kEff / hit.aRef * hit.volume + damping * vn;
+    if (!(fn > 0.0)) continue;
+    Vec3 force = -fn * nhat;  // on A
+    const Vec3 vt = vrel - vn * nhat;
+    const double vtn = vt.norm();
+    // At most a quarter of the impulse that would stop the sliding of m / budget in this
+    // substep, so the pairs on a node together cannot reverse its sliding either.
+    if (vtn > 0.0 && def.friction > 0.0)
+      force -= std::min(def.friction * fn, 0.25 * m / budget * vtn / h) / vtn * vt;
+    for (int k = 0; k < 4; ++k) {
+      a.contact_.col(ta[k]) += hit.wa[k] * force;
+      b.contact_.col(tb[k]) -= hit.wb[k] * force;
+    }
+  }
+  for (const Hit& hit : hits_) {
+    for (std::int32_t v : a.rest().tets[static_cast<std::size_t>(hit.ea)]) loadA[static_cast<std::size_t>(v)] = 0.0;
+    for (std::int32_t v : b.rest().tets[static_cast<std::size_t>(hit.eb)]) loadB[static_cast<std::size_t>(v)] = 0.0;
+  }
+  hits_.clear();
+}
+
+}  // namespace bf::detail

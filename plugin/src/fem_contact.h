@@ -1,0 +1,92 @@
+#pragma once
+// FEM-FEM contact (method.md section 6): penalty forces from the overlap volume of tet pairs,
+// between bodies and between the pieces of one fractured body. Internal to the library; the
+// world owns one and calls it before every substep.
+
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+#include "bullet_fracture/fem_body.h"
+#include "bullet_fracture/geometry/aabb_tree.h"
+#include "bullet_fracture/world_def.h"
+
+namespace bf {
+struct FemContactStats;
+}
+
+namespace bf::detail {
+
+/// Finds the overlapping tet pairs with one AABB tree per body over its contact tets (tets
+/// with a node on the boundary), refitted every substep and rebuilt only when the body's
+/// topology changed, and writes each body's contact forces for the coming substep.
+///
+/// The force of a pair (tet a of body A, tet b of body B) with overlap volume V:
+///   n   = sum of the overlap's area vectors on a's faces that lie on A's boundary, minus
+///         those on b's faces on B's boundary, leaving out faces where the two boundaries are
+///         flush (the gradient of V under translating the whole body A; per-tet gradients
+///         would include the faces shared inside a body, which cancel only in the sum over
+///         pairs and bend each pair's direction); for an overlap that touches no boundary
+///         (a pair just inside a contact patch) the sum of n over all overlaps of the two
+///         bodies, which is exact for a flat patch;
+///   f_n = k V + c v_n >= 0 on A along -n/|n|, with k = stiffness m (2/h)^2 / A_ref, A_ref
+///         the smaller of the two tets' largest current face area (so dF/d(depth) <= stiffness
+///         m (2/h)^2), c = 2 zeta sqrt(stiffness) (2/h) m and v_n the approach speed at the
+///         centroid; m = s m_eff, m_eff the tets' reduced mass and s <= 1 the largest factor
+///         that keeps, at every corner node, the sum over its pairs of 2 w m (w its barycentric
+///         weight; a Gershgorin bound of the pairs' coupling) within budget = beta / stiffness
+///         times the node's mass, beta = min(0.5, sqrt(stiffness) / (8 zeta)): many overlaps
+///         on one node cannot add up past half its stability bound, nor their damping past
+///         h c / m = 0.5;
+///   f_t = min(mu f_n, m |v_t| / (4 h budget)) against the tangential relative velocity
+///         there (the cap keeps the pairs on a node from reversing its sliding in a substep);
+/// applied at the overlap's centroid, spread over each tet's corners by barycentric weights,
+/// equal and opposite on B: linear and angular momentum are conserved exactly.
+class FemContact {
+ public:
+  /// Writes the contact forces of the coming substep of length `h` (seconds) into every
+  /// body's contact buffer (zeroing the previous ones) and adds to `stats`. With contact
+  /// disabled, or nothing that could touch (one body that has not fractured), it only clears.
+  void apply(const std::vector<std::unique_ptr<FemBody>>& bodies, const FemContactDef& def,
+             double h, FemContactStats& stats);
+  /// Forgets every body's cached trees (the world's body list changed).
+  void invalidate() { cache_.clear(); }
+
+ private:
+  struct BodyCache {
+    const FemBody* body = nullptr;
+    std::uint64_t revision = 0;
+    bool built = false;
+    std::vector<std::int32_t> tets;           // contact tets: a node on the boundary
+    std::vector<std::uint8_t> boundaryFaces;  // per element: bit k = face opposite k on boundary
+    std::vector<geometry::Aabb> boxes;        // per contact tet, current
+    geometry::AabbTree tree;
+  };
+
+  // One overlapping tet pair of the body pair being resolved.
+  struct Hit {
+    std::int32_t ea = 0, eb = 0;  // elements of the first and second body
+    double volume = 0.0;          // overlap volume, m^3
+    Vec3 centroid;                // overlap centroid, metres
+    Vec3 normal;                  // boundary area vector (see above), m^2
+    Vec3 gradient;                // d volume / d translation of ea, m^2
+    double meff = 0.0;            // reduced mass of the two tets, kg (0: no force)
+    double aRef = 0.0;            // smaller of the tets' largest face areas, m^2
+    Eigen::Vector4d wa = Eigen::Vector4d::Zero();  // barycentric weights of the centroid in ea
+    Eigen::Vector4d wb = Eigen::Vector4d::Zero();  // and in eb
+  };
+
+  void refresh(BodyCache& c, const FemBody& body);
+  // Computes the overlap of (ea, eb) and records it if non-empty.
+  void gather(const FemBody& a, const BodyCache& ca, std::int32_t ea, const FemBody& b,
+              const BodyCache& cb, std::int32_t eb, FemContactStats& stats);
+  // Turns the recorded overlaps between a and b into forces, then forgets them.
+  void resolve(FemBody& a, FemBody& b, const FemContactDef& def, double h, FemContactStats& stats);
+
+  std::vector<BodyCache> cache_;
+  std::vector<Hit> hits_;          // overlaps of the body pair being resolved (reused)
+  std::vector<double> load_[2];    // per node of the two bodies: sum of w^2 m_eff, kg
+  std::vector<std::uint8_t> self_;  // per body: self-contact on this pass
+};
+
+}  // namespace bf::detail
