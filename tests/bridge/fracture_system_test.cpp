@@ -90,6 +90,29 @@ TEST(FractureSystem, BodyFallsWithTheWorldsGravityAndItsBoundsFollowIt) {
   EXPECT_GE(blo.y(), lo.y() - 0.1);  // within Bullet's contact-threshold padding
 }
 
+// Two fracture bodies in one Bullet world collide through the FEM-FEM contact: they bounce
+// apart, and their total momentum is conserved (the pair forces are equal and opposite).
+TEST(FractureSystem, TwoFractureBodiesCollide) {
+  test::BulletScene s(btVector3(0, 0, 0));
+  FractureSystem system(s.world);
+  FractureBodyDef left = softBox(0.0), right = softBox(0.02);
+  left.body.material = right.body.material = materialFromYoung(1000, 1e6, 0.3);
+  left.body.position.x() = -0.06;
+  left.body.velocity = Vec3(1.0, 0.0, 0.0);
+  right.body.position.x() = 0.06;
+  right.body.velocity = Vec3(-1.0, 0.0, 0.0);
+  FractureBody& a = system.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), left);
+  FractureBody& b = system.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), right);
+  for (int i = 0; i < 12; ++i) s.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / 240.0));
+  const Vec3 p = a.fem().linearMomentum() + b.fem().linearMomentum();
+  EXPECT_LE(p.norm(), 1e-10 * a.fem().totalMass());
+  EXPECT_LT(a.fem().linearMomentum().x(), 0.0) << "no rebound";
+  EXPECT_GT(b.fem().linearMomentum().x(), 0.0);
+  EXPECT_LT(a.fem().centerOfMass().x(), b.fem().centerOfMass().x());
+  // Free flight would have carried A's centre to +0.14 m, through B.
+  EXPECT_LT(a.fem().centerOfMass().x(), -0.04);
+}
+
 TEST(FractureSystem, RaysHitTheSurface) {
   test::BulletScene s;
   FractureSystem system(s.world);

@@ -82,6 +82,8 @@ struct FractureSystemDef {
   bf::IntegratorDef integrator;     ///< the FEM's substeps inside each Bullet substep
   double guardSingularValue = 0.6;  ///< inversion guard (bf::WorldDef)
   ContactDef contact;               ///< FEM-rigid contact
+  /// Contact between fracture bodies and between the pieces of one (bf::WorldDef::contact).
+  bf::FemContactDef femContact;
   ShardDef shards;                  ///< rigid hand-off
   int collisionGroup = btBroadphaseProxy::DefaultFilter;  ///< broadphase group of fracture bodies
   int collisionMask = btBroadphaseProxy::AllFilter;       ///< broadphase mask of fracture bodies
