@@ -401,6 +401,35 @@ TEST(FemBody, ExtractPieceConservesMassAndMomentumAndLeavesAWorkingBody) {
   EXPECT_THROW(body.extractPiece(3), Error);
 }
 
+// External forces written before a split added nodes: extraction keeps the old nodes' forces
+// (renumbered), gives the nodes added since then none, and reads nothing past the buffer.
+TEST(FemBody, ExtractPieceKeepsExternalForcesWrittenBeforeASplit) {
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e5, 0.3);
+  FemBody body(twoBoxes(), def);
+  Points& f = body.externalForces();
+  for (Eigen::Index i = 0; i < f.cols(); ++i) f.col(i) = Vec3(double(i), 1.0, -double(i));
+  const Eigen::Index written = f.cols();
+  // Split the big box's centre node (0, 0, 0) along x: it gets a twin.
+  int centre = -1;
+  for (int i = 0; i < body.nodeCount(); ++i)
+    if (body.nodes().positions.col(i).norm() < 1e-12) centre = i;
+  ASSERT_GE(centre, 0);
+  ASSERT_TRUE(body.splitNode(centre, Vec3(1.0, 0.0, 0.0)));
+  ASSERT_GT(body.nodeCount(), written);
+  const int small = body.pieces()[0].tets < body.pieces()[1].tets ? 0 : 1;
+  const ExtractedPiece piece = body.extractPiece(small);
+  const Points& g = body.externalForces();
+  ASSERT_EQ(g.cols(), body.nodeCount());
+  for (std::size_t i = 0; i < piece.nodeMap.size(); ++i) {
+    const std::int32_t j = piece.nodeMap[i];
+    if (j < 0) continue;
+    const Vec3 expected = static_cast<Eigen::Index>(i) < written
+                              ? Vec3(double(i), 1.0, -double(i))
+                              : Vec3::Zero();
+    EXPECT_EQ(Vec3(g.col(j)), expected) << "node " << i;
+  }
+}
 
 TEST(FemBody, ExtractPieceOfAPlasticBodyCarriesItsPlasticState) {
   BodyDef def = defaultBodyDef();

@@ -12,8 +12,10 @@ namespace {
 // Keeps the columns of `m` whose map entry is >= 0, in order (map[i] is the new index).
 template <typename M>
 void compactColumns(M& m, const std::vector<std::int32_t>& map, Eigen::Index kept) {
-  M out(m.rows(), kept);
-  for (std::size_t i = 0; i < map.size(); ++i)
+  // A force buffer may be shorter than the node count (nodes fracture added since it was last
+  // written carry no force): those columns come out zero.
+  M out = M::Zero(m.rows(), kept);
+  for (std::size_t i = 0; i < map.size() && static_cast<Eigen::Index>(i) < m.cols(); ++i)
     if (map[i] >= 0) out.col(map[i]) = m.col(static_cast<Eigen::Index>(i));
   m = std::move(out);
 }
