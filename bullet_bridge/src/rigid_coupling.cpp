@@ -383,7 +383,11 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
       bodies_[bi]->fem().clearExternalForces();
       hadForces_[bi] = 0;
     }
-  const double kappa = def_.contact.stiffness * 4.0 / (h * h);
+  // The springs are set from the longest substep seen so far, not the current one: a spring
+  // stiffened when fracture shortens the substep would turn the depth its nodes already have
+  // into new energy (4x for a halved substep). A softer spring than the bound is still stable.
+  hStiffness_ = std::max(hStiffness_, h);
+  const double kappa = def_.contact.stiffness * 4.0 / (hStiffness_ * hStiffness_);
   const double kinetic = def_.contact.kineticRatio;
   active_ = 0;
   for (Candidate& c : candidates_) {

@@ -119,6 +119,7 @@ class RigidCoupling : public bf::SubstepListener {
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
   int active_ = 0;
+  double hStiffness_ = 0.0;  // longest substep seen: sets the contact springs (see beforeSubstep)
 };
 
 BF_BULLET_END

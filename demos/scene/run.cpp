@@ -122,6 +122,9 @@ std::vector<PieceInfo> piecesWithoutMotion(const FemBody& b) {
 }
 
 void finalState(const World& w, bool healthy, RunSummary& s) {
+  s.contactPasses = w.contactStats().passes;
+  s.contactPairsTested = w.contactStats().pairsTested;
+  s.contactPairs = w.contactStats().contacts;
   s.piecesFinal = 0;
   s.fractureEvents = s.elementsSplit = s.fracturePasses = 0;
   s.pieces.clear();
@@ -466,6 +469,9 @@ json summaryToJson(const RunSummary& s) {
               {"fracture_events", s.fractureEvents},
               {"elements_split", s.elementsSplit},
               {"fracture_passes", s.fracturePasses},
+              {"contact_passes", s.contactPasses},
+              {"contact_pairs_tested", s.contactPairsTested},
+              {"contact_pairs", s.contactPairs},
               {"bodies", bodies},
               {"pieces", pieces},
               {"rigid_shards", s.rigidShards},

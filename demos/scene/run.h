@@ -89,6 +89,9 @@ struct RunSummary {
   long fractureEvents = 0;         ///< node splits over all bodies
   long elementsSplit = 0;          ///< element bisections over all bodies
   long fracturePasses = 0;         ///< fracture passes over all bodies
+  long contactPasses = 0;          ///< substeps that ran the FEM-FEM contact (FemContactStats)
+  long contactPairsTested = 0;     ///< tet pairs whose overlap was computed
+  long contactPairs = 0;           ///< tet pairs found overlapping
   std::vector<BodySummary> bodies; ///< per body, in scene order
   /// Bullet path only (scenes with rigid_bodies; otherwise 0, empty, and the FEM momentum):
   int rigidShards = 0;             ///< pieces of FEM bodies handed to Bullet as rigid bodies

@@ -38,6 +38,27 @@ void facePlane(const Mat34& x, int k, Vec3& n, double& c) {
   c = n.dot(p);
 }
 
+// True if a face plane of one tet has all of the other's corners on its outer side (or on it,
+// up to round-off): they cannot overlap. A cheap test before clipping, which catches the
+// common case of tets that only touch, as across a fresh crack.
+bool separatedByAFace(const Mat34& x, const Mat34& y) {
+  const double tol = 1e-12 * (x.cwiseAbs().maxCoeff() + y.cwiseAbs().maxCoeff());
+  for (int side = 0; side < 2; ++side) {
+    const Mat34& p = side == 0 ? x : y;
+    const Mat34& q = side == 0 ? y : x;
+    for (int k = 0; k < 4; ++k) {
+      Vec3 n;
+      double c;
+      facePlane(p, k, n, c);
+      if (!(n.squaredNorm() > 0.0)) continue;
+      bool allOut = true;
+      for (int j = 0; j < 4 && allOut; ++j) allOut = n.dot(q.col(j)) - c >= -tol;
+      if (allOut) return true;
+    }
+  }
+  return false;
+}
+
 bool shareNode(const Tet& a, const Tet& b) {
   for (std::int32_t u : a)
     for (std::int32_t v : b)
@@ -55,22 +76,37 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
   c.built = false;
   c.boundaryFaces.assign(ne, 0);
   std::vector<std::uint8_t> onBoundary(static_cast<std::size_t>(body.nodeCount()), 0);
+  std::vector<std::uint8_t> onCrack(static_cast<std::size_t>(body.nodeCount()), 0);
   const auto& surface = body.surface();
   const auto& owner = body.surfaceElement();
+  const auto& crack = body.surfaceIsCrack();
   for (std::size_t f = 0; f < surface.size(); ++f) {
     const Tri& tri = surface[f];
     const Tet& t = tets[static_cast<std::size_t>(owner[f])];
     for (int k = 0; k < 4; ++k)
       if (std::find(tri.begin(), tri.end(), t[k]) == tri.end())
         c.boundaryFaces[static_cast<std::size_t>(owner[f])] |= static_cast<std::uint8_t>(1u << k);
-    for (std::int32_t v : tri) onBoundary[static_cast<std::size_t>(v)] = 1;
+    for (std::int32_t v : tri) {
+      onBoundary[static_cast<std::size_t>(v)] = 1;
+      if (crack[f] != 0) onCrack[static_cast<std::size_t>(v)] = 1;
+    }
   }
   c.tets.clear();
+  c.nearCrack.clear();
+  c.crackLeaves.clear();
   for (std::size_t e = 0; e < ne; ++e) {
-    bool any = false;
-    for (std::int32_t v : tets[e]) any = any || onBoundary[static_cast<std::size_t>(v)] != 0;
-    if (any) c.tets.push_back(static_cast<std::int32_t>(e));
+    bool any = false, cracked = false;
+    for (std::int32_t v : tets[e]) {
+      any = any || onBoundary[static_cast<std::size_t>(v)] != 0;
+      cracked = cracked || onCrack[static_cast<std::size_t>(v)] != 0;
+    }
+    if (!any) continue;
+    if (cracked) c.crackLeaves.push_back(static_cast<std::int32_t>(c.tets.size()));
+    c.tets.push_back(static_cast<std::int32_t>(e));
+    c.nearCrack.push_back(cracked ? 1 : 0);
   }
+  c.crackBoxes.resize(c.crackLeaves.size());
+  c.crackBuilt = false;
   c.boxes.resize(c.tets.size());
 }
 
@@ -100,6 +136,8 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     if (c.body != &b || c.revision != b.topologyRevision() || c.boundaryFaces.size() !=
         static_cast<std::size_t>(b.elementCount()))
       refresh(c, b);
+    // A lone body of one piece needs only the tree of its crack tets (below).
+    if (nb == 1 && b.pieceCount() == 1) continue;
     for (std::size_t k = 0; k < c.tets.size(); ++k) c.boxes[k] = geometry::aabbOf(corners(b, c.tets[k]));
     if (c.built) {
       c.tree.refit(c.boxes);
@@ -125,14 +163,47 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     }
     if (self[i] == 0) continue;
     const auto& tets = a.rest().tets;
+    if (a.pieceCount() == 1) {
+      // One piece: only the two sides of a crack can meet (its own folding is not looked
+      // for), so only the tets at cracks are tested, in a tree of their own.
+      BodyCache& cc = cache_[i];
+      for (std::size_t k = 0; k < cc.crackLeaves.size(); ++k)
+        cc.crackBoxes[k] = geometry::aabbOf(
+            corners(a, cc.tets[static_cast<std::size_t>(cc.crackLeaves[k])]));
+      if (cc.crackBuilt) {
+        cc.crackTree.refit(cc.crackBoxes);
+      } else {
+        cc.crackTree.build(cc.crackBoxes);
+        cc.crackBuilt = true;
+        ++stats.treeBuilds;
+      }
+      const auto element = [&cc](std::int32_t leaf) {
+        return cc.tets[static_cast<std::size_t>(cc.crackLeaves[static_cast<std::size_t>(leaf)])];
+      };
+      cc.crackTree.selfPairs(
+          [&](std::int32_t p, std::int32_t q) { gather(a, ca, element(p), a, ca, element(q), stats); },
+          [&](std::int32_t p, std::int32_t q) {
+            return !shareNode(tets[static_cast<std::size_t>(element(p))],
+                              tets[static_cast<std::size_t>(element(q))]);
+          });
+      resolve(a, a, def, h, stats);
+      continue;
+    }
+    const auto& pieceOf = a.pieceOf();
     ca.tree.selfPairs(
         [&](std::int32_t p, std::int32_t q) {
           gather(a, ca, ca.tets[static_cast<std::size_t>(p)], a, ca, ca.tets[static_cast<std::size_t>(q)],
                  stats);
         },
         [&](std::int32_t p, std::int32_t q) {
-          return !shareNode(tets[static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(p)])],
-                            tets[static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(q)])]);
+          // Within one piece only the two sides of a crack can meet; pieces meet anywhere.
+          // Neighbours (a shared node) never.
+          const auto ep = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(p)]);
+          const auto eq = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(q)]);
+          if (pieceOf[ep] == pieceOf[eq] &&
+              (ca.nearCrack[static_cast<std::size_t>(p)] == 0 || ca.nearCrack[static_cast<std::size_t>(q)] == 0))
+            return false;
+          return !shareNode(tets[ep], tets[eq]);
         });
     resolve(a, a, def, h, stats);
   }
@@ -142,6 +213,7 @@ void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ea, 
                         const BodyCache& cb, std::int32_t eb, FemContactStats& stats) {
   ++stats.pairsTested;
   const Mat34 xa = corners(a, ea), xb = corners(b, eb);
+  if (separatedByAFace(xa, xb)) return;
   geometry::TetPairFaceAreas faces;
   const geometry::Overlap o = geometry::tetTetOverlap(xa, xb, &faces);
   if (!(o.volume > 0.0)) return;
@@ -204,7 +276,11 @@ void FemContact::resolve(FemBody& a, FemBody& b, const FemContactDef& def, doubl
     }
     body->forcesValid_ = false;
   }
-  const double omega = 2.0 / h;  // explicit stability bound of a spring on m_eff, rad/s
+  // The springs are set from the longest substep seen so far, not the current one: a spring
+  // stiffened when fracture shortens the substep would turn the depth its pairs already have
+  // into new energy (4x for a halved substep). A softer spring than the bound is still stable.
+  hStiffness_ = std::max(hStiffness_, h);
+  const double omega = 2.0 / hStiffness_;  // explicit stability bound of a spring on m_eff, rad/s
   // Pass 1: each overlap's normal, corner weights and reduced mass; each node's share of the
   // pairs pulling on it (the Gershgorin row sum of the pairs' coupling, w_k sum_j |w_j| = 2 w_k,
   // times m_eff: kg).

@@ -41,7 +41,9 @@ namespace bf::detail {
 ///   f_t = min(mu f_n, m |v_t| / (4 h budget)) against the tangential relative velocity
 ///         there (the cap keeps the pairs on a node from reversing its sliding in a substep);
 /// applied at the overlap's centroid, spread over each tet's corners by barycentric weights,
-/// equal and opposite on B: linear and angular momentum are conserved exactly.
+/// equal and opposite on B: linear and angular momentum are conserved exactly. h is the
+/// longest substep seen so far (springs only soften as substeps change, never stiffen: a
+/// stiffer spring on an existing overlap would make energy).
 class FemContact {
  public:
   /// Writes the contact forces of the coming substep of length `h` (seconds) into every
@@ -58,9 +60,16 @@ class FemContact {
     std::uint64_t revision = 0;
     bool built = false;
     std::vector<std::int32_t> tets;           // contact tets: a node on the boundary
+    std::vector<std::uint8_t> nearCrack;      // per contact tet: a node on a crack face
     std::vector<std::uint8_t> boundaryFaces;  // per element: bit k = face opposite k on boundary
     std::vector<geometry::Aabb> boxes;        // per contact tet, current
     geometry::AabbTree tree;
+    // The contact tets at cracks (indices into tets) and their own tree, for a body of one
+    // piece, whose self-contact is only across its cracks.
+    std::vector<std::int32_t> crackLeaves;
+    std::vector<geometry::Aabb> crackBoxes;
+    geometry::AabbTree crackTree;
+    bool crackBuilt = false;
   };
 
   // One overlapping tet pair of the body pair being resolved.
@@ -84,6 +93,7 @@ class FemContact {
   void resolve(FemBody& a, FemBody& b, const FemContactDef& def, double h, FemContactStats& stats);
 
   std::vector<BodyCache> cache_;
+  double hStiffness_ = 0.0;        // longest substep seen, seconds: sets the springs
   std::vector<Hit> hits_;          // overlaps of the body pair being resolved (reused)
   std::vector<double> load_[2];    // per node of the two bodies: sum of w^2 m_eff, kg
   std::vector<std::uint8_t> self_;  // per body: self-contact on this pass
