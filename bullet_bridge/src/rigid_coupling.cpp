@@ -205,7 +205,9 @@ void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& h
     vFace += hit.weights[i] * fem.nodes().velocities.col(c.nodes[i]);
   }
   const Vec3 arm = hit.point - p.x;
-  const double mEff = mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal));
+  const double mEff =
+      mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal) * std::max(1, p.share));
+  ++p.touching;
   const double k = kappa * mEff;
   const double damp = 2.0 * c.zeta * std::sqrt(k * mEff);
   const Vec3 vRel = (p.v + p.w.cross(arm)) - vFace;  // rigid point relative to the face
@@ -352,6 +354,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           c.anchor = a->second;
         }
         candidates_.push_back(c);
+        ++proxies_[static_cast<std::size_t>(c.proxy)].share;
       }
       // Faces against the bounded convex primitives.
       scratchFaces_.clear();
@@ -370,6 +373,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           fc.mu = mu;
           fc.zeta = zeta;
           faces_.push_back(fc);
+          ++proxies_[static_cast<std::size_t>(fc.proxy)].share;
         }
       }
     }
@@ -403,7 +407,8 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     ++active_;
     const double mNode = fem.nodes().mass[c.node];
     const Vec3 arm = x - p.x;
-    const double mEff = mNode / (1.0 + mNode * inverseMassAt(p, arm, n));
+    const double mEff = mNode / (1.0 + mNode * inverseMassAt(p, arm, n) * std::max(1, p.share));
+    ++p.touching;
     const double k = kappa * mEff;
     const double damp = 2.0 * c.zeta * std::sqrt(k * mEff);
     const Vec3 vRel = Vec3(fem.nodes().velocities.col(c.node)) - (p.v + p.w.cross(arm));
@@ -459,6 +464,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
 
 void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   for (Proxy& p : proxies_) {
+    p.touching = 0;
     if (p.dynamic) {
       p.impulse += h * p.force;
       p.angular += h * p.torque;

@@ -62,6 +62,13 @@ class RigidCoupling : public bf::SubstepListener {
     bf::Vec3 impulse{0, 0, 0}, angular{0, 0, 0};   // this Bullet substep
     double friction = 0.0, restitution = 0.0;
     std::vector<Primitive> prims;
+    // Contacts sharing this body's mass: each node spring sees 1/share of it, so together
+    // they stay within its stability bound (a small shard touched by many FEM nodes would be
+    // overloaded). The candidate count of this Bullet substep: an upper bound on the contacts,
+    // and fixed while the FEM substeps run (a spring stiffening under an existing depth would
+    // make energy).
+    int share = 0;
+    int touching = 0;  // contacts so far in this substep
   };
   struct Tri {
     int prim;

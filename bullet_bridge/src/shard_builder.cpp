@@ -44,24 +44,53 @@ std::unique_ptr<RigidShard> buildShard(const bf::ExtractedPiece& piece, const Sh
                                        double friction, double restitution,
                                        btDiscreteDynamicsWorld* world, ShardState* stateOut) {
   ShardState st;
-  // The piece's rest shape, placed rigidly where the piece is: a fragment may be flattened or
-  // inverted at the moment it leaves (its current tets can have no volume at all), but its rest
-  // tets always have a proper one. The placement is the best-fit rotation (Kabsch) of the rest
-  // nodes onto the current ones, weighted by mass.
-  const bf::geometry::MassProperties rest =
-      bf::geometry::massProperties(piece.restPositions, piece.tets, piece.density);
-  st.mass = piece.mass.sum();  // rho times rest volume per corner: equals rest.mass exactly
+  st.mass = piece.mass.sum();  // rho times rest volume per corner
   st.centerOfMass = piece.positions * piece.mass / st.mass;
-  const bf::Vec3 restCom = piece.restPositions * piece.mass / st.mass;
-  bf::Mat3 cross = bf::Mat3::Zero();
-  for (Eigen::Index i = 0; i < piece.positions.cols(); ++i)
-    cross += piece.mass[i] * (bf::Vec3(piece.restPositions.col(i)) - restCom) *
-         (bf::Vec3(piece.positions.col(i)) - st.centerOfMass).transpose();
-  Eigen::JacobiSVD<bf::Mat3> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
-  bf::Mat3 fix = bf::Mat3::Identity();
-  fix(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
-  const bf::Mat3 place = svd.matrixV() * fix * svd.matrixU().transpose();
-  const bf::geometry::PrincipalAxes axes = bf::geometry::principalAxes(rest.inertia);
+  // The body's shape is the piece as it is now, if every tet still has a healthy volume: the
+  // rigid body then takes the rigid part of the piece's motion and the exact room it fills,
+  // so it neither gains energy nor overlaps its neighbours. (A piece squeezed at impact and
+  // replaced by its larger rest shape would overlap them, and the contact would throw it off
+  // with energy it never had.) A fragment flattened or inverted when it leaves (a current tet
+  // below a quarter of its rest volume) takes its rest shape instead, placed rigidly where the
+  // piece is by the best-fit rotation (Kabsch) of the rest nodes onto the current ones,
+  // weighted by mass.
+  double restVolume = 0.0, currentVolume = 0.0;
+  bool healthy = true;
+  for (const bf::Tet& t : piece.tets) {
+    const auto vol = [&t](const bf::Points& x) {
+      const bf::Vec3 a = x.col(t[0]);
+      return (bf::Vec3(x.col(t[1])) - a).dot((bf::Vec3(x.col(t[2])) - a).cross(bf::Vec3(x.col(t[3])) - a)) / 6.0;
+    };
+    const double v0 = std::abs(vol(piece.restPositions)), v = vol(piece.positions) * (vol(piece.restPositions) < 0.0 ? -1.0 : 1.0);
+    restVolume += v0;
+    currentVolume += v;
+    healthy = healthy && v >= 0.25 * v0;
+  }
+  const bf::Points& source = healthy ? piece.positions : piece.restPositions;
+  const bf::Vec3 sourceCom = source * piece.mass / st.mass;
+  bf::Mat3 place = bf::Mat3::Identity();
+  if (!healthy) {
+    bf::Mat3 cross = bf::Mat3::Zero();
+    for (Eigen::Index i = 0; i < piece.positions.cols(); ++i)
+      cross += piece.mass[i] * (bf::Vec3(source.col(i)) - sourceCom) *
+               (bf::Vec3(piece.positions.col(i)) - st.centerOfMass).transpose();
+    Eigen::JacobiSVD<bf::Mat3> svd(cross, Eigen::ComputeFullU | Eigen::ComputeFullV);
+    bf::Mat3 fix = bf::Mat3::Identity();
+    fix(2, 2) = (svd.matrixV() * svd.matrixU().transpose()).determinant() < 0.0 ? -1.0 : 1.0;
+    place = svd.matrixV() * fix * svd.matrixU().transpose();
+  }
+  st.currentShape = healthy;
+  // The inertia of the lumped node masses the FEM integrated, not of the solid tets: with the
+  // piece's angular momentum L kept exactly, the rigid kinetic energy L^T I^-1 L / 2 is then at
+  // most the piece's own (the rigid part of its motion). The solid's inertia is smaller (a
+  // single tet's is a fifth of its corners'), and would turn L into more energy than the
+  // piece had: a shattering that hands hundreds of shards to Bullet doubled its energy so.
+  bf::Mat3 lumped = bf::Mat3::Zero();
+  for (Eigen::Index i = 0; i < source.cols(); ++i) {
+    const bf::Vec3 r = bf::Vec3(source.col(i)) - sourceCom;
+    lumped += piece.mass[i] * (r.squaredNorm() * bf::Mat3::Identity() - r * r.transpose());
+  }
+  const bf::geometry::PrincipalAxes axes = bf::geometry::principalAxes(lumped);
   // A sliver's smallest moment can be tiny: a floor keeps Bullet from spinning it wildly.
   const bf::Vec3 moments = axes.moments.cwiseMax(1e-2 * axes.moments.maxCoeff());
   const bf::Mat3 frame = place * axes.rotation;  // body axes in the world
@@ -78,15 +107,15 @@ std::unique_ptr<RigidShard> buildShard(const bf::ExtractedPiece& piece, const Sh
   st.velocity = p / st.mass;
   st.angularVelocity = frame * (frame.transpose() * l).cwiseQuotient(moments);
 
-  // Shape, in the body frame (centre of mass, principal axes): the rest shape.
+  // Shape, in the body frame (centre of mass, principal axes): the current or the rest shape.
   std::vector<bf::Vec3> local(static_cast<std::size_t>(piece.positions.cols()));
   for (Eigen::Index i = 0; i < piece.positions.cols(); ++i)
     local[static_cast<std::size_t>(i)] =
-        axes.rotation.transpose() * (bf::Vec3(piece.restPositions.col(i)) - restCom);
+        axes.rotation.transpose() * (bf::Vec3(source.col(i)) - sourceCom);
   std::vector<std::unique_ptr<btCollisionShape>> shapes;
   const bf::geometry::ConvexPolytope hull = bf::geometry::convexHull(local);
   const double hullVolume = polytopeVolume(hull);
-  st.compound = rest.volume < def.convexity * hullVolume && piece.tets.size() > 1;
+  st.compound = (healthy ? currentVolume : restVolume) < def.convexity * hullVolume && piece.tets.size() > 1;
   if (!st.compound) {
     shapes.push_back(hullShape(local, def.collisionMargin));
   } else {

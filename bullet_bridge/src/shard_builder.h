@@ -20,6 +20,7 @@ struct ShardState {
   bf::Vec3 velocity{0, 0, 0};             // m/s
   bf::Vec3 angularVelocity{0, 0, 0};      // rad/s, world
   bool compound = false;                  // several convex parts
+  bool currentShape = false;              // shaped as the piece is now (else its rest shape)
 };
 
 // Builds the shard (not yet in a world). `state` receives the numbers it was built from.

@@ -111,6 +111,49 @@ TEST(RigidCoupling, HeadOnCollisionInZeroGravityConservesMomentumAndSlowsTheBall
   EXPECT_GT(block.fem().linearMomentum().x(), 0.2 * p0.x()) << "the block was not pushed";
 }
 
+// A ball shatters a weak slab in zero gravity, with pieces handed to Bullet as they come off:
+// linear momentum of ball, FEM and shards stays within 1 %, and no energy is made (kinetic
+// energy at the end at most what the ball brought, plus the round-off of the hand-offs).
+TEST(RigidCoupling, ShatteringInZeroGravityConservesMomentumAndMakesNoEnergy) {
+  test::BulletScene s(btVector3(0, 0, 0));
+  FractureSystem system(s.world);
+  FractureBodyDef def = slabDef(1e7, 0.0, 50.0);
+  def.body.material.density = 2500.0;
+  def.body.material.toughness = 5.0;
+  def.body.fracture.snapDistance = def.body.fracture.snapEdge = 0.45;
+  def.body.fracture.qualityFloor = 0.3;
+  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.2, 0.02, 0.2), {4, 1, 4}), def);
+  const double r = 0.03, mass = 7800.0 * 4.0 / 3.0 * 3.14159265358979 * r * r * r;
+  btRigidBody* ball = s.add(std::make_unique<btSphereShape>(btScalar(r)), mass,
+                            btVector3(btScalar(0.01), btScalar(0.045), 0), btVector3(0, -5, 0));
+  ball->setDamping(0, 0);
+  const auto totals = [&](Vec3& p, double& ke) {
+    p = mass * v3(ball->getLinearVelocity());
+    ke = 0.5 * mass * ball->getLinearVelocity().length2();
+    for (const auto& b : system.bodies()) {
+      p += b->fem().linearMomentum();
+      ke += b->fem().kineticEnergy();
+    }
+    for (const auto& shard : system.shards()) {
+      const btRigidBody* rb = shard->body();
+      const double m = 1.0 / rb->getInvMass();
+      p += m * v3(rb->getLinearVelocity());
+      const btVector3 w = rb->getAngularVelocity();
+      const btVector3 iw = rb->getInvInertiaTensorWorld().inverse() * w;
+      ke += 0.5 * m * rb->getLinearVelocity().length2() + 0.5 * double(w.dot(iw));
+    }
+  };
+  Vec3 p0, p1;
+  double ke0, ke1;
+  totals(p0, ke0);
+  step(s, 12);  // 0.2 s
+  totals(p1, ke1);
+  EXPECT_GT(slab.fem().fractureStats().events, 10) << "the slab did not break";
+  EXPECT_GT(system.shards().size(), 3u) << "no shards were handed to Bullet";
+  EXPECT_LT((p1 - p0).norm(), 0.01 * p0.norm());
+  EXPECT_LT(ke1, ke0 * 1.01);
+}
+
 TEST(RigidCoupling, FastBallDoesNotPassThroughAThinSlab) {
   test::BulletScene s(btVector3(0, 0, 0));
   FractureSystem system(s.world);

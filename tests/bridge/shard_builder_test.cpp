@@ -6,6 +6,7 @@
 #include <random>
 
 #include <Eigen/Geometry>
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <gtest/gtest.h>
 
@@ -97,6 +98,15 @@ TEST(ShardBuilder, HandOffConservesMassCentreAndMomentum) {
   EXPECT_LT((st.centerOfMass - com).norm(), 1e-12);
   EXPECT_LT((st.mass * st.velocity - p).norm(), 1e-9 * p.norm());
   EXPECT_LT((st.inertia * st.angularVelocity - l).norm(), 1e-9 * l.norm());
+  // The rigid body's kinetic energy is the rigid part of the piece's motion: never more than
+  // the piece had (the spinning pieces also carry random deformation velocities).
+  double ke = 0.0;
+  for (Eigen::Index i = 0; i < piece.positions.cols(); ++i)
+    ke += 0.5 * piece.mass[i] * piece.velocities.col(i).squaredNorm();
+  const double keRigid = 0.5 * st.mass * st.velocity.squaredNorm() +
+                         0.5 * st.angularVelocity.dot(st.inertia * st.angularVelocity);
+  EXPECT_LE(keRigid, ke * (1.0 + 1e-12));
+  EXPECT_GT(keRigid, 0.5 * ke) << "the rigid motion should carry most of it";
   EXPECT_NEAR(st.frame.determinant(), 1.0, 1e-12);
   EXPECT_TRUE(st.compound) << "an L-shaped piece is not convex";
 
@@ -136,13 +146,22 @@ TEST(ShardBuilder, ConvexPieceIsOneHull) {
   auto shard = buildShard(piece, defaultFractureSystemDef().shards, 0.5, 0.0, nullptr, &st);
   EXPECT_FALSE(st.compound);
   EXPECT_EQ(shard->shape()->getShapeType(), CONVEX_HULL_SHAPE_PROXYTYPE);
-  // The box's inertia about its centre, m (b^2 + c^2) / 12 per axis, as principal moments.
-  const double mass = 1000 * 0.1 * 0.2 * 0.1;
+  // The inertia of the lumped node masses about the centre (the FEM's own mass model): the
+  // 1 x 2 x 1 cell box has its mass at the 12 grid nodes, all at |x| = |z| = 0.05 m, and at
+  // y = +-0.1 m (corners) or 0 (middle layer). Principal moments sum_i m_i (y^2 + z^2) etc.
+  // (The Kuhn tets give the corners on their diagonal more mass, so the tensor is not
+  // diagonal in the box's axes.)
+  const Vec3 com = body.centerOfMass();
+  Mat3 lumped = Mat3::Zero();
+  for (int i = 0; i < body.nodeCount(); ++i) {
+    const Vec3 r = Vec3(body.nodes().restPositions.col(i)) - com;
+    lumped += body.nodes().mass[i] * (r.squaredNorm() * Mat3::Identity() - r * r.transpose());
+  }
+  const Vec3 expected = Eigen::SelfAdjointEigenSolver<Mat3>(lumped).eigenvalues();  // ascending
   const btVector3 inv = shard->body()->getInvInertiaDiagLocal();
   std::vector<double> moments{1 / double(inv.x()), 1 / double(inv.y()), 1 / double(inv.z())};
   std::sort(moments.begin(), moments.end());
-  EXPECT_NEAR(moments[0], mass * (0.01 + 0.01) / 12, kScalarTol * moments[0]);
-  EXPECT_NEAR(moments[2], mass * (0.04 + 0.01) / 12, kScalarTol * moments[2]);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(moments[k], expected[k], kScalarTol * expected[2]);
 }
 
 TEST(ShardBuilder, AFlattenedPieceStillBecomesABodyOfItsRestShape) {
@@ -163,8 +182,9 @@ TEST(ShardBuilder, AFlattenedPieceStillBecomesABodyOfItsRestShape) {
   ASSERT_NO_THROW(shard = buildShard(piece, defaultFractureSystemDef().shards, 0.5, 0.0, nullptr, &st));
   EXPECT_NEAR(st.mass, 1.0, 1e-12);
   EXPECT_NEAR(st.velocity.x(), 2.0, 1e-12);
-  // The cube's own inertia, m a^2 / 6 about every axis.
-  EXPECT_LT((st.inertia - Mat3::Identity() * (1.0 * 0.01 / 6.0)).norm(), 1e-9);
+  // The inertia of its eight corner masses (m / 8 each at (+-a/2)^3): m a^2 / 2 about every
+  // axis.
+  EXPECT_LT((st.inertia - Mat3::Identity() * (1.0 * 0.01 / 2.0)).norm(), 1e-9);
 }
 
 TEST(ShardBuilder, SystemHandsSmallPiecesToBulletAndConservesMomentum) {
