@@ -1,15 +1,34 @@
 # The scene format and the headless runner `fracture-sim`, on top of the core and its I/O.
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 
+# The off-screen renderer (OSMesa, libpng): pictures of snapshots the runner fills. Only the
+# demos use it; the core and the bridge know nothing of it.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(BF_OSMESA REQUIRED IMPORTED_TARGET osmesa)
+find_package(PNG REQUIRED)
+add_library(bf_render STATIC
+  render/snapshot.cpp
+  render/camera.cpp
+  render/tessellate.cpp
+  render/renderer.cpp
+  render/png_io.cpp
+  render/label.cpp
+  render/contact_sheet.cpp
+)
+target_include_directories(bf_render PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+# The core only for bf::Error (error.h) and Eigen.
+target_link_libraries(bf_render PUBLIC bullet_fracture PRIVATE PkgConfig::BF_OSMESA PNG::PNG bf_warnings)
+
 # Scene parsing and running, a library so the tests can drive it in-process.
 add_library(bf_scene STATIC
   scene/scene.cpp
   scene/run.cpp
   scene/calibrate.cpp
+  scene/pictures.cpp
 )
 target_include_directories(bf_scene PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bf_scene
-  PUBLIC bullet_fracture bullet_fracture_io nlohmann_json::nlohmann_json
+  PUBLIC bullet_fracture bullet_fracture_io bf_render nlohmann_json::nlohmann_json
   PRIVATE bullet_fracture_bullet64 bf_warnings)  # double Bullet: scenes with rigid_bodies
 
 add_executable(fracture-sim fracture_sim.cpp)

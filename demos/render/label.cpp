@@ -1,0 +1,60 @@
+#include "render/label.h"
+
+#include <array>
+#include <cstdint>
+
+namespace bf::render {
+
+namespace {
+
+// Rows top to bottom; bit 4 is the leftmost column.
+using Glyph = std::array<std::uint8_t, kGlyphHeight>;
+
+Glyph glyph(char c) {
+  switch (c) {
+    case '0': return {0x0E, 0x11, 0x13, 0x15, 0x19, 0x11, 0x0E};
+    case '1': return {0x04, 0x0C, 0x04, 0x04, 0x04, 0x04, 0x0E};
+    case '2': return {0x0E, 0x11, 0x01, 0x02, 0x04, 0x08, 0x1F};
+    case '3': return {0x1F, 0x02, 0x04, 0x02, 0x01, 0x11, 0x0E};
+    case '4': return {0x02, 0x06, 0x0A, 0x12, 0x1F, 0x02, 0x02};
+    case '5': return {0x1F, 0x10, 0x1E, 0x01, 0x01, 0x11, 0x0E};
+    case '6': return {0x06, 0x08, 0x10, 0x1E, 0x11, 0x11, 0x0E};
+    case '7': return {0x1F, 0x01, 0x02, 0x04, 0x08, 0x08, 0x08};
+    case '8': return {0x0E, 0x11, 0x11, 0x0E, 0x11, 0x11, 0x0E};
+    case '9': return {0x0E, 0x11, 0x11, 0x0F, 0x01, 0x02, 0x0C};
+    case '.': return {0x00, 0x00, 0x00, 0x00, 0x00, 0x0C, 0x0C};
+    case '-': return {0x00, 0x00, 0x00, 0x1F, 0x00, 0x00, 0x00};
+    case '+': return {0x00, 0x04, 0x04, 0x1F, 0x04, 0x04, 0x00};
+    case '=': return {0x00, 0x00, 0x1F, 0x00, 0x1F, 0x00, 0x00};
+    case 'e': return {0x00, 0x00, 0x0E, 0x11, 0x1F, 0x10, 0x0E};
+    case 's': return {0x00, 0x00, 0x0E, 0x10, 0x0E, 0x01, 0x1E};
+    case 't': return {0x08, 0x08, 0x1C, 0x08, 0x08, 0x09, 0x06};
+    default: return {0, 0, 0, 0, 0, 0, 0};
+  }
+}
+
+}  // namespace
+
+int labelWidth(const std::string& text, int scale) {
+  if (text.empty()) return 0;
+  return (static_cast<int>(text.size()) * kGlyphAdvance - 1) * scale;
+}
+
+void drawLabel(Image& image, int x, int y, const std::string& text, int scale, Rgb8 colour) {
+  for (std::size_t i = 0; i < text.size(); ++i) {
+    const Glyph g = glyph(text[i]);
+    const int left = x + static_cast<int>(i) * kGlyphAdvance * scale;
+    for (int row = 0; row < kGlyphHeight; ++row)
+      for (int col = 0; col < 5; ++col) {
+        if (((g[static_cast<std::size_t>(row)] >> (4 - col)) & 1) == 0) continue;
+        for (int dy = 0; dy < scale; ++dy)
+          for (int dx = 0; dx < scale; ++dx) {
+            const int px = left + col * scale + dx, py = y + row * scale + dy;
+            if (px >= 0 && py >= 0 && px < image.width && py < image.height)
+              image.set(px, py, colour);
+          }
+      }
+  }
+}
+
+}  // namespace bf::render
