@@ -29,9 +29,10 @@ namespace fs = std::filesystem;
 
 constexpr const char* kUsage =
     "Usage:\n"
-    "  fracture-sim run SCENE.json [--out DIR] [--quiet]\n"
-    "      Simulate a scene (see demos/scene_format.md). Writes meshes, .pvd series and\n"
-    "      summary.json into DIR (default out/<scene name>). --quiet: no progress line.\n"
+    "  fracture-sim run SCENE.json [--out DIR] [--quiet] [--no-images]\n"
+    "      Simulate a scene (see demos/scene_format.md). Writes meshes, .pvd series, PNG\n"
+    "      frames (DIR/frames/), DIR/contact_sheet.png and summary.json into DIR (default\n"
+    "      out/<scene name>). --quiet: no progress line. --no-images: no PNG files.\n"
     "  fracture-sim info MESH [--size H]\n"
     "      Print one JSON object describing a .msh, .node/.ele or .geo mesh (a .geo file is\n"
     "      meshed by gmsh with element size H metres, required for .geo).\n"
@@ -127,12 +128,15 @@ int run(const std::vector<std::string>& args) {
   std::string scenePath;
   std::string outDir;
   bool quiet = false;
+  bool images = true;
   for (std::size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--out") {
       if (i + 1 >= args.size()) throw UsageError("--out needs a directory");
       outDir = args[++i];
     } else if (args[i] == "--quiet") {
       quiet = true;
+    } else if (args[i] == "--no-images") {
+      images = false;
     } else if (!args[i].empty() && args[i][0] == '-') {
       throw UsageError("run: unknown option '" + args[i] + "'");
     } else if (scenePath.empty()) {
@@ -147,6 +151,7 @@ int run(const std::vector<std::string>& args) {
   const bf::scene::SceneDef scene = bf::scene::loadScene(scenePath);
   bf::scene::RunOptions opt;
   opt.progress = !quiet;
+  opt.images = images;
   const bf::scene::RunSummary s = bf::scene::runScene(scene, outDir, opt);
   if (s.nanDetected) {
     std::cerr << "fracture-sim: NaN detected at the end of frame " << s.nanFrame << " (t = "

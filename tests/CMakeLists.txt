@@ -9,7 +9,7 @@ if(BF_BUILD_TESTS)
                                               ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(bf_tests PRIVATE bullet_fracture bullet_fracture_io GTest::gtest bf_warnings)
   if(TARGET bf_scene)
-    target_link_libraries(bf_tests PRIVATE bf_scene)
+    target_link_libraries(bf_tests PRIVATE bf_scene bf_render)
     add_dependencies(bf_tests fracture-sim)
     target_compile_definitions(bf_tests PRIVATE BF_HAVE_SCENE=1
       BF_FRACTURE_SIM="$<TARGET_FILE:fracture-sim>")

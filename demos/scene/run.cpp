@@ -17,6 +17,7 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/io/mesh_readers.h"
 #include "bullet_fracture/io/mesh_writers.h"
+#include "scene/pictures.h"
 
 namespace bf::scene {
 
@@ -213,6 +214,12 @@ class Progress {
 };
 
 Vec3 toVec(const btVector3& v) { return Vec3(double(v.x()), double(v.y()), double(v.z())); }
+
+void placeFrom(const btTransform& t, Mat3& rotation, Vec3& position) {
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) rotation(r, c) = double(t.getBasis()[r][c]);
+  position = toVec(t.getOrigin());
+}
 btVector3 toBt(const Vec3& v) { return btVector3(btScalar(v.x()), btScalar(v.y()), btScalar(v.z())); }
 
 void mixBytes(std::uint64_t& h, const void* data, std::size_t n) {
@@ -275,6 +282,28 @@ class BulletScene {
   }
   BulletScene(const BulletScene&) = delete;
   BulletScene& operator=(const BulletScene&) = delete;
+
+  // The scene's rigid bodies (shapes from `local`, in scene order, placed where Bullet has
+  // them) and the shards the system owns (their surfaces, crack faces flagged) for a picture.
+  void addToSnapshot(const std::vector<render::RigidShape>& local, render::Snapshot& s) const {
+    for (std::size_t i = 0; i < sceneBodies_.size(); ++i) {
+      render::RigidShape r = local[i];
+      placeFrom(sceneBodies_[i]->getWorldTransform(), r.rotation, r.position);
+      s.rigidBodies.push_back(std::move(r));
+    }
+    for (const auto& shard : system_->shards()) {
+      const bf::bullet::ShardSurface& surf = shard->surface();
+      Mat3 rot;
+      Vec3 pos;
+      placeFrom(shard->body()->getWorldTransform(), rot, pos);
+      render::SurfaceMesh m;
+      for (const btVector3& v : surf.vertices) m.positions.push_back(rot * toVec(v) + pos);
+      for (std::size_t t = 0; 3 * t + 2 < surf.indices.size(); ++t)
+        m.triangles.push_back({surf.indices[3 * t], surf.indices[3 * t + 1], surf.indices[3 * t + 2]});
+      m.crack = surf.crack;
+      s.meshes.push_back(std::move(m));
+    }
+  }
 
   const World& fem() const { return system_->femWorld(); }
   const bf::bullet::FractureSystem& system() const { return *system_; }
@@ -551,6 +580,23 @@ RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunO
     for (const auto& b : fem.bodies())
       series.emplace_back((fs::path(outDir) / (b->name() + ".pvd")).string());
   const double frameDt = 1.0 / scene.fps;
+  // Pictures: the rigid shapes' local geometry once, then a snapshot per rendered frame.
+  std::unique_ptr<Pictures> pictures;
+  std::vector<render::RigidShape> rigidShapes;
+  if (options.writeFiles && options.images && scene.output.images) {
+    pictures = std::make_unique<Pictures>(scene.output, outDir, s.frames);
+    for (const RigidBodyDef& r : scene.rigidBodies)
+      rigidShapes.push_back(rigidShapeSnapshot(r.shape, r.mass == 0.0));
+  }
+  auto picture = [&](int frame, bool written) {
+    if (!pictures || !pictures->needs(frame, written)) return;
+    render::Snapshot snap;
+    for (const auto& b : fem.bodies()) snap.meshes.push_back(surfaceSnapshot(*b));
+    if (bullet) bullet->addToSnapshot(rigidShapes, snap);
+    snap.ground = groundSnapshot(scene.world.ground);
+    snap.time = bullet ? bullet->time() : world->time();
+    pictures->add(frame, snap, written);
+  };
   auto output = [&](int frame) {
     if (!options.writeFiles) return;
     const auto& bodies = fem.bodies();
@@ -568,6 +614,7 @@ RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunO
   std::optional<Error> failure;
   try {
     output(0);
+    picture(0, true);
     for (int f = 1; f <= s.frames; ++f) {
       if (bullet)
         bullet->step(frameDt);
@@ -579,13 +626,22 @@ RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunO
         s.nanFrame = f;
         break;
       }
-      if (f % scene.output.everyFrames == 0 || f == s.frames) output(f);
+      const bool written = f % scene.output.everyFrames == 0 || f == s.frames;
+      if (written) output(f);
+      picture(f, written);
       progress.update(f, s.frames, bullet ? bullet->time() : world->time(), elapsed());
     }
   } catch (const Error& e) {
     failure = e;  // summarise what was reached, then report
   }
   progress.finish();
+  if (pictures) {
+    try {
+      pictures->finish();  // the sheet of what was reached, also after a NaN stop or an error
+    } catch (const Error& e) {
+      if (!failure) failure = e;
+    }
+  }
 
   const bool ok = !s.nanDetected && healthy();
   finalState(fem, ok, s);

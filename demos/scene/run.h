@@ -21,6 +21,9 @@ namespace bf::scene {
 struct RunOptions {
   bool progress = true;    ///< progress line on stderr (only if stderr is a terminal)
   bool writeFiles = true;  ///< write meshes, .pvd and summary.json into the output folder
+  /// PNG frames and the contact sheet (with writeFiles, and only if the scene's output.images
+  /// is true too); `fracture-sim run --no-images` clears it.
+  bool images = true;
 };
 
 /// Final numbers of one body.
@@ -120,7 +123,10 @@ std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& work
 /// the ground a btStaticPlaneShape, and state_hash also covers the rigid bodies. With
 /// writeFiles, writes into `outDir` (created if needed) per body `<name>_<frame:05d>.obj|ply|vtu`
 /// every output.everyFrames frames plus frame 0 and the last frame, `<name>.pvd` indexing the
-/// .vtu files, and summary.json (also after a NaN stop). Stops at the first frame that ends
+/// .vtu files, and summary.json (also after a NaN stop); with images (and output.images) also
+/// `frames/frame_<frame:05d>.png` at the same frames and `contact_sheet.png` at the end (see
+/// Pictures). Pictures are output only: the state and state_hash do not depend on them. Stops
+/// at the first frame that ends
 /// with a non-finite position or velocity (nanDetected). Throws bf::Error for bad meshes,
 /// unwritable files or a step exceeding the substep limit (summary.json is still written).
 RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunOptions& options);

@@ -600,9 +600,26 @@ GroundDef parseGround(const json& j) {
   return g;
 }
 
+render::Camera parseCamera(const json& j) {
+  const std::string path = "output.camera";
+  requireObject(j, path);
+  checkKeys(j, path, {"eye", "target", "up", "fov_deg"});
+  for (const char* key : {"eye", "target"})
+    if (!j.contains(key)) fail(join(path, key), "missing (required), 3 numbers, metres");
+  render::Camera c;
+  c.eye = vec3(j["eye"], path + ".eye");
+  c.target = vec3(j["target"], path + ".target");
+  if (j.contains("up")) c.up = vec3(j["up"], path + ".up");
+  if (j.contains("fov_deg"))
+    c.fovDeg = inRange(j["fov_deg"], path + ".fov_deg", 0.0, true, 180.0, true, "(0, 180) degrees");
+  render::validateCamera(c, path);  // eye = target, up zero or along the view: names the key
+  return c;
+}
+
 OutputDef parseOutput(const json& j) {
   requireObject(j, "output");
-  checkKeys(j, "output", {"every_frames", "meshes"});
+  checkKeys(j, "output",
+            {"every_frames", "meshes", "images", "image_size", "camera", "contact_sheet_frames"});
   OutputDef o;
   if (j.contains("every_frames"))
     o.everyFrames = static_cast<int>(integer(j["every_frames"], "output.every_frames", 1, 1'000'000'000));
@@ -624,6 +641,18 @@ OutputDef parseOutput(const json& j) {
       }
     }
   }
+  if (j.contains("images")) o.images = boolean(j["images"], "output.images");
+  if (j.contains("image_size")) {
+    const json& size = j["image_size"];
+    if (!size.is_array() || size.size() != 2)
+      failGot("output.image_size", "must be an array of 2 integers [width, height], pixels", size);
+    o.imageWidth = static_cast<int>(integer(size[0], "output.image_size[0]", 16, 4096));
+    o.imageHeight = static_cast<int>(integer(size[1], "output.image_size[1]", 16, 4096));
+  }
+  if (j.contains("contact_sheet_frames"))
+    o.contactSheetFrames =
+        static_cast<int>(integer(j["contact_sheet_frames"], "output.contact_sheet_frames", 0, 32));
+  if (j.contains("camera")) o.camera = parseCamera(j["camera"]);
   return o;
 }
 

@@ -5,12 +5,14 @@
 /// value fails at once with a bf::Error naming the key path ("bodies[0].material.mu: ...").
 
 #include <array>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "bullet_fracture/body_def.h"
 #include "bullet_fracture/types.h"
 #include "bullet_fracture/world_def.h"
+#include "render/camera.h"
 
 namespace bf::scene {
 
@@ -82,6 +84,14 @@ struct OutputDef {
   bool obj = true;      ///< surface as Wavefront OBJ
   bool ply = false;     ///< surface as ASCII PLY
   bool vtu = true;      ///< volume mesh with fields as VTK XML (.vtu), indexed by a .pvd
+  bool images = true;   ///< PNG of every written frame and the contact sheet (output.images)
+  int imageWidth = 640;   ///< picture width, pixels, [16, 4096] (output.image_size[0])
+  int imageHeight = 480;  ///< picture height, pixels, [16, 4096] (output.image_size[1])
+  /// Frames on the contact sheet, evenly spaced from the first to the last, [0, 32]; 0 = no
+  /// sheet (output.contact_sheet_frames).
+  int contactSheetFrames = 6;
+  /// output.camera (validated); empty = automatic framing of frame 0 (render::autoCamera).
+  std::optional<render::Camera> camera;
 };
 
 /// A whole scene: how long, how finely sampled, the world settings and the bodies.
