@@ -19,6 +19,10 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/tet_mesh.h"
+#include "render/contact_sheet.h"
+#include "render/png_io.h"
+#include "render/renderer.h"
+#include "scene/pictures.h"
 #include "scene/scene.h"
 
 namespace bf::scene {
@@ -514,6 +518,111 @@ TEST_F(RunnerTest, BallOnSlabSceneRuns) {
   EXPECT_NEAR(s.simTime, scene.duration, 0.5 * h);
 }
 
+// ---- Pictures ---------------------------------------------------------------------------------
+
+// Every .png file under `dir`, as paths relative to it, sorted.
+std::vector<std::string> pngsUnder(const fs::path& dir) {
+  std::vector<std::string> out;
+  for (const auto& e : fs::recursive_directory_iterator(dir))
+    if (e.path().extension() == ".png") out.push_back(fs::relative(e.path(), dir).string());
+  std::sort(out.begin(), out.end());
+  return out;
+}
+
+TEST_F(RunnerTest, WritesPngFramesAndAContactSheetOfThem) {
+  json sc = smallDrop();  // 12 frames, meshes every 2
+  sc["output"]["image_size"] = {64, 48};
+  sc["output"]["contact_sheet_frames"] = 4;  // frames 0, 4, 8, 12: all written frames
+  const SceneDef scene = parseScene(sc.dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  const fs::path out = dir_ / "run";
+  const RunSummary s = runScene(scene, out.string(), opt);
+  std::vector<std::string> expected;
+  for (int f = 0; f <= scene.frameCount(); f += scene.output.everyFrames)
+    expected.push_back((fs::path("frames") / framePngName(f)).string());
+  expected.push_back("contact_sheet.png");
+  std::sort(expected.begin(), expected.end());
+  EXPECT_EQ(pngsUnder(out), expected);
+  EXPECT_EQ(static_cast<int>(expected.size()) - 1, s.framesWritten);  // one PNG per mesh frame
+  for (const std::string& f : expected) {
+    if (f == "contact_sheet.png") continue;
+    const render::Image img = render::readPng((out / f).string());
+    EXPECT_EQ(img.width, 64) << f;
+    EXPECT_EQ(img.height, 48) << f;
+  }
+  // The sheet: four tiles side by side, each the frame PNG it stands for.
+  const render::Image sheet = render::readPng((out / "contact_sheet.png").string());
+  const std::vector<int> tiles = render::contactSheetFrames(scene.frameCount(), 4);
+  ASSERT_EQ(tiles, (std::vector<int>{0, 4, 8, 12}));
+  EXPECT_EQ(sheet.width, 4 * 64 + 5 * render::kSheetPadding);
+  EXPECT_EQ(sheet.height, 48 + 2 * render::kSheetPadding + render::kSheetCaptionHeight);
+  for (std::size_t k = 0; k < tiles.size(); ++k) {
+    const render::Image frame = render::readPng((out / "frames" / framePngName(tiles[k])).string());
+    const std::array<int, 2> o = render::contactSheetTileOrigin(static_cast<int>(k), 64);
+    int differ = 0;
+    for (int y = 0; y < 48; ++y)
+      for (int x = 0; x < 64; ++x) differ += sheet.at(o[0] + x, o[1] + y) != frame.at(x, y);
+    EXPECT_EQ(differ, 0) << "tile " << k << " (frame " << tiles[k] << ")";
+  }
+  // The box moves, and the fixed camera sees it: the first and last frames differ.
+  EXPECT_NE(render::readPng((out / expected[0]).string()).rgb,
+            render::readPng((out / expected[expected.size() - 2]).string()).rgb);
+  // Pictures are output only: the run without them ends in the same state.
+  opt.images = false;
+  EXPECT_EQ(runScene(scene, (dir_ / "plain").string(), opt).stateHash, s.stateHash);
+}
+
+TEST_F(RunnerTest, ImagesOffWritesNoPng) {
+  json sc = smallDrop();
+  sc["duration"] = 0.05;
+  RunOptions opt;
+  opt.progress = false;
+  opt.images = false;
+  const fs::path a = dir_ / "option";
+  runScene(parseScene(sc.dump(), ""), a.string(), opt);
+  EXPECT_TRUE(fs::exists(a / "summary.json"));
+  EXPECT_TRUE(pngsUnder(a).empty());
+  EXPECT_FALSE(fs::exists(a / "frames"));
+  sc["output"]["images"] = false;
+  opt.images = true;
+  const fs::path b = dir_ / "key";
+  runScene(parseScene(sc.dump(), ""), b.string(), opt);
+  EXPECT_TRUE(fs::exists(b / "cube_00000.obj"));
+  EXPECT_TRUE(pngsUnder(b).empty());
+}
+
+// The scene's camera is used as given: a rigid ball and a FEM box, each where the pinhole
+// projection of output.camera puts it, in its own colour (rigid blue; surface grey).
+TEST_F(RunnerTest, SceneCameraShowsRigidBodiesAndFemBodiesWhereTheyProject) {
+  const json sc = json::parse(R"({
+    "duration": 0.0167, "fps": 60, "gravity": [0, 0, 0],
+    "bodies": [{"name": "box", "mesh": {"box": {"size": [0.3, 0.3, 0.3], "cells": [1, 1, 1]}},
+                "material": "rubber", "position": [-0.4, 0, 0]}],
+    "rigid_bodies": [{"name": "ball", "shape": {"sphere": {"radius": 0.15}}, "mass": 0,
+                      "position": [0.4, 0, 0]}],
+    "output": {"meshes": [], "image_size": [96, 64], "contact_sheet_frames": 0,
+               "camera": {"eye": [0, 0, 3], "target": [0, 0, 0], "up": [0, 1, 0], "fov_deg": 40}}
+  })");
+  const SceneDef scene = parseScene(sc.dump(), "");
+  RunOptions opt;
+  opt.progress = false;
+  const fs::path out = dir_ / "run";
+  runScene(scene, out.string(), opt);
+  EXPECT_FALSE(fs::exists(out / "contact_sheet.png"));  // contact_sheet_frames 0
+  const render::Image img = render::readPng((out / "frames" / framePngName(0)).string());
+  // Pinhole: x = w/2 + X / (Z tan(fov/2)) * h/2 for a point X across at depth Z.
+  const double t = std::tan(20.0 * 3.14159265358979323846 / 180.0);
+  const int ballX = static_cast<int>(48 + 0.4 / ((3.0 - 0.15) * t) * 32);  // the ball's front
+  const int boxX = static_cast<int>(48 - 0.4 / ((3.0 - 0.15) * t) * 32);   // the box's front
+  const render::Rgb8 ball = img.at(ballX, 32), box = img.at(boxX, 32);
+  EXPECT_GT(int(ball[2]), int(ball[0]) + 40) << int(ball[0]) << " " << int(ball[1]) << " "
+                                               << int(ball[2]);
+  EXPECT_EQ(box[0], box[1]);
+  EXPECT_EQ(box[1], box[2]);
+  EXPECT_EQ(img.at(48, 32), render::Palette{}.background);  // between the two
+}
+
 // ---- The command line -----------------------------------------------------------------------
 
 struct Result {
@@ -605,6 +714,24 @@ TEST_F(RunnerCli, RunWritesSummaryAndExitsZero) {
   const json j = json::parse(slurp(out / "summary.json"));
   EXPECT_FALSE(j["nan_detected"].get<bool>());
   EXPECT_TRUE(fs::exists(out / "cube.pvd"));
+}
+
+TEST_F(RunnerCli, NoImagesWritesNoPng) {
+  json sc = smallDrop();
+  sc["duration"] = 0.05;
+  sc["output"]["image_size"] = {32, 24};
+  const fs::path scene = dir_ / "ok.json";
+  std::ofstream(scene) << sc.dump(2);
+  const fs::path with = dir_ / "with", without = dir_ / "without";
+  const Result a = sim("run '" + scene.string() + "' --out '" + with.string() + "' --quiet", dir_);
+  ASSERT_EQ(a.status, 0) << a.err;
+  EXPECT_TRUE(fs::exists(with / "contact_sheet.png"));
+  EXPECT_TRUE(fs::exists(with / "frames" / framePngName(0)));
+  const Result b = sim("run '" + scene.string() + "' --out '" + without.string() +
+                           "' --quiet --no-images", dir_);
+  ASSERT_EQ(b.status, 0) << b.err;
+  EXPECT_TRUE(fs::exists(without / "summary.json"));
+  EXPECT_TRUE(pngsUnder(without).empty());
 }
 
 TEST_F(RunnerCli, ExitCodesForUsageHelpAndNaN) {

@@ -132,6 +132,30 @@ TEST(Scene, FullSceneSetsEveryField) {
   EXPECT_TRUE(s.output.vtu);
 }
 
+TEST(Scene, PictureKeysHaveDefaultsAndAreRead) {
+  const SceneDef d = parseScene(fullScene().dump(), "");
+  EXPECT_TRUE(d.output.images);
+  EXPECT_EQ(d.output.imageWidth, 640);
+  EXPECT_EQ(d.output.imageHeight, 480);
+  EXPECT_EQ(d.output.contactSheetFrames, 6);
+  EXPECT_FALSE(d.output.camera.has_value());
+  json j = fullScene();
+  j["output"]["images"] = false;
+  j["output"]["image_size"] = {320, 200};
+  j["output"]["contact_sheet_frames"] = 0;
+  j["output"]["camera"] = {{"eye", {1, 2, 3}}, {"target", {0, 0.5, 0}}, {"fov_deg", 30}};
+  const SceneDef s = parseScene(j.dump(), "");
+  EXPECT_FALSE(s.output.images);
+  EXPECT_EQ(s.output.imageWidth, 320);
+  EXPECT_EQ(s.output.imageHeight, 200);
+  EXPECT_EQ(s.output.contactSheetFrames, 0);
+  ASSERT_TRUE(s.output.camera.has_value());
+  EXPECT_EQ(s.output.camera->eye, Vec3(1, 2, 3));
+  EXPECT_EQ(s.output.camera->target, Vec3(0, 0.5, 0));
+  EXPECT_EQ(s.output.camera->up, Vec3(0, 1, 0));  // the default
+  EXPECT_EQ(s.output.camera->fovDeg, 30.0);
+}
+
 TEST(Scene, MaterialAsPresetNameOrLameConstants) {
   json j = fullScene();
   j["bodies"][0]["material"] = "adobe";
@@ -494,6 +518,55 @@ INSTANTIATE_TEST_SUITE_P(
                      "output.meshes[1]"},
         BadValueCase{"OutputMeshesString", [](json& j) { j["output"]["meshes"] = "obj"; },
                      "output.meshes"},
+        // Pictures.
+        BadValueCase{"ImagesNotBool", [](json& j) { j["output"]["images"] = 1; }, "output.images"},
+        BadValueCase{"ImageSizeOneNumber", [](json& j) { j["output"]["image_size"] = 640; },
+                     "output.image_size"},
+        BadValueCase{"ImageSizeThree", [](json& j) { j["output"]["image_size"] = {64, 48, 3}; },
+                     "output.image_size"},
+        BadValueCase{"ImageHeightTiny", [](json& j) { j["output"]["image_size"] = {64, 8}; },
+                     "output.image_size[1]"},
+        BadValueCase{"ImageWidthFractional",
+                     [](json& j) { j["output"]["image_size"] = {64.5, 48}; }, "output.image_size[0]"},
+        BadValueCase{"SheetFramesNegative", [](json& j) { j["output"]["contact_sheet_frames"] = -1; },
+                     "output.contact_sheet_frames"},
+        BadValueCase{"SheetFramesTooMany", [](json& j) { j["output"]["contact_sheet_frames"] = 33; },
+                     "output.contact_sheet_frames"},
+        BadValueCase{"CameraNotObject", [](json& j) { j["output"]["camera"] = {1, 2, 3}; },
+                     "output.camera"},
+        BadValueCase{"CameraTypo",
+                     [](json& j) { j["output"]["camera"] = {{"eye", {0, 1, 3}}, {"target", {0, 0, 0}}, {"fov", 30}}; },
+                     "output.camera.fov"},
+        BadValueCase{"CameraWithoutEye", [](json& j) { j["output"]["camera"] = {{"target", {0, 0, 0}}}; },
+                     "output.camera.eye"},
+        BadValueCase{"CameraWithoutTarget", [](json& j) { j["output"]["camera"] = {{"eye", {0, 0, 1}}}; },
+                     "output.camera.target"},
+        BadValueCase{"CameraEyeTwoNumbers",
+                     [](json& j) { j["output"]["camera"] = {{"eye", {0, 1}}, {"target", {0, 0, 0}}}; },
+                     "output.camera.eye"},
+        BadValueCase{"CameraTargetIsEye",
+                     [](json& j) { j["output"]["camera"] = {{"eye", {1, 2, 3}}, {"target", {1, 2, 3}}}; },
+                     "output.camera.target"},
+        BadValueCase{"CameraUpAlongView",
+                     [](json& j) {
+                       j["output"]["camera"] = {{"eye", {0, 2, 0}}, {"target", {0, 0, 0}}, {"up", {0, 1, 0}}};
+                     },
+                     "output.camera.up"},
+        BadValueCase{"CameraUpZero",
+                     [](json& j) {
+                       j["output"]["camera"] = {{"eye", {0, 0, 2}}, {"target", {0, 0, 0}}, {"up", {0, 0, 0}}};
+                     },
+                     "output.camera.up"},
+        BadValueCase{"CameraFovZero",
+                     [](json& j) {
+                       j["output"]["camera"] = {{"eye", {0, 0, 2}}, {"target", {0, 0, 0}}, {"fov_deg", 0}};
+                     },
+                     "output.camera.fov_deg"},
+        BadValueCase{"CameraFov180",
+                     [](json& j) {
+                       j["output"]["camera"] = {{"eye", {0, 0, 2}}, {"target", {0, 0, 0}}, {"fov_deg", 180}};
+                     },
+                     "output.camera.fov_deg"},
         // Plasticity and the intuitive controls.
         BadValueCase{"YieldNegative", [](json& j) { material(j)["yield"] = -0.01; },
                      "bodies[0].material.yield"},

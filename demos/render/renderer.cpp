@@ -98,11 +98,12 @@ void draw(const std::vector<Vertex>& v) {
 
 void setUpLighting() {
   // Eye space (modelview = identity here): a key light from the upper left of the camera and
-  // a weak fill from the right, so no face seen from the camera is left in ambient only.
+  // a weak fill from the right, so no face seen from the camera is left in ambient only. A
+  // face squarely facing the camera gets 0.3 + 0.7 * 0.81 + 0.2 * 0.59 = 0.985 of its colour.
   const GLfloat keyDirection[4] = {-0.3f, 0.5f, 0.81f, 0.0f};
   const GLfloat keyDiffuse[4] = {0.7f, 0.7f, 0.7f, 1.0f};
   const GLfloat fillDirection[4] = {0.8f, 0.1f, 0.59f, 0.0f};
-  const GLfloat fillDiffuse[4] = {0.25f, 0.25f, 0.25f, 1.0f};
+  const GLfloat fillDiffuse[4] = {0.2f, 0.2f, 0.2f, 1.0f};
   const GLfloat none[4] = {0.0f, 0.0f, 0.0f, 1.0f};
   const GLfloat ambient[4] = {0.3f, 0.3f, 0.3f, 1.0f};
   glEnable(GL_LIGHTING);

@@ -13,7 +13,9 @@
 
 namespace bf::render {
 
-/// The colours of a picture, 8-bit sRGB. Lit surfaces are these times the light they get.
+/// The colours of a picture, 8-bit sRGB. Lit surfaces are these times the light they get:
+/// 0.3 ambient plus the two lights' Lambert terms; a face squarely facing the camera gets
+/// 0.985, never more than its colour.
 struct Palette {
   Rgb8 surface{204, 204, 204};      ///< original surface: light grey (fracture.mtl's 0.8)
   Rgb8 crack{230, 89, 38};          ///< crack faces: orange-red (fracture.mtl's 0.9 0.35 0.15)
