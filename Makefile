@@ -4,7 +4,7 @@ BUILD_SAN  ?= build-sanitize
 JOBS       ?= $(shell nproc)
 CMAKE_TYPE ?= Release
 
-.PHONY: all deps configure build demo test test-fast test-sanitize bench clean
+.PHONY: all deps configure build demo demos test test-fast test-sanitize bench clean
 
 all: build
 
@@ -20,6 +20,16 @@ build: configure
 demo: build
 	@mkdir -p out
 	$(BUILD)/demos/fracture-sim run demos/scenes/soft_box_drop.json --out out/soft_box_drop
+
+# Every scene under demos/scenes/ in full, with pictures, into out/<scene>/ (the list grows by
+# dropping a JSON file there).
+demos: build
+	@mkdir -p out
+	@failed=""; for scene in demos/scenes/*.json; do \
+	  name=$$(basename $$scene .json); \
+	  $(BUILD)/demos/fracture-sim run $$scene --out out/$$name --quiet || failed="$$failed $$name"; \
+	done; \
+	if [ -n "$$failed" ]; then echo "make demos: failed:$$failed" >&2; exit 1; fi
 
 # The whole suite: the optimised build, then the same tests under ASan + UBSan.
 test: build
