@@ -14,6 +14,17 @@
 #include "bullet_fracture/error.h"
 #include "render/tessellate.h"
 
+#if defined(__SANITIZE_ADDRESS__)
+// LeakSanitizer's hook for built-in suppressions, compiled into sanitizer builds only. OSMesa
+// keeps the framebuffer records OSMesaMakeCurrent makes (one per buffer size) and a few
+// screen-wide objects in lists of its own that it never frees, not even in
+// OSMesaDestroyContext, so every program that renders reports them at exit. Only allocations
+// whose stack passes through libOSMesa are suppressed; a leak in this project's code is still
+// reported. Here rather than in an LSAN_OPTIONS file so that fracture-sim, started by the
+// tests as a child process, and any sanitizer build run by hand get it too.
+extern "C" const char* __lsan_default_suppressions() { return "leak:libOSMesa.so\n"; }
+#endif
+
 namespace bf::render {
 
 namespace {
