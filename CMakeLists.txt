@@ -35,6 +35,8 @@ if(BF_SANITIZE)
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+# The core's element loops run on WorldDef::threads threads (libgomp comes with g++).
+find_package(OpenMP REQUIRED COMPONENTS CXX)
 
 add_subdirectory(plugin)
 add_subdirectory(bullet_bridge)

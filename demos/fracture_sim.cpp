@@ -7,6 +7,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -29,9 +30,11 @@ namespace fs = std::filesystem;
 
 constexpr const char* kUsage =
     "Usage:\n"
-    "  fracture-sim run SCENE.json [--out DIR] [--quiet]\n"
+    "  fracture-sim run SCENE.json [--out DIR] [--quiet] [--threads N]\n"
     "      Simulate a scene (see demos/scene_format.md). Writes meshes, .pvd series and\n"
     "      summary.json into DIR (default out/<scene name>). --quiet: no progress line.\n"
+    "      --threads N: element loops on N threads (overrides the scene's threads; the\n"
+    "      result is bit-identical for every N).\n"
     "  fracture-sim info MESH [--size H]\n"
     "      Print one JSON object describing a .msh, .node/.ele or .geo mesh (a .geo file is\n"
     "      meshed by gmsh with element size H metres, required for .geo).\n"
@@ -127,10 +130,19 @@ int run(const std::vector<std::string>& args) {
   std::string scenePath;
   std::string outDir;
   bool quiet = false;
+  int threads = 0;  // 0: as the scene says
   for (std::size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--out") {
       if (i + 1 >= args.size()) throw UsageError("--out needs a directory");
       outDir = args[++i];
+    } else if (args[i] == "--threads") {
+      if (i + 1 >= args.size()) throw UsageError("--threads needs a count");
+      const std::string& text = args[++i];
+      char* end = nullptr;
+      const long n = std::strtol(text.c_str(), &end, 10);
+      if (text.empty() || *end != '\0' || n < 1 || n > 1024)
+        throw UsageError("--threads: expected a whole number from 1 to 1024 (got '" + text + "')");
+      threads = static_cast<int>(n);
     } else if (args[i] == "--quiet") {
       quiet = true;
     } else if (!args[i].empty() && args[i][0] == '-') {
@@ -144,7 +156,8 @@ int run(const std::vector<std::string>& args) {
   if (scenePath.empty()) throw UsageError("run: missing SCENE.json argument");
   if (outDir.empty()) outDir = (fs::path("out") / fs::path(scenePath).stem()).string();
 
-  const bf::scene::SceneDef scene = bf::scene::loadScene(scenePath);
+  bf::scene::SceneDef scene = bf::scene::loadScene(scenePath);
+  if (threads > 0) scene.world.threads = threads;
   bf::scene::RunOptions opt;
   opt.progress = !quiet;
   const bf::scene::RunSummary s = bf::scene::runScene(scene, outDir, opt);

@@ -7,7 +7,9 @@ if(BF_BUILD_TESTS)
   # Tests may see the internals (src/) as well as the public headers.
   target_include_directories(bf_tests PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src
                                               ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(bf_tests PRIVATE bullet_fracture bullet_fracture_io GTest::gtest bf_warnings)
+  # OpenMP like the core: the tests include its internals (plugin/src/parallel.h).
+  target_link_libraries(bf_tests PRIVATE bullet_fracture bullet_fracture_io GTest::gtest bf_warnings
+                                         OpenMP::OpenMP_CXX)
   if(TARGET bf_scene)
     target_link_libraries(bf_tests PRIVATE bf_scene)
     add_dependencies(bf_tests fracture-sim)
@@ -23,7 +25,8 @@ if(BF_BUILD_TESTS)
     add_executable(bf_${prec}_tests ${BF_BRIDGE_TEST_SOURCES} support/test_main.cpp)
     target_include_directories(bf_${prec}_tests PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src
       ${PROJECT_SOURCE_DIR}/bullet_bridge/src ${CMAKE_CURRENT_SOURCE_DIR})
-    target_link_libraries(bf_${prec}_tests PRIVATE bullet_fracture_${prec} GTest::gtest bf_warnings)
+    target_link_libraries(bf_${prec}_tests PRIVATE bullet_fracture_${prec} GTest::gtest bf_warnings
+                                                   OpenMP::OpenMP_CXX)
     gtest_discover_tests(bf_${prec}_tests TEST_PREFIX "${prec}." DISCOVERY_TIMEOUT 60
                          PROPERTIES TIMEOUT 600)
   endforeach()
@@ -57,12 +60,12 @@ if(BF_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED CONFIG)
   add_executable(bf_bench bench/kernels_bench.cpp)
   target_include_directories(bf_bench PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src ${CMAKE_CURRENT_SOURCE_DIR})
-  target_link_libraries(bf_bench PRIVATE bullet_fracture benchmark::benchmark bf_warnings)
+  target_link_libraries(bf_bench PRIVATE bullet_fracture benchmark::benchmark bf_warnings OpenMP::OpenMP_CXX)
   # Implicit against explicit on a cantilever: cost and error (plain program, no benchmark lib).
   add_executable(bf_cantilever bench/cantilever_compare.cpp)
   target_link_libraries(bf_cantilever PRIVATE bullet_fracture bf_warnings)
   # Matrix-free against assembled for the implicit operator (uses the solver's internals).
   add_executable(bf_operator_compare bench/implicit_operator_compare.cpp)
   target_include_directories(bf_operator_compare PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src)
-  target_link_libraries(bf_operator_compare PRIVATE bullet_fracture bf_warnings)
+  target_link_libraries(bf_operator_compare PRIVATE bullet_fracture bf_warnings OpenMP::OpenMP_CXX)
 endif()

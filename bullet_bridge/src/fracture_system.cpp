@@ -29,6 +29,7 @@ bf::WorldDef femWorldDef(const FractureSystemDef& def, const btVector3& gravity)
   wd.ground.enabled = false;  // the ground is a Bullet body like any other
   wd.integrator = def.integrator;
   wd.guardSingularValue = def.guardSingularValue;
+  wd.threads = def.threads;
   return wd;
 }
 

@@ -255,6 +255,7 @@ class BulletScene {
     bf::bullet::FractureSystemDef def = bf::bullet::defaultFractureSystemDef();
     def.integrator = scene.world.integrator;
     def.guardSingularValue = scene.world.guardSingularValue;
+    def.threads = scene.world.threads;
     system_ = std::make_unique<bf::bullet::FractureSystem>(world_, def);
     for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
       const SceneBody& b = scene.bodies[i];

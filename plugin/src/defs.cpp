@@ -70,6 +70,7 @@ void validateWorldDef(const WorldDef& def) {
   finite("guard_singular_value", def.guardSingularValue);
   if (!(def.guardSingularValue > 0.0 && def.guardSingularValue < 1.0))
     fail("guard_singular_value", "must lie in (0, 1)", def.guardSingularValue);
+  if (def.threads < 1) fail("threads", "must be at least 1", def.threads);
 }
 
 }  // namespace bf

@@ -10,10 +10,13 @@
 #include <algorithm>
 #include <cmath>
 #include <cstddef>
+#include <cstdint>
+#include <vector>
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/plasticity.h"
 #include "bullet_fracture/types.h"
+#include "parallel.h"
 
 namespace bf::detail {
 
@@ -50,13 +53,17 @@ void guardedElementH(const ForceLoopInput& in, std::size_t e, const Mat3& F, dou
     for (int c = 0; c < 3; ++c) h[r * 3 + c] = hm(r, c);
 }
 
-/// Adds every element's internal force to f (3 x nNodes, column-major). Returns the number of
-/// elements the inversion guard handled. Elements go in batches: gather corner differences
-/// into small structure-of-arrays buffers, do the arithmetic in a loop the compiler
-/// vectorises across elements, then scatter.
-template <bool Damped, bool Bound, bool Plastic = false>
-int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
+/// Adds the internal force of every element of [begin, end) (end clamped to in.count) to f
+/// (3 x nNodes, column-major). Returns the number of elements the inversion guard handled.
+/// Elements go in batches: gather corner differences into small structure-of-arrays buffers,
+/// do the arithmetic in a loop the compiler vectorises across elements, then scatter.
+/// With Store, nothing is scattered: element e's H (9 entries, H(r, c) at 9 e + 3 r + c) is
+/// written to f instead, for a gather in a fixed order (accumulateForces on threads).
+template <bool Damped, bool Bound, bool Plastic = false, bool Store = false>
+int accumulateElementForces(const ForceLoopInput& in, double* __restrict f, std::size_t begin = 0,
+                            std::size_t end = static_cast<std::size_t>(-1)) {
   constexpr int B = 8;
+  if (end > in.count) end = in.count;
   const double lambda = in.lambda, twoMu = 2.0 * in.mu, phi = in.phi, twoPsi = 2.0 * in.psi;
   const double g = in.guardSingularValue, guardDet = g * g * g;
   const double* __restrict x = in.x;
@@ -64,8 +71,8 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
   int guarded = 0;
   alignas(64) double ds[9][B], vs[9][B], mi[9][B], kv[B], H[9][B], det[B], Fb[9][B], bnd[B];
   alignas(64) double pl[6][B];  // plastic strain xx, yy, zz, xy, xz, yz (Plastic only)
-  for (std::size_t e0 = 0; e0 < in.count; e0 += B) {
-    const int nb = static_cast<int>(std::min<std::size_t>(B, in.count - e0));
+  for (std::size_t e0 = begin; e0 < end; e0 += B) {
+    const int nb = static_cast<int>(std::min<std::size_t>(B, end - e0));
     // Gather. A short last batch repeats its last element; its results are not scattered.
     for (int j = 0; j < B; ++j) {
       const std::size_t e = e0 + static_cast<std::size_t>(j < nb ? j : nb - 1);
@@ -190,6 +197,10 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
         for (int k = 0; k < 9; ++k) h[k] = H[k][j];
       }
       if (Bound) in.bound[e] = bnd[j];
+      if (Store) {
+        for (int k = 0; k < 9; ++k) f[9 * e + static_cast<std::size_t>(k)] = h[k];
+        continue;
+      }
       double* f0 = f + 3 * t[0];
       double* f1 = f + 3 * t[1];
       double* f2 = f + 3 * t[2];
@@ -203,6 +214,41 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f) {
     }
   }
   return guarded;
+}
+
+/// Where accumulateForces may run on threads: the body's node -> element incidence (sorted)
+/// and a per-element scratch buffer it grows as needed.
+struct ForceLoopThreads {
+  int threads = 1;
+  const std::vector<std::vector<std::int32_t>>* incident = nullptr;
+  const std::vector<Tet>* tets = nullptr;
+  std::vector<double>* scratch = nullptr;
+  std::size_t nodes = 0;
+};
+
+/// accumulateElementForces over all elements into f, which must be zero (3 x nNodes): on one
+/// thread the serial scatter; on several (parallel.h) per-element H into the scratch buffer,
+/// then each node sums its elements' contributions in ascending element order, the same
+/// operations in the same order as the scatter, so the result is bit-identical.
+template <bool Damped, bool Bound, bool Plastic = false>
+int accumulateForces(const ForceLoopInput& in, double* __restrict f, const ForceLoopThreads& th) {
+  if (!runParallel(th.threads, in.count))
+    return accumulateElementForces<Damped, Bound, Plastic>(in, f);
+  reserveScratch(*th.scratch, 9 * in.count);
+  double* h = th.scratch->data();
+  const long guarded = parallelChunks(th.threads, in.count, [&](std::size_t b, std::size_t e) {
+    return accumulateElementForces<Damped, Bound, Plastic, true>(in, h, b, e);
+  });
+  gatherNodes(th.threads, th.nodes, *th.incident, *th.tets, [&](std::size_t i, std::size_t e, int k) {
+    const double* he = h + 9 * e;
+    double* fi = f + 3 * i;
+    if (k == 0) {
+      for (int r = 0; r < 3; ++r) fi[r] -= he[r * 3 + 0] + he[r * 3 + 1] + he[r * 3 + 2];
+    } else {
+      for (int r = 0; r < 3; ++r) fi[r] += he[r * 3 + k - 1];
+    }
+  });
+  return static_cast<int>(guarded);
 }
 
 }  // namespace bf::detail

@@ -9,6 +9,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "force_loop.h"
+#include "parallel.h"
 
 namespace bf::detail {
 
@@ -69,7 +70,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     diag_[k] = b.nodes_.mass[i] * Mat3::Identity();
   }
   anyFixedOrGround_ = std::find(fixed_.begin(), fixed_.end(), 1) != fixed_.end();
-  for (std::size_t e = 0; e < ne; ++e) {
+  threads_ = ctx.threads;
+  const bool damped = b.damped_;
+  // Element e's cached F, S+ and its four diagonal-block contributions out[0..3].
+  auto element = [&](std::size_t e, Mat3* out) {
     const Tet& t = b.rest_.tets[e];
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
@@ -84,16 +88,38 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     const Mat43 B = kernels::shapeGradients(dmInv);
     const double halfVol = 0.5 * b.rest_.volume[e];
     const Mat3 feFeT = fe_[e] * fe_[e].transpose();
-    const Mat3 fdFdT = F * F.transpose();
+    const Mat3 fdFdT = damped ? Mat3(F * F.transpose()) : Mat3::Zero();
     for (int c = 0; c < 4; ++c) {
       const Vec3 bc = B.row(c).transpose();
       const double bb = bc.squaredNorm();
       const Vec3 ge = fe_[e] * bc, gd = F * bc;
       const Mat3 kkk = bc.dot(sPlus_[e] * bc) * Mat3::Identity() +
                        2.0 * (mat.lambda + mat.mu) * ge * ge.transpose() + 2.0 * mat.mu * bb * feFeT;
+      if (!damped) {  // phi = psi = 0: the damping block is zero and adds nothing
+        out[c] = halfVol * (h2 * kkk);
+        continue;
+      }
       const Mat3 ckk = 2.0 * (mat.phi + mat.psi) * gd * gd.transpose() + 2.0 * mat.psi * bb * fdFdT;
-      diag_[static_cast<std::size_t>(t[c])] += halfVol * (h2 * kkk + h * ckk);
+      out[c] = halfVol * (h2 * kkk + h * ckk);
     }
+  };
+  if (!runParallel(threads_, ne)) {
+    for (std::size_t e = 0; e < ne; ++e) {
+      Mat3 out[4];
+      element(e, out);
+      const Tet& t = b.rest_.tets[e];
+      for (int c = 0; c < 4; ++c) diag_[static_cast<std::size_t>(t[c])] += out[c];
+    }
+  } else {
+    // Blocks per element on threads, then each node adds its elements' in ascending order,
+    // as the loop above does (parallel.h): bit-identical.
+    if (diagParts_.size() < 4 * ne) diagParts_.resize(4 * ne);
+    parallelChunks(threads_, ne, [&](std::size_t e0, std::size_t e1) {
+      for (std::size_t e = e0; e < e1; ++e) element(e, &diagParts_[4 * e]);
+      return 0;
+    });
+    gatherNodes(threads_, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
+                [&](std::size_t i, std::size_t e, int k) { diag_[i] += diagParts_[4 * e + static_cast<std::size_t>(k)]; });
   }
   // Ground spring on the nodes in contact: stiffness m k and damping m c along the normal.
   std::fill(groundCoef_.begin(), groundCoef_.end(), 0.0);
@@ -162,7 +188,8 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   // Written out on plain arrays (column-major 3x3, m[c * 3 + r]) like the force loop: the
   // Eigen expressions it replaced ran at about 19 M tets/s and very slowly at -O1.
   const std::uint8_t* fixed = fixed_.data();
-  for (std::size_t e = 0; e < b.rest_.tets.size(); ++e) {
+  // hm[r][j]: element e's product on corner j + 1 (corner 0 gets minus the three).
+  auto element = [&](std::size_t e, double hm[3][3]) {
     const Tet& t = b.rest_.tets[e];
     const double* mi = b.rest_.dmInv[e].data();
     double c[4][3];
@@ -206,15 +233,49 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
     }
     // H = (vol/2) dP Dm^-T: column j is the product on corner j + 1.
     const double hv = 0.5 * b.rest_.volume[e];
-    double* y0 = out + 3 * t[0];
-    for (int j = 0; j < 3; ++j) {
-      double* yj = out + 3 * t[j + 1];
-      for (int r = 0; r < 3; ++r) {
-        const double hm = hv * (dp[r][0] * mi[0 * 3 + j] + dp[r][1] * mi[1 * 3 + j] + dp[r][2] * mi[2 * 3 + j]);
-        yj[r] += hm;
-        y0[r] -= hm;
+    for (int j = 0; j < 3; ++j)
+      for (int r = 0; r < 3; ++r)
+        hm[r][j] = hv * (dp[r][0] * mi[0 * 3 + j] + dp[r][1] * mi[1 * 3 + j] + dp[r][2] * mi[2 * 3 + j]);
+  };
+  const std::size_t ne = b.rest_.tets.size();
+  if (!runParallel(threads_, ne)) {
+    for (std::size_t e = 0; e < ne; ++e) {
+      double hm[3][3];
+      element(e, hm);
+      const Tet& t = b.rest_.tets[e];
+      double* y0 = out + 3 * t[0];
+      for (int j = 0; j < 3; ++j) {
+        double* yj = out + 3 * t[j + 1];
+        for (int r = 0; r < 3; ++r) {
+          yj[r] += hm[r][j];
+          y0[r] -= hm[r][j];
+        }
       }
     }
+  } else {
+    // Products per element on threads, then per node in ascending element order with corner
+    // 0's three subtractions in the order above (parallel.h): bit-identical.
+    reserveScratch(parts_, 9 * ne);
+    double* parts = parts_.data();
+    parallelChunks(threads_, ne, [&](std::size_t e0, std::size_t e1) {
+      for (std::size_t e = e0; e < e1; ++e)
+        element(e, reinterpret_cast<double(*)[3]>(parts + 9 * e));
+      return 0;
+    });
+    gatherNodes(threads_, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
+                [&](std::size_t i, std::size_t e, int k) {
+                  const double* he = parts + 9 * e;  // he[r * 3 + j] = hm[r][j]
+                  double* yi = out + 3 * i;
+                  if (k == 0) {
+                    for (int r = 0; r < 3; ++r) {
+                      yi[r] -= he[r * 3 + 0];
+                      yi[r] -= he[r * 3 + 1];
+                      yi[r] -= he[r * 3 + 2];
+                    }
+                  } else {
+                    for (int r = 0; r < 3; ++r) yi[r] += he[r * 3 + k - 1];
+                  }
+                });
   }
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
@@ -226,25 +287,51 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   }
 }
 
-void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* out) const {
+void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* out) {
   const Material& mat = b.material_;
   const Eigen::Index n = b.nodes_.positions.cols();
   const double h2 = h_ * h_;
   Eigen::Map<const Points> u(in, 3, n);
   Eigen::Map<Points> y(out, 3, n);
   y.setZero();
-  for (std::size_t e = 0; e < b.rest_.tets.size(); ++e) {
+  // Columns 0-2: element e's product on corners 1-3; column 3: their sum (corner 0 gets minus).
+  auto element = [&](std::size_t e, Mat34& hm) {
     const Tet& t = b.rest_.tets[e];
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 dF = kernels::edgeMatrix(u.col(t[0]), u.col(t[1]), u.col(t[2]), u.col(t[3])) * dmInv;
     const Mat3 dE = twiceSym(fe_[e].transpose() * dF);
     const Mat3 dP = dF * sPlus_[e] + fe_[e] * kernels::elasticStress(dE, mat.lambda, mat.mu);
-    const Mat3 hm = (0.5 * h2 * b.rest_.volume[e]) * dP * dmInv.transpose();
-    y.col(t[1]) += hm.col(0);
-    y.col(t[2]) += hm.col(1);
-    y.col(t[3]) += hm.col(2);
-    y.col(t[0]) -= hm.rowwise().sum();
+    hm.leftCols<3>() = (0.5 * h2 * b.rest_.volume[e]) * dP * dmInv.transpose();
+    hm.col(3) = hm.leftCols<3>().rowwise().sum();
+  };
+  const std::size_t ne = b.rest_.tets.size();
+  if (!runParallel(threads_, ne)) {
+    for (std::size_t e = 0; e < ne; ++e) {
+      Mat34 hm;
+      element(e, hm);
+      const Tet& t = b.rest_.tets[e];
+      y.col(t[1]) += hm.col(0);
+      y.col(t[2]) += hm.col(1);
+      y.col(t[3]) += hm.col(2);
+      y.col(t[0]) -= hm.col(3);
+    }
+    return;
   }
+  if (elasticParts_.size() < ne) elasticParts_.resize(ne);
+  parallelChunks(threads_, ne, [&](std::size_t e0, std::size_t e1) {
+    for (std::size_t e = e0; e < e1; ++e) element(e, elasticParts_[e]);
+    return 0;
+  });
+  gatherNodes(threads_, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
+              [&](std::size_t i, std::size_t e, int k) {
+                const Mat34& hm = elasticParts_[e];
+                const auto col = static_cast<Eigen::Index>(i);
+                if (k == 0) {
+                  y.col(col) -= hm.col(3);
+                } else {
+                  y.col(col) += hm.col(k - 1);
+                }
+              });
 }
 
 void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, double* out) const {
@@ -315,12 +402,19 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
   in.guardSingularValue = ctx.guardSingularValue;
   in.bound = b.fractureActive_ ? b.elementBound_.data() : nullptr;
   Eigen::Map<Points>(f, 3, b.nodes_.positions.cols()).setZero();
+  ForceLoopThreads th;
+  th.threads = ctx.threads;
+  th.incident = &b.incident_;
+  th.tets = &b.rest_.tets;
+  th.scratch = &b.elementScratch_;
+  th.nodes = static_cast<std::size_t>(b.nodes_.positions.cols());
   if (b.fractureActive_)
-    b.guarded_ = b.damped_ ? accumulateElementForces<true, true>(in, f)
-                           : accumulateElementForces<false, true>(in, f);
+    b.guarded_ = b.damped_ ? accumulateForces<true, true>(in, f, th)
+                           : accumulateForces<false, true>(in, f, th);
   else
-    b.guarded_ = b.damped_ ? accumulateElementForces<true, false>(in, f)
-                           : accumulateElementForces<false, false>(in, f);
+    b.guarded_ = b.damped_ ? accumulateForces<true, false>(in, f, th)
+                           : accumulateForces<false, false>(in, f, th);
+  ++b.forceEvaluations_;
 }
 
 void ImplicitSolver::addGroundNormal(const FemBody& b, const GroundDef& g, const Points& x,

@@ -74,9 +74,15 @@ class ImplicitSolver {
   void markContacts(const GroundDef& g, const Points& x);
   // out = h^2 K in, the elastic part of the cached matrix alone (no projection of
   // constrained nodes: their prescribed velocities strain their neighbours).
-  void elasticTimes(const FemBody& b, const double* in, double* out) const;
+  void elasticTimes(const FemBody& b, const double* in, double* out);
 
   double h_ = 0.0;
+  int threads_ = 1;  // ForceContext::threads of the last prepare()
+  // Per-element scratch of the threaded loops (parallel.h): diagonal-block parts (4 per
+  // element), products of apply() (9 per element), products of elasticTimes().
+  std::vector<Mat3> diagParts_;
+  mutable std::vector<double> parts_;
+  std::vector<Mat34, Eigen::aligned_allocator<Mat34>> elasticParts_;
   // Per element (Newton iterate): elastic F (clamped when guarded), damping F, S+.
   std::vector<Mat3> fe_, fd_, sPlus_;
   std::vector<std::uint8_t> guarded_;

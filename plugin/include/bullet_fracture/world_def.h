@@ -72,6 +72,12 @@ struct WorldDef {
   /// force from the singular values of F clamped at this value, with a linear restoring term
   /// below it (after Irving, Teran & Fedkiw 2004), so an inverted element pushes back out.
   double guardSingularValue = 0.6;
+  /// Threads for the element loops (the explicit force loop; the implicit solver's residual,
+  /// matrix-free product and preconditioner assembly), >= 1. Any count gives the same result
+  /// bit for bit: elements are evaluated into per-element buffers and gathered into nodes in
+  /// ascending element order, as the one-thread loop adds them. 1 (the default) runs the
+  /// serial loops and starts no thread. Scene key `threads`; `fracture-sim run --threads N`.
+  int threads = 1;
 };
 
 /// A WorldDef with the defaults above: gravity -9.81 along y, no ground, automatic symplectic

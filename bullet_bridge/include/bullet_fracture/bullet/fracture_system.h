@@ -81,6 +81,7 @@ struct ShardDef {
 struct FractureSystemDef {
   bf::IntegratorDef integrator;     ///< the FEM's substeps inside each Bullet substep
   double guardSingularValue = 0.6;  ///< inversion guard (bf::WorldDef)
+  int threads = 1;                  ///< threads for the FEM's element loops (bf::WorldDef), >= 1
   ContactDef contact;               ///< FEM-rigid contact
   ShardDef shards;                  ///< rigid hand-off
   int collisionGroup = btBroadphaseProxy::DefaultFilter;  ///< broadphase group of fracture bodies

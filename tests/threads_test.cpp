@@ -1,0 +1,125 @@
+// WorldDef::threads: the element loops on several threads give the same state, bit for bit,
+// as on one (explicit, implicit, plastic, and with fracture changing the mesh), and a thread
+// count below one is refused by name.
+#include <gtest/gtest.h>
+
+#include <cstdint>
+#include <string>
+
+#include "bullet_fracture/error.h"
+#include "bullet_fracture/world.h"
+#include "parallel.h"
+#include "support/helpers.h"
+
+namespace bf {
+namespace {
+
+struct Outcome {
+  std::uint64_t hash = 0;
+  long events = 0;
+  int tets = 0;
+  long cg = 0;
+};
+
+// A 3,456-tet box (above the threaded loops' threshold of two chunks), spinning and falling
+// onto the ground so contact, friction and damping all act.
+Outcome dropBox(int threads, IntegratorType type, bool plastic) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  wd.threads = threads;
+  wd.integrator.type = type;
+  wd.integrator.implicitDt = 1e-3;
+  wd.integrator.newtonIterations = 2;  // the second iteration re-assembles at the iterate
+  World world(wd);
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000.0, 2e5, 0.3, 0.0, 5.0);
+  if (plastic) {
+    def.material.yield = 1e-3;
+    def.material.creep = 100.0;
+  }
+  def.position = Vec3(0, 0.06, 0);
+  def.velocity = Vec3(0.1, -1.0, 0);
+  def.angularVelocity = Vec3(1, 2, 3);
+  FemBody& b = world.addBody(test::irregularBox(Vec3(0.1, 0.1, 0.1), {8, 8, 9}, 0.2, 7), def);
+  EXPECT_TRUE(detail::runParallel(2, static_cast<std::size_t>(b.elementCount())));
+  for (int i = 0; i < 2; ++i) world.step(0.004);
+  return {test::nodeStateHash(b.nodes().positions, b.nodes().velocities), 0, b.elementCount(),
+          b.implicitStats().cgIterations};
+}
+
+TEST(Threads, ExplicitStepIsBitIdenticalOnTwoAndThreeThreads) {
+  const Outcome one = dropBox(1, IntegratorType::Explicit, false);
+  EXPECT_EQ(dropBox(2, IntegratorType::Explicit, false).hash, one.hash);
+  EXPECT_EQ(dropBox(3, IntegratorType::Explicit, false).hash, one.hash);
+}
+
+TEST(Threads, PlasticExplicitStepIsBitIdenticalOnTwoThreads) {
+  EXPECT_EQ(dropBox(2, IntegratorType::Explicit, true).hash,
+            dropBox(1, IntegratorType::Explicit, true).hash);
+}
+
+TEST(Threads, ImplicitStepIsBitIdenticalOnTwoAndThreeThreads) {
+  const Outcome one = dropBox(1, IntegratorType::Implicit, false);
+  EXPECT_GT(one.cg, 0);
+  const Outcome two = dropBox(2, IntegratorType::Implicit, false);
+  EXPECT_EQ(two.hash, one.hash);
+  EXPECT_EQ(two.cg, one.cg);
+  EXPECT_EQ(dropBox(3, IntegratorType::Implicit, false).hash, one.hash);
+}
+
+// A breakable bar (1,536 tets) whose ends are driven apart: it cracks, so the loops run on a
+// mesh whose node -> element lists fracture has rewritten.
+Outcome pullBar(int threads, IntegratorType type) {
+  WorldDef wd = defaultWorldDef();
+  wd.gravity = Vec3::Zero();
+  wd.threads = threads;
+  wd.integrator.type = type;
+  wd.integrator.implicitDt = 5e-4;
+  World world(wd);
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000.0, 1e5, 0.25, 0.0, 5.0);
+  def.material.toughness = 2.0;
+  NodeConstraintDef left, right;
+  left.regionMin = Vec3(-1, -1, -1);
+  left.regionMax = Vec3(-0.1874, 1, 1);
+  left.velocity = Vec3(-0.4, 0, 0);
+  right.regionMin = Vec3(0.1874, -1, -1);
+  right.regionMax = Vec3(1, 1, 1);
+  right.velocity = Vec3(0.4, 0, 0);
+  def.constraints = {left, right};
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.05), {32, 4, 2}), def);
+  for (int i = 0; i < 25; ++i) world.step(1e-3);
+  return {test::nodeStateHash(b.nodes().positions, b.nodes().velocities),
+          b.fractureStats().events, b.elementCount(), 0};
+}
+
+TEST(Threads, FractureIsBitIdenticalOnTwoThreads) {
+  const Outcome one = pullBar(1, IntegratorType::Explicit);
+  ASSERT_GT(one.events, 0) << "the bar must crack for this test to mean anything";
+  const Outcome two = pullBar(2, IntegratorType::Explicit);
+  EXPECT_EQ(two.events, one.events);
+  EXPECT_EQ(two.tets, one.tets);
+  EXPECT_EQ(two.hash, one.hash);
+}
+
+TEST(Threads, ImplicitFractureIsBitIdenticalOnTwoThreads) {
+  const Outcome one = pullBar(1, IntegratorType::Implicit);
+  ASSERT_GT(one.events, 0) << "the bar must crack for this test to mean anything";
+  const Outcome two = pullBar(2, IntegratorType::Implicit);
+  EXPECT_EQ(two.events, one.events);
+  EXPECT_EQ(two.hash, one.hash);
+}
+
+TEST(Threads, CountBelowOneIsRefusedByName) {
+  WorldDef wd = defaultWorldDef();
+  wd.threads = 0;
+  try {
+    World world(wd);
+    FAIL() << "threads = 0 was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("threads:", 0), 0u) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace bf
