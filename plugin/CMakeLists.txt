@@ -15,11 +15,13 @@ add_library(bullet_fracture STATIC
   src/geometry/mass_properties.cpp
   src/geometry/aabb_tree.cpp
   src/plasticity.cpp
+  src/sleep.cpp
 )
 target_include_directories(bullet_fracture PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>
   PRIVATE src)
-target_link_libraries(bullet_fracture PUBLIC Eigen3::Eigen)
+# The element loops run on WorldDef::threads threads through OpenMP (found at the top level).
+target_link_libraries(bullet_fracture PUBLIC Eigen3::Eigen PRIVATE OpenMP::OpenMP_CXX)
 bf_target_warnings(bullet_fracture)
 target_compile_features(bullet_fracture PUBLIC cxx_std_17)
 # Lets the compiler vectorise sqrt in the force loop; the core never reads errno.

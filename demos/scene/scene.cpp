@@ -362,12 +362,28 @@ FractureDef parseFracture(const json& j, const std::string& path) {
   return f;
 }
 
+// "sleep": false, true, or {"enabled", "speed", "time"}.
+SleepDef parseSleep(const json& j, const std::string& path) {
+  SleepDef d;
+  if (j.is_boolean()) {
+    d.enabled = j.get<bool>();
+    return d;
+  }
+  if (!j.is_object()) failGot(path, "must be true, false or an object", j);
+  checkKeys(j, path, {"enabled", "speed", "time"});
+  if (j.contains("enabled")) d.enabled = boolean(j["enabled"], join(path, "enabled"));
+  if (j.contains("speed")) d.speed = positive(j["speed"], join(path, "speed"), "m/s");
+  if (j.contains("time")) d.time = positive(j["time"], join(path, "time"), "seconds");
+  return d;
+}
+
 SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
                     const std::string& sceneDir) {
   requireObject(j, path);
   checkKeys(j, path,
             {"name", "mesh", "material", "position", "rotation_deg", "velocity",
-             "angular_velocity", "constraints", "fracture", "friction", "restitution"});
+             "angular_velocity", "constraints", "fracture", "friction", "restitution",
+             "damping", "sleep"});
   SceneBody b;
   b.def = defaultBodyDef();
   b.def.name = "body" + std::to_string(i);
@@ -394,6 +410,8 @@ SceneBody parseBody(const json& j, const std::string& path, std::size_t i,
       b.def.constraints.push_back(parseConstraint(j["constraints"][k], item(cp, k)));
   }
   if (j.contains("fracture")) b.def.fracture = parseFracture(j["fracture"], join(path, "fracture"));
+  if (j.contains("damping")) b.def.damping = boolean(j["damping"], join(path, "damping"));
+  if (j.contains("sleep")) b.def.sleep = parseSleep(j["sleep"], join(path, "sleep"));
   if (j.contains("friction"))
     b.friction = nonNegative(j["friction"], join(path, "friction"), "dimensionless");
   if (j.contains("restitution"))
@@ -715,7 +733,7 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
   requireObject(root, "");
   checkKeys(root, "",
             {"description", "duration", "fps", "gravity", "integrator", "ground", "bodies",
-             "output", "guard_singular_value", "rigid_bodies", "bullet"});
+             "output", "guard_singular_value", "rigid_bodies", "bullet", "threads"});
   SceneDef s;
   s.sceneDir = sceneDir;
   if (root.contains("description")) text(root["description"], "description");
@@ -731,6 +749,8 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
   if (root.contains("guard_singular_value"))
     s.world.guardSingularValue = number(root["guard_singular_value"], "guard_singular_value");
   if (root.contains("output")) s.output = parseOutput(root["output"]);
+  if (root.contains("threads"))
+    s.world.threads = static_cast<int>(integer(root["threads"], "threads", 1, 1024));
 
   if (root.contains("rigid_bodies")) {
     const json& rigid = root["rigid_bodies"];

@@ -41,6 +41,11 @@ void validateBodyDef(const BodyDef& def) {
   inRange("fracture.size_floor", fr.sizeFloor, 0.0, 1.0, true);
   if (!std::isfinite(fr.candidateMargin) || !(fr.candidateMargin > 0.0 && fr.candidateMargin <= 1.0))
     throw Error("fracture.candidate_margin: must lie in (0, 1]");
+  const SleepDef& sl = def.sleep;
+  if (!std::isfinite(sl.speed) || !(sl.speed > 0.0))
+    throw Error("sleep.speed: must be a positive speed, m/s");
+  if (!std::isfinite(sl.time) || !(sl.time > 0.0))
+    throw Error("sleep.time: must be a positive time, seconds");
   for (std::size_t c = 0; c < def.constraints.size(); ++c) {
     const NodeConstraintDef& k = def.constraints[c];
     const std::string where = "constraints[" + std::to_string(c) + "]";
@@ -67,7 +72,9 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
   reoriented_ = prepareMesh(mesh, source).reoriented;
   name_ = def.name;
   material_ = def.material;
+  if (!def.damping) material_.phi = material_.psi = 0.0;  // no damping term anywhere
   damped_ = material_.phi > 0.0 || material_.psi > 0.0;
+  sleepDef_ = def.sleep;
   plastic_ = material_.plastic();
 
   const Eigen::Index n = mesh.nodes.cols();
@@ -219,7 +226,14 @@ void FemBody::computeForces(const ForceContext& ctx) {
   in.guardSingularValue = ctx.guardSingularValue;
   in.bound = fractureActive_ ? elementBound_.data() : nullptr;
   in.plastic = plastic_ ? plasticStrain_.data() : nullptr;
-  guarded_ = plastic_ ? accumulate<true>(in, f.data()) : accumulate<false>(in, f.data());
+  detail::ForceLoopThreads th;
+  th.threads = ctx.threads;
+  th.incident = &incident_;
+  th.tets = &rest_.tets;
+  th.scratch = &elementScratch_;
+  th.nodes = static_cast<std::size_t>(f.cols());
+  guarded_ = plastic_ ? accumulate<true>(in, f.data(), th) : accumulate<false>(in, f.data(), th);
+  ++forceEvaluations_;
   if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
   if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
   // Nodes fracture added since the adapter last wrote the buffer carry no external force.
@@ -237,6 +251,7 @@ Points& FemBody::externalForces() {
     if (n > old) external_.rightCols(n - old).setZero();
   }
   forcesValid_ = false;
+  externalWritten_ = true;
   return external_;
 }
 
@@ -246,12 +261,13 @@ void FemBody::clearExternalForces() {
 }
 
 template <bool Plastic>
-int FemBody::accumulate(const detail::ForceLoopInput& in, double* f) const {
+int FemBody::accumulate(const detail::ForceLoopInput& in, double* f,
+                        const detail::ForceLoopThreads& th) const {
   if (fractureActive_)
-    return damped_ ? detail::accumulateElementForces<true, true, Plastic>(in, f)
-                   : detail::accumulateElementForces<false, true, Plastic>(in, f);
-  return damped_ ? detail::accumulateElementForces<true, false, Plastic>(in, f)
-                 : detail::accumulateElementForces<false, false, Plastic>(in, f);
+    return damped_ ? detail::accumulateForces<true, true, Plastic>(in, f, th)
+                   : detail::accumulateForces<false, true, Plastic>(in, f, th);
+  return damped_ ? detail::accumulateForces<true, false, Plastic>(in, f, th)
+                 : detail::accumulateForces<false, false, Plastic>(in, f, th);
 }
 
 void FemBody::addGroundForces(const GroundDef& g, double dt) {

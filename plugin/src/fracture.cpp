@@ -120,6 +120,7 @@ bool FemBody::splitNode(int node, const Vec3& normal) {
   detail::Remesher remesher(*this);
   if (!splitResolvingPinches(remesher, node, normal.normalized(), front)) return false;
   finishChange();
+  wake();  // its state was set from outside the step
   return true;
 }
 

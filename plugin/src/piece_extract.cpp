@@ -43,6 +43,7 @@ ExtractedPiece FemBody::extractPiece(int piece) {
     throw Error(s.str());
   }
   if (pieceCount_ == 1) throw Error(name_ + ": extractPiece: cannot remove the only piece of a body");
+  wake();  // the remaining body changed from outside the step
 
   const std::size_t ne = rest_.tets.size();
   const Eigen::Index nn = nodes_.positions.cols();

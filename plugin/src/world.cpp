@@ -25,6 +25,8 @@ double SubstepListener::maxSubstep(const World&) const {
 
 void World::setGravity(const Vec3& gravity) {
   if (!allFinite(gravity)) throw Error("gravity: every component must be a finite number");
+  if (gravity != def_.gravity)
+    for (auto& b : bodies_) b->wake();
   def_.gravity = gravity;
 }
 
@@ -66,6 +68,24 @@ void World::requireStableFixedStep(double h) const {
   }
 }
 
+// A sleeping body is skipped (and counted) unless something asks it to wake before this
+// substep (FemBody::wakeRequested).
+bool World::awake(FemBody& b, double t) {
+  if (!b.isSleeping()) return true;
+  if (b.wakeRequested(t)) {
+    b.wake();
+    return true;
+  }
+  ++skippedBodySubsteps_;
+  return false;
+}
+
+int World::sleepingBodyCount() const {
+  int n = 0;
+  for (const auto& b : bodies_) n += b->isSleeping() ? 1 : 0;
+  return n;
+}
+
 void World::stepImplicit(double dt, ForceContext& ctx) {
   const double hMax = substep();
   const double count = std::ceil(dt / hMax * (1.0 - 1e-12));
@@ -81,7 +101,11 @@ void World::stepImplicit(double dt, ForceContext& ctx) {
   for (long i = 0; i < n; ++i) {
     const double t = time_ + static_cast<double>(i) * hs;
     if (listener_ != nullptr) listener_->beforeSubstep(*this, t, hs);
-    for (auto& b : bodies_) b->implicitStep(t, hs, def_.integrator, ctx);
+    for (auto& b : bodies_)
+      if (awake(*b, t)) {
+        b->implicitStep(t, hs, def_.integrator, ctx);
+        b->updateSleep(t, hs);
+      }
     if (listener_ != nullptr) listener_->afterSubstep(*this, t, hs);
     ++substeps_;
   }
@@ -101,6 +125,7 @@ void World::step(double dt) {
   ctx.gravity = def_.gravity;
   ctx.ground = &def_.ground;
   ctx.guardSingularValue = def_.guardSingularValue;
+  ctx.threads = def_.threads;
   const double tEnd = time_ + dt;
   if (def_.integrator.type == IntegratorType::Implicit) {
     stepImplicit(dt, ctx);
@@ -133,7 +158,11 @@ void World::step(double dt) {
       const double t = start + static_cast<double>(i) * hs;
       bool changed = false;
       if (listener_ != nullptr) listener_->beforeSubstep(*this, t, hs);
-      for (auto& b : bodies_) changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
+      for (auto& b : bodies_)
+        if (awake(*b, t)) {
+          changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
+          b->updateSleep(t, hs);
+        }
       if (listener_ != nullptr) listener_->afterSubstep(*this, t, hs);
       ++i;
       if (fixed && changed && i < n) {

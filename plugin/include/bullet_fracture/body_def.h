@@ -51,6 +51,18 @@ struct FractureDef {
   double candidateMargin = 0.5;
 };
 
+/// When a body at rest goes to sleep (is not stepped until something wakes it; see
+/// FemBody::isSleeping and FemBody::wake). The test is on velocities, not forces, so a body
+/// resting on the ground, whose contact springs never stop pushing, still falls asleep.
+struct SleepDef {
+  bool enabled = true;  ///< false: never sleeps
+  /// A body whose every node is slower than this, m/s (> 0) ...
+  double speed = 0.01;
+  /// ... for this long without a break, seconds (> 0), falls asleep. A body with an active
+  /// constraint of non-zero velocity never does.
+  double time = 0.5;
+};
+
 /// Settings of a deformable body.
 struct BodyDef {
   std::string name = "body";            ///< label for output
@@ -61,6 +73,12 @@ struct BodyDef {
   Vec3 angularVelocity{0.0, 0.0, 0.0};  ///< initial angular velocity about the centre of mass, rad/s
   std::vector<NodeConstraintDef> constraints;  ///< pinned or driven node regions
   FractureDef fracture;                 ///< fracture settings (used if the material can break)
+  /// false: the strain-rate damping term (the material's phi, psi) is not evaluated at all:
+  /// no damping stress in the force loop, no damping matrix in the implicit solver, and the
+  /// stability limit of an undamped body. true (default): damping as the material says (a
+  /// material with phi = psi = 0 pays nothing either way).
+  bool damping = true;
+  SleepDef sleep;                       ///< when the body sleeps at rest
 };
 
 /// A BodyDef with the defaults above (a 1000 kg/m^3, 1 MPa shear solid at the origin, at rest).

@@ -94,6 +94,7 @@ struct ImplicitStats {
 namespace detail {
 class Remesher;
 struct ForceLoopInput;
+struct ForceLoopThreads;
 class ImplicitSolver;
 }
 
@@ -113,6 +114,7 @@ struct ForceContext {
   const GroundDef* ground = nullptr;  ///< ground or nullptr
   double dt = 0.0;                ///< substep, seconds (caps friction so it cannot reverse motion)
   double guardSingularValue = 0.6;  ///< inversion guard threshold (WorldDef)
+  int threads = 1;                ///< threads for the element loops (WorldDef::threads), >= 1
 };
 
 /// Per-element output fields (for VTU).
@@ -153,20 +155,52 @@ class FemBody {
   const ElementRest& rest() const { return rest_; }
   /// Node state (read-only).
   const NodeState& nodes() const { return nodes_; }
-  /// World positions, metres (3 x nNodes); writable for tests and adapters.
+  /// World positions, metres (3 x nNodes); writable for tests and adapters (wakes the body).
   Points& positions() {
-    forcesValid_ = false;
+    wake();
     return nodes_.positions;
   }
-  /// Velocities, m/s (3 x nNodes); writable for tests and adapters.
+  /// Velocities, m/s (3 x nNodes); writable for tests and adapters (wakes the body).
   Points& velocities() {
-    forcesValid_ = false;
+    wake();
     return nodes_.velocities;
   }
 
   /// Evaluates internal (elastic + damping), gravity, ground and external forces into
-  /// nodes().forces.
+  /// nodes().forces, on ctx.threads threads (bit-identical for any count).
   void computeForces(const ForceContext& ctx);
+  /// Running count of internal-force evaluations (explicit force loops and the implicit
+  /// solver's residuals): what a step cost, and zero for the steps a sleeping body skips.
+  long forceEvaluations() const { return forceEvaluations_; }
+
+  /// Whether the body sleeps (see SleepDef): World::step skips it (no force loop, no fracture
+  /// pass; its state stays bit-identical) until it wakes.
+  bool isSleeping() const { return sleeping_; }
+  /// Wakes the body (and restarts its sleep timer). World::step also wakes a sleeping body
+  /// whose externalForces() have been written non-zero, or a constraint of which starts or
+  /// ends; World::setGravity wakes every body; writing positions(), velocities() or
+  /// plasticStrain(), splitNode() and extractPiece() wake it too. Cheap; for adapters (FEM-FEM
+  /// contact, the Bullet bridge) that touch a body.
+  void wake();
+  /// Puts the body to sleep now (tests and tools; World::step does it by SleepDef), whatever
+  /// SleepDef says; forces written into externalForces() before this do not wake it.
+  void sleep();
+  /// Sleep settings.
+  const SleepDef& sleepDef() const { return sleepDef_; }
+  /// Simulated time the body has spent below SleepDef::speed so far, seconds.
+  double restingTime() const { return restingTime_; }
+  /// After an awake substep of h seconds ending at time t: advances the resting time while
+  /// every node is slower than SleepDef::speed (and no driven constraint moves it), and puts
+  /// the body to sleep once it reaches SleepDef::time. Returns whether it now sleeps. World::step
+  /// calls it; it costs one pass over the velocities.
+  bool updateSleep(double t, double h);
+  /// Whether a sleeping body must wake before a substep at time t (seconds): its external
+  /// forces were written non-zero, or a constraint is active at t that was not when it fell
+  /// asleep (or the reverse). World::step calls it for sleeping bodies.
+  bool wakeRequested(double t);
+  /// Whether the damping term is evaluated (BodyDef::damping and a material with phi or psi
+  /// non-zero).
+  bool isDamped() const { return damped_; }
   /// Forces applied from outside the body (an adapter's contacts), newtons (3 x nNodes): added
   /// to every force evaluation until changed. The first call allocates it (zero); later calls
   /// grow it with zero columns for nodes fracture has added. Write it before a substep, not
@@ -191,7 +225,7 @@ class FemBody {
   /// Writable plastic strain, for tests and tools (each entry must stay symmetric, and
   /// I + eps_p positive definite); empty for a non-plastic body.
   std::vector<Mat3>& plasticStrain() {
-    forcesValid_ = false;
+    wake();
     return plasticStrain_;
   }
   /// The plastic update of method.md section 5 (O'Brien, Bargteil & Hodgins 2002; see
@@ -312,7 +346,7 @@ class FemBody {
   void elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) const;
   double elementElasticEnergy(std::size_t e) const;
   template <bool Plastic>
-  int accumulate(const detail::ForceLoopInput& in, double* f) const;
+  int accumulate(const detail::ForceLoopInput& in, double* f, const detail::ForceLoopThreads& th) const;
 
   std::string name_;
   Material material_;
@@ -328,7 +362,16 @@ class FemBody {
   bool damped_ = false;
   bool forcesValid_ = false;  // Verlet reuses the force of the previous substep
   bool externalActive_ = false;
+  bool externalWritten_ = false;  // externalForces() handed out since the last wake check
   Points external_;  // adapters' forces, newtons (3 x nNodes once active)
+  long forceEvaluations_ = 0;
+  std::vector<double> elementScratch_;  // per-element force parts of the threaded loop
+  // Sleeping (sleep.cpp).
+  SleepDef sleepDef_;
+  bool sleeping_ = false;
+  double restingTime_ = 0.0;  // seconds below sleepDef_.speed so far
+  double asleepSince_ = 0.0;  // time the body fell asleep, seconds
+  double lastStepEnd_ = 0.0;  // end time of the last substep updateSleep saw, seconds
   // Plasticity: one entry per element, allocated only when the material is plastic.
   bool plastic_ = false;
   std::vector<Mat3> plasticStrain_;

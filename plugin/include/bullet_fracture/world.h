@@ -41,15 +41,18 @@ class World {
   /// world is destroyed.
   FemBody& addBody(TetMesh mesh, const BodyDef& def, const std::string& source = "mesh");
 
-  /// Advances every body by `dt` seconds (> 0) in equal substeps no longer than substep():
+  /// Advances every awake body by `dt` seconds (> 0) in equal substeps no longer than substep():
   /// explicit substeps (FemBody::substep), or with IntegratorType::Implicit backward-Euler
   /// substeps (FemBody::implicitStep). Throws bf::Error if that would take more than
   /// IntegratorDef::maxSubstepsPerStep substeps, or (explicit, unless allowUnstableDt) if a
   /// fixed substep is above a body's stability limit, checked before the step and after
   /// every fracture; the bodies then stay where the last completed substep left them.
+  /// A sleeping body (FemBody::isSleeping) is skipped, unless it is asked to wake before a
+  /// substep (FemBody::wakeRequested); after each of its substeps an awake body may fall
+  /// asleep (FemBody::updateSleep). Sleeping bodies still count for the substep length.
   void step(double dt);
 
-  /// Changes gravity, m/s^2 (finite; throws bf::Error otherwise).
+  /// Changes gravity, m/s^2 (finite; throws bf::Error otherwise); a change wakes every body.
   void setGravity(const Vec3& gravity);
   /// Removes `body` (a reference from addBody()); false if it is not in this world.
   bool removeBody(const FemBody& body);
@@ -67,6 +70,11 @@ class World {
   double time() const { return time_; }
   /// Substeps taken so far.
   std::int64_t substepCount() const { return substeps_; }
+  /// Bodies sleeping now (FemBody::isSleeping).
+  int sleepingBodyCount() const;
+  /// Running count of body substeps skipped because the body slept: one per sleeping body per
+  /// substep.
+  std::int64_t skippedBodySubsteps() const { return skippedBodySubsteps_; }
   /// Settings.
   const WorldDef& def() const { return def_; }
   /// Bodies, in the order they were added.
@@ -75,12 +83,14 @@ class World {
  private:
   void requireStableFixedStep(double h) const;
   void stepImplicit(double dt, ForceContext& ctx);
+  bool awake(FemBody& b, double t);
 
   WorldDef def_;
   std::vector<std::unique_ptr<FemBody>> bodies_;
   SubstepListener* listener_ = nullptr;
   double time_ = 0.0;
   std::int64_t substeps_ = 0;
+  std::int64_t skippedBodySubsteps_ = 0;
 };
 
 }  // namespace bf
