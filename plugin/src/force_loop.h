@@ -236,10 +236,11 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
     return accumulateElementForces<Damped, Bound, Plastic>(in, f);
   reserveScratch(*th.scratch, 9 * in.count);
   double* h = th.scratch->data();
-  const long guarded = parallelChunks(th.threads, in.count, [&](std::size_t b, std::size_t e) {
+  auto elements = [&](std::size_t b, std::size_t e) {
     return accumulateElementForces<Damped, Bound, Plastic, true>(in, h, b, e);
-  });
-  gatherNodes(th.threads, th.nodes, *th.incident, *th.tets, [&](std::size_t i, std::size_t e, int k) {
+  };
+  const long guarded = elementsThenNodes(th.threads, in.count, elements, th.nodes, *th.incident,
+                                         *th.tets, [&](std::size_t i, std::size_t e, int k) {
     const double* he = h + 9 * e;
     double* fi = f + 3 * i;
     if (k == 0) {

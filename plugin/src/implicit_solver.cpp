@@ -114,12 +114,14 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     // Blocks per element on threads, then each node adds its elements' in ascending order,
     // as the loop above does (parallel.h): bit-identical.
     if (diagParts_.size() < 4 * ne) diagParts_.resize(4 * ne);
-    parallelChunks(threads_, ne, [&](std::size_t e0, std::size_t e1) {
+    auto elements = [&](std::size_t e0, std::size_t e1) {
       for (std::size_t e = e0; e < e1; ++e) element(e, &diagParts_[4 * e]);
       return 0;
-    });
-    gatherNodes(threads_, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
-                [&](std::size_t i, std::size_t e, int k) { diag_[i] += diagParts_[4 * e + static_cast<std::size_t>(k)]; });
+    };
+    elementsThenNodes(threads_, ne, elements, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
+                      [&](std::size_t i, std::size_t e, int k) {
+                        diag_[i] += diagParts_[4 * e + static_cast<std::size_t>(k)];
+                      });
   }
   // Ground spring on the nodes in contact: stiffness m k and damping m c along the normal.
   std::fill(groundCoef_.begin(), groundCoef_.end(), 0.0);
@@ -257,12 +259,12 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
     // 0's three subtractions in the order above (parallel.h): bit-identical.
     reserveScratch(parts_, 9 * ne);
     double* parts = parts_.data();
-    parallelChunks(threads_, ne, [&](std::size_t e0, std::size_t e1) {
+    auto elements = [&](std::size_t e0, std::size_t e1) {
       for (std::size_t e = e0; e < e1; ++e)
         element(e, reinterpret_cast<double(*)[3]>(parts + 9 * e));
       return 0;
-    });
-    gatherNodes(threads_, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
+    };
+    elementsThenNodes(threads_, ne, elements, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
                 [&](std::size_t i, std::size_t e, int k) {
                   const double* he = parts + 9 * e;  // he[r * 3 + j] = hm[r][j]
                   double* yi = out + 3 * i;
@@ -318,11 +320,11 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
     return;
   }
   if (elasticParts_.size() < ne) elasticParts_.resize(ne);
-  parallelChunks(threads_, ne, [&](std::size_t e0, std::size_t e1) {
+  auto elements = [&](std::size_t e0, std::size_t e1) {
     for (std::size_t e = e0; e < e1; ++e) element(e, elasticParts_[e]);
     return 0;
-  });
-  gatherNodes(threads_, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
+  };
+  elementsThenNodes(threads_, ne, elements, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
               [&](std::size_t i, std::size_t e, int k) {
                 const Mat34& hm = elasticParts_[e];
                 const auto col = static_cast<Eigen::Index>(i);
