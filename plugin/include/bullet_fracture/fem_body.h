@@ -204,7 +204,8 @@ class FemBody {
   /// Forces applied from outside the body (an adapter's contacts), newtons (3 x nNodes): added
   /// to every force evaluation until changed. The first call allocates it (zero); later calls
   /// grow it with zero columns for nodes fracture has added. Write it before a substep, not
-  /// during one.
+  /// during one. A sleeping body whose buffer holds a non-zero force after this call wakes
+  /// at the next substep (zeros keep it asleep).
   Points& externalForces();
   /// Whether externalForces() has been used (a body that never had one pays nothing).
   bool hasExternalForces() const { return externalActive_; }
