@@ -169,6 +169,33 @@ TEST(FemContact, PiecesOfOneBodyCollideUnlessSwitchedOff) {
   EXPECT_EQ(passesDisabled, 0);
 }
 
+// A block asleep on the ground is woken by a block dropped on it, holds it up, and the stack
+// falls asleep again once it has settled.
+TEST(FemContact, ASleepingBodyIsWokenByAMovingOneAndStacksSleep) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  World world(wd);
+  const TetMesh cube = makeBoxMesh(Vec3(0.2, 0.1, 0.2), {2, 1, 2});
+  BodyDef lower = cubeDef("lower", Vec3(0.0, 0.05, 0.0), Vec3::Zero());
+  lower.material.psi = 200.0;
+  FemBody& a = world.addBody(cube, lower);
+  for (int f = 0; f < 240 && !a.isSleeping(); ++f) world.step(1.0 / 60.0);
+  ASSERT_TRUE(a.isSleeping()) << "the lower block never fell asleep";
+  BodyDef upper = cubeDef("upper", Vec3(0.0, 0.2, 0.0), Vec3(0.0, -2.0, 0.0));
+  upper.material.psi = 200.0;
+  FemBody& b = world.addBody(cube, upper);
+  bool woke = false;
+  double lowest = 1e9;
+  for (int f = 0; f < 600 && !(a.isSleeping() && b.isSleeping() && f > 60); ++f) {
+    world.step(1.0 / 60.0);
+    woke = woke || !a.isSleeping();
+    for (int i = 0; i < b.nodeCount(); ++i) lowest = std::min(lowest, b.nodes().positions(1, i));
+  }
+  EXPECT_TRUE(woke) << "the impact did not wake the lower block";
+  EXPECT_GT(lowest, 0.1 - 0.02) << "the upper block sank into the lower one";
+  EXPECT_TRUE(a.isSleeping() && b.isSleeping()) << "the stack never fell asleep";
+}
+
 // A single whole body pays nothing: no contact pass at all.
 TEST(FemContact, SingleWholeBodyRunsNoPass) {
   World world(defaultWorldDef());

@@ -30,6 +30,7 @@ bf::WorldDef femWorldDef(const FractureSystemDef& def, const btVector3& gravity)
   wd.integrator = def.integrator;
   wd.guardSingularValue = def.guardSingularValue;
   wd.contact = def.femContact;
+  wd.threads = def.threads;
   return wd;
 }
 

@@ -266,6 +266,7 @@ class BulletScene {
     def.integrator = scene.world.integrator;
     def.guardSingularValue = scene.world.guardSingularValue;
     def.femContact = scene.world.contact;
+    def.threads = scene.world.threads;
     system_ = std::make_unique<bf::bullet::FractureSystem>(world_, def);
     for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
       const SceneBody& b = scene.bodies[i];

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "bullet_fracture/geometry/overlap.h"
 #include "bullet_fracture/world.h"
@@ -154,6 +155,7 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     for (std::size_t j = i + 1; j < nb; ++j) {
       FemBody& b = *bodies[j];
       const BodyCache& cb = cache_[j];
+      if (a.isSleeping() && b.isSleeping()) continue;  // neither moves: nothing changes
       if (!ca.tree.bounds().overlaps(cb.tree.bounds())) continue;
       ca.tree.pairs(cb.tree, [&](std::int32_t p, std::int32_t q) {
         gather(a, ca, ca.tets[static_cast<std::size_t>(p)], b, cb, cb.tets[static_cast<std::size_t>(q)],
@@ -161,7 +163,7 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
       });
       resolve(a, b, def, h, stats);
     }
-    if (self[i] == 0) continue;
+    if (self[i] == 0 || a.isSleeping()) continue;
     const auto& tets = a.rest().tets;
     if (a.pieceCount() == 1) {
       // One piece: only the two sides of a crack can meet (its own folding is not looked
@@ -220,29 +222,27 @@ void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ea, 
   // Contact normal: the overlap's faces on the two bodies' boundaries (see fem_contact.h).
   std::uint8_t fa = ca.boundaryFaces[static_cast<std::size_t>(ea)];
   std::uint8_t fb = cb.boundaryFaces[static_cast<std::size_t>(eb)];
-  if (fa != 0 && fb != 0) {
-    // A boundary face of A lying in a boundary face of B with the same outward normal (two
-    // flush sides) is where both bodies end, not where one pushes into the other: its area
-    // vector cancels against the opposite flush side only in the sum over pairs.
-    const double tol = 1e-9 * (xa.cwiseAbs().maxCoeff() + xb.cwiseAbs().maxCoeff() +
-                               std::sqrt(largestFaceArea(xa)));
+  // A boundary face of one tet is a contact face only if the other tet reaches out through it
+  // (by more than a twentieth of its size): that is where one body pushes into the other. A
+  // boundary face the other tet does not cross is where both bodies end side by side (two
+  // flush sides, even slightly deformed): its area vector cancels against the opposite side
+  // only in the sum over pairs, and counted per pair it would push the bodies sideways.
+  const double reach = 0.05 * std::sqrt(std::max(largestFaceArea(xa), largestFaceArea(xb)));
+  const auto crossedFaces = [reach](const Mat34& x, std::uint8_t mask, const Mat34& other) {
+    std::uint8_t kept = 0;
     for (int k = 0; k < 4; ++k) {
-      if (!(fa & (1u << k))) continue;
-      Vec3 nk;
-      double ck;
-      facePlane(xa, k, nk, ck);
-      for (int m = 0; m < 4; ++m) {
-        if (!(fb & (1u << m))) continue;
-        Vec3 nm;
-        double cm;
-        facePlane(xb, m, nm, cm);
-        if (nk.dot(nm) > 1.0 - 1e-9 && std::abs(ck - cm) <= tol) {
-          fa = static_cast<std::uint8_t>(fa & ~(1u << k));
-          fb = static_cast<std::uint8_t>(fb & ~(1u << m));
-        }
-      }
+      if (!(mask & (1u << k))) continue;
+      Vec3 n;
+      double c;
+      facePlane(x, k, n, c);
+      double out = -std::numeric_limits<double>::infinity();
+      for (int j = 0; j < 4; ++j) out = std::max(out, n.dot(other.col(j)) - c);
+      if (out > reach) kept = static_cast<std::uint8_t>(kept | (1u << k));
     }
-  }
+    return kept;
+  };
+  fa = crossedFaces(xa, fa, xb);
+  fb = crossedFaces(xb, fb, xa);
   Hit hit;
   hit.ea = ea;
   hit.eb = eb;
@@ -331,6 +331,7 @@ void FemContact::resolve(FemBody& a, FemBody& b, const FemContactDef& def, doubl
     return sc;
   };
   // Pass 2: the forces.
+  bool pushed = false;
   for (const Hit& hit : hits_) {
     if (!(hit.meff > 0.0)) continue;
     ++stats.contacts;
@@ -358,6 +359,14 @@ void FemContact::resolve(FemBody& a, FemBody& b, const FemContactDef& def, doubl
       a.contact_.col(ta[k]) += hit.wa[k] * force;
       b.contact_.col(tb[k]) -= hit.wb[k] * force;
     }
+    pushed = true;
+  }
+  // A sleeping body is woken by a moving one pushing on it; one at rest on it (still slower
+  // than its sleep speed) leaves it asleep, so stacks can fall asleep. Until it wakes, the
+  // sleeper holds still and its side of the forces is not used.
+  if (pushed) {
+    if (a.isSleeping() && !b.isSleeping() && b.restingTime() == 0.0) a.wake();
+    if (b.isSleeping() && !a.isSleeping() && a.restingTime() == 0.0) b.wake();
   }
   for (const Hit& hit : hits_) {
     for (std::int32_t v : a.rest().tets[static_cast<std::size_t>(hit.ea)]) loadA[static_cast<std::size_t>(v)] = 0.0;
