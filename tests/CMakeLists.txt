@@ -60,6 +60,8 @@ if(BF_BUILD_BENCHMARKS)
   target_link_libraries(bf_bench PRIVATE bullet_fracture benchmark::benchmark bf_warnings)
   # Implicit against explicit on a cantilever: cost and error (plain program, no benchmark lib).
   add_executable(bf_cantilever bench/cantilever_compare.cpp)
+  # The beam is demos/study/cantilever_def.h, shared with the speed/accuracy study.
+  target_include_directories(bf_cantilever PRIVATE ${PROJECT_SOURCE_DIR}/demos)
   target_link_libraries(bf_cantilever PRIVATE bullet_fracture bf_warnings)
   # Matrix-free against assembled for the implicit operator (uses the solver's internals).
   add_executable(bf_operator_compare bench/implicit_operator_compare.cpp)

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "bullet_fracture/world.h"
+#include "study/cantilever_def.h"  // the beam, shared with `fracture-sim study`
 
 namespace {
 
@@ -21,7 +22,6 @@ struct Run {
 };
 
 Run run(bool implicit, double h, int newton) {
-  const double L = 0.5, w = 0.05;
   bf::WorldDef wd = bf::defaultWorldDef();
   if (implicit) {
     wd.integrator.type = bf::IntegratorType::Implicit;
@@ -29,13 +29,7 @@ Run run(bool implicit, double h, int newton) {
     wd.integrator.newtonIterations = newton;
   }
   bf::World world(wd);
-  bf::BodyDef def = bf::defaultBodyDef();
-  def.material = bf::materialFromYoung(1000, 1e8, 0.3, 0, 0);
-  bf::NodeConstraintDef clamp;
-  clamp.regionMin = bf::Vec3(-1, -1, -1);
-  clamp.regionMax = bf::Vec3(-L / 2 + 1e-9, 1, 1);
-  def.constraints.push_back(clamp);
-  bf::FemBody& b = world.addBody(bf::makeBoxMesh(bf::Vec3(L, w, w), {20, 2, 2}), def);
+  bf::FemBody& b = world.addBody(bf::cantilever::mesh(20, 2), bf::cantilever::bodyDef());
   Run r;
   const auto t0 = std::chrono::steady_clock::now();
   for (int f = 0; f < 120; ++f) {
@@ -43,7 +37,7 @@ Run run(bool implicit, double h, int newton) {
     double tip = 0;
     int c = 0;
     for (int i = 0; i < b.nodeCount(); ++i)
-      if (b.nodes().restPositions(0, i) > L / 2 - 1e-9) {
+      if (bf::cantilever::atTip(b.nodes().restPositions(0, i))) {
         tip -= b.nodes().positions(1, i) - b.nodes().restPositions(1, i);
         ++c;
       }
