@@ -12,8 +12,25 @@ target_link_libraries(bf_scene
   PUBLIC bullet_fracture bullet_fracture_io nlohmann_json::nlohmann_json
   PRIVATE bullet_fracture_bullet64 bf_warnings)  # double Bullet: scenes with rigid_bodies
 
+# The speed/accuracy study (`fracture-sim study`): this project's integrators and Bullet's own
+# FEM (double Bullet, BulletSoftBody-float64 through pkg-config bullet-float64) on the same meshes.
+add_library(bf_study STATIC
+  study/problem.cpp
+  study/native_run.cpp
+  study/bullet_run.cpp
+  study/study.cpp
+  study/figures.cpp
+  study/study_command.cpp
+)
+target_include_directories(bf_study PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(bf_study
+  PUBLIC bullet_fracture nlohmann_json::nlohmann_json
+  PRIVATE bullet_fracture_bullet64 bf_warnings)  # double Bullet: its include flags and libraries
+target_compile_definitions(bf_study PRIVATE
+  BF_PLOT_SCRIPT="${PROJECT_SOURCE_DIR}/scripts/plot-trade.py")
+
 add_executable(fracture-sim fracture_sim.cpp)
-target_link_libraries(fracture-sim PRIVATE bf_scene bf_warnings)
+target_link_libraries(fracture-sim PRIVATE bf_scene bf_study bf_warnings)
 # `make demo` calls build/demos/fracture-sim: keep it there whatever the generator's default.
 set_target_properties(fracture-sim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 

@@ -22,6 +22,7 @@
 #include "scene/calibrate.h"
 #include "scene/run.h"
 #include "scene/scene.h"
+#include "study/study_command.h"
 
 namespace {
 
@@ -39,6 +40,11 @@ constexpr const char* kUsage =
     "      Run the standard drop over violence 0..1 and brittleness 0..1 and write\n"
     "      DIR/calibration.csv and DIR/standard_drop.json (default DIR out/calibration).\n"
     "      --quick: five violence and three brittleness values instead of nine and five.\n"
+    "  fracture-sim study --out DIR [--quick] [--figures]\n"
+    "      The speed/accuracy study: reference problems over integrator x time step x mesh,\n"
+    "      this project's integrators and Bullet's own FEM. Writes DIR/trade.csv,\n"
+    "      DIR/trade.png (needs python3-matplotlib), DIR/bullet_settings.json; --figures also\n"
+    "      DIR/figures.json. --quick: the subset that runs in under two minutes.\n"
     "  fracture-sim --help\n"
     "Exit status: 0 success, 1 bad input, 2 usage error, 3 NaN during the run,\n"
     "4 calibration not monotone in violence.\n";
@@ -224,6 +230,12 @@ int dispatch(const std::vector<std::string>& args) {
   if (cmd == "info") return info(rest);
   if (cmd == "run") return run(rest);
   if (cmd == "calibrate") return calibrate(rest);
+  if (cmd == "study") {
+    std::string usage;
+    const int rc = bf::study::studyCommand(rest, usage);
+    if (!usage.empty()) throw UsageError(usage);
+    return rc;
+  }
   throw UsageError("unknown command '" + cmd + "'");
 }
 

@@ -1,0 +1,115 @@
+#include "study/figures.h"
+
+#include <cmath>
+#include <cstdio>
+#include <ctime>
+#include <vector>
+
+#include "bullet_fracture/world.h"
+#include "study/bullet_run.h"
+#include "study/native_run.h"
+#include "study/problem.h"
+
+namespace bf::study {
+
+namespace {
+
+double threadCpu() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+// One cantilever at one mesh: ours (implicit) and Bullet's at the same step.
+nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool progress) {
+  ProblemSetup p = cantilever(nx, nyz);
+  p.duration = duration;
+  NativeConfig c;
+  c.type = IntegratorType::Implicit;
+  c.dt = dt;
+  const Trajectory ours = runNative(p, c);
+  const Trajectory bullet = runBullet(p, dt);
+  const double ref = cantileverReferenceDeflection();
+  const double eOurs = std::abs(measureStaticDeflection(ours) - ref) / ref;
+  const double eBullet = bullet.stable ? std::abs(measureStaticDeflection(bullet) - ref) / ref : 1.0;
+  const double sOurs = ours.cpuSeconds / static_cast<double>(ours.steps);
+  const double sBullet = bullet.cpuSeconds / static_cast<double>(bullet.steps);
+  nlohmann::json j = {{"tets", p.mesh.tetCount()},
+                      {"cells", {nx, nyz, nyz}},
+                      {"dt_s", dt},
+                      {"steps", ours.steps},
+                      {"ours_integrator", "implicit (backward Euler, 1 Newton iteration, CG 1e-4)"},
+                      {"ours_cpu_s_per_step", sOurs},
+                      {"ours_tip_error", eOurs},
+                      {"ours_solver", ours.note},
+                      {"bullet_cpu_s_per_step", sBullet},
+                      {"bullet_tip_error", eBullet},
+                      {"bullet_stable", bullet.stable},
+                      {"speedup", sBullet / sOurs},
+                      {"error_equal_or_better", eOurs <= eBullet * (1 + 1e-9)}};
+  if (progress)
+    std::printf("vs Bullet: %6d tets, dt %.4g s: ours %.4g s/step (error %.3g), Bullet %.4g s/step "
+                "(error %.3g): %.1fx\n",
+                p.mesh.tetCount(), dt, sOurs, eOurs, sBullet, eBullet, sBullet / sOurs);
+  return j;
+}
+
+// CPU seconds of one explicit substep of a free cube of k^3 cells (6 k^3 tets).
+nlohmann::json substepCost(int k, bool progress) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;  // the README's benchmark substep: damped, with ground
+  World world(wd);
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e6, 0.3, 0, 1e2);
+  def.position = Vec3(0, 0.6, 0);
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(1, 1, 1), {k, k, k}), def);
+  const double h = world.substep();
+  const int tets = b.elementCount();
+  const int reps = std::max(10, 4'000'000 / tets);
+  world.step(h);  // first substep allocates
+  const double t0 = threadCpu();
+  for (int r = 0; r < reps; ++r) world.step(h);
+  const double per = (threadCpu() - t0) / reps;
+  if (progress) std::printf("explicit substep: %7d tets %.4g s (%.1f M tets/s)\n", tets, per, 1e-6 * tets / per);
+  return {{"tets", tets}, {"cpu_s_per_substep", per}, {"substeps_timed", reps}};
+}
+
+}  // namespace
+
+nlohmann::json measureFigures(bool large, bool progress) {
+  nlohmann::json j;
+  j["note"] = "CPU seconds of the calling thread; the machine's two cores are shared, so absolute "
+              "times vary from run to run, ratios less";
+  j["vs_bullet"] = nlohmann::json::array();
+  j["vs_bullet_settings"] = bulletSettings();
+  const double dt = 1.0 / 60;
+  j["vs_bullet"].push_back(versusBullet(20, 3, dt, 1.0, progress));   // 1,080 tets
+  j["vs_bullet"].push_back(versusBullet(40, 6, dt, 1.0, progress));   // 8,640 tets
+  if (large) j["vs_bullet"].push_back(versusBullet(80, 10, dt, 0.5, progress));  // 48,000 tets
+  j["vs_bullet_target"] = "at least 3x faster per step at equal or better cantilever error";
+
+  std::vector<int> ks = {6, 9, 13, 20};
+  if (large) ks.push_back(26);
+  nlohmann::json pts = nlohmann::json::array();
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (int k : ks) {
+    nlohmann::json pnt = substepCost(k, progress);
+    const double x = std::log(pnt["tets"].get<double>()), y = std::log(pnt["cpu_s_per_substep"].get<double>());
+    sx += x;
+    sy += y;
+    sxx += x * x;
+    sxy += x * y;
+    pts.push_back(pnt);
+  }
+  const double n = static_cast<double>(ks.size());
+  const double slope = (n * sxy - sx * sy) / (n * sxx - sx * sx);
+  j["step_cost_vs_tets"] = {{"points", pts},
+                            {"loglog_exponent", slope},
+                            {"target_exponent", 1.05},
+                            {"meets_target", slope <= 1.05},
+                            {"what", "explicit substep (damped, with ground) of a free cube"}};
+  if (progress) std::printf("step cost against tets: log-log exponent %.3f (target <= 1.05)\n", slope);
+  return j;
+}
+
+}  // namespace bf::study
