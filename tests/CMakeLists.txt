@@ -14,6 +14,10 @@ if(BF_BUILD_TESTS)
     target_compile_definitions(bf_tests PRIVATE BF_HAVE_SCENE=1
       BF_FRACTURE_SIM="$<TARGET_FILE:fracture-sim>")
   endif()
+  if(TARGET bf_study)
+    target_link_libraries(bf_tests PRIVATE bf_study)
+    target_compile_definitions(bf_tests PRIVATE BF_HAVE_STUDY=1)
+  endif()
   target_compile_definitions(bf_tests PRIVATE BF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
