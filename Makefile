@@ -4,7 +4,7 @@ BUILD_SAN  ?= build-sanitize
 JOBS       ?= $(shell nproc)
 CMAKE_TYPE ?= Release
 
-.PHONY: all deps configure build demo test test-fast test-sanitize bench clean
+.PHONY: all deps configure build demo test test-fast test-sanitize bench study clean
 
 all: build
 
@@ -33,6 +33,11 @@ test-sanitize: deps
 
 bench: build
 	$(BUILD)/tests/bf_bench
+
+# The full speed/accuracy study and its figures (tens of minutes; never part of `make test`):
+# out/study/trade.csv, trade.png, bullet_settings.json, figures.json.
+study: build
+	$(BUILD)/demos/fracture-sim study --out out/study --figures
 
 clean:
 	rm -rf $(BUILD) $(BUILD_SAN) out

@@ -4,9 +4,11 @@ simulated second), log-log, one panel per problem and one curve per integrator.
 
 Usage: plot-trade.py trade.csv trade.png
 
-Rows that are unstable, or whose error is 0 (a reference run), cannot sit on a log axis and are
-left out; the figure says how many. Each curve joins an integrator's runs in order of cost,
-keeping only the runs that no cheaper run beats (its Pareto front); the other runs are dots.
+Unstable rows are left out (the panel says how many). An error of exactly 0 (the reference run
+itself, or a piece count equal to the reference's) cannot sit on a log axis: it is drawn as a
+hollow marker on the panel's floor, half the smallest non-zero error. Each curve joins an
+integrator's runs in order of cost, keeping only the runs that no cheaper run beats (its
+Pareto front); every run is also a dot.
 """
 import csv
 import sys
@@ -44,16 +46,23 @@ def main(argv):
     fig, axes = plt.subplots(nrows, cols, figsize=(5.2 * cols, 3.8 * nrows), squeeze=False)
     for ax, prob in zip(axes.flat, problems):
         left_out = 0
+        positive = [float(r["error"]) for r in rows
+                    if r["problem"] == prob and r["stable"] == "1" and float(r["error"]) > 0]
+        floor = 0.5 * min(positive) if positive else 1e-3
         for integ, (colour, marker, label) in STYLE.items():
-            pts = []
+            pts, zeros = [], []
             for r in rows:
                 if r["problem"] != prob or r["integrator"] != integ:
                     continue
                 err, cost = float(r["error"]), float(r["cpu_s_per_sim_s"])
-                if r["stable"] != "1" or err <= 0 or cost <= 0:
+                if r["stable"] != "1" or cost <= 0:
                     left_out += 1
                     continue
-                pts.append((cost, err))
+                (pts if err > 0 else zeros).append((cost, max(err, floor)))
+            if zeros:
+                ax.scatter([c for c, _ in zeros], [e for _, e in zeros], facecolors="none",
+                           edgecolors=colour, marker=marker, s=30)
+            pts += zeros
             if not pts:
                 continue
             pts.sort()
@@ -70,9 +79,8 @@ def main(argv):
         ax.set_xlabel("CPU s per simulated s")
         ax.set_ylabel("relative error")
         ax.grid(True, which="both", alpha=0.3)
-        if left_out:
-            ax.text(0.02, 0.02, "%d run(s) not drawn (unstable or reference)" % left_out,
-                    transform=ax.transAxes, fontsize=7)
+        note = ("%d unstable run(s) not drawn; " % left_out if left_out else "") + "hollow: error 0"
+        ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=7)
         ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(problems):]:
         ax.axis("off")
