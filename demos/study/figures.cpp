@@ -32,6 +32,9 @@ nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool pr
   const double ref = cantileverReferenceDeflection();
   const double eOurs = std::abs(measureStaticDeflection(ours) - ref) / ref;
   const double eBullet = bullet.stable ? std::abs(measureStaticDeflection(bullet) - ref) / ref : 1.0;
+  // Where the tip is at the end: a run that still rings is farther from static than its mean.
+  const double fOurs = std::abs(ours.value.back() - ref) / ref;
+  const double fBullet = bullet.stable ? std::abs(bullet.value.back() - ref) / ref : 1.0;
   const double sOurs = ours.cpuSeconds / static_cast<double>(ours.steps);
   const double sBullet = bullet.cpuSeconds / static_cast<double>(bullet.steps);
   nlohmann::json j = {{"tets", p.mesh.tetCount()},
@@ -41,16 +44,18 @@ nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool pr
                       {"ours_integrator", "implicit (backward Euler, 1 Newton iteration, CG 1e-4)"},
                       {"ours_cpu_s_per_step", sOurs},
                       {"ours_tip_error", eOurs},
+                      {"ours_final_tip_error", fOurs},
                       {"ours_solver", ours.note},
                       {"bullet_cpu_s_per_step", sBullet},
                       {"bullet_tip_error", eBullet},
+                      {"bullet_final_tip_error", fBullet},
                       {"bullet_stable", bullet.stable},
                       {"speedup", sBullet / sOurs},
                       {"error_equal_or_better", eOurs <= eBullet * (1 + 1e-9)}};
   if (progress)
-    std::printf("vs Bullet: %6d tets, dt %.4g s: ours %.4g s/step (error %.3g), Bullet %.4g s/step "
-                "(error %.3g): %.1fx\n",
-                p.mesh.tetCount(), dt, sOurs, eOurs, sBullet, eBullet, sBullet / sOurs);
+    std::printf("vs Bullet: %6d tets, dt %.4g s: ours %.4g s/step (error %.3g, final %.3g), Bullet %.4g "
+                "s/step (error %.3g, final %.3g): %.2fx\n",
+                p.mesh.tetCount(), dt, sOurs, eOurs, fOurs, sBullet, eBullet, fBullet, sBullet / sOurs);
   return j;
 }
 
@@ -83,10 +88,16 @@ nlohmann::json measureFigures(bool large, bool progress) {
   j["vs_bullet"] = nlohmann::json::array();
   j["vs_bullet_settings"] = bulletSettings();
   const double dt = 1.0 / 60;
-  j["vs_bullet"].push_back(versusBullet(20, 3, dt, 1.0, progress));   // 1,080 tets
-  j["vs_bullet"].push_back(versusBullet(40, 6, dt, 1.0, progress));   // 8,640 tets
-  if (large) j["vs_bullet"].push_back(versusBullet(80, 10, dt, 0.5, progress));  // 48,000 tets
+  j["vs_bullet"].push_back(versusBullet(20, 3, dt, 2.0, progress));   // 1,080 tets
+  j["vs_bullet"].push_back(versusBullet(40, 6, dt, 2.0, progress));   // 8,640 tets
+  if (large) j["vs_bullet"].push_back(versusBullet(80, 10, dt, 1.0, progress));  // 48,000 tets
   j["vs_bullet_target"] = "at least 3x faster per step at equal or better cantilever error";
+  j["vs_bullet_what"] =
+      "the study's cantilever released from rest under gravity, both implicit at dt, CPU "
+      "seconds per step averaged over the run (the first steps need the most CG iterations); "
+      "tip_error: |mean tip deflection (whole periods of the second half) - Euler-Bernoulli+shear| "
+      "/ that; final_tip_error: the same for the last step's deflection (a run that still rings "
+      "is farther from static than its mean)";
 
   std::vector<int> ks = {6, 9, 13, 20};
   if (large) ks.push_back(26);
