@@ -56,6 +56,7 @@ nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool pr
     std::printf("vs Bullet: %6d tets, dt %.4g s: ours %.4g s/step (error %.3g, final %.3g), Bullet %.4g "
                 "s/step (error %.3g, final %.3g): %.2fx\n",
                 p.mesh.tetCount(), dt, sOurs, eOurs, fOurs, sBullet, eBullet, fBullet, sBullet / sOurs);
+  std::fflush(stdout);
   return j;
 }
 
@@ -75,7 +76,10 @@ nlohmann::json substepCost(int k, bool progress) {
   const double t0 = threadCpu();
   for (int r = 0; r < reps; ++r) world.step(h);
   const double per = (threadCpu() - t0) / reps;
-  if (progress) std::printf("explicit substep: %7d tets %.4g s (%.1f M tets/s)\n", tets, per, 1e-6 * tets / per);
+  if (progress) {
+    std::printf("explicit substep: %7d tets %.4g s (%.1f M tets/s)\n", tets, per, 1e-6 * tets / per);
+    std::fflush(stdout);
+  }
   return {{"tets", tets}, {"cpu_s_per_substep", per}, {"substeps_timed", reps}};
 }
 
