@@ -4,7 +4,7 @@ simulated second), log-log, one panel per problem and one curve per integrator.
 
 Usage: plot-trade.py trade.csv trade.png
 
-Unstable rows are left out (the panel says how many). An error of exactly 0 (the reference run
+Unstable rows are left out (the axis label says how many). An error of exactly 0 (the reference run
 itself, or a piece count equal to the reference's) cannot sit on a log axis: it is drawn as a
 hollow marker on the panel's floor, half the smallest non-zero error. Each curve joins an
 integrator's runs in order of cost, keeping only the runs that no cheaper run beats (its
@@ -76,11 +76,10 @@ def main(argv):
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_title(TITLES[prob], fontsize=9)
-        ax.set_xlabel("CPU s per simulated s")
+        note = ("%d unstable not drawn; " % left_out if left_out else "") + "hollow: error 0"
+        ax.set_xlabel("CPU s per simulated s   (%s)" % note, fontsize=8)
         ax.set_ylabel("relative error")
         ax.grid(True, which="both", alpha=0.3)
-        note = ("%d unstable run(s) not drawn; " % left_out if left_out else "") + "hollow: error 0"
-        ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=7)
         ax.legend(fontsize=7)
     for ax in list(axes.flat)[len(problems):]:
         ax.axis("off")
