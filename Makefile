@@ -34,7 +34,7 @@ test-sanitize: deps
 bench: build
 	$(BUILD)/tests/bf_bench
 
-# The full speed/accuracy study and its figures (tens of minutes; never part of `make test`):
+# The full speed/accuracy study and its figures (about 15 minutes here; never part of `make test`):
 # out/study/trade.csv, trade.png, bullet_settings.json, figures.json.
 study: build
 	$(BUILD)/demos/fracture-sim study --out out/study --figures
