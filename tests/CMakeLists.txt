@@ -16,6 +16,10 @@ if(BF_BUILD_TESTS)
     target_compile_definitions(bf_tests PRIVATE BF_HAVE_SCENE=1
       BF_FRACTURE_SIM="$<TARGET_FILE:fracture-sim>")
   endif()
+  if(TARGET bf_study)
+    target_link_libraries(bf_tests PRIVATE bf_study)
+    target_compile_definitions(bf_tests PRIVATE BF_HAVE_STUDY=1)
+  endif()
   target_compile_definitions(bf_tests PRIVATE BF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
@@ -63,6 +67,8 @@ if(BF_BUILD_BENCHMARKS)
   target_link_libraries(bf_bench PRIVATE bullet_fracture benchmark::benchmark bf_warnings OpenMP::OpenMP_CXX)
   # Implicit against explicit on a cantilever: cost and error (plain program, no benchmark lib).
   add_executable(bf_cantilever bench/cantilever_compare.cpp)
+  # The beam is demos/study/cantilever_def.h, shared with the speed/accuracy study.
+  target_include_directories(bf_cantilever PRIVATE ${PROJECT_SOURCE_DIR}/demos)
   target_link_libraries(bf_cantilever PRIVATE bullet_fracture bf_warnings)
   # Matrix-free against assembled for the implicit operator (uses the solver's internals).
   add_executable(bf_operator_compare bench/implicit_operator_compare.cpp)
