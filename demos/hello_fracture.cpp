@@ -31,7 +31,9 @@ int main() {
   bf::bullet::FractureSystem fracture(world);
   bf::bullet::FractureBodyDef slab = bf::bullet::defaultFractureBodyDef();
   slab.body.material = bf::materialPreset("terracotta_paper");
-  slab.body.material.toughness = 2000.0;  // newtons; lower breaks more easily
+  slab.body.material.toughness = 300.0;  // newtons; lower breaks more easily
+  slab.body.fracture.snapDistance = slab.body.fracture.snapEdge = 0.45;  // fewer slivers
+  slab.body.fracture.qualityFloor = 0.3;
   slab.body.position = bf::Vec3(0, 0.225, 0);
   fracture.addBody(bf::makeBoxMesh(bf::Vec3(0.6, 0.05, 0.3), {12, 2, 6}), slab, "slab");
   fracture.setPieceCallback([](const bf::bullet::PieceEvent& e) {
