@@ -2,6 +2,7 @@
 #include "fem_contact.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
 
@@ -39,21 +40,32 @@ void facePlane(const Mat34& x, int k, Vec3& n, double& c) {
   c = n.dot(p);
 }
 
+using Planes = std::array<Eigen::Vector4d, 4>;  // outward unit normal and offset per face
+
+Planes facePlanes(const Mat34& x) {
+  Planes out;
+  for (int k = 0; k < 4; ++k) {
+    Vec3 n;
+    double c;
+    facePlane(x, k, n, c);
+    out[static_cast<std::size_t>(k)] << n, c;
+  }
+  return out;
+}
+
 // True if a face plane of one tet has all of the other's corners on its outer side (or on it,
 // up to round-off): they cannot overlap. A cheap test before clipping, which catches the
-// common case of tets that only touch, as across a fresh crack.
-bool separatedByAFace(const Mat34& x, const Mat34& y) {
+// common case of tets that only touch, as across a fresh crack. The face planes px of x and
+// py of y are computed once per substep.
+bool separated(const Mat34& x, const Planes& px, const Mat34& y, const Planes& py) {
   const double tol = 1e-12 * (x.cwiseAbs().maxCoeff() + y.cwiseAbs().maxCoeff());
   for (int side = 0; side < 2; ++side) {
-    const Mat34& p = side == 0 ? x : y;
+    const Planes& p = side == 0 ? px : py;
     const Mat34& q = side == 0 ? y : x;
-    for (int k = 0; k < 4; ++k) {
-      Vec3 n;
-      double c;
-      facePlane(p, k, n, c);
-      if (!(n.squaredNorm() > 0.0)) continue;
+    for (const Eigen::Vector4d& pl : p) {
+      if (!(pl.head<3>().squaredNorm() > 0.0)) continue;
       bool allOut = true;
-      for (int j = 0; j < 4 && allOut; ++j) allOut = n.dot(q.col(j)) - c >= -tol;
+      for (int j = 0; j < 4 && allOut; ++j) allOut = pl.head<3>().dot(q.col(j)) - pl[3] >= -tol;
       if (allOut) return true;
     }
   }
@@ -139,7 +151,12 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
       refresh(c, b);
     // A lone body of one piece needs only the tree of its crack tets (below).
     if (nb == 1 && b.pieceCount() == 1) continue;
-    for (std::size_t k = 0; k < c.tets.size(); ++k) c.boxes[k] = geometry::aabbOf(corners(b, c.tets[k]));
+    c.planes.resize(c.tets.size());
+    for (std::size_t k = 0; k < c.tets.size(); ++k) {
+      const Mat34 x = corners(b, c.tets[k]);
+      c.boxes[k] = geometry::aabbOf(x);
+      c.planes[k] = facePlanes(x);
+    }
     if (c.built) {
       c.tree.refit(c.boxes);
     } else {
@@ -158,8 +175,7 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
       if (a.isSleeping() && b.isSleeping()) continue;  // neither moves: nothing changes
       if (!ca.tree.bounds().overlaps(cb.tree.bounds())) continue;
       ca.tree.pairs(cb.tree, [&](std::int32_t p, std::int32_t q) {
-        gather(a, ca, ca.tets[static_cast<std::size_t>(p)], b, cb, cb.tets[static_cast<std::size_t>(q)],
-               stats);
+        gather(a, ca, p, b, cb, q, stats);
       });
       resolve(a, b, def, h, stats);
     }
@@ -170,8 +186,13 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
       // for), so only the tets at cracks are tested, in a tree of their own.
       BodyCache& cc = cache_[i];
       for (std::size_t k = 0; k < cc.crackLeaves.size(); ++k)
-        cc.crackBoxes[k] = geometry::aabbOf(
-            corners(a, cc.tets[static_cast<std::size_t>(cc.crackLeaves[k])]));
+      {
+        const auto leaf = static_cast<std::size_t>(cc.crackLeaves[k]);
+        const Mat34 x = corners(a, cc.tets[leaf]);
+        cc.crackBoxes[k] = geometry::aabbOf(x);
+        cc.planes.resize(cc.tets.size());
+        cc.planes[leaf] = facePlanes(x);
+      }
       if (cc.crackBuilt) {
         cc.crackTree.refit(cc.crackBoxes);
       } else {
@@ -183,7 +204,10 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
         return cc.tets[static_cast<std::size_t>(cc.crackLeaves[static_cast<std::size_t>(leaf)])];
       };
       cc.crackTree.selfPairs(
-          [&](std::int32_t p, std::int32_t q) { gather(a, ca, element(p), a, ca, element(q), stats); },
+          [&](std::int32_t p, std::int32_t q) {
+            gather(a, ca, cc.crackLeaves[static_cast<std::size_t>(p)], a, ca,
+                   cc.crackLeaves[static_cast<std::size_t>(q)], stats);
+          },
           [&](std::int32_t p, std::int32_t q) {
             return !shareNode(tets[static_cast<std::size_t>(element(p))],
                               tets[static_cast<std::size_t>(element(q))]);
@@ -194,8 +218,7 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     const auto& pieceOf = a.pieceOf();
     ca.tree.selfPairs(
         [&](std::int32_t p, std::int32_t q) {
-          gather(a, ca, ca.tets[static_cast<std::size_t>(p)], a, ca, ca.tets[static_cast<std::size_t>(q)],
-                 stats);
+          gather(a, ca, p, a, ca, q, stats);
         },
         [&](std::int32_t p, std::int32_t q) {
           // Within one piece only the two sides of a crack can meet; pieces meet anywhere.
@@ -211,11 +234,14 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
   }
 }
 
-void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ea, const FemBody& b,
-                        const BodyCache& cb, std::int32_t eb, FemContactStats& stats) {
+void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, const FemBody& b,
+                        const BodyCache& cb, std::int32_t ib, FemContactStats& stats) {
   ++stats.pairsTested;
+  const std::int32_t ea = ca.tets[static_cast<std::size_t>(ia)];
+  const std::int32_t eb = cb.tets[static_cast<std::size_t>(ib)];
   const Mat34 xa = corners(a, ea), xb = corners(b, eb);
-  if (separatedByAFace(xa, xb)) return;
+  if (separated(xa, ca.planes[static_cast<std::size_t>(ia)], xb, cb.planes[static_cast<std::size_t>(ib)]))
+    return;
   geometry::TetPairFaceAreas faces;
   const geometry::Overlap o = geometry::tetTetOverlap(xa, xb, &faces);
   if (!(o.volume > 0.0)) return;

@@ -3,6 +3,7 @@
 // between bodies and between the pieces of one fractured body. Internal to the library; the
 // world owns one and calls it before every substep.
 
+#include <array>
 #include <cstdint>
 #include <memory>
 #include <vector>
@@ -63,6 +64,7 @@ class FemContact {
     std::vector<std::uint8_t> nearCrack;      // per contact tet: a node on a crack face
     std::vector<std::uint8_t> boundaryFaces;  // per element: bit k = face opposite k on boundary
     std::vector<geometry::Aabb> boxes;        // per contact tet, current
+    std::vector<std::array<Eigen::Vector4d, 4>> planes;  // per contact tet: face planes (n, c)
     geometry::AabbTree tree;
     // The contact tets at cracks (indices into tets) and their own tree, for a body of one
     // piece, whose self-contact is only across its cracks.
@@ -86,9 +88,10 @@ class FemContact {
   };
 
   void refresh(BodyCache& c, const FemBody& body);
-  // Computes the overlap of (ea, eb) and records it if non-empty.
-  void gather(const FemBody& a, const BodyCache& ca, std::int32_t ea, const FemBody& b,
-              const BodyCache& cb, std::int32_t eb, FemContactStats& stats);
+  // Computes the overlap of contact tets ia of a and ib of b (indices into their caches'
+  // tets) and records it if non-empty.
+  void gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, const FemBody& b,
+              const BodyCache& cb, std::int32_t ib, FemContactStats& stats);
   // Turns the recorded overlaps between a and b into forces, then forgets them.
   void resolve(FemBody& a, FemBody& b, const FemContactDef& def, double h, FemContactStats& stats);
 
