@@ -242,6 +242,10 @@ int slabPieces(double toughness) {
   World world(wd);
   BodyDef def = breakable(1e5, 0.25, 5.0, toughness);
   def.position = Vec3(0, 0.3, 0);
+  // The sweep is about fracture alone; the pieces' contact with each other (fem_contact_test)
+  // would cost ten times the rest here (a shattered slab's pieces press on each other), and
+  // this test runs under the sanitizers too.
+  def.selfContact = false;
   FemBody& slab = world.addBody(makeBoxMesh(Vec3(0.15, 0.02, 0.15), {6, 1, 6}), def);
   for (int f = 0; f < 24; ++f) world.step(1.0 / 60.0);
   EXPECT_TRUE(slab.nodes().positions.allFinite());

@@ -89,7 +89,7 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
   c.built = false;
   c.boundaryFaces.assign(ne, 0);
   std::vector<std::uint8_t> onBoundary(static_cast<std::size_t>(body.nodeCount()), 0);
-  std::vector<std::uint8_t> onCrack(static_cast<std::size_t>(body.nodeCount()), 0);
+  std::vector<std::uint8_t> ownsCrack(ne, 0);
   const auto& surface = body.surface();
   const auto& owner = body.surfaceElement();
   const auto& crack = body.surfaceIsCrack();
@@ -99,21 +99,17 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
     for (int k = 0; k < 4; ++k)
       if (std::find(tri.begin(), tri.end(), t[k]) == tri.end())
         c.boundaryFaces[static_cast<std::size_t>(owner[f])] |= static_cast<std::uint8_t>(1u << k);
-    for (std::int32_t v : tri) {
-      onBoundary[static_cast<std::size_t>(v)] = 1;
-      if (crack[f] != 0) onCrack[static_cast<std::size_t>(v)] = 1;
-    }
+    for (std::int32_t v : tri) onBoundary[static_cast<std::size_t>(v)] = 1;
+    if (crack[f] != 0) ownsCrack[static_cast<std::size_t>(owner[f])] = 1;
   }
   c.tets.clear();
   c.nearCrack.clear();
   c.crackLeaves.clear();
   for (std::size_t e = 0; e < ne; ++e) {
-    bool any = false, cracked = false;
-    for (std::int32_t v : tets[e]) {
-      any = any || onBoundary[static_cast<std::size_t>(v)] != 0;
-      cracked = cracked || onCrack[static_cast<std::size_t>(v)] != 0;
-    }
+    bool any = false;
+    for (std::int32_t v : tets[e]) any = any || onBoundary[static_cast<std::size_t>(v)] != 0;
     if (!any) continue;
+    const bool cracked = ownsCrack[e] != 0;
     if (cracked) c.crackLeaves.push_back(static_cast<std::int32_t>(c.tets.size()));
     c.tets.push_back(static_cast<std::int32_t>(e));
     c.nearCrack.push_back(cracked ? 1 : 0);

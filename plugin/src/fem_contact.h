@@ -61,7 +61,7 @@ class FemContact {
     std::uint64_t revision = 0;
     bool built = false;
     std::vector<std::int32_t> tets;           // contact tets: a node on the boundary
-    std::vector<std::uint8_t> nearCrack;      // per contact tet: a node on a crack face
+    std::vector<std::uint8_t> nearCrack;      // per contact tet: it owns a crack face
     std::vector<std::uint8_t> boundaryFaces;  // per element: bit k = face opposite k on boundary
     std::vector<geometry::Aabb> boxes;        // per contact tet, current
     std::vector<std::array<Eigen::Vector4d, 4>> planes;  // per contact tet: face planes (n, c)
