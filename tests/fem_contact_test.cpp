@@ -29,6 +29,19 @@ BodyDef cubeDef(const std::string& name, const Vec3& position, const Vec3& veloc
   return d;
 }
 
+// A damped 0.2 x 0.1 x 0.2 m block for the stacking tests, and a world with a ground at y = 0.
+BodyDef blockDef(const std::string& name, const Vec3& position, const Vec3& velocity) {
+  BodyDef d = cubeDef(name, position, velocity);
+  d.material.psi = 200.0;
+  return d;
+}
+TetMesh blockMesh() { return makeBoxMesh(Vec3(0.2, 0.1, 0.2), {2, 1, 2}); }
+WorldDef withGround() {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  return wd;
+}
+
 Vec3 totalForce(const FemBody& b) { return b.nodes().forces.rowwise().sum(); }
 
 Vec3 totalTorque(const FemBody& b, const Vec3& about) {
@@ -113,16 +126,9 @@ TEST(FemContact, HeadOnCollisionConservesMomentumAndRebounds) {
 // A block on a block on the ground settles: the upper one rests on the lower one, sunk into it
 // by little, and no longer moves.
 TEST(FemContact, StackedBlocksComeToRest) {
-  WorldDef wd = defaultWorldDef();
-  wd.ground.enabled = true;
-  World world(wd);
-  const TetMesh cube = makeBoxMesh(Vec3(0.2, 0.1, 0.2), {2, 1, 2});
-  BodyDef lower = cubeDef("lower", Vec3(0.0, 0.05, 0.0), Vec3::Zero());
-  lower.material.psi = 200.0;
-  BodyDef upper = cubeDef("upper", Vec3(0.02, 0.16, 0.0), Vec3::Zero());
-  upper.material.psi = 200.0;
-  FemBody& a = world.addBody(cube, lower);
-  FemBody& b = world.addBody(cube, upper);
+  World world(withGround());
+  FemBody& a = world.addBody(blockMesh(), blockDef("lower", Vec3(0.0, 0.05, 0.0), Vec3::Zero()));
+  FemBody& b = world.addBody(blockMesh(), blockDef("upper", Vec3(0.02, 0.16, 0.0), Vec3::Zero()));
   for (int frame = 0; frame < 60; ++frame) world.step(1.0 / 60.0);
   // Resting: the upper block's bottom near the lower block's top (0.1 m).
   double lowest = 1e9;
@@ -172,18 +178,11 @@ TEST(FemContact, PiecesOfOneBodyCollideUnlessSwitchedOff) {
 // A block asleep on the ground is woken by a block dropped on it, holds it up, and the stack
 // falls asleep again once it has settled.
 TEST(FemContact, ASleepingBodyIsWokenByAMovingOneAndStacksSleep) {
-  WorldDef wd = defaultWorldDef();
-  wd.ground.enabled = true;
-  World world(wd);
-  const TetMesh cube = makeBoxMesh(Vec3(0.2, 0.1, 0.2), {2, 1, 2});
-  BodyDef lower = cubeDef("lower", Vec3(0.0, 0.05, 0.0), Vec3::Zero());
-  lower.material.psi = 200.0;
-  FemBody& a = world.addBody(cube, lower);
+  World world(withGround());
+  FemBody& a = world.addBody(blockMesh(), blockDef("lower", Vec3(0.0, 0.05, 0.0), Vec3::Zero()));
   for (int f = 0; f < 240 && !a.isSleeping(); ++f) world.step(1.0 / 60.0);
   ASSERT_TRUE(a.isSleeping()) << "the lower block never fell asleep";
-  BodyDef upper = cubeDef("upper", Vec3(0.0, 0.2, 0.0), Vec3(0.0, -2.0, 0.0));
-  upper.material.psi = 200.0;
-  FemBody& b = world.addBody(cube, upper);
+  FemBody& b = world.addBody(blockMesh(), blockDef("upper", Vec3(0.0, 0.2, 0.0), Vec3(0.0, -2.0, 0.0)));
   bool woke = false;
   double lowest = 1e9;
   for (int f = 0; f < 600 && !(a.isSleeping() && b.isSleeping() && f > 60); ++f) {
