@@ -1,6 +1,7 @@
 // Bullet's FEM for the study. The set-up follows Bullet's own VolumetricDeformable example
 // (examples/DeformableDemo), with the choices below written out in bulletSettings().
 #include "study/bullet_run.h"
+#include "study/cpu_clock.h"
 
 #include <cmath>
 #include <ctime>
@@ -35,12 +36,6 @@ namespace bf::study {
 namespace {
 
 constexpr double kMargin = 5e-3;  // soft body collision margin, metres
-
-double threadCpu() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 bool inBox(const Vec3& x, const Vec3& lo, const Vec3& hi) {
   return (x.array() >= lo.array()).all() && (x.array() <= hi.array()).all();

@@ -5,6 +5,7 @@
 #include <ctime>
 #include <vector>
 
+#include "study/cpu_clock.h"
 #include "bullet_fracture/world.h"
 #include "study/bullet_run.h"
 #include "study/native_run.h"
@@ -13,12 +14,6 @@
 namespace bf::study {
 
 namespace {
-
-double threadCpu() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 // One cantilever at one mesh: ours (implicit) and Bullet's at the same step.
 nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool progress) {

@@ -4,18 +4,13 @@
 #include <cstdio>
 #include <ctime>
 
+#include "study/cpu_clock.h"
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/world.h"
 
 namespace bf::study {
 
 namespace {
-
-double threadCpu() {
-  timespec ts{};
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 WorldDef worldDef(const ProblemSetup& p, const NativeConfig& c) {
   WorldDef wd = defaultWorldDef();
