@@ -25,11 +25,14 @@ add_library(bf_scene STATIC
   scene/run.cpp
   scene/calibrate.cpp
   scene/pictures.cpp
+  scene/mesh_cache.cpp
 )
 target_include_directories(bf_scene PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bf_scene
   PUBLIC bullet_fracture bullet_fracture_io bf_render nlohmann_json::nlohmann_json
   PRIVATE bullet_fracture_bullet64 bf_warnings)  # double Bullet: scenes with rigid_bodies
+# Meshes made by gmsh from the scenes' .geo files are cached in the build folder.
+target_compile_definitions(bf_scene PRIVATE BF_MESH_CACHE_DIR="${PROJECT_BINARY_DIR}/mesh_cache")
 
 # The speed/accuracy study (`fracture-sim study`): this project's integrators and Bullet's own
 # FEM (double Bullet, BulletSoftBody-float64 through pkg-config bullet-float64) on the same meshes.

@@ -32,11 +32,13 @@ namespace fs = std::filesystem;
 constexpr const char* kUsage =
     "Usage:\n"
     "  fracture-sim run SCENE.json [--out DIR] [--quiet] [--no-images] [--threads N]\n"
+    "                  [--mesh-cache DIR]\n"
     "      Simulate a scene (see demos/scene_format.md). Writes meshes, .pvd series, PNG\n"
     "      frames (DIR/frames/), DIR/contact_sheet.png and summary.json into DIR (default\n"
     "      out/<scene name>). --quiet: no progress line. --no-images: no PNG files.\n"
     "      --threads N: element loops on N threads (overrides the scene's threads; the\n"
-    "      result is bit-identical for every N).\n"
+    "      result is bit-identical for every N). --mesh-cache DIR: where meshes made by\n"
+    "      gmsh from .geo files are kept for the next run (default <build>/mesh_cache).\n"
     "  fracture-sim info MESH [--size H]\n"
     "      Print one JSON object describing a .msh, .node/.ele or .geo mesh (a .geo file is\n"
     "      meshed by gmsh with element size H metres, required for .geo).\n"
@@ -139,8 +141,12 @@ int run(const std::vector<std::string>& args) {
   bool quiet = false;
   bool images = true;
   int threads = 0;  // 0: as the scene says
+  std::string meshCache = bf::scene::defaultMeshCacheDir();
   for (std::size_t i = 0; i < args.size(); ++i) {
-    if (args[i] == "--out") {
+    if (args[i] == "--mesh-cache") {
+      if (i + 1 >= args.size()) throw UsageError("--mesh-cache needs a directory");
+      meshCache = args[++i];
+    } else if (args[i] == "--out") {
       if (i + 1 >= args.size()) throw UsageError("--out needs a directory");
       outDir = args[++i];
     } else if (args[i] == "--threads") {
@@ -171,6 +177,7 @@ int run(const std::vector<std::string>& args) {
   bf::scene::RunOptions opt;
   opt.progress = !quiet;
   opt.images = images;
+  opt.meshCache = meshCache;
   const bf::scene::RunSummary s = bf::scene::runScene(scene, outDir, opt);
   if (s.nanDetected) {
     std::cerr << "fracture-sim: NaN detected at the end of frame " << s.nanFrame << " (t = "

@@ -17,6 +17,7 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/io/mesh_readers.h"
 #include "bullet_fracture/io/mesh_writers.h"
+#include "scene/mesh_cache.h"
 #include "scene/pictures.h"
 
 namespace bf::scene {
@@ -239,7 +240,7 @@ void mixBytes(std::uint64_t& h, const void* data, std::size_t n) {
 // the world in the destructor) and their shapes, then the world.
 class BulletScene {
  public:
-  BulletScene(const SceneDef& scene, const std::string& workDir) : scene_(scene) {
+  BulletScene(const SceneDef& scene, const std::string& meshCache) : scene_(scene) {
     world_.setGravity(toBt(scene.world.gravity));
     if (scene.world.ground.enabled) {
       const GroundDef& g = scene.world.ground;
@@ -277,7 +278,7 @@ class BulletScene {
       fd.body = b.def;
       fd.friction = b.friction;
       fd.restitution = b.restitution;
-      system_->addBody(loadMesh(b.mesh, workDir), fd, source);
+      system_->addBody(loadMesh(b.mesh, meshCache), fd, source);
     }
   }
   ~BulletScene() {
@@ -527,20 +528,19 @@ std::uint64_t stateHash(const World& world) {
   return h;
 }
 
-TetMesh loadMesh(const MeshSource& source, const std::string& workDir) {
+TetMesh loadMesh(const MeshSource& source, const std::string& meshCache) {
   switch (source.kind) {
     case MeshSource::Kind::Box:
       return makeBoxMesh(source.boxSize, source.boxCells);
     case MeshSource::Kind::File:
       return io::readMeshFile(source.path);
     case MeshSource::Kind::Geo:
-      makeDirectory(workDir);
-      return io::meshGeoWithGmsh(source.path, source.geoSize, workDir);
+      return cachedGeoMesh(source.path, source.geoSize, meshCache);
   }
   throw Error("scene: unknown mesh kind");
 }
 
-std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& workDir) {
+std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& meshCache) {
   auto world = std::make_unique<World>(scene.world);
   for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
     const SceneBody& b = scene.bodies[i];
@@ -548,7 +548,7 @@ std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& work
     const std::string source = b.mesh.kind == MeshSource::Kind::Box
                                    ? "bodies[" + std::to_string(i) + "].mesh.box"
                                    : b.mesh.path;
-    world->addBody(loadMesh(b.mesh, workDir), b.def, source);
+    world->addBody(loadMesh(b.mesh, meshCache), b.def, source);
   }
   return world;
 }
@@ -567,9 +567,9 @@ RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunO
   std::unique_ptr<World> world;
   std::unique_ptr<BulletScene> bullet;
   if (scene.rigidBodies.empty())
-    world = buildWorld(scene, (fs::path(outDir) / "gmsh").string());
+    world = buildWorld(scene, options.meshCache);
   else
-    bullet = std::make_unique<BulletScene>(scene, (fs::path(outDir) / "gmsh").string());
+    bullet = std::make_unique<BulletScene>(scene, options.meshCache);
   const World& fem = bullet ? bullet->fem() : *world;
   auto healthy = [&] { return worldFinite(fem) && (!bullet || bullet->finite()); };
 

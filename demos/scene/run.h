@@ -13,6 +13,7 @@
 #include "bullet_fracture/tet_mesh.h"
 #include "bullet_fracture/types.h"
 #include "bullet_fracture/world.h"
+#include "scene/mesh_cache.h"
 #include "scene/scene.h"
 
 namespace bf::scene {
@@ -24,6 +25,9 @@ struct RunOptions {
   /// PNG frames and the contact sheet (with writeFiles, and only if the scene's output.images
   /// is true too); `fracture-sim run --no-images` clears it.
   bool images = true;
+  /// Folder where meshes made from `geo` sources are cached (scene/mesh_cache.h);
+  /// `fracture-sim run --mesh-cache DIR` sets it.
+  std::string meshCache = defaultMeshCacheDir();
 };
 
 /// Final numbers of one body.
@@ -112,12 +116,13 @@ nlohmann::json summaryToJson(const RunSummary& s);
 /// equal hashes mean bit-identical states.
 std::uint64_t stateHash(const World& world);
 
-/// Makes the mesh of a body (in its own frame). Geo sources are meshed by gmsh into
-/// `workDir`, which is created if needed. Throws bf::Error naming the file.
-TetMesh loadMesh(const MeshSource& source, const std::string& workDir);
+/// Makes the mesh of a body (in its own frame). Geo sources are meshed by gmsh once and cached
+/// in `meshCache` (scene/mesh_cache.h), which is created if needed. Throws bf::Error naming the
+/// file.
+TetMesh loadMesh(const MeshSource& source, const std::string& meshCache);
 
-/// A world with every body of the scene added (gmsh output goes to `workDir`).
-std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& workDir);
+/// A world with every body of the scene added (gmsh meshes cached in `meshCache`).
+std::unique_ptr<World> buildWorld(const SceneDef& scene, const std::string& meshCache);
 
 /// Runs the scene: frame 0, then round(duration * fps) steps of 1/fps seconds. A scene without
 /// rigid_bodies steps a bf::World (World::step(1/fps) per frame). A scene with rigid_bodies
