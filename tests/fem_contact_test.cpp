@@ -123,6 +123,51 @@ TEST(FemContact, HeadOnCollisionConservesMomentumAndRebounds) {
   EXPECT_LT(a.centerOfMass().x(), b.centerOfMass().x());
 }
 
+// The candidate lists are kept between passes while nodes move less than their margin: two
+// cubes driven through each other (the world's own contact off, so they interpenetrate
+// deeply and every pair changes) get, at every substep, the same overlapping pairs and the
+// same forces from a FemContact that keeps its lists as from a new one that makes them afresh.
+TEST(FemContact, KeptCandidateListsMissNoPair) {
+  WorldDef wd = zeroGravity();
+  wd.contact.enabled = false;
+  World world(wd);
+  const TetMesh cube = test::irregularBox(Vec3(0.2, 0.2, 0.2), {3, 3, 3}, 0.2, 7);
+  FemBody& a = world.addBody(cube, cubeDef("a", Vec3(-0.105, 0.0, 0.0), Vec3(3.0, 0.5, 0.0)));
+  FemBody& b = world.addBody(cube, cubeDef("b", Vec3(0.105, 0.03, 0.0), Vec3(-3.0, 0.0, 0.2)));
+  for (int i = 0; i < b.nodeCount(); ++i) b.velocities().col(i) += Vec3(0.0, 0.0, 20.0).cross(
+      Vec3(b.nodes().positions.col(i)) - b.centerOfMass());  // spinning: nodes move unevenly
+  const double h = 1e-4;
+  FemContactDef def = world.def().contact;
+  def.enabled = true;  // for the two FemContacts of the test, not for the world
+  detail::FemContact kept;
+  FemContactStats keptStats;
+  ForceContext ctx;
+  ctx.dt = h;
+  long overlapping = 0;
+  for (int step = 0; step < 400; ++step) {
+    detail::FemContact fresh;
+    FemContactStats freshStats;
+    fresh.apply(world.bodies(), def, h, freshStats);
+    a.computeForces(ctx);
+    b.computeForces(ctx);
+    const Points fa = a.nodes().forces, fb = b.nodes().forces;
+    const long before = keptStats.contacts;
+    kept.apply(world.bodies(), def, h, keptStats);
+    a.computeForces(ctx);
+    b.computeForces(ctx);
+    ASSERT_EQ(keptStats.contacts - before, freshStats.contacts) << "step " << step;
+    overlapping += freshStats.contacts;
+    // Same pairs, summed in another order: equal up to round-off of the largest force.
+    const double scale = std::max(1.0, std::max(fa.cwiseAbs().maxCoeff(), fb.cwiseAbs().maxCoeff()));
+    ASSERT_LE((a.nodes().forces - fa).cwiseAbs().maxCoeff(), 1e-9 * scale) << "step " << step;
+    ASSERT_LE((b.nodes().forces - fb).cwiseAbs().maxCoeff(), 1e-9 * scale) << "step " << step;
+    world.step(h);
+  }
+  EXPECT_GT(overlapping, 1000);                     // they did overlap, deeply and for long
+  EXPECT_LT(keptStats.listBuilds, 400 / 4);         // and the lists were kept most of the time
+  EXPECT_GT(keptStats.listBuilds, 1);               // but remade as the nodes moved on
+}
+
 // A block on a block on the ground settles: the upper one rests on the lower one, sunk into it
 // by little, and no longer moves.
 TEST(FemContact, StackedBlocksComeToRest) {

@@ -234,6 +234,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   proxyIndex_.clear();
   candidates_.clear();
   faces_.clear();
+  faceProbes_.clear();
   tris_.clear();
   bodies_.clear();
   for (const auto& b : bodies) bodies_.push_back(b.get());
@@ -362,7 +363,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       const std::vector<bf::Tri>& surface = fem.surface();
       const std::vector<std::int32_t>& owner = fem.surfaceElement();
       for (std::size_t k = 0; k < q.prims.size(); ++k) {
-        if (!hasSupport(q.prims[k])) continue;
+        const Primitive& prim = q.prims[k];
+        if (!hasSupport(prim)) continue;
+        const bf::Mat3 toWorld = q.r * prim.toBody.linear();
+        const Vec3 centre = q.x + q.r * prim.toBody.translation();
         for (std::int32_t f : scratchFaces_) {
           FaceCandidate fc;
           fc.body = static_cast<int>(bi);
@@ -372,8 +376,35 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           fc.prim = static_cast<int>(k);
           fc.mu = mu;
           fc.zeta = zeta;
-          faces_.push_back(fc);
+          // Every face in the swept bounds shares the rigid mass, reachable or not, as before
+          // the probe culling below, which only drops tests that cannot succeed.
           ++proxies_[static_cast<std::size_t>(fc.proxy)].share;
+          if (!prim.probes.empty()) {
+            // Keep the probes that can come within the owning tet's depth of the face in this
+            // Bullet substep: a lower bound on the probe's distance to the triangle (to its
+            // plane, and to its bounding sphere) against twice the relative reach.
+            const Vec3 a = x.col(fc.nodes[0]), b = x.col(fc.nodes[1]), d = x.col(fc.nodes[2]);
+            const Vec3 cross = (b - a).cross(d - a);
+            const double len = cross.norm();
+            const Vec3 n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
+            const Vec3 mid = (a + b + d) / 3.0;
+            const double radius = std::sqrt(std::max((a - mid).squaredNorm(),
+                                                     std::max((b - mid).squaredNorm(), (d - mid).squaredNorm())));
+            const double faceSpeed = std::max(v.col(fc.nodes[0]).norm(),
+                                              std::max(v.col(fc.nodes[1]).norm(), v.col(fc.nodes[2]).norm()));
+            const double depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(fc.element)];
+            fc.probeBegin = static_cast<int>(faceProbes_.size());
+            for (std::size_t pr = 0; pr < prim.probes.size(); ++pr) {
+              const Vec3 point = centre + toWorld * prim.probes[pr];
+              const double rel = faceSpeed + q.v.norm() + q.w.norm() * (point - q.x).norm();
+              const double probeReach = 2.0 * rel * dt + margin + fall + depthLimit;
+              const double lower = std::max(std::abs(n.dot(point - a)), (point - mid).norm() - radius);
+              if (lower <= probeReach) faceProbes_.push_back(static_cast<std::int32_t>(pr));
+            }
+            fc.probeEnd = static_cast<int>(faceProbes_.size());
+            if (fc.probeEnd == fc.probeBegin) continue;  // nothing can reach this face
+          }
+          faces_.push_back(fc);
         }
       }
     }
@@ -457,8 +488,10 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
         faceForce(c, p, hit, kappa, kinetic);
       continue;
     }
-    for (const Vec3& probe : prim.probes)
+    for (int k = c.probeBegin; k < c.probeEnd; ++k) {
+      const Vec3& probe = prim.probes[static_cast<std::size_t>(faceProbes_[static_cast<std::size_t>(k)])];
       if (faceHit(c, centre + toWorld * probe, hit)) faceForce(c, p, hit, kappa, kinetic);
+    }
   }
 }
 

@@ -92,6 +92,9 @@ class RigidCoupling : public bf::SubstepListener {
     int proxy;
     int prim;
     double mu = 0.0, zeta = 1.0;
+    // The primitive's corner probes that can reach the face within this Bullet substep:
+    // faceProbes_[probeBegin, probeEnd) (unused for primitives without probes).
+    int probeBegin = 0, probeEnd = 0;
   };
   struct FaceHit {
     double depth;        // metres, > 0 when the support point is below the face
@@ -120,6 +123,7 @@ class RigidCoupling : public bf::SubstepListener {
   std::vector<Candidate> candidates_;
   std::vector<Tri> tris_;
   std::vector<FaceCandidate> faces_;
+  std::vector<std::int32_t> faceProbes_;  // probe indices of the face candidates (see there)
   std::vector<std::int32_t> scratchFaces_;
   std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
   std::vector<std::int32_t> scratchNodes_;

@@ -57,8 +57,9 @@ Planes facePlanes(const Mat34& x) {
 // up to round-off): they cannot overlap. A cheap test before clipping, which catches the
 // common case of tets that only touch, as across a fresh crack. The face planes px of x and
 // py of y are computed once per substep.
-bool separated(const Mat34& x, const Planes& px, const Mat34& y, const Planes& py) {
-  const double tol = 1e-12 * (x.cwiseAbs().maxCoeff() + y.cwiseAbs().maxCoeff());
+bool separated(const Mat34& x, const Planes& px, const Mat34& y, const Planes& py,
+               double gap = 0.0) {
+  const double tol = gap > 0.0 ? -gap : 1e-12 * (x.cwiseAbs().maxCoeff() + y.cwiseAbs().maxCoeff());
   for (int side = 0; side < 2; ++side) {
     const Planes& p = side == 0 ? px : py;
     const Mat34& q = side == 0 ? y : x;
@@ -117,6 +118,149 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
   c.crackBoxes.resize(c.crackLeaves.size());
   c.crackBuilt = false;
   c.boxes.resize(c.tets.size());
+  c.planes.resize(c.tets.size());
+  // The candidate lists' margin: a quarter of the mean smallest altitude of the contact tets,
+  // so a list lasts while nodes move a fraction of an element (rest data: deterministic).
+  double sum = 0.0;
+  for (const std::int32_t e : c.tets) sum += body.rest().minAltitude[static_cast<std::size_t>(e)];
+  c.margin = c.tets.empty() ? 0.0 : 0.25 * sum / static_cast<double>(c.tets.size());
+}
+
+bool FemContact::movedPastMargin(const std::vector<std::unique_ptr<FemBody>>& bodies) const {
+  for (std::size_t i = 0; i < bodies.size(); ++i) {
+    const FemBody& b = *bodies[i];
+    if (b.isSleeping()) continue;  // a sleeper's nodes do not move
+    const BodyCache& c = cache_[i];
+    const Points& x = b.nodes().positions;
+    if (c.anchor.cols() != x.cols()) return true;
+    const double* p = x.data();
+    const double* q = c.anchor.data();
+    for (Eigen::Index k = 0; k < x.size(); ++k)
+      if (std::abs(p[k] - q[k]) > c.margin) return true;
+  }
+  return false;
+}
+
+void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& bodies,
+                                  FemContactStats& stats) {
+  const std::size_t nb = bodies.size();
+  for (std::size_t i = 0; i < nb; ++i) {
+    BodyCache& c = cache_[i];
+    const FemBody& b = *bodies[i];
+    c.anchor = b.nodes().positions;  // same size after the first time: no allocation
+    c.isActive.assign(c.tets.size(), 0);
+    for (std::size_t k = 0; k < c.tets.size(); ++k) c.planes[k] = facePlanes(corners(b, c.tets[k]));
+    // A lone body of one piece needs only the tree of its crack tets (below).
+    if (nb == 1 && b.pieceCount() == 1) continue;
+    for (std::size_t k = 0; k < c.tets.size(); ++k)
+      c.boxes[k] = geometry::aabbOf(corners(b, c.tets[k])).inflated(c.margin);
+    if (c.built) {
+      c.tree.refit(c.boxes);
+    } else {
+      c.tree.build(c.boxes);
+      c.built = true;
+      ++stats.treeBuilds;
+    }
+  }
+  listCount_ = 0;
+  // Drops the pairs a face plane separates by more than the two margins: while no node has
+  // moved farther than its margin, that plane moved inwards still separates them.
+  auto prune = [&](PairList& l) {
+    const FemBody& a = *bodies[static_cast<std::size_t>(l.first)];
+    const FemBody& b = *bodies[static_cast<std::size_t>(l.second)];
+    const BodyCache& ca = cache_[static_cast<std::size_t>(l.first)];
+    const BodyCache& cb = cache_[static_cast<std::size_t>(l.second)];
+    const double gap = ca.margin + cb.margin;
+    std::size_t kept = 0;
+    for (const auto& pq : l.pairs) {
+      const auto p = static_cast<std::size_t>(pq.first), q = static_cast<std::size_t>(pq.second);
+      if (separated(corners(a, ca.tets[p]), ca.planes[p], corners(b, cb.tets[q]), cb.planes[q], gap))
+        continue;
+      l.pairs[kept++] = pq;
+    }
+    l.pairs.resize(kept);
+  };
+  auto newList = [this](std::size_t i, std::size_t j) -> PairList& {
+    if (listCount_ == lists_.size()) lists_.emplace_back();
+    PairList& l = lists_[listCount_++];
+    l.first = static_cast<std::int32_t>(i);
+    l.second = static_cast<std::int32_t>(j);
+    l.pairs.clear();
+    return l;
+  };
+  for (std::size_t i = 0; i < nb; ++i) {
+    FemBody& a = *bodies[i];
+    BodyCache& ca = cache_[i];
+    for (std::size_t j = i + 1; j < nb; ++j) {
+      BodyCache& cb = cache_[j];
+      if (!ca.tree.bounds().overlaps(cb.tree.bounds())) continue;
+      PairList& l = newList(i, j);
+      ca.tree.pairs(cb.tree, l.pairs);
+      prune(l);
+      for (const auto& pq : l.pairs) {
+        ca.isActive[static_cast<std::size_t>(pq.first)] = 1;
+        cb.isActive[static_cast<std::size_t>(pq.second)] = 1;
+      }
+      if (l.pairs.empty()) --listCount_;
+    }
+    if (self_[i] == 0) continue;
+    const auto& tets = a.rest().tets;
+    PairList& l = newList(i, i);
+    if (a.pieceCount() == 1) {
+      // One piece: only the two sides of a crack can meet (its own folding is not looked
+      // for), so only the tets at cracks are tested, in a tree of their own.
+      for (std::size_t k = 0; k < ca.crackLeaves.size(); ++k) {
+        const auto leaf = static_cast<std::size_t>(ca.crackLeaves[k]);
+        ca.crackBoxes[k] = geometry::aabbOf(corners(a, ca.tets[leaf])).inflated(ca.margin);
+      }
+      if (ca.crackBuilt) {
+        ca.crackTree.refit(ca.crackBoxes);
+      } else {
+        ca.crackTree.build(ca.crackBoxes);
+        ca.crackBuilt = true;
+        ++stats.treeBuilds;
+      }
+      const auto element = [&ca](std::int32_t leaf) {
+        return ca.tets[static_cast<std::size_t>(ca.crackLeaves[static_cast<std::size_t>(leaf)])];
+      };
+      ca.crackTree.selfPairs(
+          [&](std::int32_t p, std::int32_t q) {
+            l.pairs.emplace_back(ca.crackLeaves[static_cast<std::size_t>(p)],
+                                 ca.crackLeaves[static_cast<std::size_t>(q)]);
+          },
+          [&](std::int32_t p, std::int32_t q) {
+            return !shareNode(tets[static_cast<std::size_t>(element(p))],
+                              tets[static_cast<std::size_t>(element(q))]);
+          });
+    } else {
+      const auto& pieceOf = a.pieceOf();
+      ca.tree.selfPairs(l.pairs, [&](std::int32_t p, std::int32_t q) {
+        // Within one piece only the two sides of a crack can meet; pieces meet anywhere.
+        // Neighbours (a shared node) never.
+        const auto ep = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(p)]);
+        const auto eq = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(q)]);
+        if (pieceOf[ep] == pieceOf[eq] &&
+            (ca.nearCrack[static_cast<std::size_t>(p)] == 0 ||
+             ca.nearCrack[static_cast<std::size_t>(q)] == 0))
+          return false;
+        return !shareNode(tets[ep], tets[eq]);
+      });
+    }
+    prune(l);
+    for (const auto& pq : l.pairs) {
+      ca.isActive[static_cast<std::size_t>(pq.first)] = 1;
+      ca.isActive[static_cast<std::size_t>(pq.second)] = 1;
+    }
+    if (l.pairs.empty()) --listCount_;
+  }
+  for (BodyCache& c : cache_) {
+    c.active.clear();
+    for (std::size_t k = 0; k < c.isActive.size(); ++k)
+      if (c.isActive[k] != 0) c.active.push_back(static_cast<std::int32_t>(k));
+  }
+  listSelf_ = self_;
+  listsValid_ = true;
+  ++stats.listBuilds;
 }
 
 void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
@@ -138,95 +282,35 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
   ++stats.passes;
   stats.lastMaxOverlapRatio = 0.0;
 
+  bool remake = !listsValid_ || cache_.size() != nb || listSelf_ != self;
   cache_.resize(nb);
   for (std::size_t i = 0; i < nb; ++i) {
     BodyCache& c = cache_[i];
     const FemBody& b = *bodies[i];
     if (c.body != &b || c.revision != b.topologyRevision() || c.boundaryFaces.size() !=
-        static_cast<std::size_t>(b.elementCount()))
+        static_cast<std::size_t>(b.elementCount())) {
       refresh(c, b);
-    // A lone body of one piece needs only the tree of its crack tets (below).
-    if (nb == 1 && b.pieceCount() == 1) continue;
-    c.planes.resize(c.tets.size());
-    for (std::size_t k = 0; k < c.tets.size(); ++k) {
-      const Mat34 x = corners(b, c.tets[k]);
-      c.boxes[k] = geometry::aabbOf(x);
-      c.planes[k] = facePlanes(x);
-    }
-    if (c.built) {
-      c.tree.refit(c.boxes);
-    } else {
-      c.tree.build(c.boxes);
-      c.built = true;
-      ++stats.treeBuilds;
+      remake = true;
     }
   }
+  if (remake || movedPastMargin(bodies)) remakeCandidates(bodies, stats);
 
+  // The face planes of the tets that take part, for the separation test.
   for (std::size_t i = 0; i < nb; ++i) {
+    BodyCache& c = cache_[i];
+    for (const std::int32_t k : c.active)
+      c.planes[static_cast<std::size_t>(k)] = facePlanes(corners(*bodies[i], c.tets[static_cast<std::size_t>(k)]));
+  }
+  for (std::size_t l = 0; l < listCount_; ++l) {
+    const PairList& list = lists_[l];
+    const auto i = static_cast<std::size_t>(list.first), j = static_cast<std::size_t>(list.second);
     FemBody& a = *bodies[i];
+    FemBody& b = *bodies[j];
+    if (i == j ? a.isSleeping() : a.isSleeping() && b.isSleeping()) continue;  // nothing changes
     const BodyCache& ca = cache_[i];
-    for (std::size_t j = i + 1; j < nb; ++j) {
-      FemBody& b = *bodies[j];
-      const BodyCache& cb = cache_[j];
-      if (a.isSleeping() && b.isSleeping()) continue;  // neither moves: nothing changes
-      if (!ca.tree.bounds().overlaps(cb.tree.bounds())) continue;
-      ca.tree.pairs(cb.tree, [&](std::int32_t p, std::int32_t q) {
-        gather(a, ca, p, b, cb, q, stats);
-      });
-      resolve(a, b, def, h, stats);
-    }
-    if (self[i] == 0 || a.isSleeping()) continue;
-    const auto& tets = a.rest().tets;
-    if (a.pieceCount() == 1) {
-      // One piece: only the two sides of a crack can meet (its own folding is not looked
-      // for), so only the tets at cracks are tested, in a tree of their own.
-      BodyCache& cc = cache_[i];
-      for (std::size_t k = 0; k < cc.crackLeaves.size(); ++k)
-      {
-        const auto leaf = static_cast<std::size_t>(cc.crackLeaves[k]);
-        const Mat34 x = corners(a, cc.tets[leaf]);
-        cc.crackBoxes[k] = geometry::aabbOf(x);
-        cc.planes.resize(cc.tets.size());
-        cc.planes[leaf] = facePlanes(x);
-      }
-      if (cc.crackBuilt) {
-        cc.crackTree.refit(cc.crackBoxes);
-      } else {
-        cc.crackTree.build(cc.crackBoxes);
-        cc.crackBuilt = true;
-        ++stats.treeBuilds;
-      }
-      const auto element = [&cc](std::int32_t leaf) {
-        return cc.tets[static_cast<std::size_t>(cc.crackLeaves[static_cast<std::size_t>(leaf)])];
-      };
-      cc.crackTree.selfPairs(
-          [&](std::int32_t p, std::int32_t q) {
-            gather(a, ca, cc.crackLeaves[static_cast<std::size_t>(p)], a, ca,
-                   cc.crackLeaves[static_cast<std::size_t>(q)], stats);
-          },
-          [&](std::int32_t p, std::int32_t q) {
-            return !shareNode(tets[static_cast<std::size_t>(element(p))],
-                              tets[static_cast<std::size_t>(element(q))]);
-          });
-      resolve(a, a, def, h, stats);
-      continue;
-    }
-    const auto& pieceOf = a.pieceOf();
-    ca.tree.selfPairs(
-        [&](std::int32_t p, std::int32_t q) {
-          gather(a, ca, p, a, ca, q, stats);
-        },
-        [&](std::int32_t p, std::int32_t q) {
-          // Within one piece only the two sides of a crack can meet; pieces meet anywhere.
-          // Neighbours (a shared node) never.
-          const auto ep = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(p)]);
-          const auto eq = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(q)]);
-          if (pieceOf[ep] == pieceOf[eq] &&
-              (ca.nearCrack[static_cast<std::size_t>(p)] == 0 || ca.nearCrack[static_cast<std::size_t>(q)] == 0))
-            return false;
-          return !shareNode(tets[ep], tets[eq]);
-        });
-    resolve(a, a, def, h, stats);
+    const BodyCache& cb = cache_[j];
+    for (const auto& pq : list.pairs) gather(a, ca, pq.first, b, cb, pq.second, stats);
+    resolve(a, b, def, h, stats);
   }
 }
 

@@ -19,8 +19,14 @@ struct FemContactStats;
 namespace bf::detail {
 
 /// Finds the overlapping tet pairs with one AABB tree per body over its contact tets (tets
-/// with a node on the boundary), refitted every substep and rebuilt only when the body's
-/// topology changed, and writes each body's contact forces for the coming substep.
+/// with a node on the boundary), and writes each body's contact forces for the coming substep.
+/// The trees hold the tets' boxes inflated by a margin (a quarter of the body's mean smallest
+/// tet altitude) and give a list of candidate pairs that is kept while no node has moved
+/// farther than that margin along any axis since (a Verlet list): two tets whose current boxes
+/// overlap then had overlapping inflated boxes, so no pair is missed. Each substep tests only
+/// the candidates (a separating face plane, then clipping). The lists are remade when a node
+/// has moved past the margin, when a body's topology or self-contact changed, and when the
+/// body list changed; the trees are refitted then, and rebuilt only on topology changes.
 ///
 /// The force of a pair (tet a of body A, tet b of body B) with overlap volume V:
 ///   n   = sum of the overlap's area vectors on a's faces that lie on A's boundary, minus
@@ -53,7 +59,10 @@ class FemContact {
   void apply(const std::vector<std::unique_ptr<FemBody>>& bodies, const FemContactDef& def,
              double h, FemContactStats& stats);
   /// Forgets every body's cached trees (the world's body list changed).
-  void invalidate() { cache_.clear(); }
+  void invalidate() {
+    cache_.clear();
+    listsValid_ = false;
+  }
 
  private:
   struct BodyCache {
@@ -72,6 +81,16 @@ class FemContact {
     std::vector<geometry::Aabb> crackBoxes;
     geometry::AabbTree crackTree;
     bool crackBuilt = false;
+    double margin = 0.0;     // box inflation, metres (rest data: from the contact tets)
+    Points anchor;           // node positions when the candidate lists were made
+    std::vector<std::int32_t> active;   // contact tets in some candidate pair (ascending)
+    std::vector<std::uint8_t> isActive;  // per contact tet: in `active`
+  };
+  // The candidate pairs of one body pair (first <= second; equal for self-contact), indices
+  // into the two caches' tets.
+  struct PairList {
+    std::int32_t first = 0, second = 0;
+    std::vector<geometry::LeafPair> pairs;
   };
 
   // One overlapping tet pair of the body pair being resolved.
@@ -88,6 +107,11 @@ class FemContact {
   };
 
   void refresh(BodyCache& c, const FemBody& body);
+  // Remakes every candidate list from the current positions.
+  void remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& bodies, FemContactStats& stats);
+  // Whether some node of an awake body has moved past its body's margin since the lists were
+  // made.
+  bool movedPastMargin(const std::vector<std::unique_ptr<FemBody>>& bodies) const;
   // Computes the overlap of contact tets ia of a and ib of b (indices into their caches'
   // tets) and records it if non-empty.
   void gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, const FemBody& b,
@@ -100,6 +124,10 @@ class FemContact {
   std::vector<Hit> hits_;          // overlaps of the body pair being resolved (reused)
   std::vector<double> load_[2];    // per node of the two bodies: sum of w^2 m_eff, kg
   std::vector<std::uint8_t> self_;  // per body: self-contact on this pass
+  std::vector<std::uint8_t> listSelf_;  // self_ when the candidate lists were made
+  std::vector<PairList> lists_;         // candidate pairs, in body-pair order (reused)
+  std::size_t listCount_ = 0;           // lists_ in use
+  bool listsValid_ = false;
 };
 
 }  // namespace bf::detail

@@ -19,9 +19,12 @@ class FemContact;
 /// Running totals of the contact between FEM bodies and pieces (WorldDef::contact).
 struct FemContactStats {
   long passes = 0;       ///< substeps that looked for contact (0 while nothing can touch)
-  long pairsTested = 0;  ///< tet pairs with overlapping boxes whose overlap was computed
+  long pairsTested = 0;  ///< candidate tet pairs tested (separating plane, then clipping)
   long contacts = 0;     ///< tet pairs found overlapping (each substep counted)
   long treeBuilds = 0;   ///< per-body AABB tree builds (first use and topology changes)
+  /// Candidate lists made (fem_contact.h): at the first pass, after topology changes, and when
+  /// a node has moved farther than the lists' margin; the passes in between reuse them.
+  long listBuilds = 0;
   /// Largest overlap volume over the smaller tet's rest volume in the last pass,
   /// dimensionless: how deep the contact lets bodies sink into each other.
   double lastMaxOverlapRatio = 0.0;
