@@ -21,6 +21,10 @@ if(BF_BUILD_TESTS)
     target_compile_definitions(bf_tests PRIVATE BF_HAVE_STUDY=1)
   endif()
   target_compile_definitions(bf_tests PRIVATE BF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  if(BF_SANITIZE)
+    # The full-length scene tests are left to the optimised build (make test runs both).
+    target_compile_definitions(bf_tests PRIVATE BF_SANITIZED=1)
+  endif()
   gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
   # The Bullet bridge's tests, built against float and against double Bullet.

@@ -223,6 +223,8 @@ void FractureSystem::handOffMarked() {
     std::unique_ptr<RigidShard> shard =
         buildShard(extracted, def_.shards, body.def().friction, body.def().restitution, &world_, nullptr);
     shard->setSourceName(body.name());
+    if (extracted.mass.sum() > 0.0)
+      shard->setRestCentroid(extracted.restPositions * extracted.mass / extracted.mass.sum());
     world_.addRigidBody(shard->body(), def_.shards.collisionGroup, def_.shards.collisionMask);
     // stepSimulation applied gravity before its substeps; a body added now needs its own.
     shard->body()->applyGravity();

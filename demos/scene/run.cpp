@@ -11,6 +11,7 @@
 #include <limits>
 #include <optional>
 
+#include <Eigen/Geometry>
 #include <btBulletDynamicsCommon.h>
 
 #include "bullet_fracture/bullet/fracture_system.h"
@@ -179,7 +180,7 @@ void finalState(const World& w, bool healthy, RunSummary& s) {
     s.elementsSplit += st.elementsSplit;
     s.fracturePasses += st.passes;
     for (const PieceInfo& p : healthy ? b.pieces() : piecesWithoutMotion(b))
-      s.pieces.push_back({b.name(), p.tets, p.mass, p.centroid, p.velocity});
+      s.pieces.push_back({b.name(), p.tets, p.mass, p.centroid, p.velocity, p.restCentroid});
     s.bodies.push_back(bs);
   }
   if (!healthy) {
@@ -263,6 +264,7 @@ class BulletScene {
       }
       sceneBodies_.push_back(b);
     }
+    for (const JointDef& j : scene.joints) addJoint(j);
     bf::bullet::FractureSystemDef def = bf::bullet::defaultFractureSystemDef();
     def.integrator = scene.world.integrator;
     def.guardSingularValue = scene.world.guardSingularValue;
@@ -283,6 +285,7 @@ class BulletScene {
   }
   ~BulletScene() {
     system_.reset();
+    for (auto& j : joints_) world_.removeConstraint(j.get());
     for (auto& b : bodies_)
       if (b->isInWorld()) world_.removeRigidBody(b.get());
   }
@@ -296,6 +299,15 @@ class BulletScene {
       render::RigidShape r = local[i];
       placeFrom(sceneBodies_[i]->getWorldTransform(), r.rotation, r.position);
       s.rigidBodies.push_back(std::move(r));
+    }
+    // Each joint as a thin rod from the pivot to the joined bodies' centres (a wrecking
+    // ball's cable), for the pictures only.
+    for (const JointDraw& j : jointDraws_) {
+      const btRigidBody& a = *sceneBodies_[static_cast<std::size_t>(j.body)];
+      const Vec3 pivot = toVec(a.getCenterOfMassTransform() * j.pivotInA);
+      addRod(pivot, toVec(a.getCenterOfMassPosition()), s);
+      if (j.other >= 0)
+        addRod(pivot, toVec(sceneBodies_[static_cast<std::size_t>(j.other)]->getCenterOfMassPosition()), s);
     }
     for (const auto& shard : system_->shards()) {
       const bf::bullet::ShardSurface& surf = shard->surface();
@@ -402,6 +414,48 @@ class BulletScene {
     throw Error("scene: unknown rigid shape kind");
   }
 
+  // A joint's Bullet constraint: the pivot and axis in each body's own frame (from their
+  // world values at the start); the two joined bodies do not collide with each other.
+  void addJoint(const JointDef& j) {
+    btRigidBody& a = *sceneBodies_[static_cast<std::size_t>(j.body)];
+    btRigidBody* b = j.other >= 0 ? sceneBodies_[static_cast<std::size_t>(j.other)] : nullptr;
+    const btTransform ta = a.getCenterOfMassTransform().inverse();
+    const btVector3 pivot = toBt(j.pivot), axis = toBt(j.axis);
+    std::unique_ptr<btTypedConstraint> c;
+    if (j.type == JointDef::Type::Point) {
+      if (b != nullptr)
+        c = std::make_unique<btPoint2PointConstraint>(a, *b, ta * pivot,
+                                                      b->getCenterOfMassTransform().inverse() * pivot);
+      else
+        c = std::make_unique<btPoint2PointConstraint>(a, ta * pivot);
+    } else {
+      const btVector3 axisA = ta.getBasis() * axis;
+      if (b != nullptr) {
+        const btTransform tb = b->getCenterOfMassTransform().inverse();
+        c = std::make_unique<btHingeConstraint>(a, *b, ta * pivot, tb * pivot, axisA, tb.getBasis() * axis);
+      } else {
+        c = std::make_unique<btHingeConstraint>(a, ta * pivot, axisA);
+      }
+    }
+    world_.addConstraint(c.get(), /*disableCollisionsBetweenLinkedBodies=*/true);
+    joints_.push_back(std::move(c));
+    jointDraws_.push_back({j.body, j.other, ta * pivot});
+  }
+
+  static void addRod(const Vec3& from, const Vec3& to, render::Snapshot& s) {
+    const Vec3 d = to - from;
+    const double len = d.norm();
+    if (!(len > 0.0)) return;
+    render::RigidShape rod;
+    rod.kind = render::RigidShape::Kind::Cylinder;
+    rod.halfHeight = 0.5 * len;
+    rod.radius = std::clamp(0.01 * len, 0.002, 0.02);
+    rod.position = 0.5 * (from + to);
+    rod.rotation = Eigen::Quaterniond::FromTwoVectors(Vec3::UnitY(), d).toRotationMatrix();
+    rod.framed = false;
+    s.rigidBodies.push_back(std::move(rod));
+  }
+
   btRigidBody* add(std::unique_ptr<btCollisionShape> shape, double mass, const btTransform& t,
                    double friction, double restitution) {
     btVector3 inertia(0, 0, 0);
@@ -428,6 +482,12 @@ class BulletScene {
   std::vector<std::unique_ptr<btCollisionShape>> shapes_;
   std::vector<std::unique_ptr<btDefaultMotionState>> states_;
   std::vector<std::unique_ptr<btRigidBody>> bodies_;
+  std::vector<std::unique_ptr<btTypedConstraint>> joints_;
+  struct JointDraw {
+    int body, other;
+    btVector3 pivotInA;  // the pivot in the first body's centre-of-mass frame
+  };
+  std::vector<JointDraw> jointDraws_;
   btRigidBody* ground_ = nullptr;
   std::vector<btRigidBody*> sceneBodies_;
   std::unique_ptr<bf::bullet::FractureSystem> system_;
@@ -468,7 +528,15 @@ json summaryToJson(const RunSummary& s) {
                       {"tets", p.tets},
                       {"mass", number(p.mass)},
                       {"centroid", vec(p.centroid)},
-                      {"velocity", vec(p.velocity)}});
+                      {"velocity", vec(p.velocity)},
+                      {"rest_centroid", vec(p.restCentroid)}});
+  json shards = json::array();
+  for (const ShardSummary& p : s.shards)
+    shards.push_back({{"body", p.body},
+                      {"mass", number(p.mass)},
+                      {"centroid", vec(p.centroid)},
+                      {"velocity", vec(p.velocity)},
+                      {"rest_centroid", vec(p.restCentroid)}});
   json rigid = json::array();
   for (const RigidSummary& r : s.rigidBodies)
     rigid.push_back({{"name", r.name}, {"position", vec(r.position)}, {"velocity", vec(r.velocity)}});
@@ -506,6 +574,7 @@ json summaryToJson(const RunSummary& s) {
               {"bodies", bodies},
               {"pieces", pieces},
               {"rigid_shards", s.rigidShards},
+              {"shards", shards},
               {"linear_momentum_total_initial", vec(s.linearMomentumTotalInitial)},
               {"linear_momentum_total_final", vec(s.linearMomentumTotalFinal)},
               {"rigid_bodies", rigid}};
@@ -658,6 +727,12 @@ RunSummary runScene(const SceneDef& scene, const std::string& outDir, const RunO
     s.simTime = bullet->time();
     s.stateHash = bullet->hash();
     s.rigidShards = bullet->system().rigidShardCount();
+    for (const auto& shard : bullet->system().shards()) {
+      const btRigidBody& b = *shard->body();
+      const double m = b.getInvMass() > 0 ? 1.0 / double(b.getInvMass()) : 0.0;
+      s.shards.push_back({shard->sourceName(), m, toVec(b.getCenterOfMassPosition()),
+                          toVec(b.getLinearVelocity()), shard->restCentroid()});
+    }
     s.linearMomentumTotalFinal += ok ? bullet->rigidMomentum() : Vec3::Constant(kNaN);
     for (std::size_t i = 0; i < scene.rigidBodies.size(); ++i) {
       const btRigidBody& b = *bullet->sceneBodies()[i];

@@ -65,6 +65,16 @@ struct PieceSummary {
   double mass = 0.0;              ///< kg
   Vec3 centroid{0.0, 0.0, 0.0};   ///< centre of mass, metres (NaN after a NaN stop)
   Vec3 velocity{0.0, 0.0, 0.0};   ///< momentum / mass, m/s (NaN after a NaN stop)
+  Vec3 restCentroid{0.0, 0.0, 0.0};  ///< centre of mass at rest, metres, the body's own frame
+};
+
+/// One rigid shard (a piece handed to Bullet) at the end of the run.
+struct ShardSummary {
+  std::string body;               ///< name of the body it came from
+  double mass = 0.0;              ///< kg
+  Vec3 centroid{0.0, 0.0, 0.0};   ///< centre of mass, metres
+  Vec3 velocity{0.0, 0.0, 0.0};   ///< m/s
+  Vec3 restCentroid{0.0, 0.0, 0.0};  ///< where it was in the body at rest, metres, body frame
 };
 
 /// What a run did and where it ended. World quantities are sums (or minima) over bodies.
@@ -106,6 +116,7 @@ struct RunSummary {
   Vec3 linearMomentumTotalFinal{0.0, 0.0, 0.0};    ///< same at the end (shards included)
   std::vector<RigidSummary> rigidBodies;  ///< the scene's rigid bodies, in scene order
   std::vector<PieceSummary> pieces;  ///< every piece, body by body in scene order, then piece id
+  std::vector<ShardSummary> shards;  ///< Bullet path: every rigid shard, in creation order
 };
 
 /// summary.json content: the RunSummary under snake_case keys (non-finite numbers and unknown

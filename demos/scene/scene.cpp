@@ -486,6 +486,48 @@ RigidShapeDef parseRigidShape(const json& j, const std::string& path, const std:
   return sh;
 }
 
+// The index of the rigid body named by j (a string), failing with the names there are.
+int rigidBodyIndex(const json& j, const std::string& path, const std::vector<RigidBodyDef>& rigid) {
+  const std::string name = text(j, path);
+  for (std::size_t k = 0; k < rigid.size(); ++k)
+    if (rigid[k].name == name) return static_cast<int>(k);
+  std::string names;
+  for (const RigidBodyDef& r : rigid) names += (names.empty() ? "" : ", ") + r.name;
+  fail(path, "no rigid body is named '" + name + "' (rigid_bodies: " + names + ")");
+}
+
+JointDef parseJoint(const json& j, const std::string& path, const std::vector<RigidBodyDef>& rigid) {
+  requireObject(j, path);
+  checkKeys(j, path, {"type", "body", "other", "pivot", "axis"});
+  JointDef d;
+  const std::string tp = join(path, "type");
+  if (!j.contains("type")) fail(tp, "missing (required: \"point\" or \"hinge\")");
+  const std::string type = text(j["type"], tp);
+  if (type == "point") d.type = JointDef::Type::Point;
+  else if (type == "hinge") d.type = JointDef::Type::Hinge;
+  else failGot(tp, "must be \"point\" or \"hinge\"", j["type"]);
+  if (!j.contains("body")) fail(join(path, "body"), "missing (required: a rigid body's name)");
+  d.body = rigidBodyIndex(j["body"], join(path, "body"), rigid);
+  if (!(rigid[static_cast<std::size_t>(d.body)].mass > 0.0))
+    fail(join(path, "body"), "must be a dynamic rigid body (mass > 0); '" +
+                                 rigid[static_cast<std::size_t>(d.body)].name + "' is static");
+  if (j.contains("other") && !j["other"].is_null()) {
+    d.other = rigidBodyIndex(j["other"], join(path, "other"), rigid);
+    if (d.other == d.body) fail(join(path, "other"), "must differ from body");
+  }
+  if (!j.contains("pivot")) fail(join(path, "pivot"), "missing (required), metres");
+  d.pivot = vec3(j["pivot"], join(path, "pivot"));
+  if (d.type == JointDef::Type::Hinge) {
+    if (!j.contains("axis")) fail(join(path, "axis"), "missing (required for a hinge)");
+    const Vec3 a = vec3(j["axis"], join(path, "axis"));
+    if (!(a.norm() > 0.0)) fail(join(path, "axis"), "must not be zero");
+    d.axis = a.normalized();
+  } else if (j.contains("axis")) {
+    fail(join(path, "axis"), "only for a hinge");
+  }
+  return d;
+}
+
 RigidBodyDef parseRigidBody(const json& j, const std::string& path, std::size_t i,
                             const std::string& sceneDir) {
   requireObject(j, path);
@@ -781,7 +823,7 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
   checkKeys(root, "",
             {"description", "duration", "fps", "gravity", "integrator", "ground", "bodies",
              "output", "guard_singular_value", "rigid_bodies", "bullet", "contact",
-             "threads"});
+             "threads", "joints"});
   SceneDef s;
   s.sceneDir = sceneDir;
   if (root.contains("description")) text(root["description"], "description");
@@ -839,6 +881,13 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
       if (s.rigidBodies[k].name == name)
         fail(item("rigid_bodies", i) + ".name",
              "duplicate name '" + name + "' (also rigid_bodies[" + std::to_string(k) + "])");
+  }
+  if (root.contains("joints")) {
+    const json& joints = root["joints"];
+    if (s.rigidBodies.empty()) fail("joints", "only allowed with rigid_bodies (they join rigid bodies)");
+    if (!joints.is_array()) failGot("joints", "must be an array of joints", joints);
+    for (std::size_t i = 0; i < joints.size(); ++i)
+      s.joints.push_back(parseJoint(joints[i], item("joints", i), s.rigidBodies));
   }
   validateWorldDef(s.world);  // its messages name the keys too ("integrator.safety", ...)
   return s;

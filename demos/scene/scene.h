@@ -67,6 +67,19 @@ struct RigidBodyDef {
   double restitution = 0.0;                   ///< Bullet restitution [0, 1]
 };
 
+/// A Bullet constraint on the scene's rigid bodies (`joints[i]`), made when the run starts.
+struct JointDef {
+  enum class Type {
+    Point,  ///< ball and socket: btPoint2PointConstraint (the pivot stays common to both)
+    Hinge,  ///< btHingeConstraint: the pivot common, rotation only about `axis`
+  };
+  Type type = Type::Point;       ///< which constraint
+  int body = -1;                 ///< index into rigidBodies; a dynamic body (mass > 0)
+  int other = -1;                ///< index into rigidBodies, or -1 for the world (fixed)
+  Vec3 pivot{0.0, 0.0, 0.0};     ///< the common point, world frame at the start, metres
+  Vec3 axis{0.0, 0.0, 1.0};      ///< Hinge: rotation axis, world frame at the start (unit)
+};
+
 /// A triangle mesh read from a Wavefront OBJ file (polygons fan-triangulated).
 struct TriangleSoup {
   std::vector<Vec3> vertices;                ///< positions, metres
@@ -101,6 +114,7 @@ struct SceneDef {
   WorldDef world = defaultWorldDef();  ///< gravity, ground, integrator (validated)
   std::vector<SceneBody> bodies;   ///< FEM bodies in scene order (at least one unless rigid bodies)
   std::vector<RigidBodyDef> rigidBodies;  ///< Bullet rigid bodies; non-empty = Bullet path
+  std::vector<JointDef> joints;    ///< Bullet constraints between rigid bodies or to the world
   double bulletSubstep = 1.0 / 240.0;     ///< Bullet's fixed substep, seconds (bullet.substep)
   OutputDef output;                ///< mesh output
   std::string sceneDir;            ///< folder relative mesh paths were resolved against

@@ -337,7 +337,8 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
 
 std::vector<PieceInfo> FemBody::pieces() const {
   std::vector<PieceInfo> out(static_cast<std::size_t>(pieceCount_));
-  std::vector<Vec3> momentum(out.size(), Vec3::Zero()), moment(out.size(), Vec3::Zero());
+  std::vector<Vec3> momentum(out.size(), Vec3::Zero()), moment(out.size(), Vec3::Zero()),
+      restMoment(out.size(), Vec3::Zero());
   for (std::int32_t p : pieceOf_) ++out[p].tets;
   for (int v = 0; v < nodeCount(); ++v) {
     if (incident_[v].empty()) continue;
@@ -346,11 +347,13 @@ std::vector<PieceInfo> FemBody::pieces() const {
     out[p].mass += m;
     momentum[p] += m * nodes_.velocities.col(v);
     moment[p] += m * nodes_.positions.col(v);
+    restMoment[p] += m * nodes_.restPositions.col(v);
   }
   for (std::size_t p = 0; p < out.size(); ++p)
     if (out[p].mass > 0.0) {
       out[p].centroid = moment[p] / out[p].mass;
       out[p].velocity = momentum[p] / out[p].mass;
+      out[p].restCentroid = restMoment[p] / out[p].mass;
     }
   return out;
 }

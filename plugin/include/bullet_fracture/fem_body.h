@@ -60,6 +60,9 @@ struct PieceInfo {
   double mass = 0.0;             ///< kg
   Vec3 centroid{0.0, 0.0, 0.0};  ///< centre of mass, metres
   Vec3 velocity{0.0, 0.0, 0.0};  ///< momentum / mass, m/s
+  /// Centre of mass in the rest (material) configuration, metres, body frame: where in the
+  /// original object the piece came from.
+  Vec3 restCentroid{0.0, 0.0, 0.0};
 };
 
 /// A piece taken out of a body by FemBody::extractPiece(), with everything needed to go on as

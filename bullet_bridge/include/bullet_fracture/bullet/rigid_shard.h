@@ -11,6 +11,7 @@
 #include <LinearMath/btDefaultMotionState.h>
 
 #include "bullet_fracture/bullet/precision.h"
+#include "bullet_fracture/types.h"
 
 class btCollisionShape;
 class btDiscreteDynamicsWorld;
@@ -48,6 +49,11 @@ class RigidShard {
   const std::string& sourceName() const { return source_; }
   /// Sets the source name (the system does it on creation).
   void setSourceName(std::string name) { source_ = std::move(name); }
+  /// Centre of mass of the piece in its source body's rest configuration, metres (that body's
+  /// frame): where in the original object the shard came from.
+  const bf::Vec3& restCentroid() const { return restCentroid_; }
+  /// Sets it (the system does it on creation).
+  void setRestCentroid(const bf::Vec3& c) { restCentroid_ = c; }
   /// The world the body is in, or nullptr.
   btDiscreteDynamicsWorld* world() const { return world_; }
   /// Removes the body from its world (if there) without destroying anything.
@@ -60,6 +66,7 @@ class RigidShard {
   ShardSurface surface_;
   btDiscreteDynamicsWorld* world_;
   std::string source_;
+  bf::Vec3 restCentroid_{0.0, 0.0, 0.0};
 };
 
 BF_BULLET_END
