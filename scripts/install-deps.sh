@@ -3,7 +3,8 @@
 # so a second run costs a dpkg query and nothing else.
 set -euo pipefail
 pkgs=(cmake make g++ pkg-config libeigen3-dev nlohmann-json3-dev libgtest-dev libbenchmark-dev gmsh tetgen
-      libbullet-dev libfcl-dev libccd-dev libosmesa6-dev libpng-dev python3-matplotlib)
+      libbullet-dev libfcl-dev libccd-dev libosmesa6-dev libpng-dev python3-matplotlib
+      libcgal-demo)
 missing=()
 for p in "${pkgs[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
