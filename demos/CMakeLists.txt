@@ -26,6 +26,7 @@ add_library(bf_scene STATIC
   scene/calibrate.cpp
   scene/pictures.cpp
   scene/mesh_cache.cpp
+  scene/hollow_mesh.cpp
 )
 target_include_directories(bf_scene PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(bf_scene
