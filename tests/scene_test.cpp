@@ -3,13 +3,19 @@
 #ifdef BF_HAVE_SCENE
 
 #include "scene/scene.h"
+#include "scene/hollow_mesh.h"
+#include "scene/mesh_cache.h"
+#include "scene/run.h"
 
 #include <unistd.h>
 
+#include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
+#include <set>
 #include <sstream>
 
 #include <gtest/gtest.h>
@@ -506,6 +512,38 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"GeoMissing", [](json& j) { body(j)["mesh"] = {{"geo", "x.geo"}, {"size", 0.01}}; },
                      "bodies[0].mesh.geo"},
         BadValueCase{"SizeWithBox", [](json& j) { body(j)["mesh"]["size"] = 0.01; }, "bodies[0].mesh.size"},
+        BadValueCase{"SurfaceWithoutSize", [](json& j) { body(j)["mesh"] = {{"surface", "x.off"}}; },
+                     "bodies[0].mesh.size"},
+        BadValueCase{"SurfaceMissing",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "no/such.off"}, {"size", 0.01}}; },
+                     "bodies[0].mesh.surface"},
+        BadValueCase{"SurfaceWrongExtension",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "bunny.stl"}, {"size", 0.01}}; },
+                     "bodies[0].mesh.surface"},
+        BadValueCase{"SurfaceNumber", [](json& j) { body(j)["mesh"] = {{"surface", 3}, {"size", 0.01}}; },
+                     "bodies[0].mesh.surface"},
+        BadValueCase{"SurfaceBadCgalName",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "cgal:../x.off"}, {"size", 0.01}}; },
+                     "bodies[0].mesh.surface"},
+        BadValueCase{"HollowZero",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "x.off"}, {"size", 0.01}, {"hollow", 0}}; },
+                     "bodies[0].mesh.hollow"},
+        BadValueCase{"HollowNegative",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "x.off"}, {"size", 0.01}, {"hollow", -0.01}}; },
+                     "bodies[0].mesh.hollow"},
+        BadValueCase{"HollowString",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "x.off"}, {"size", 0.01}, {"hollow", "thin"}}; },
+                     "bodies[0].mesh.hollow"},
+        BadValueCase{"ScaleZero",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "x.off"}, {"size", 0.01}, {"scale", 0}}; },
+                     "bodies[0].mesh.scale"},
+        BadValueCase{"HollowWithGeo",
+                     [](json& j) { body(j)["mesh"] = {{"geo", "x.geo"}, {"size", 0.01}, {"hollow", 0.01}}; },
+                     "bodies[0].mesh.hollow"},
+        BadValueCase{"ScaleWithBox", [](json& j) { body(j)["mesh"]["scale"] = 2; }, "bodies[0].mesh.scale"},
+        BadValueCase{"SurfaceAndGeo",
+                     [](json& j) { body(j)["mesh"] = {{"surface", "x.off"}, {"geo", "x.geo"}, {"size", 0.01}}; },
+                     "bodies[0].mesh"},
         BadValueCase{"PositionNull", [](json& j) { body(j)["position"] = nullptr; }, "bodies[0].position"},
         BadValueCase{"RotationString", [](json& j) { body(j)["rotation_deg"][2] = "90"; },
                      "bodies[0].rotation_deg[2]"},
@@ -822,6 +860,89 @@ TEST(Scene, ShippedScenesAreValid) {
   const SceneDef slab = loadScene((dir / "glass_slab_drop.json").string());
   EXPECT_TRUE(slab.world.ground.enabled);
   EXPECT_TRUE(slab.bodies[0].def.material.breakable());
+}
+
+// A surface mesh source: the path is resolved against the scene folder, hollow and scale are
+// read; without hollow the solid is meshed (hollow 0) and the scale is 1.
+TEST(Scene, SurfaceMeshSourceIsParsed) {
+  const fs::path dir = fs::temp_directory_path() / ("bf_scene_surface_" + std::to_string(getpid()));
+  fs::create_directories(dir);
+  std::ofstream(dir / "ball.off") << "OFF\n4 4 0\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n"
+                                  << "3 0 2 1\n3 0 1 3\n3 1 2 3\n3 0 3 2\n";
+  json j = fullScene();
+  body(j)["mesh"] = {{"surface", "ball.off"}, {"size", 0.02}, {"hollow", 0.005}, {"scale", 0.5}};
+  const SceneDef s = parseScene(j.dump(), dir.string());
+  EXPECT_EQ(s.bodies[0].mesh.kind, MeshSource::Kind::Surface);
+  EXPECT_EQ(fs::path(s.bodies[0].mesh.path), dir / "ball.off");
+  EXPECT_EQ(s.bodies[0].mesh.geoSize, 0.02);
+  EXPECT_EQ(s.bodies[0].mesh.hollow, 0.005);
+  EXPECT_EQ(s.bodies[0].mesh.surfaceScale, 0.5);
+  body(j)["mesh"] = {{"surface", "ball.off"}, {"size", 0.02}};
+  const SceneDef solid = parseScene(j.dump(), dir.string());
+  EXPECT_EQ(solid.bodies[0].mesh.hollow, 0.0);
+  EXPECT_EQ(solid.bodies[0].mesh.surfaceScale, 1.0);
+  // A cgal: name is kept as given (it is extracted from CGAL's archive when the mesh is made),
+  // or, without libcgal-demo, refused with a message saying to install it.
+  body(j)["mesh"] = {{"surface", "cgal:meshes/bunny00.off"}, {"size", 0.02}};
+  if (fs::is_regular_file(cgalDataArchive())) {
+    EXPECT_EQ(parseScene(j.dump(), dir.string()).bodies[0].mesh.path, "cgal:meshes/bunny00.off");
+  } else {
+    EXPECT_NE(errorOf(j, dir.string()).find("bodies[0].mesh.surface: 'cgal:meshes/bunny00.off'"),
+              std::string::npos);
+    EXPECT_NE(errorOf(j, dir.string()).find("install Debian's libcgal-demo"), std::string::npos);
+  }
+  fs::remove_all(dir);
+}
+
+// The bunny scene loads and builds: one hollow bunny, standing on the ground, of a real
+// bunny's size, with a moderate tet count, and a heavy weight above it. The mesh is made by
+// gmsh on first use (about 10 s of CPU) and read from the build's mesh cache afterwards.
+TEST(Scene, BunnySceneBuilds) {
+  if (!fs::is_regular_file(cgalDataArchive())) GTEST_SKIP() << "libcgal-demo not installed";
+  if (std::system("command -v gmsh > /dev/null 2>&1") != 0) GTEST_SKIP() << "gmsh not installed";
+  const SceneDef scene =
+      loadScene((fs::path(BF_SOURCE_DIR) / "demos" / "scenes" / "bunny.json").string());
+  ASSERT_EQ(scene.bodies.size(), 1u);
+  const MeshSource& src = scene.bodies[0].mesh;
+  ASSERT_EQ(src.kind, MeshSource::Kind::Surface);
+  const TetMesh mesh = loadMesh(src, defaultMeshCacheDir());
+  EXPECT_GT(mesh.tetCount(), 1000);
+  EXPECT_LT(mesh.tetCount(), 8000) << "keep the demo small";
+  const auto world = buildWorld(scene, defaultMeshCacheDir());
+  ASSERT_EQ(world->bodies().size(), 1u);
+  const FemBody& b = *world->bodies()[0];
+  EXPECT_TRUE(b.canFracture());
+  EXPECT_EQ(b.pieceCount(), 1);
+  // Standing on the ground (at most a few millimetres above it), 0.15-0.25 m tall.
+  const Points& x = b.nodes().positions;
+  const double bottom = x.row(1).minCoeff(), top = x.row(1).maxCoeff();
+  EXPECT_GE(bottom, scene.world.ground.height);
+  EXPECT_LT(bottom, scene.world.ground.height + 0.005);
+  EXPECT_GT(top - bottom, 0.15);
+  EXPECT_LT(top - bottom, 0.25);
+  // Hollow: the shell's boundary has two separate sheets, the outer surface and the cavity's
+  // wall (vertex-connected groups of boundary triangles).
+  const std::vector<Tri> faces = boundaryFaces(mesh.tets);
+  std::vector<int> parent(static_cast<std::size_t>(mesh.nodeCount()));
+  for (std::size_t i = 0; i < parent.size(); ++i) parent[i] = static_cast<int>(i);
+  auto find = [&](int i) {
+    while (parent[static_cast<std::size_t>(i)] != i) i = parent[static_cast<std::size_t>(i)];
+    return i;
+  };
+  for (const Tri& f : faces) {
+    parent[static_cast<std::size_t>(find(f[1]))] = find(f[0]);
+    parent[static_cast<std::size_t>(find(f[2]))] = find(f[0]);
+  }
+  std::set<int> sheets;
+  for (const Tri& f : faces) sheets.insert(find(f[0]));
+  EXPECT_EQ(sheets.size(), 2u);
+  // The weight starts clear of the bunny, above its back, and moves down.
+  ASSERT_EQ(scene.rigidBodies.size(), 1u);
+  const RigidBodyDef& w = scene.rigidBodies[0];
+  ASSERT_EQ(w.shape.kind, RigidShapeDef::Kind::Sphere);
+  for (int n = 0; n < b.nodeCount(); ++n)
+    ASSERT_GT((x.col(n) - w.position).norm(), w.shape.radius) << n;
+  EXPECT_LT(w.velocity.y(), 0.0);
 }
 
 // README.md's "Scene format" section is demos/scene_format.md with every heading one level

@@ -17,6 +17,7 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/io/mesh_readers.h"
 #include "bullet_fracture/io/mesh_writers.h"
+#include "scene/hollow_mesh.h"
 #include "scene/mesh_cache.h"
 #include "scene/pictures.h"
 
@@ -536,6 +537,9 @@ TetMesh loadMesh(const MeshSource& source, const std::string& meshCache) {
       return io::readMeshFile(source.path);
     case MeshSource::Kind::Geo:
       return cachedGeoMesh(source.path, source.geoSize, meshCache);
+    case MeshSource::Kind::Surface:
+      return cachedSurfaceMesh(source.path, source.geoSize, source.hollow, source.surfaceScale,
+                               meshCache);
   }
   throw Error("scene: unknown mesh kind");
 }

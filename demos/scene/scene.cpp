@@ -14,6 +14,7 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/material.h"
+#include "scene/hollow_mesh.h"
 
 namespace bf::scene {
 
@@ -260,13 +261,16 @@ std::string existingFile(const json& j, const std::string& path, const std::stri
 
 MeshSource parseMesh(const json& j, const std::string& path, const std::string& sceneDir) {
   requireObject(j, path);
-  checkKeys(j, path, {"box", "file", "geo", "size"});
-  const int kinds = int(j.contains("box")) + int(j.contains("file")) + int(j.contains("geo"));
+  checkKeys(j, path, {"box", "file", "geo", "surface", "size", "hollow", "scale"});
+  const int kinds = int(j.contains("box")) + int(j.contains("file")) + int(j.contains("geo")) +
+                    int(j.contains("surface"));
   if (kinds != 1)
-    fail(path, "must give exactly one of box, file, geo (got " + std::to_string(kinds) + ")");
+    fail(path, "must give exactly one of box, file, geo, surface (got " + std::to_string(kinds) + ")");
   MeshSource m;
-  if (j.contains("size") && !j.contains("geo"))
-    fail(join(path, "size"), "only allowed with geo (the box size goes in box.size)");
+  if (j.contains("size") && !j.contains("geo") && !j.contains("surface"))
+    fail(join(path, "size"), "only allowed with geo or surface (the box size goes in box.size)");
+  for (const char* k : {"hollow", "scale"})
+    if (j.contains(k) && !j.contains("surface")) fail(join(path, k), "only allowed with surface");
   if (j.contains("box")) {
     const std::string bp = join(path, "box");
     const json& b = j["box"];
@@ -290,6 +294,26 @@ MeshSource parseMesh(const json& j, const std::string& path, const std::string& 
   } else if (j.contains("file")) {
     m.kind = MeshSource::Kind::File;
     m.path = existingFile(j["file"], join(path, "file"), sceneDir, {".msh", ".node", ".ele"});
+  } else if (j.contains("surface")) {
+    m.kind = MeshSource::Kind::Surface;
+    if (!j.contains("size")) fail(join(path, "size"), "missing (required with surface), metres");
+    m.geoSize = positive(j["size"], join(path, "size"), "metres");
+    if (j.contains("hollow")) m.hollow = positive(j["hollow"], join(path, "hollow"), "metres");
+    if (j.contains("scale")) m.surfaceScale = positive(j["scale"], join(path, "scale"), "a factor");
+    const std::string sp = join(path, "surface");
+    const std::string given = text(j["surface"], sp);
+    if (given.rfind(kCgalPrefix, 0) == 0) {
+      if (!isCgalSurfaceName(given))
+        failGot(sp, "must be cgal:<path>.off, a file inside CGAL's data archive", j["surface"]);
+      std::error_code ec;
+      if (!fs::is_regular_file(cgalDataArchive(), ec))
+        fail(sp, "'" + given + "' is in CGAL's example data, " + cgalDataArchive() +
+                     ", which is missing: install Debian's libcgal-demo package (apt-get install "
+                     "libcgal-demo, or scripts/install-deps.sh)");
+      m.path = given;
+    } else {
+      m.path = existingFile(j["surface"], sp, sceneDir, {".off"});
+    }
   } else {
     m.kind = MeshSource::Kind::Geo;
     if (!j.contains("size")) fail(join(path, "size"), "missing (required with geo), metres");

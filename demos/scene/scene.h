@@ -18,17 +18,21 @@ namespace bf::scene {
 
 /// Where a body's tetrahedral mesh comes from.
 struct MeshSource {
-  /// The three kinds of `mesh` in a scene.
+  /// The kinds of `mesh` in a scene.
   enum class Kind {
-    Box,   ///< structured box from bf::makeBoxMesh
-    File,  ///< a Gmsh .msh or TetGen .node/.ele file
-    Geo,   ///< a Gmsh .geo CSG file meshed by the gmsh command
+    Box,      ///< structured box from bf::makeBoxMesh
+    File,     ///< a Gmsh .msh or TetGen .node/.ele file
+    Geo,      ///< a Gmsh .geo CSG file meshed by the gmsh command
+    Surface,  ///< a closed OFF surface meshed by gmsh, optionally hollowed (hollow_mesh.h)
   };
   Kind kind = Kind::Box;                 ///< which of the fields below apply
   Vec3 boxSize{1.0, 1.0, 1.0};           ///< Box: edge lengths, metres
   std::array<int, 3> boxCells{1, 1, 1};  ///< Box: cells along x, y, z (each >= 1)
-  std::string path;                      ///< File/Geo: path, already resolved against sceneDir
-  double geoSize = 0.0;                  ///< Geo: maximum element size, metres (> 0)
+  std::string path;                      ///< File/Geo/Surface: path, already resolved against
+                                         ///< sceneDir (Surface: or a `cgal:` name as given)
+  double geoSize = 0.0;                  ///< Geo/Surface: maximum element size, metres (> 0)
+  double hollow = 0.0;                   ///< Surface: wall thickness, metres; 0 = solid
+  double surfaceScale = 1.0;             ///< Surface: scale factor applied to the surface (> 0)
 };
 
 /// One body of a scene: its mesh (in its own frame) and its settings (name, material,
