@@ -837,6 +837,8 @@ TEST(Scene, ShippedScenesAreValid) {
   int scenes = 0;
   for (const auto& entry : fs::directory_iterator(dir)) {
     if (entry.path().extension() != ".json") continue;
+    // bunny.json's surface ships in libcgal-demo (scripts/install-deps.sh installs it).
+    if (entry.path().filename() == "bunny.json" && !fs::is_regular_file(cgalDataArchive())) continue;
     ++scenes;
     EXPECT_NO_THROW(loadScene(entry.path().string())) << entry.path();
   }
