@@ -4,7 +4,7 @@ BUILD_SAN  ?= build-sanitize
 JOBS       ?= $(shell nproc)
 CMAKE_TYPE ?= Release
 
-.PHONY: all deps configure build demo demos test test-fast test-sanitize bench study clean
+.PHONY: all deps configure build demo demos gallery test test-fast test-sanitize bench study clean
 
 all: build
 
@@ -17,9 +17,11 @@ configure: deps
 build: configure
 	@cmake --build $(BUILD) -j $(JOBS)
 
+# The papers' glass slab struck by a heavy weight: about a minute here, pictures in
+# out/glass_slab_heavy_weight/ (contact_sheet.png, frames/).
 demo: build
 	@mkdir -p out
-	$(BUILD)/demos/fracture-sim run demos/scenes/soft_box_drop.json --out out/soft_box_drop
+	$(BUILD)/demos/fracture-sim run demos/scenes/glass_slab_heavy_weight.json --out out/glass_slab_heavy_weight
 
 # Every scene under demos/scenes/ in full, with pictures, into out/<scene>/ (the list grows by
 # dropping a JSON file there).
@@ -30,6 +32,16 @@ demos: build
 	  $(BUILD)/demos/fracture-sim run $$scene --out out/$$name --quiet || failed="$$failed $$name"; \
 	done; \
 	if [ -n "$$failed" ]; then echo "make demos: failed:$$failed" >&2; exit 1; fi
+
+# The papers' scenes in full, then demos/README.md and docs/scenes/ rebuilt from their runs.
+GALLERY = glass_slab_heavy_weight adobe_wall flower_tray bowls bunny sheet_a_brittle \
+          sheet_b_light_brittle sheet_c_plastic sheet_d_plastic_anisotropic
+gallery: build
+	@mkdir -p out
+	@for name in $(GALLERY); do \
+	  $(BUILD)/demos/fracture-sim run demos/scenes/$$name.json --out out/$$name --quiet || exit 1; \
+	done
+	/usr/bin/python3 scripts/scene-gallery.py out
 
 # The whole suite: the optimised build, then the same tests under ASan + UBSan.
 test: build

@@ -419,6 +419,36 @@ TEST_F(RunnerTest, SphereDroppedOnBulletPlaneRestsAtItsRadius) {
   EXPECT_NE(runScene(parseScene(shorter.dump(), ""), dir_.string(), quiet()).stateHash, s.stateHash);
 }
 
+// A ball on a point joint (or a hinge) is a pendulum: it keeps its distance to the pivot, and released
+// from a small angle it passes the bottom after a quarter period, 2 pi sqrt(L / g) / 4.
+TEST_F(RunnerTest, BallOnAPointJointSwingsLikeAPendulum) {
+  const double L = 1.0, g = 9.81, theta = 0.1;
+  const double quarter = 0.5 * M_PI * std::sqrt(L / g) * (1.0 + theta * theta / 16.0);
+  json sc = json::parse(R"({
+    "fps": 240, "gravity": [0, -9.81, 0],
+    "rigid_bodies": [{"name": "bob", "shape": {"sphere": {"radius": 0.05}}, "mass": 2}],
+    "joints": [{"type": "point", "body": "bob", "pivot": [0, 2, 0]}]
+  })");
+  sc["rigid_bodies"][0]["position"] = {L * std::sin(theta), 2.0 - L * std::cos(theta), 0.0};
+  json hinge = sc;
+  hinge["joints"][0]["type"] = "hinge";  // about z, the swing's own axis: the same motion
+  hinge["joints"][0]["axis"] = {0, 0, 1};
+  for (const json& variant : {sc, hinge})
+  for (const double t : {0.5 * quarter, quarter}) {
+    sc = variant;
+    sc["duration"] = t;
+    const SceneDef scene = parseScene(sc.dump(), "");
+    const RunSummary s = runScene(scene, dir_.string(), quiet());
+    ASSERT_EQ(s.rigidBodies.size(), 1u);
+    const Vec3 p = s.rigidBodies[0].position;
+    EXPECT_NEAR((p - Vec3(0, 2, 0)).norm(), L, 1e-3 * L) << "t = " << t;
+    // The frames round the time to 1/240 s: the bob is off by at most that times its speed.
+    const double vMax = theta * std::sqrt(g * L);
+    if (t == quarter) EXPECT_NEAR(p.x(), 0.0, vMax / 240.0 + 0.02 * L * theta);
+    else EXPECT_NEAR(p.x(), L * std::sin(theta) * std::cos(M_PI / 4.0), vMax / 240.0 + 0.02 * L * theta);
+  }
+}
+
 TEST_F(RunnerTest, FemOnlySceneReportsNoRigidState) {
   json sc = smallDrop();
   sc["duration"] = 0.05;

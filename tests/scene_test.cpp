@@ -1209,3 +1209,64 @@ TEST(Scene, SafeNames) {
 }  // namespace bf::scene
 
 #endif  // BF_HAVE_SCENE
+
+namespace bf::scene {
+namespace {
+
+json jointScene() {
+  json j = rigidScene();
+  j["joints"] = json::parse(R"([
+    {"type": "point", "body": "ball", "pivot": [1, 3, 3]},
+    {"type": "hinge", "body": "crate", "other": "ball", "pivot": [0, 0.2, 0], "axis": [0, 0, 2]}
+  ])");
+  j["rigid_bodies"][1]["mass"] = 5;
+  return j;
+}
+
+TEST(Scene, JointsAreParsed) {
+  const SceneDef s = parseScene(jointScene().dump(), "");
+  ASSERT_EQ(s.joints.size(), 2u);
+  EXPECT_EQ(s.joints[0].type, JointDef::Type::Point);
+  EXPECT_EQ(s.joints[0].body, 0);
+  EXPECT_EQ(s.joints[0].other, -1);  // the world
+  EXPECT_EQ(s.joints[0].pivot, Vec3(1, 3, 3));
+  EXPECT_EQ(s.joints[1].type, JointDef::Type::Hinge);
+  EXPECT_EQ(s.joints[1].body, 1);
+  EXPECT_EQ(s.joints[1].other, 0);
+  EXPECT_EQ(s.joints[1].axis, Vec3(0, 0, 1));  // normalised
+}
+
+class SceneJointBadValue : public ::testing::TestWithParam<BadValueCase> {};
+
+TEST_P(SceneJointBadValue, IsRejectedWithItsPath) {
+  json j = jointScene();
+  GetParam().edit(j);
+  const std::string msg = errorOf(j);
+  EXPECT_EQ(msg.rfind(std::string(GetParam().path) + ":", 0), 0u) << "message: " << msg;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    JointValues, SceneJointBadValue,
+    ::testing::Values(
+        BadValueCase{"NotArray", [](json& j) { j["joints"] = 1; }, "joints"},
+        BadValueCase{"WithoutRigidBodies",
+                     [](json& j) {
+                       j.erase("rigid_bodies");
+                       j.erase("bullet");
+                     },
+                     "joints"},
+        BadValueCase{"UnknownKey", [](json& j) { j["joints"][0]["pivott"] = 1; }, "joints[0].pivott"},
+        BadValueCase{"TypeMissing", [](json& j) { j["joints"][0].erase("type"); }, "joints[0].type"},
+        BadValueCase{"TypeUnknown", [](json& j) { j["joints"][0]["type"] = "slider"; }, "joints[0].type"},
+        BadValueCase{"BodyUnknown", [](json& j) { j["joints"][0]["body"] = "nobody"; }, "joints[0].body"},
+        BadValueCase{"BodyStatic", [](json& j) { j["joints"][0]["body"] = "rigid4"; }, "joints[0].body"},
+        BadValueCase{"OtherItself", [](json& j) { j["joints"][1]["other"] = "crate"; }, "joints[1].other"},
+        BadValueCase{"PivotMissing", [](json& j) { j["joints"][0].erase("pivot"); }, "joints[0].pivot"},
+        BadValueCase{"PivotNaN", [](json& j) { j["joints"][0]["pivot"] = {0, "x", 0}; }, "joints[0].pivot[1]"},
+        BadValueCase{"HingeAxisMissing", [](json& j) { j["joints"][1].erase("axis"); }, "joints[1].axis"},
+        BadValueCase{"HingeAxisZero", [](json& j) { j["joints"][1]["axis"] = {0, 0, 0}; }, "joints[1].axis"},
+        BadValueCase{"PointAxis", [](json& j) { j["joints"][0]["axis"] = {1, 0, 0}; }, "joints[0].axis"}),
+    [](const ::testing::TestParamInfo<BadValueCase>& i) { return std::string(i.param.label); });
+
+}  // namespace
+}  // namespace bf::scene
