@@ -22,6 +22,7 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/tet_mesh.h"
+#include "support/scratch_dir.h"
 
 namespace bf::scene {
 namespace {
@@ -139,19 +140,12 @@ const char* kBoxOff =
 
 class HollowMeshTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("bf_hollow_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  test::ScratchDir scratch_{"bf_hollow"};
+  fs::path dir_ = scratch_.path();
   std::string write(const std::string& name, const std::string& text) {
     std::ofstream(dir_ / name) << text;
     return (dir_ / name).string();
   }
-  fs::path dir_;
 };
 
 TEST_F(HollowMeshTest, OffBoxIsReadFanTriangulatedAndClosed) {

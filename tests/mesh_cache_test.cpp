@@ -12,6 +12,7 @@
 #include <gtest/gtest.h>
 
 #include "bullet_fracture/error.h"
+#include "support/scratch_dir.h"
 
 namespace bf::scene {
 namespace {
@@ -22,13 +23,6 @@ bool haveGmsh() { return std::system("command -v gmsh > /dev/null 2>&1") == 0; }
 
 class MeshCacheTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() / ("bf_mesh_cache_" + std::to_string(getpid()) + "_" +
-                                        ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
   std::string writeGeo(const std::string& name, double side) {
     const fs::path p = dir_ / name;
     std::ofstream(p) << "SetFactory(\"OpenCASCADE\");\nBox(1) = {0, 0, 0, " << side << ", 1, 1};\n";
@@ -39,7 +33,8 @@ class MeshCacheTest : public ::testing::Test {
     for (const auto& e : fs::directory_iterator(dir_ / "cache")) n += e.path().extension() == ".msh";
     return n;
   }
-  fs::path dir_;
+  test::ScratchDir scratch_{"bf_mesh_cache"};
+  fs::path dir_ = scratch_.path();
 };
 
 double volume(const TetMesh& m) { return meshStats(m).volume; }

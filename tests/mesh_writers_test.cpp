@@ -20,6 +20,7 @@
 #include "bullet_fracture/io/mesh_writers.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "support/helpers.h"
+#include "support/scratch_dir.h"
 
 namespace {
 
@@ -290,20 +291,10 @@ void expectCannotWrite(const std::string& path, F write) {
 /// Each test gets its own empty folder, removed afterwards.
 class MeshWritersTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    const auto* info = ::testing::UnitTest::GetInstance()->current_test_info();
-    dir_ = fs::temp_directory_path() /
-           ("bf_writers_" + std::to_string(::getpid()) + "_" + info->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(dir_, ec);
-  }
   std::string file(const std::string& name) const { return (dir_ / name).string(); }
 
-  fs::path dir_;
+  bf::test::ScratchDir scratch_{"bf_writers"};
+  fs::path dir_ = scratch_.path();
 };
 
 class MeshWritersSurface : public MeshWritersTest {};

@@ -21,6 +21,7 @@
 #include "render/png_io.h"
 #include "render/renderer.h"
 #include "render/snapshot.h"
+#include "support/scratch_dir.h"
 
 namespace bf::render {
 namespace {
@@ -75,15 +76,8 @@ double pixelsFromCentre(double offset, double depth, double fovDeg, int height) 
 
 class RenderTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("bf_render_test_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  test::ScratchDir scratch_{"bf_render_test"};
+  fs::path dir_ = scratch_.path();
 };
 
 TEST_F(RenderTest, UnitCubeCoversItsProjectedSquareAndNothingElse) {

@@ -24,6 +24,7 @@
 #include "render/renderer.h"
 #include "scene/pictures.h"
 #include "scene/scene.h"
+#include "support/scratch_dir.h"
 
 namespace bf::scene {
 namespace {
@@ -75,15 +76,8 @@ std::string slurp(const fs::path& p) {
 
 class RunnerTest : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("bf_runner_test_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  fs::path dir_;
+  test::ScratchDir scratch_{"bf_runner_test"};
+  fs::path dir_ = scratch_.path();
 };
 
 TEST_F(RunnerTest, SameSceneTwiceIsBitIdentical) {

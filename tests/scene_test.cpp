@@ -23,6 +23,7 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/material.h"
+#include "support/scratch_dir.h"
 
 namespace bf::scene {
 namespace {
@@ -777,18 +778,12 @@ TEST(Scene, CommentsAreAllowed) {
 
 class SceneFiles : public ::testing::Test {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("bf_scene_test_" + std::to_string(getpid()) + "_" +
-            ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    fs::remove_all(dir_);
-    fs::create_directories(dir_ / "meshes");
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  void SetUp() override { fs::create_directories(dir_ / "meshes"); }
   void write(const fs::path& p, const std::string& text) {
     std::ofstream(p) << text;
   }
-  fs::path dir_;
+  test::ScratchDir scratch_{"bf_scene_test"};
+  fs::path dir_ = scratch_.path();
 };
 
 TEST_F(SceneFiles, FilePathsAreRelativeToTheSceneFile) {

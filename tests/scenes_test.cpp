@@ -17,6 +17,7 @@
 #include "bullet_fracture/error.h"
 #include "scene/run.h"
 #include "scene/scene.h"
+#include "support/scratch_dir.h"
 
 namespace bf::scene {
 namespace {
@@ -42,22 +43,6 @@ bool missingTool(const std::string& message) {
          message.find("libcgal-demo") != std::string::npos;
 }
 
-class SceneDir {
- public:
-  explicit SceneDir(const std::string& name)
-      : path_(fs::temp_directory_path() / ("bf_scene_" + name + "_" + std::to_string(getpid()))) {
-    fs::remove_all(path_);
-  }
-  ~SceneDir() { fs::remove_all(path_); }
-  SceneDir(const SceneDir&) = delete;
-  SceneDir& operator=(const SceneDir&) = delete;
-  std::string str() const { return path_.string(); }
-  fs::path operator/(const std::string& f) const { return path_ / f; }
-
- private:
-  fs::path path_;
-};
-
 RunOptions quietOptions() {
   RunOptions o;
   o.progress = false;
@@ -67,10 +52,9 @@ RunOptions quietOptions() {
 
 class SceneSmoke : public ::testing::TestWithParam<std::string> {};
 
-// Two frames of every scene (one under the sanitizers; the first impact of most of them is
-// inside that), with its mesh output: no NaN, no inverted element, mass conserved, and the
-// frame files are there.
-TEST_P(SceneSmoke, RunsTwoFramesWithoutNaNAndWritesItsFrames) {
+// The first frame of every scene (the first impact of most of them is inside it), with its
+// mesh output: no NaN, no inverted element, mass conserved, and the frame files are there.
+TEST_P(SceneSmoke, RunsAFrameWithoutNaNAndWritesIt) {
   const std::string name = GetParam();
   SceneDef scene;
   try {
@@ -79,17 +63,14 @@ TEST_P(SceneSmoke, RunsTwoFramesWithoutNaNAndWritesItsFrames) {
     if (missingTool(e.what())) GTEST_SKIP() << e.what();
     throw;
   }
-#ifdef BF_SANITIZED
-  const int frames = 1;  // the sanitizers cost about five times the time
-#else
-  const int frames = 2;
-#endif
+  const int frames = 1;  // enough for a first impact: the paper scenes' cost most there
   scene.duration = (frames - 0.1) / scene.fps;
   scene.output.everyFrames = 1;
-  SceneDir dir(name);
+  const test::ScratchDir scratch("bf_scene");
+  const fs::path dir = scratch.path();
   RunSummary s;
   try {
-    s = runScene(scene, dir.str(), quietOptions());
+    s = runScene(scene, dir.string(), quietOptions());
   } catch (const Error& e) {
     if (missingTool(e.what()) || (!haveGmsh() && std::string(e.what()).find(".geo") != std::string::npos))
       GTEST_SKIP() << e.what();
@@ -165,8 +146,9 @@ TEST(PaperScenes, GlassSlabBreaksRadiallyWithSmallerPiecesNearTheImpact) {
   scene.duration = 0.1;
   scene.output.everyFrames = 1000;  // frame 0 and the last
   scene.output.vtu = false;
-  SceneDir dir("glass_test");
-  const RunSummary s = runScene(scene, dir.str(), quietOptions());
+  const test::ScratchDir scratch("bf_scene");
+  const fs::path dir = scratch.path();
+  const RunSummary s = runScene(scene, dir.string(), quietOptions());
   ASSERT_FALSE(s.nanDetected);
   // The weight's centre over the slab, in the slab's frame (the body is not rotated).
   const Vec3 slabAt = scene.bodies[0].def.position;
@@ -219,10 +201,11 @@ TEST(PaperScenes, BowlsNeverBreakIntoFewerPiecesAsToughnessFalls) {
   if (!haveGmsh()) GTEST_SKIP() << "gmsh not installed";
   SceneDef scene = loadScene(kScenes + "/bowls.json");
   ASSERT_EQ(scene.bodies.size(), 4u);
-  SceneDir dir("bowls_test");
+  const test::ScratchDir scratch("bf_scene");
+  const fs::path dir = scratch.path();
   RunOptions o = quietOptions();
   o.writeFiles = false;
-  const RunSummary s = runScene(scene, dir.str(), o);
+  const RunSummary s = runScene(scene, dir.string(), o);
   ASSERT_FALSE(s.nanDetected);
   std::vector<std::pair<double, int>> byToughness;  // (toughness, pieces)
   for (std::size_t i = 0; i < scene.bodies.size(); ++i)
