@@ -156,6 +156,97 @@ TEST(Implicit, ConjugateGradientsSolveTheDefiniteSystem) {
   }
 }
 
+TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
+  // The assembled Z^T A Z equals Z^T (A Z) column by column through the matrix-free operator,
+  // for a stretched, damped, partly clamped body on the ground (every term of A), with
+  // several aggregates, and for the corotational element.
+  for (bool corot : {false, true}) {
+    Material mat = damped(1e6, 0.3, 5.0, 20.0);
+    if (corot) mat.model = ElementModel::Corotational;
+    FemBody b(test::irregularBox(Vec3(0.4, 0.1, 0.1), {12, 3, 3}, 0.3, 9), bodyWith(mat));
+    Mat3 A;
+    A << 1.05, 0.02, -0.01, -0.01, 0.97, 0.02, 0.015, -0.02, 1.03;
+    b.positions() = A * b.nodes().positions;
+    GroundDef ground;
+    ground.enabled = true;
+    ground.height = b.nodes().positions.row(1).minCoeff() + 0.01;
+    ForceContext ctx;
+    ctx.ground = &ground;
+    std::vector<std::uint8_t> driven(static_cast<std::size_t>(b.nodeCount()), 0);
+    for (int i = 0; i < b.nodeCount(); ++i)
+      driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.19 ? 1 : 0;
+    detail::ImplicitSolver s;
+    s.prepare(b, 1.0 / 60.0, ctx, driven);
+    ASSERT_GT(s.aggregateCount(), 4);
+    const Eigen::Index dim = s.coarseDimension();
+    ASSERT_EQ(dim, 6 * s.aggregateCount());
+    Points zj(3, b.nodeCount()), zk(3, b.nodeCount()), az(3, b.nodeCount());
+    double worst = 0.0;
+    for (Eigen::Index j = 0; j < dim; j += 5) {
+      s.coarseColumn(j, zj.data());
+      if (zj.isZero(0.0)) continue;  // an inactive motion (clamped aggregate)
+      s.apply(b, zj.data(), az.data());
+      for (Eigen::Index k = 0; k < dim; ++k) {
+        s.coarseColumn(k, zk.data());
+        const double exact = zk.cwiseProduct(az).sum();
+        worst = std::max(worst, std::abs(exact - s.coarseMatrix()(k, j)) /
+                                    std::sqrt(s.coarseMatrix()(j, j) * std::max(s.coarseMatrix()(k, k), 1e-300)));
+      }
+    }
+    EXPECT_LT(worst, 1e-10) << (corot ? "corotational" : "stvk");
+  }
+}
+
+TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
+  const Material mat = damped(1e7, 0.45, 0.0, 100.0);
+  FemBody b(test::irregularBox(Vec3(0.2, 0.1, 0.1), {6, 3, 3}, 0.3, 5), bodyWith(mat));
+  detail::ImplicitSolver s;
+  s.prepare(b, 1.0 / 30.0, ForceContext{}, {});
+  const Points rhs = randomField(b.nodeCount(), 7);
+  Points exact(3, b.nodeCount());
+  bool converged = false;
+  double rel = 1.0;
+  const int cold = s.solve(b, rhs.data(), exact.data(), 1e-12, 10000, converged, rel);
+  ASSERT_TRUE(converged);
+  const double tol = 1e-4;
+  auto check = [&](const Points& guess, bool expectFewer) {
+    Points x = guess;
+    const int it = s.solve(b, rhs.data(), x.data(), tol, 10000, converged, rel, true);
+    EXPECT_TRUE(converged);
+    const Points r = rhs - applyOperator(s, b, x);
+    Points pr(3, b.nodeCount()), pb(3, b.nodeCount());
+    s.applyPreconditioner(b, r.data(), pr.data());
+    s.applyPreconditioner(b, rhs.data(), pb.data());
+    EXPECT_LE(std::sqrt(r.cwiseProduct(pr).sum() / rhs.cwiseProduct(pb).sum()), 2.0 * tol);
+    if (expectFewer) {
+      EXPECT_LT(it, cold);
+    }
+    return it;
+  };
+  // A guess within 1e-3 of the answer needs fewer iterations than the 1e-12 solve from zero;
+  // a useless guess (far worse than zero) is dropped and the solve still converges.
+  check(exact + 1e-3 * exact.norm() / std::sqrt(3.0 * b.nodeCount()) * randomField(b.nodeCount(), 3), true);
+  check(1e6 * randomField(b.nodeCount(), 4), false);
+}
+
+TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {
+  // The bending modes of a clamped slender beam are the slowest of the block-Jacobi
+  // preconditioned matrix (about 150 CG iterations per solve on this beam with rigid-body
+  // modes only); the aggregates' piecewise rigid motions represent them.
+  WorldDef wd = implicitWorld(1.0 / 60.0);
+  World world(wd);
+  BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 0.0));
+  NodeConstraintDef clamp;
+  clamp.regionMin = Vec3(-1, -1, -1);
+  clamp.regionMax = Vec3(-0.25 + 1e-9, 1, 1);
+  def.constraints.push_back(clamp);
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(0.5, 0.05, 0.05), {20, 2, 2}), def);
+  for (int f = 0; f < 30; ++f) world.step(1.0 / 60.0);
+  const ImplicitStats& st = b.implicitStats();
+  EXPECT_EQ(st.cgUnconverged, 0);
+  EXPECT_LT(static_cast<double>(st.cgIterations) / static_cast<double>(st.newtonIterations), 50.0);
+}
+
 // Tip deflection (mean over the free end face, m) and the load's compliance sum m g u_y (J)
 // of a cantilever clamped at x = -L/2, after settling under gravity with implicit steps.
 struct Cantilever {

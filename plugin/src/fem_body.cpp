@@ -227,6 +227,7 @@ void FemBody::computeForces(const ForceContext& ctx) {
   in.guardSingularValue = ctx.guardSingularValue;
   in.bound = fractureActive_ ? elementBound_.data() : nullptr;
   in.plastic = plastic_ ? plasticStrain_.data() : nullptr;
+  in.corotational = material_.model == ElementModel::Corotational;
   detail::ForceLoopThreads th;
   th.threads = ctx.threads;
   th.incident = &incident_;
@@ -370,6 +371,8 @@ double FemBody::elementElasticEnergy(std::size_t e) const {
   const Tet& t = rest_.tets[e];
   const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) *
                  rest_.dmInv[e];
+  if (material_.model == ElementModel::Corotational)
+    return rest_.volume[e] * kernels::corotationalEnergyDensity(F, material_.lambda, material_.mu);
   Mat3 eps = kernels::greenStrain(F);
   if (plastic_) eps -= plasticStrain_[e];
   return rest_.volume[e] * kernels::elasticEnergyDensity(eps, material_.lambda, material_.mu);
@@ -415,7 +418,9 @@ ElementFields FemBody::elementFields() const {
     const Mat3& dmInv = rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
     const Mat3 Fdot = kernels::edgeMatrix(v.col(t[0]), v.col(t[1]), v.col(t[2]), v.col(t[3])) * dmInv;
-    Mat3 eps = kernels::greenStrain(F);
+    Mat3 eps = material_.model == ElementModel::Corotational
+                   ? kernels::corotationalStrain(F, kernels::polarRotation(F))
+                   : kernels::greenStrain(F);
     if (plastic_) {
       eps -= plasticStrain_[e];
       out.plasticStrain[e] = plasticStrain_[e].norm();

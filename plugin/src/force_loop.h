@@ -16,6 +16,7 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/plasticity.h"
 #include "bullet_fracture/types.h"
+#include "corotational.h"
 #include "parallel.h"
 
 namespace bf::detail {
@@ -32,6 +33,7 @@ struct ForceLoopInput {
   double guardSingularValue;
   double* bound;           // out, per element (nTets), when Bound: see FemBody::elementBound_
   const Mat3* plastic = nullptr;  // plastic strain per element (nTets), read when Plastic
+  bool corotational = false;      // the corotational element (corotational.h), never Plastic
 };
 
 // The reference path for one element near or past inversion: guard kernel for the elastic
@@ -233,10 +235,12 @@ struct ForceLoopThreads {
 template <bool Damped, bool Bound, bool Plastic = false>
 int accumulateForces(const ForceLoopInput& in, double* __restrict f, const ForceLoopThreads& th) {
   if (!runParallel(th.threads, in.count))
-    return accumulateElementForces<Damped, Bound, Plastic>(in, f);
+    return in.corotational ? accumulateCorotationalElementForces<Damped, Bound>(in, f, 0, in.count)
+                           : accumulateElementForces<Damped, Bound, Plastic>(in, f);
   reserveScratch(*th.scratch, 9 * in.count);
   double* h = th.scratch->data();
   auto elements = [&](std::size_t b, std::size_t e) {
+    if (in.corotational) return accumulateCorotationalElementForces<Damped, Bound, true>(in, h, b, e);
     return accumulateElementForces<Damped, Bound, Plastic, true>(in, h, b, e);
   };
   const long guarded = elementsThenNodes(th.threads, in.count, elements, th.nodes, *th.incident,

@@ -28,6 +28,22 @@ void FemBody::elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) co
   const Points& x = nodes_.positions;
   const Points& v = nodes_.velocities;
   const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
+  if (material_.model == ElementModel::Corotational) {
+    // Force R sigma_c (+ F sigma_d); its tensile part is that of the rotated stress
+    // R (sigma_c + sigma_d) R^T, i.e. R sigma+ (the damping stress taken along R, not F).
+    const Mat3 R = kernels::polarRotation(F);
+    Mat3 sigma = kernels::elasticStress(kernels::corotationalStrain(F, R), material_.lambda, material_.mu);
+    Mat3 P = R * sigma;
+    if (damped_) {
+      const Mat3 Fdot = kernels::edgeMatrix(v.col(t[0]), v.col(t[1]), v.col(t[2]), v.col(t[3])) * dmInv;
+      const Mat3 sd = kernels::dampingStress(kernels::strainRate(F, Fdot), material_.phi, material_.psi);
+      P += F * sd;
+      sigma += sd;
+    }
+    hTotal = kernels::forceMatrix(Mat3::Identity(), P, dmInv, rest_.volume[e]);
+    hTensile = kernels::forceMatrix(R, kernels::tensilePart(sigma), dmInv, rest_.volume[e]);
+    return;
+  }
   Mat3 eps = kernels::greenStrain(F);
   if (plastic_) eps -= plasticStrain_[e];  // the elastic strain makes the stress
   Mat3 sigma = kernels::elasticStress(eps, material_.lambda, material_.mu);

@@ -1,9 +1,11 @@
 #include "implicit_solver.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 
 #include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <Eigen/SVD>
 
@@ -72,16 +74,27 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   anyFixedOrGround_ = std::find(fixed_.begin(), fixed_.end(), 1) != fixed_.end();
   threads_ = ctx.threads;
   const bool damped = b.damped_;
+  const bool corotational = mat.model == ElementModel::Corotational;
   // Element e's cached F, S+ and its four diagonal-block contributions out[0..3].
   auto element = [&](std::size_t e, Mat3* out) {
     const Tet& t = b.rest_.tets[e];
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
-    fd_[e] = F;
-    guarded_[e] = F.determinant() < guardDet ? 1 : 0;
-    fe_[e] = guarded_[e] ? clampedDeformation(F, g) : F;
-    sPlus_[e] = kernels::tensilePart(
-        kernels::elasticStress(kernels::greenStrain(fe_[e]), mat.lambda, mat.mu));
+    if (corotational) {
+      // Stiffness R K_e R^T: the St. Venant–Kirchhoff form with Fe = R and no geometric term.
+      // Undamped, the combined path of apply() reads fd_ for the elastic part: R there too.
+      const Mat3 R = kernels::polarRotation(F);
+      fe_[e] = R;
+      fd_[e] = damped ? F : R;
+      guarded_[e] = damped ? 1 : 0;  // damped: the separate elastic/damping path
+      sPlus_[e].setZero();
+    } else {
+      fd_[e] = F;
+      guarded_[e] = F.determinant() < guardDet ? 1 : 0;
+      fe_[e] = guarded_[e] ? clampedDeformation(F, g) : F;
+      sPlus_[e] = kernels::tensilePart(
+          kernels::elasticStress(kernels::greenStrain(fe_[e]), mat.lambda, mat.mu));
+    }
     // Diagonal blocks, in closed form for a displacement u of corner k alone (dF = u b^T):
     // K_kk = (vol/2) [(b.S+ b) I + 2 (lambda + mu) g g^T + 2 mu |b|^2 Fe Fe^T], g = Fe b,
     // C_kk = (vol/2) [2 (phi + psi) gd gd^T + 2 psi |b|^2 Fd Fd^T], gd = Fd b.
@@ -145,38 +158,190 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   prepareCoarse(b);
 }
 
-// Coarse space: the six rigid motions of the current shape (translations, rotations about
-// the centre of mass), zero on constrained nodes. For a stiff body the slowest modes of the
-// block-Jacobi preconditioned matrix are these: their eigenvalue is the mass, the others'
-// are h^2 times the stiffness, up to 1e15 times larger at E = 1e11 Pa, rho = 10 kg/m^3, h =
-// 1/30 s. The additive two-level preconditioner D^-1 + Z (Z^T A Z)^-1 Z^T removes them.
+// Coarse space: piecewise rigid motions. For a stiff body the slowest modes of the
+// block-Jacobi preconditioned matrix are the rigid motions (their eigenvalue is the mass, the
+// others' h^2 times the stiffness, up to 1e15 times larger at E = 1e11 Pa, rho = 10 kg/m^3,
+// h = 1/30 s); for a clamped slender body they are its smooth bending modes, which the rigid
+// motions of slices of it represent (a beam made of rigid cross-sections). The aggregates'
+// rigid motions span both: the body's own rigid motions are in their span. The additive
+// two-level preconditioner D^-1 + Z (Z^T A Z)^-1 Z^T removes them.
+namespace {
+// Aggregates aimed at: one per kNodesPerAggregate nodes, at most kMaxAggregates (the coarse
+// matrix is dense, 6 kMaxAggregates square, factorised once per Newton iteration).
+constexpr int kNodesPerAggregate = 24;
+constexpr int kMaxAggregates = 110;
+}  // namespace
+
+void ImplicitSolver::buildAggregates(const FemBody& b) {
+  const Points& X = b.nodes_.restPositions;
+  const Eigen::Index n = X.cols();
+  aggregate_.assign(static_cast<std::size_t>(n), 0);
+  aggNodes_ = static_cast<std::size_t>(n);
+  aggElements_ = b.rest_.tets.size();
+  const int target = std::clamp(static_cast<int>(n / kNodesPerAggregate), 1, kMaxAggregates);
+  aggregates_ = 1;
+  if (target > 1 && n > 0) {
+    const Vec3 lo = X.rowwise().minCoeff(), hi = X.rowwise().maxCoeff();
+    const Vec3 ext = (hi - lo).cwiseMax(1e-12);
+    // A grid of about `target` cells over the bounding box; the cell edge grows until the
+    // grid has at most twice that many cells (thin or flat bodies).
+    double edge = std::cbrt(ext.prod() / target);
+    std::array<long, 3> cells{1, 1, 1};
+    for (int tries = 0; tries < 200; ++tries) {
+      for (int k = 0; k < 3; ++k) cells[static_cast<std::size_t>(k)] = std::max(1L, std::lround(ext[k] / edge));
+      if (cells[0] * cells[1] * cells[2] <= 2 * target) break;
+      edge *= 1.1;
+    }
+    // Aggregate ids in order of first appearance over the nodes (deterministic).
+    std::vector<std::int32_t> id(static_cast<std::size_t>(cells[0] * cells[1] * cells[2]), -1);
+    int next = 0;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      long c[3];
+      for (int k = 0; k < 3; ++k) {
+        const long m = cells[static_cast<std::size_t>(k)];
+        c[k] = std::clamp(static_cast<long>(std::floor((X(k, i) - lo[k]) / ext[k] * static_cast<double>(m))), 0L, m - 1);
+      }
+      const auto cell = static_cast<std::size_t>((c[2] * cells[1] + c[1]) * cells[0] + c[0]);
+      if (id[cell] < 0) id[cell] = next++;
+      aggregate_[static_cast<std::size_t>(i)] = id[cell];
+    }
+    aggregates_ = next;
+  }
+  const auto g = static_cast<std::size_t>(aggregates_);
+  aggCentre_.resize(g);
+  aggMoment_.resize(g);
+  aggFree_.resize(g);
+  aggRotations_.resize(g);
+  coarseZ_.resize(static_cast<std::size_t>(n));
+  coarseA_.resize(6 * aggregates_, 6 * aggregates_);
+  coarseY_.resize(6 * aggregates_);
+}
+
 void ImplicitSolver::prepareCoarse(const FemBody& b) {
   const Points& x = b.nodes_.positions;
   const Eigen::Index n = x.cols();
-  coarseZ_.resize(3 * n, 6);
-  coarseZ_.setZero();
-  const Vec3 c = b.centerOfMass();
+  if (aggNodes_ != static_cast<std::size_t>(n) || aggElements_ != b.rest_.tets.size())
+    buildAggregates(b);
+  const auto G = static_cast<std::size_t>(aggregates_);
+  // Centroid and second moment of each aggregate's free nodes.
+  std::fill(aggCentre_.begin(), aggCentre_.end(), Vec3::Zero());
+  std::fill(aggMoment_.begin(), aggMoment_.end(), Mat3::Zero());
+  std::fill(aggFree_.begin(), aggFree_.end(), 0);
   for (Eigen::Index i = 0; i < n; ++i) {
-    if (fixed_[static_cast<std::size_t>(i)]) continue;
-    const Vec3 r = x.col(i) - c;
-    for (int a = 0; a < 3; ++a) {
-      coarseZ_(3 * i + a, a) = 1.0;
-      Vec3 rot = Vec3::Unit(a).cross(r);
-      for (int k = 0; k < 3; ++k) coarseZ_(3 * i + k, 3 + a) = rot[k];
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) continue;
+    const auto a = static_cast<std::size_t>(aggregate_[s]);
+    aggCentre_[a] += x.col(i);
+    ++aggFree_[a];
+  }
+  for (std::size_t a = 0; a < G; ++a)
+    if (aggFree_[a] > 0) aggCentre_[a] /= aggFree_[a];
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) continue;
+    const auto a = static_cast<std::size_t>(aggregate_[s]);
+    const Vec3 d = x.col(i) - aggCentre_[a];
+    aggMoment_[a] += d * d.transpose();
+  }
+  // Rotations only where the free nodes are not collinear (then the mass alone makes the
+  // aggregate's block definite); scaled by the aggregate's radius.
+  std::vector<double>& scale = aggScale_;
+  scale.assign(G, 0.0);
+  for (std::size_t a = 0; a < G; ++a) {
+    aggRotations_[a] = 0;
+    if (aggFree_[a] < 3) continue;
+    const Eigen::SelfAdjointEigenSolver<Mat3> es(aggMoment_[a], Eigen::EigenvaluesOnly);
+    const Vec3 ev = es.eigenvalues();  // ascending
+    if (!(ev[1] > 1e-8 * ev[2])) continue;
+    aggRotations_[a] = 1;
+    scale[a] = 1.0 / std::sqrt(aggMoment_[a].trace() / aggFree_[a]);
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    Mat36& z = coarseZ_[s];
+    z.setZero();
+    if (fixed_[s]) continue;
+    const auto a = static_cast<std::size_t>(aggregate_[s]);
+    z.leftCols<3>().setIdentity();
+    if (!aggRotations_[a]) continue;
+    const Vec3 d = scale[a] * (x.col(i) - aggCentre_[a]);
+    // Column 3 + k: e_k x d, i.e. the block -[d]x.
+    z(0, 4) = d[2], z(0, 5) = -d[1];
+    z(1, 3) = -d[2], z(1, 5) = d[0];
+    z(2, 3) = d[1], z(2, 4) = -d[0];
+  }
+  // Galerkin matrix: lumped mass and ground per node, then the element blocks
+  // A_ca = (vol/2) [h^2 ((b_a.S+ b_c) I + 2 mu ((b_a.b_c) Fe Fe^T + ge_a ge_c^T)
+  //                      + 2 lambda ge_c ge_a^T)
+  //               + h (2 psi ((b_a.b_c) Fd Fd^T + gd_a gd_c^T) + 2 phi gd_c gd_a^T)],
+  // g = F b (the matrix apply() multiplies by, written per corner pair).
+  coarseA_.setZero();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) continue;
+    Mat3 m = b.nodes_.mass[i] * Mat3::Identity();
+    if (groundCoef_[s] != 0.0) m += groundCoef_[s] * groundNormal_ * groundNormal_.transpose();
+    const Eigen::Index o = 6 * aggregate_[s];
+    coarseA_.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
+  }
+  const Material& mat = b.material_;
+  const double h = h_, h2 = h * h;
+  const bool damped = b.damped_;
+  for (std::size_t e = 0; e < b.rest_.tets.size(); ++e) {
+    const Tet& t = b.rest_.tets[e];
+    bool anyFree = false;
+    for (int c = 0; c < 4; ++c) anyFree = anyFree || !fixed_[static_cast<std::size_t>(t[c])];
+    if (!anyFree) continue;
+    const Mat43 B = kernels::shapeGradients(b.rest_.dmInv[e]);
+    const double hv = 0.5 * b.rest_.volume[e];
+    const Mat3& fe = fe_[e];
+    const Mat3& fd = fd_[e];
+    const Mat3 feT = (2.0 * h2 * mat.mu) * (fe * fe.transpose());
+    const Mat3 fdT = damped ? Mat3((2.0 * h * mat.psi) * (fd * fd.transpose())) : Mat3::Zero();
+    Vec3 bc[4], ge[4], gd[4];
+    for (int c = 0; c < 4; ++c) {
+      bc[c] = B.row(c).transpose();
+      ge[c] = fe * bc[c];
+      gd[c] = fd * bc[c];
+    }
+    for (int c = 0; c < 4; ++c) {
+      const auto sc = static_cast<std::size_t>(t[c]);
+      if (fixed_[sc]) continue;
+      const Vec3 sb = sPlus_[e] * bc[c];
+      for (int a = c; a < 4; ++a) {
+        const auto sa = static_cast<std::size_t>(t[a]);
+        if (fixed_[sa]) continue;
+        const double bb = bc[a].dot(bc[c]);
+        Mat3 k = (h2 * bc[a].dot(sb)) * Mat3::Identity() + bb * feT +
+                 (2.0 * h2 * mat.mu) * ge[a] * ge[c].transpose() +
+                 (2.0 * h2 * mat.lambda) * ge[c] * ge[a].transpose();
+        if (damped)
+          k += bb * fdT + (2.0 * h * mat.psi) * gd[a] * gd[c].transpose() +
+               (2.0 * h * mat.phi) * gd[c] * gd[a].transpose();
+        k *= hv;
+        const Mat66 blk = coarseZ_[sc].transpose() * k * coarseZ_[sa];
+        const Eigen::Index oc = 6 * aggregate_[sc], oa = 6 * aggregate_[sa];
+        coarseA_.block<6, 6>(oc, oa) += blk;
+        if (a != c) coarseA_.block<6, 6>(oa, oc) += blk.transpose();
+      }
     }
   }
-  Eigen::Matrix<double, 6, 6> e;
-  for (int j = 0; j < 6; ++j) {
-    apply(b, coarseZ_.col(j).data(), q_.data());
-    const Eigen::Map<const Eigen::VectorXd> az(q_.data(), 3 * n);
-    e.col(j) = coarseZ_.transpose() * az;
+  // Motions that are not in the space (constrained or collinear aggregates) have zero rows
+  // and columns: an identity diagonal entry keeps the factorisation definite, and their
+  // columns of Z are zero, so they add nothing to the preconditioner.
+  for (Eigen::Index j = 0; j < coarseA_.rows(); ++j)
+    if (coarseA_(j, j) == 0.0) coarseA_(j, j) = 1.0;
+  coarseLlt_.compute(coarseA_);
+  coarseActive_ = coarseLlt_.info() == Eigen::Success;
+}
+
+void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
+  const Eigen::Index n = static_cast<Eigen::Index>(coarseZ_.size());
+  const Eigen::Index agg = j / 6, k = j % 6;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const bool mine = aggregate_[static_cast<std::size_t>(i)] == agg;
+    for (int r = 0; r < 3; ++r) out[3 * i + r] = mine ? coarseZ_[static_cast<std::size_t>(i)](r, k) : 0.0;
   }
-  e = 0.5 * (e + e.transpose()).eval();
-  coarseLdlt_.compute(e);
-  // No coarse correction if the space is degenerate (every node constrained) or the
-  // factorisation is not positive.
-  coarseActive_ = coarseLdlt_.info() == Eigen::Success && e.diagonal().minCoeff() > 0.0 &&
-                  (coarseLdlt_.vectorD().array() > 0.0).all();
 }
 
 void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) const {
@@ -342,31 +507,60 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
   Eigen::Map<Points> z(out, 3, n);
   for (Eigen::Index i = 0; i < n; ++i) z.col(i) = diagInv_[static_cast<std::size_t>(i)] * r.col(i);
   if (coarseActive_) {
-    const Eigen::Map<const Eigen::VectorXd> rv(in, 3 * n);
-    Eigen::Map<Eigen::VectorXd> zv(out, 3 * n);
-    const Vec6 y = coarseLdlt_.solve(coarseZ_.transpose() * rv);
-    zv.noalias() += coarseZ_ * y;
+    coarseY_.setZero();
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto s = static_cast<std::size_t>(i);
+      if (fixed_[s]) continue;
+      coarseY_.segment<6>(6 * aggregate_[s]).noalias() += coarseZ_[s].transpose() * r.col(i);
+    }
+    coarseLlt_.solveInPlace(coarseY_);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto s = static_cast<std::size_t>(i);
+      if (fixed_[s]) continue;
+      z.col(i).noalias() += coarseZ_[s] * coarseY_.segment<6>(6 * aggregate_[s]);
+    }
   }
 }
 
 int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double tolerance,
-                          int maxIterations, bool& converged, double& relativeResidual) {
+                          int maxIterations, bool& converged, double& relativeResidual,
+                          bool warmStart) {
   const Eigen::Index n = b.nodes_.positions.cols();
   Eigen::Map<const Points> bvec(rhs, 3, n);
   Eigen::Map<Points> xv(x, 3, n);
   auto precondition = [&]() { applyPreconditioner(b, r_.data(), z_.data()); };
-  xv.setZero();
-  r_ = bvec;
-  for (Eigen::Index i = 0; i < n; ++i)
-    if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
+  auto startAtZero = [&]() {
+    xv.setZero();
+    r_ = bvec;
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
+  };
+  startAtZero();
   precondition();
-  p_ = z_;
-  double rz = r_.cwiseProduct(z_).sum();
-  const double rz0 = rz;
+  // rz0: the right-hand side's preconditioned norm squared, what the tolerance is relative to.
+  const double rz0 = r_.cwiseProduct(z_).sum();
   converged = true;
   relativeResidual = 0.0;
   if (!(rz0 > 0.0)) return 0;
+  double rz = rz0;
+  if (warmStart) {
+    // r = b - A x from the guess; kept only if it is nearer than zero in this norm.
+    for (Eigen::Index i = 0; i < n; ++i)
+      if (fixed_[static_cast<std::size_t>(i)]) xv.col(i).setZero();
+    apply(b, x, q_.data());
+    r_ -= q_;
+    precondition();
+    rz = r_.cwiseProduct(z_).sum();
+    if (!(rz < rz0)) {
+      startAtZero();
+      precondition();
+      rz = rz0;
+    }
+  }
+  p_ = z_;
   const double stop = tolerance * tolerance * rz0;
+  relativeResidual = std::sqrt(std::max(rz, 0.0) / rz0);
+  if (rz <= stop) return 0;
   for (int it = 1; it <= maxIterations; ++it) {
     apply(b, p_.data(), q_.data());
     const double pq = p_.cwiseProduct(q_).sum();
@@ -403,6 +597,7 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
   in.psi = b.material_.psi;
   in.guardSingularValue = ctx.guardSingularValue;
   in.bound = b.fractureActive_ ? b.elementBound_.data() : nullptr;
+  in.corotational = b.material_.model == ElementModel::Corotational;
   Eigen::Map<Points>(f, 3, b.nodes_.positions.cols()).setZero();
   ForceLoopThreads th;
   th.threads = ctx.threads;
@@ -513,8 +708,12 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     if (it > 0) prepare(b, h, ctx, b.driven_, true);
     bool converged = false;
     double rel = 0.0;
+    // The first solve starts from the previous substep's velocity change (slowly varying
+    // under a steady load); later Newton corrections from zero.
+    const bool warm = it == 0 && havePrev_ && dvPrev_.cols() == n;
+    if (warm) dv_ = dvPrev_;
     const int cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations,
-                         converged, rel);
+                         converged, rel, warm);
     // The rigid translation is an exact eigenvector of a matrix without ground or
     // constraint terms (element matrices annihilate it): put the CG's momentum error back,
     // so momentum changes by exactly h times the external force sum. This also lowers the
@@ -522,6 +721,11 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     if (!anyFixedOrGround_) {
       const Vec3 shift = (rhs_.rowwise().sum() - dv_ * m) / m.sum();
       dv_.colwise() += shift;
+    }
+    if (it == 0) {
+      if (dvPrev_.cols() != n) dvPrev_.resize(3, n);
+      dvPrev_ = dv_;
+      havePrev_ = true;
     }
     v += dv_;
     ++stats.newtonIterations;

@@ -1,8 +1,10 @@
 #pragma once
 // Backward Euler for one FemBody (method.md section 8): Newton iterations on the velocities
 // at the end of the substep, each solved by conjugate gradients preconditioned with the 3x3
-// diagonal blocks of the Newton matrix plus a coarse correction on the six rigid motions,
-// matrix-free through the element force differentials.
+// diagonal blocks of the Newton matrix plus a coarse correction on the rigid motions of
+// aggregates of nodes (piecewise rigid motions), matrix-free through the element force
+// differentials. The first solve of a substep starts from the previous substep's velocity
+// change.
 //
 // Unknown: v1, with x1 = x0 + h v1. Residual r(v) = M (v - v0) - h f(x0 + h v, v). Newton:
 //   (M + h C + h^2 K) dv = -r,
@@ -57,20 +59,32 @@ class ImplicitSolver {
   void apply(const FemBody& b, const double* in, double* out) const;
   /// The cached 3x3 diagonal block of A at `node`, kg.
   Mat3 diagonalBlock(int node) const { return diag_[static_cast<std::size_t>(node)]; }
-  /// out = P^-1 in: the block-Jacobi inverse plus the coarse correction on the rigid motions,
-  /// Z (Z^T A Z)^-1 Z^T in (symmetric positive definite).
+  /// out = P^-1 in: the block-Jacobi inverse plus the coarse correction on the piecewise
+  /// rigid motions of the aggregates, Z (Z^T A Z)^-1 Z^T in (symmetric positive definite).
   void applyPreconditioner(const FemBody& b, const double* in, double* out) const;
-  /// Solves A x = rhs by CG preconditioned with applyPreconditioner() to relative residual
-  /// `tolerance` (in the preconditioned norm), at most `maxIterations`; x starts at zero. Returns the
+  /// Solves A x = rhs by CG preconditioned with applyPreconditioner() until the residual's
+  /// preconditioned norm is at most `tolerance` times that of rhs, at most `maxIterations`.
+  /// x starts at zero, or with `warmStart` at the x given (m/s, 3 x nNodes; entries of
+  /// constrained nodes are ignored), unless that guess is worse than zero. Returns the
   /// iterations taken; `converged` says whether the tolerance was met.
   int solve(const FemBody& b, const double* rhs, double* x, double tolerance, int maxIterations,
-            bool& converged, double& relativeResidual);
+            bool& converged, double& relativeResidual, bool warmStart = false);
+  /// Number of node aggregates of the coarse space (each carries up to 6 rigid motions).
+  int aggregateCount() const { return aggregates_; }
+  /// Dimension of the coarse space (6 per aggregate; columns of inactive motions are zero).
+  Eigen::Index coarseDimension() const { return coarseA_.rows(); }
+  /// Column j of the coarse basis Z (3 x nNodes column-major into out, m/s per unit).
+  void coarseColumn(Eigen::Index j, double* out) const;
+  /// The assembled Galerkin matrix Z^T A Z of the last prepare(), kg (inactive motions carry
+  /// an identity diagonal entry).
+  const Eigen::MatrixXd& coarseMatrix() const { return coarseA_; }
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
   void internalForces(FemBody& b, const ForceContext& ctx, double* f);
   void addGroundNormal(const FemBody& b, const GroundDef& g, const Points& x, double* f);
   void prepareCoarse(const FemBody& b);
+  void buildAggregates(const FemBody& b);
   void markContacts(const GroundDef& g, const Points& x);
   // out = h^2 K in, the elastic part of the cached matrix alone (no projection of
   // constrained nodes: their prescribed velocities strain their neighbours).
@@ -95,12 +109,30 @@ class ImplicitSolver {
   std::vector<std::uint8_t> contact_;
   Vec3 groundNormal_{0.0, 1.0, 0.0};
   bool anyFixedOrGround_ = false;
-  // Two-level preconditioner: rigid-motion coarse space (3 nNodes x 6) and its Galerkin
-  // matrix Z^T A Z, factorised.
-  using Vec6 = Eigen::Matrix<double, 6, 1>;
-  Eigen::Matrix<double, Eigen::Dynamic, 6> coarseZ_;
-  Eigen::LDLT<Eigen::Matrix<double, 6, 6>> coarseLdlt_;
+  // Two-level preconditioner. Nodes are grouped into aggregates by a grid over the rest
+  // positions (rebuilt when the node or element count changes); each aggregate contributes
+  // its six rigid motions about its free nodes' centroid (rotations scaled by its radius),
+  // zero on constrained nodes. Node i's block of Z is coarseZ_[i] (3 x 6) in the columns of
+  // aggregate aggregate_[i]. The Galerkin matrix Z^T A Z is assembled from the element
+  // blocks (dense, 6 per aggregate) and Cholesky-factorised.
+  using Mat36 = Eigen::Matrix<double, 3, 6>;
+  using Mat66 = Eigen::Matrix<double, 6, 6>;
+  std::vector<std::int32_t> aggregate_;
+  int aggregates_ = 0;
+  std::size_t aggNodes_ = 0, aggElements_ = 0;  // the counts the aggregates were built for
+  std::vector<Mat36, Eigen::aligned_allocator<Mat36>> coarseZ_;
+  std::vector<Vec3> aggCentre_;
+  std::vector<Mat3> aggMoment_;
+  std::vector<int> aggFree_;
+  std::vector<double> aggScale_;
+  std::vector<std::uint8_t> aggRotations_;
+  Eigen::MatrixXd coarseA_;
+  Eigen::LLT<Eigen::MatrixXd> coarseLlt_;
+  mutable Eigen::VectorXd coarseY_;
   bool coarseActive_ = false;
+  // The velocity change of the previous substep's first solve: the next one starts there.
+  Points dvPrev_;
+  bool havePrev_ = false;
   // Vectors of 3 x nNodes.
   Points x0_, v0_, friction_, force_, rhs_, dv_, r_, z_, p_, q_;
 };

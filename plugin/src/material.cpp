@@ -90,6 +90,16 @@ void validateMaterial(const Material& m, const std::string& where) {
          "can lose positive definiteness)");
   if (std::isnan(m.creep) || !(m.creep > 0.0))
     fail(where + ".creep", m.creep, "flow rate must be positive, 1/s (or infinite: immediate flow)");
+  if (m.model != ElementModel::StVenantKirchhoff && m.model != ElementModel::Corotational)
+    throw Error(where + ".model: unknown element model (stvk or corotational)");
+  if (m.model == ElementModel::Corotational && m.plastic())
+    throw Error(where + ".model: the corotational element is not plastic: a finite yield (" +
+                std::to_string(m.yield) +
+                ") needs model stvk (plasticity is defined on the Green strain)");
+}
+
+const char* elementModelName(ElementModel model) {
+  return model == ElementModel::Corotational ? "corotational" : "stvk";
 }
 
 Material applyViolence(const Material& m, double violence, const std::string& where) {

@@ -199,6 +199,65 @@ inline Mat3 guardedElasticStressProduct(const Mat3& F, double lambda, double mu,
 }
 #pragma GCC diagnostic pop
 
+// ---- Corotational linear element (Müller & Gross 2004) ------------------------------------
+// The element's rotation R is the rotation of the polar decomposition F = R S. The strain is
+// the linear strain of the unrotated deformation, S - I, here written in the papers' Green
+// convention (twice it, no 1/2) so the St. Venant–Kirchhoff kernels apply unchanged:
+//   eps_c = 2 (S - I),  sigma_c = elasticStress(eps_c) = 2 sigma_lin(S - I),
+//   energy density elasticEnergyDensity(eps_c) = mu |S - I|^2 + lambda/2 tr(S - I)^2,
+//   force f_k = -(vol/2) R sigma_c B_k^T = -R K_e (R^T x - X) restricted to corner k,
+// which is exactly minus the gradient of the energy (the derivative of R drops out because
+// R sigma_c's contraction with dR vanishes: R^T dR is skew and sigma_c symmetric).
+// The stress that fracture splits is the rotated linear stress R sigma_lin R^T.
+
+/// The rotation R (proper, det +1) of the polar decomposition F = R S (F dimensionless 3x3).
+/// For det F well above zero by Higham's scaled Newton iteration R <- (g R + R^-T / g) / 2;
+/// near or past inversion (det F <= 1e-6 |F|^3) from the signed SVD F = U diag(s) V^T as
+/// U V^T, the rotation whose S = V diag(s) V^T carries the reflection in a negative entry, so
+/// an inverted element is pushed back out. Deterministic: a fixed sequence of operations.
+inline Mat3 polarRotation(const Mat3& F) {
+  const double n = F.norm();
+  if (!(n > 0.0)) return Mat3::Identity();
+  if (F.determinant() > 1e-6 * n * n * n) {
+    Mat3 R = F;
+    for (int it = 0; it < 40; ++it) {
+      const Mat3 inv = R.inverse();
+      // Frobenius-norm scaling for the first steps (fast from far away), then plain Newton
+      // (quadratic convergence to the orthogonal factor).
+      const double g = it < 6 ? std::sqrt(inv.norm() / R.norm()) : 1.0;
+      const Mat3 next = 0.5 * (g * R + inv.transpose() / g);
+      const double change = (next - R).norm();
+      R = next;
+      if (change <= 1e-15 * 1.7320508075688772) break;
+    }
+    return R;
+  }
+  Mat3 U, V;
+  Vec3 s;
+  properSvd(F, U, s, V);
+  return U * V.transpose();
+}
+
+/// The corotational strain in the papers' convention, eps_c = 2 (sym(R^T F) - I), for F
+/// (dimensionless) and its polar rotation R; dimensionless, symmetric.
+inline Mat3 corotationalStrain(const Mat3& F, const Mat3& R) {
+  const Mat3 s = R.transpose() * F;
+  return s + s.transpose() - 2.0 * Mat3::Identity();
+}
+
+/// The corotational stress product P = R sigma_c (3x3, Pa): use it in place of F sigma in
+/// forceMatrix(Mat3::Identity(), P, ...). sigma_c = elasticStress(corotationalStrain(F, R)).
+inline Mat3 corotationalStressProduct(const Mat3& F, double lambda, double mu) {
+  const Mat3 R = polarRotation(F);
+  return R * elasticStress(corotationalStrain(F, R), lambda, mu);
+}
+
+/// Elastic energy density of the corotational element, J/m^3:
+/// mu |S - I|^2 + lambda/2 tr(S - I)^2 with S = R^T F.
+inline double corotationalEnergyDensity(const Mat3& F, double lambda, double mu) {
+  return elasticEnergyDensity(corotationalStrain(F, polarRotation(F)), lambda, mu);
+}
+
 /// Scale-free quality of a tetrahedron in [0, 1]: the mean ratio 12 (3|V|)^(2/3) / sum(l^2),
 /// 1 for a regular tetrahedron, 0 for a flat one.
 inline double tetQuality(const Vec3& x0, const Vec3& x1, const Vec3& x2, const Vec3& x3) {

@@ -14,6 +14,23 @@
 
 namespace bf {
 
+/// The element's constitutive model.
+enum class ElementModel {
+  /// St. Venant–Kirchhoff: Green strain F^T F - I, exact in rotation, stiffness made definite
+  /// by the tensile part of the stress (the default; scene value "stvk").
+  StVenantKirchhoff,
+  /// Corotational linear (Müller & Gross 2004; scene value "corotational"): the linear stress
+  /// of the strain S - I of the polar decomposition F = R S, rotated by R; force
+  /// -R K_e (R^T x - X) with the rest stiffness K_e, implicit stiffness R K_e R^T (definite
+  /// as it is). The same as St. Venant–Kirchhoff to first order in the strain; softer than it
+  /// under large stretch, and without its collapse under large compression. Fracture splits
+  /// the rotated linear stress R sigma_lin R^T. Not plastic.
+  Corotational,
+};
+
+/// Scene name of an element model: "stvk" or "corotational".
+const char* elementModelName(ElementModel model);
+
 /// Material constants of one body. Build with materialFromLame(), materialFromYoung() or
 /// materialPreset(); every factory validates, and validateMaterial() checks a hand-edited one.
 struct Material {
@@ -48,6 +65,9 @@ struct Material {
   /// fraction 1 - exp(-creep dt) of the excess over the elastic limit. +infinity (default): all
   /// of it at once, the paper's rule (rate-independent plasticity).
   double creep = std::numeric_limits<double>::infinity();
+  /// Element model (St. Venant–Kirchhoff or corotational linear). A corotational material
+  /// must not be plastic (`yield` infinite): validateMaterial() refuses it.
+  ElementModel model = ElementModel::StVenantKirchhoff;
 
   /// Young's modulus E = mu (3 lambda + 2 mu) / (lambda + mu), Pa.
   double youngsModulus() const;
