@@ -166,7 +166,7 @@ Material parseMaterial(const json& j, const std::string& path) {
   checkKeys(j, path,
             {"base", "density", "youngs_modulus", "poisson_ratio", "lambda", "mu", "phi", "psi",
              "toughness", "toughness_tensor", "yield", "max_plastic", "creep", "violence",
-             "brittleness"});
+             "brittleness", "model"});
   Material m = j.contains("base") ? preset(text(j["base"], join(path, "base")), join(path, "base"))
                                   : materialPreset("rubber");
   if (j.contains("density")) m.density = positive(j["density"], join(path, "density"), "kg/m^3");
@@ -218,6 +218,15 @@ Material parseMaterial(const json& j, const std::string& path) {
     m.creep = isInfinite(j["creep"]) ? std::numeric_limits<double>::infinity()
                                      : positive(j["creep"], p, "1/s (or \"infinite\"/null: immediate flow)");
   }
+  if (j.contains("model")) {  // the element model
+    const std::string p = join(path, "model"), name = text(j["model"], p);
+    if (name == "stvk")
+      m.model = ElementModel::StVenantKirchhoff;
+    else if (name == "corotational")
+      m.model = ElementModel::Corotational;
+    else
+      fail(p, "unknown element model '" + name + "' (known: stvk, corotational)");
+  }
   validateMaterial(m, path);  // e.g. lambda + 2/3 mu > 0; tensor symmetric positive definite
   // The intuitive controls act on the constants above, so they come last. Brittleness sets
   // the elastic and plastic limits; giving those as well would leave one unused.
@@ -231,6 +240,7 @@ Material parseMaterial(const json& j, const std::string& path) {
   if (j.contains("violence"))
     m = applyViolence(m, inRange(j["violence"], join(path, "violence"), 0.0, false, 1.0, false, "[0, 1]"),
                       path);
+  if (m.model == ElementModel::Corotational) validateMaterial(m, path);  // brittleness may yield
   return m;
 }
 
