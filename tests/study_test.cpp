@@ -138,7 +138,8 @@ TEST(Study, PlansAreWellFormed) {
       bullet += s.integrator == "bullet_neohookean";
       unstable += s.overLimit > 0;
       references += s.reference;
-      EXPECT_TRUE(s.integrator == "explicit" || s.integrator == "implicit" || s.integrator == "bullet_neohookean");
+      EXPECT_TRUE(s.integrator == "explicit" || s.integrator == "implicit" ||
+                  s.integrator == "implicit_corotational" || s.integrator == "bullet_neohookean");
       if (s.integrator != "explicit") {
         EXPECT_GT(s.dt, 0.0);
       }

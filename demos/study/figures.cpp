@@ -23,6 +23,9 @@ nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool pr
   c.type = IntegratorType::Implicit;
   c.dt = dt;
   const Trajectory ours = runNative(p, c);
+  ProblemSetup pc = p;
+  pc.material.model = ElementModel::Corotational;
+  const Trajectory corot = runNative(pc, c);
   const Trajectory bullet = runBullet(p, dt);
   const double ref = cantileverReferenceDeflection();
   const double eOurs = std::abs(measureStaticDeflection(ours) - ref) / ref;
@@ -32,6 +35,9 @@ nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool pr
   const double fBullet = bullet.stable ? std::abs(bullet.value.back() - ref) / ref : 1.0;
   const double sOurs = ours.cpuSeconds / static_cast<double>(ours.steps);
   const double sBullet = bullet.cpuSeconds / static_cast<double>(bullet.steps);
+  const double eCorot = std::abs(measureStaticDeflection(corot) - ref) / ref;
+  const double fCorot = std::abs(corot.value.back() - ref) / ref;
+  const double sCorot = corot.cpuSeconds / static_cast<double>(corot.steps);
   nlohmann::json j = {{"tets", p.mesh.tetCount()},
                       {"cells", {nx, nyz, nyz}},
                       {"dt_s", dt},
@@ -46,11 +52,19 @@ nlohmann::json versusBullet(int nx, int nyz, double dt, double duration, bool pr
                       {"bullet_final_tip_error", fBullet},
                       {"bullet_stable", bullet.stable},
                       {"speedup", sBullet / sOurs},
+                      {"corotational_cpu_s_per_step", sCorot},
+                      {"corotational_tip_error", eCorot},
+                      {"corotational_final_tip_error", fCorot},
+                      {"corotational_solver", corot.note},
+                      {"corotational_speedup", sBullet / sCorot},
                       {"error_equal_or_better", eOurs <= eBullet * (1 + 1e-9)}};
   if (progress)
-    std::printf("vs Bullet: %6d tets, dt %.4g s: ours %.4g s/step (error %.3g, final %.3g), Bullet %.4g "
-                "s/step (error %.3g, final %.3g): %.2fx\n",
-                p.mesh.tetCount(), dt, sOurs, eOurs, fOurs, sBullet, eBullet, fBullet, sBullet / sOurs);
+    std::printf("vs Bullet: %6d tets, dt %.4g s: ours %.4g s/step (error %.3g, final %.3g, %s), Bullet "
+                "%.4g s/step (error %.3g, final %.3g): %.2fx\n",
+                p.mesh.tetCount(), dt, sOurs, eOurs, fOurs, ours.note.c_str(), sBullet, eBullet, fBullet, sBullet / sOurs);
+  if (progress)
+    std::printf("  corotational: %.4g s/step (error %.3g, final %.3g, %s): %.2fx Bullet\n", sCorot,
+                eCorot, fCorot, corot.note.c_str(), sBullet / sCorot);
   std::fflush(stdout);
   return j;
 }
@@ -80,10 +94,8 @@ nlohmann::json substepCost(int k, bool progress) {
 
 }  // namespace
 
-nlohmann::json measureFigures(bool large, bool progress) {
+nlohmann::json measureVersusBullet(bool large, bool progress) {
   nlohmann::json j;
-  j["note"] = "CPU seconds of the calling thread; the machine's two cores are shared, so absolute "
-              "times vary from run to run, ratios less";
   j["vs_bullet"] = nlohmann::json::array();
   j["vs_bullet_settings"] = bulletSettings();
   const double dt = 1.0 / 60;
@@ -97,6 +109,13 @@ nlohmann::json measureFigures(bool large, bool progress) {
       "tip_error: |mean tip deflection (whole periods of the second half) - Euler-Bernoulli+shear| "
       "/ that; final_tip_error: the same for the last step's deflection (a run that still rings "
       "is farther from static than its mean)";
+  return j;
+}
+
+nlohmann::json measureFigures(bool large, bool progress) {
+  nlohmann::json j = measureVersusBullet(large, progress);
+  j["note"] = "CPU seconds of the calling thread; the machine's two cores are shared, so absolute "
+              "times vary from run to run, ratios less";
 
   std::vector<int> ks = {6, 9, 13, 20};
   if (large) ks.push_back(26);

@@ -13,4 +13,8 @@ namespace bf::study {
 /// one line per measurement when `progress`.
 nlohmann::json measureFigures(bool large, bool progress);
 
+/// The versus-Bullet part of measureFigures() alone (`fracture-sim study --vs-bullet`):
+/// cantilevers of ~1k and ~10k tets, with `large` also ~50k.
+nlohmann::json measureVersusBullet(bool large, bool progress);
+
 }  // namespace bf::study

@@ -52,7 +52,10 @@ double measure(const ProblemSetup& p, const Trajectory& tr) {
 }
 
 RunResult runOne(const RunSpec& s, const std::map<ProblemKind, double>& references) {
-  const ProblemSetup p = setupFor(s);
+  ProblemSetup p = setupFor(s);
+  // "implicit_corotational": the implicit integrator with the corotational linear element.
+  const bool corotational = s.integrator == "implicit_corotational";
+  if (corotational) p.material.model = ElementModel::Corotational;
   RunResult r;
   r.spec = s;
   r.problem = problemName(s.problem);
@@ -63,7 +66,7 @@ RunResult runOne(const RunSpec& s, const std::map<ProblemKind, double>& referenc
     tr = runBullet(p, s.dt);
   } else {
     NativeConfig c;
-    if (s.integrator == "implicit") {
+    if (s.integrator == "implicit" || corotational) {
       c.type = IntegratorType::Implicit;
       c.dt = s.dt;
     } else if (s.integrator == "explicit") {
@@ -120,6 +123,7 @@ std::vector<RunSpec> studyPlan(bool quick) {
   for (const auto& c : bars) {
     for (double s : safeties) plan.push_back(spec(K::BarWave, c, "explicit", 0.0, s));
     for (double h : barDt) plan.push_back(spec(K::BarWave, c, "implicit", h));
+    for (double h : barDt) plan.push_back(spec(K::BarWave, c, "implicit_corotational", h));
     for (double h : barDt) plan.push_back(spec(K::BarWave, c, "bullet_neohookean", h));
   }
   RunSpec unstable = spec(K::BarWave, bars[0], "explicit", 0.0);
@@ -135,6 +139,7 @@ std::vector<RunSpec> studyPlan(bool quick) {
     for (double s : quick ? std::vector<double>{0.5} : std::vector<double>{0.9, 0.5})
       plan.push_back(spec(K::Cantilever, c, "explicit", 0.0, s));
     for (double h : beamDt) plan.push_back(spec(K::Cantilever, c, "implicit", h));
+    for (double h : beamDt) plan.push_back(spec(K::Cantilever, c, "implicit_corotational", h));
     for (double h : beamDt) plan.push_back(spec(K::Cantilever, c, "bullet_neohookean", h));
   }
   // Slabs: the finest mesh at a quarter of the stability limit is the reference.

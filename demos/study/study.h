@@ -19,7 +19,9 @@ namespace bf::study {
 struct RunSpec {
   ProblemKind problem = ProblemKind::BarWave;  ///< which problem
   std::array<int, 3> cells{};  ///< box cells (bar: x, lateral, lateral; slab: x, y, z)
-  std::string integrator;      ///< "explicit", "implicit" or "bullet_neohookean"
+  /// "explicit", "implicit", "implicit_corotational" (implicit with the corotational linear
+  /// element) or "bullet_neohookean"
+  std::string integrator;
   /// Step, seconds: implicit and Bullet always; explicit 0 = automatic at `safety`.
   double dt = 0.0;
   double safety = 0.5;         ///< explicit automatic: fraction of the stability limit

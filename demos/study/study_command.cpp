@@ -15,7 +15,7 @@ namespace bf::study {
 int studyCommand(const std::vector<std::string>& args, std::string& usage) {
   namespace fs = std::filesystem;
   std::string outDir;
-  bool quick = false, figures = false;
+  bool quick = false, figures = false, versus = false;
   for (std::size_t i = 0; i < args.size(); ++i) {
     if (args[i] == "--out") {
       if (i + 1 >= args.size()) {
@@ -27,6 +27,8 @@ int studyCommand(const std::vector<std::string>& args, std::string& usage) {
       quick = true;
     } else if (args[i] == "--figures") {
       figures = true;
+    } else if (args[i] == "--vs-bullet") {
+      versus = true;
     } else {
       usage = "study: unknown argument '" + args[i] + "'";
       return 2;
@@ -37,6 +39,13 @@ int studyCommand(const std::vector<std::string>& args, std::string& usage) {
     return 2;
   }
   prepareOutputDir(outDir);
+  if (versus) {  // the cantilever against Bullet alone, no trade plan
+    const nlohmann::json f = measureVersusBullet(!quick, true);
+    std::ofstream js((fs::path(outDir) / "vs_bullet.json").string());
+    js << f.dump(2) << '\n';
+    if (!js) throw Error(outDir + "/vs_bullet.json: cannot write");
+    return 0;
+  }
   const auto t0 = std::chrono::steady_clock::now();
   const std::vector<RunResult> results = runStudy(studyPlan(quick), true);
   const std::string csv = (fs::path(outDir) / "trade.csv").string();

@@ -21,7 +21,7 @@ struct Run {
   long substeps = 0, cg = 0, newton = 0;
 };
 
-Run run(bool implicit, double h, int newton) {
+Run run(bool implicit, double h, int newton, bf::ElementModel model = bf::ElementModel::StVenantKirchhoff) {
   bf::WorldDef wd = bf::defaultWorldDef();
   if (implicit) {
     wd.integrator.type = bf::IntegratorType::Implicit;
@@ -29,7 +29,9 @@ Run run(bool implicit, double h, int newton) {
     wd.integrator.newtonIterations = newton;
   }
   bf::World world(wd);
-  bf::FemBody& b = world.addBody(bf::cantilever::mesh(20, 2), bf::cantilever::bodyDef());
+  bf::BodyDef def = bf::cantilever::bodyDef();
+  def.material.model = model;
+  bf::FemBody& b = world.addBody(bf::cantilever::mesh(20, 2), def);
   Run r;
   const auto t0 = std::chrono::steady_clock::now();
   for (int f = 0; f < 120; ++f) {
@@ -69,12 +71,16 @@ int main() {
     const char* name;
     double h;
     int newton;
+    bf::ElementModel model = bf::ElementModel::StVenantKirchhoff;
   };
+  const bf::ElementModel co = bf::ElementModel::Corotational;
   for (const Setting& s : {Setting{"implicit 1/60 s, 1 Newton", 1.0 / 60, 1},
                            Setting{"implicit 1/60 s, 3 Newton", 1.0 / 60, 3},
                            Setting{"implicit 1/600 s", 1.0 / 600, 1},
-                           Setting{"implicit 1/6000 s", 1.0 / 6000, 1}}) {
-    const Run r = run(true, s.h, s.newton);
+                           Setting{"implicit 1/6000 s", 1.0 / 6000, 1},
+                           Setting{"corotational 1/60 s", 1.0 / 60, 1, co},
+                           Setting{"corotational 1/600 s", 1.0 / 600, 1, co}}) {
+    const Run r = run(true, s.h, s.newton, s.model);
     double e = 0;
     for (std::size_t i = 0; i < r.tip.size(); ++i) e += (r.tip[i] - ref.tip[i]) * (r.tip[i] - ref.tip[i]);
     std::printf("%-26s %8.2f %9ld %8.1f %12.4f %14.3f\n", s.name, r.wall, r.substeps,
