@@ -331,3 +331,36 @@ TEST(Corotational, PlasticMaterialIsRefusedByName) {
 
 }  // namespace
 }  // namespace bf
+
+#ifdef BF_HAVE_SCENE
+#include "scene/scene.h"
+
+namespace bf {
+namespace {
+
+TEST(Corotational, SceneKeySelectsTheModelAndIsValidated) {
+  const std::string box = R"("mesh": {"box": {"size": [0.1, 0.1, 0.1], "cells": [1, 1, 1]}})";
+  auto parse = [&](const std::string& material) {
+    return scene::parseScene(R"({"bodies": [{)" + box + R"(, "material": )" + material + "}]}", "");
+  };
+  EXPECT_EQ(parse(R"({"model": "corotational"})").bodies[0].def.material.model, ElementModel::Corotational);
+  EXPECT_EQ(parse(R"({"model": "stvk"})").bodies[0].def.material.model, ElementModel::StVenantKirchhoff);
+  EXPECT_EQ(parse(R"("rubber")").bodies[0].def.material.model, ElementModel::StVenantKirchhoff);
+  auto message = [&](const std::string& material) {
+    try {
+      parse(material);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_NE(message(R"({"model": "linear"})").find("bodies[0].material.model"), std::string::npos);
+  EXPECT_NE(message(R"({"model": "corotational", "yield": 0.01})").find("bodies[0].material.model"),
+            std::string::npos);
+  EXPECT_NE(message(R"({"model": "corotational", "brittleness": 0.5})").find("bodies[0].material.model"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace bf
+#endif  // BF_HAVE_SCENE
