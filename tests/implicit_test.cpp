@@ -209,6 +209,10 @@ TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
   const int cold = s.solve(b, rhs.data(), exact.data(), 1e-12, 10000, converged, rel);
   ASSERT_TRUE(converged);
   const double tol = 1e-4;
+  Points fromZero(3, b.nodeCount());
+  const int coldAtTol = s.solve(b, rhs.data(), fromZero.data(), tol, 10000, converged, rel);
+  ASSERT_GT(coldAtTol, 2);
+  EXPECT_LT(coldAtTol, cold);
   auto check = [&](const Points& guess, bool expectFewer) {
     Points x = guess;
     const int it = s.solve(b, rhs.data(), x.data(), tol, 10000, converged, rel, true);
@@ -219,12 +223,13 @@ TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
     s.applyPreconditioner(b, rhs.data(), pb.data());
     EXPECT_LE(std::sqrt(r.cwiseProduct(pr).sum() / rhs.cwiseProduct(pb).sum()), 2.0 * tol);
     if (expectFewer) {
-      EXPECT_LT(it, cold);
+      EXPECT_LT(it, coldAtTol);
     }
     return it;
   };
-  // A guess within 1e-3 of the answer needs fewer iterations than the 1e-12 solve from zero;
-  // a useless guess (far worse than zero) is dropped and the solve still converges.
+  // A guess within 1e-3 of the answer needs fewer iterations than a solve from zero to the
+  // same tolerance; a useless guess (far worse than zero) is dropped and the solve still
+  // converges.
   check(exact + 1e-3 * exact.norm() / std::sqrt(3.0 * b.nodeCount()) * randomField(b.nodeCount(), 3), true);
   check(1e6 * randomField(b.nodeCount(), 4), false);
 }

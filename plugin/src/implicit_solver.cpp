@@ -535,20 +535,32 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
     for (Eigen::Index i = 0; i < n; ++i)
       if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
   };
-  startAtZero();
+  // r = b first (x is the guess when warm-starting, so it is kept until used).
+  r_ = bvec;
+  for (Eigen::Index i = 0; i < n; ++i)
+    if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
+  if (!warmStart) xv.setZero();
   precondition();
   // rz0: the right-hand side's preconditioned norm squared, what the tolerance is relative to.
   const double rz0 = r_.cwiseProduct(z_).sum();
   converged = true;
   relativeResidual = 0.0;
-  if (!(rz0 > 0.0)) return 0;
+  if (!(rz0 > 0.0)) {
+    xv.setZero();
+    return 0;
+  }
   double rz = rz0;
   if (warmStart) {
-    // r = b - A x from the guess; kept only if it is nearer than zero in this norm.
+    // The guess scaled by its best multiple a = (b.x) / (x.A x) (which minimises the error
+    // in the A-norm along x, so it is never worse than zero in that norm), r = b - a A x;
+    // kept only if the preconditioned residual is below that of zero.
     for (Eigen::Index i = 0; i < n; ++i)
       if (fixed_[static_cast<std::size_t>(i)]) xv.col(i).setZero();
     apply(b, x, q_.data());
-    r_ -= q_;
+    const double xax = xv.cwiseProduct(q_).sum();
+    const double a = xax > 0.0 ? r_.cwiseProduct(xv).sum() / xax : 0.0;
+    xv *= a;
+    r_ -= a * q_;
     precondition();
     rz = r_.cwiseProduct(z_).sum();
     if (!(rz < rz0)) {
