@@ -156,6 +156,7 @@ FemBody::~FemBody() = default;
 
 bool FemBody::implicitStep(double t, double h, const IntegratorDef& settings, const ForceContext& ctx) {
   if (!implicit_) implicit_ = std::make_unique<detail::ImplicitSolver>();
+  nodeBoundFresh_ = false;  // the solver's force loops write elementBound_ only
   implicit_->step(*this, t, h, settings, ctx);
   forcesValid_ = false;
   return fractureActive_ && fracturePass() > 0;
@@ -211,8 +212,43 @@ void FemBody::computeStabilityBounds() {
 }
 
 void FemBody::computeForces(const ForceContext& ctx) {
+  forcesAndUpdate(ctx, NodeUpdate::None, 0.0, 0.0);
+}
+
+namespace {
+
+// The ground's penalty and friction force on one node (FemBody::addGroundForces).
+struct GroundForce {
+  Vec3 n;
+  double height, k, c, friction, dt;
+  GroundForce(const GroundDef& g, double step)
+      : n(g.normal.normalized()), height(g.height), k(g.stiffness),
+        c(2.0 * g.dampingRatio * std::sqrt(g.stiffness)), friction(g.friction), dt(step) {}
+  // Adds the force on a node at x with velocity vel and mass m to f; nothing above the ground.
+  void add(const double* x, const double* vel, double m, double* f) const {
+    const double depth = height - n.dot(Eigen::Map<const Vec3>(x));
+    if (depth <= 0.0) return;
+    const Vec3 v = Eigen::Map<const Vec3>(vel);
+    const double vn = n.dot(v);
+    const double fn = std::max(0.0, m * (k * depth - c * vn));
+    Vec3 force = fn * n;
+    const Vec3 vt = v - vn * n;
+    const double speed = vt.norm();
+    if (speed > 0.0 && friction > 0.0) {
+      // Coulomb friction, capped so that on its own it stops the node rather than reversing
+      // it within one substep: slow sliding sticks, as static friction would.
+      const double ft = std::min(friction * fn, dt > 0.0 ? m * speed / dt : friction * fn);
+      force -= (ft / speed) * vt;
+    }
+    Eigen::Map<Vec3>(f) += force;
+  }
+};
+
+}  // namespace
+
+void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double kickDt,
+                              double driftDt) {
   Points& f = nodes_.forces;
-  f.setZero();
   detail::ForceLoopInput in;
   in.tets = rest_.tets.data();
   in.dmInv = rest_.dmInv.data();
@@ -227,19 +263,88 @@ void FemBody::computeForces(const ForceContext& ctx) {
   in.guardSingularValue = ctx.guardSingularValue;
   in.bound = fractureActive_ ? elementBound_.data() : nullptr;
   in.plastic = plastic_ ? plasticStrain_.data() : nullptr;
-  detail::ForceLoopThreads th;
-  th.threads = ctx.threads;
-  th.incident = &incident_;
-  th.tets = &rest_.tets;
-  th.scratch = &elementScratch_;
-  th.nodes = static_cast<std::size_t>(f.cols());
-  guarded_ = plastic_ ? accumulate<true>(in, f.data(), th) : accumulate<false>(in, f.data(), th);
+  const Eigen::Index n = f.cols();
+  if (fractureActive_) {
+    // The fracture pass's node filter, summed in the force loop's scatter (same order).
+    nodeBound_.resize(static_cast<std::size_t>(n));
+    in.nodeBound = nodeBound_.data();
+    in.gradNorm = rest_.gradNorm.data();
+  }
   ++forceEvaluations_;
-  if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
-  if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
-  // Nodes fracture added since the adapter last wrote the buffer carry no external force.
-  if (externalActive_) f.leftCols(external_.cols()) += external_;
-  if (contactActive_) f.leftCols(contact_.cols()) += contact_;
+  nodeBoundFresh_ = fractureActive_;
+  if (!detail::runParallel(ctx.threads, in.count)) {
+    f.setZero();
+    if (fractureActive_) std::fill(nodeBound_.begin(), nodeBound_.end(), 0.0);
+    detail::ForceLoopThreads th;  // one thread: the serial scatter
+    guarded_ = plastic_ ? accumulate<true>(in, f.data(), th) : accumulate<false>(in, f.data(), th);
+    if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
+    if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
+    // Nodes fracture added since the adapter last wrote the buffer carry no external force.
+    if (externalActive_) f.leftCols(external_.cols()) += external_;
+    if (contactActive_) f.leftCols(contact_.cols()) += contact_;
+    if (update == NodeUpdate::None) return;
+    Points& v = nodes_.velocities;
+    if (constraints_.empty()) {
+      v.noalias() += f * (kickDt * nodes_.invMass).asDiagonal();
+    } else {
+      for (Eigen::Index i = 0; i < n; ++i)
+        if (!driven_[i]) v.col(i) += (kickDt * nodes_.invMass[i]) * f.col(i);
+    }
+    if (update == NodeUpdate::KickDrift) nodes_.positions.noalias() += driftDt * v;
+    return;
+  }
+  // Threads: the owner split (parallel.h), everything per node done by the node's owner in the
+  // same region, with the same operations in the same order as the serial code above.
+  if (!ownerPlan_) ownerPlan_ = std::make_unique<detail::OwnerPlan>();
+  if (!ownerPlan_->current(ctx.threads, in.count, static_cast<std::size_t>(n), topologyRevision_))
+    ownerPlan_->build(ctx.threads, rest_.tets, static_cast<std::size_t>(n), topologyRevision_);
+  detail::reserveScratch(deferredScratch_, 16 * in.count);
+  in.deferMask = ownerPlan_->deferMask.data();
+  in.deferred = deferredScratch_.data();
+  const bool gravity = ctx.gravity != Vec3::Zero();
+  const double g[3] = {ctx.gravity[0], ctx.gravity[1], ctx.gravity[2]};
+  const bool ground = ctx.ground != nullptr && ctx.ground->enabled;
+  const GroundForce gf = ground ? GroundForce(*ctx.ground, ctx.dt) : GroundForce(GroundDef{}, 0.0);
+  const double* mass = nodes_.mass.data();
+  const double* invMass = nodes_.invMass.data();
+  const double* ext = externalActive_ ? external_.data() : nullptr;
+  const auto extCols = static_cast<std::size_t>(externalActive_ ? external_.cols() : 0);
+  const double* con = contactActive_ ? contact_.data() : nullptr;
+  const auto conCols = static_cast<std::size_t>(contactActive_ ? contact_.cols() : 0);
+  const bool constrained = !constraints_.empty();
+  const std::uint8_t* driven = driven_.data();
+  double* fp = f.data();
+  double* xp = nodes_.positions.data();
+  double* vp = nodes_.velocities.data();
+  auto nodeDone = [&](std::size_t i) {
+    double* fi = fp + 3 * i;
+    if (gravity)
+      for (int r = 0; r < 3; ++r) fi[r] += g[r] * mass[i];
+    if (ground) gf.add(xp + 3 * i, vp + 3 * i, mass[i], fi);
+    if (i < extCols)
+      for (int r = 0; r < 3; ++r) fi[r] += ext[3 * i + static_cast<std::size_t>(r)];
+    if (i < conCols)
+      for (int r = 0; r < 3; ++r) fi[r] += con[3 * i + static_cast<std::size_t>(r)];
+    if (update == NodeUpdate::None) return;
+    double* vi = vp + 3 * i;
+    if (!constrained || !driven[i]) {
+      const double s = kickDt * invMass[i];
+      for (int r = 0; r < 3; ++r) vi[r] += fi[r] * s;
+    }
+    if (update == NodeUpdate::KickDrift)
+      for (int r = 0; r < 3; ++r) xp[3 * i + static_cast<std::size_t>(r)] += driftDt * vi[r];
+  };
+  guarded_ = plastic_ ? accumulateOwned<true>(in, fp, nodeDone) : accumulateOwned<false>(in, fp, nodeDone);
+}
+
+template <bool Plastic, class NodeDone>
+int FemBody::accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeDone&& nodeDone) const {
+  const detail::OwnerPlan& plan = *ownerPlan_;
+  if (fractureActive_)
+    return damped_ ? detail::accumulateForcesOwned<true, true, Plastic>(in, f, plan, nodeDone)
+                   : detail::accumulateForcesOwned<false, true, Plastic>(in, f, plan, nodeDone);
+  return damped_ ? detail::accumulateForcesOwned<true, false, Plastic>(in, f, plan, nodeDone)
+                 : detail::accumulateForcesOwned<false, false, Plastic>(in, f, plan, nodeDone);
 }
 
 Points& FemBody::externalForces() {
@@ -273,28 +378,11 @@ int FemBody::accumulate(const detail::ForceLoopInput& in, double* f,
 }
 
 void FemBody::addGroundForces(const GroundDef& g, double dt) {
-  const Vec3 n = g.normal.normalized();
-  const double k = g.stiffness;
-  const double c = 2.0 * g.dampingRatio * std::sqrt(k);
+  const GroundForce gf(g, dt);
   const Eigen::Index nn = nodes_.positions.cols();
-  for (Eigen::Index i = 0; i < nn; ++i) {
-    const double depth = g.height - n.dot(nodes_.positions.col(i));
-    if (depth <= 0.0) continue;
-    const Vec3 vel = nodes_.velocities.col(i);
-    const double vn = n.dot(vel);
-    const double m = nodes_.mass[i];
-    const double fn = std::max(0.0, m * (k * depth - c * vn));
-    Vec3 force = fn * n;
-    const Vec3 vt = vel - vn * n;
-    const double speed = vt.norm();
-    if (speed > 0.0 && g.friction > 0.0) {
-      // Coulomb friction, capped so that on its own it stops the node rather than reversing
-      // it within one substep: slow sliding sticks, as static friction would.
-      const double ft = std::min(g.friction * fn, dt > 0.0 ? m * speed / dt : g.friction * fn);
-      force -= (ft / speed) * vt;
-    }
-    nodes_.forces.col(i) += force;
-  }
+  for (Eigen::Index i = 0; i < nn; ++i)
+    gf.add(nodes_.positions.col(i).data(), nodes_.velocities.col(i).data(), nodes_.mass[i],
+           nodes_.forces.col(i).data());
 }
 
 void FemBody::applyConstraints(double t) {
@@ -323,9 +411,7 @@ bool FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceCon
       if (!driven_[i]) v.col(i) += (h * nodes_.invMass[i]) * nodes_.forces.col(i);
   };
   if (scheme == ExplicitScheme::SymplecticEuler) {
-    computeForces(ctx);
-    kick(dt);
-    x.noalias() += dt * v;
+    forcesAndUpdate(ctx, NodeUpdate::KickDrift, dt, dt);  // force, kick, drift
     if (plastic_) updatePlasticity(dt);
     forcesValid_ = false;
     return fractureActive_ && fracturePass() > 0;
@@ -335,8 +421,7 @@ bool FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceCon
   kick(0.5 * dt);
   x.noalias() += dt * v;
   if (plastic_) updatePlasticity(dt);  // before the closing force, which the next step reuses
-  computeForces(ctx);
-  kick(0.5 * dt);
+  forcesAndUpdate(ctx, NodeUpdate::Kick, 0.5 * dt, 0.0);  // the closing force and kick
   forcesValid_ = true;
   return fractureActive_ && fracturePass() > 0;
 }

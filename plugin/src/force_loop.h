@@ -8,6 +8,7 @@
 // instantiation, which reads and computes nothing of plasticity.
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -17,6 +18,10 @@
 #include "bullet_fracture/plasticity.h"
 #include "bullet_fracture/types.h"
 #include "parallel.h"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 namespace bf::detail {
 
@@ -32,6 +37,14 @@ struct ForceLoopInput {
   double guardSingularValue;
   double* bound;           // out, per element (nTets), when Bound: see FemBody::elementBound_
   const Mat3* plastic = nullptr;  // plastic strain per element (nTets), read when Plastic
+  // When Bound and nodeBound is set: nodeBound[t[c]] += bound[e] gradNorm[e][c] in the scatter,
+  // the fracture pass's per-node filter (FemBody::fracturePass) in the same order it adds them.
+  double* nodeBound = nullptr;
+  const std::array<double, 4>* gradNorm = nullptr;
+  // Split (OwnerPlan): per element, the corners whose node another thread owns; their
+  // contributions go to slot 4 e + c of `deferred` (4 doubles: force, then bound term).
+  const std::uint8_t* deferMask = nullptr;
+  double* deferred = nullptr;
 };
 
 // The reference path for one element near or past inversion: guard kernel for the elastic
@@ -59,7 +72,8 @@ void guardedElementH(const ForceLoopInput& in, std::size_t e, const Mat3& F, dou
 /// do the arithmetic in a loop the compiler vectorises across elements, then scatter.
 /// With Store, nothing is scattered: element e's H (9 entries, H(r, c) at 9 e + 3 r + c) is
 /// written to f instead, for a gather in a fixed order (accumulateForces on threads).
-template <bool Damped, bool Bound, bool Plastic = false, bool Store = false>
+/// With Split, corners in in.deferMask go to in.deferred instead of f (see OwnerPlan).
+template <bool Damped, bool Bound, bool Plastic = false, bool Store = false, bool Split = false>
 int accumulateElementForces(const ForceLoopInput& in, double* __restrict f, std::size_t begin = 0,
                             std::size_t end = static_cast<std::size_t>(-1)) {
   constexpr int B = 8;
@@ -201,6 +215,31 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f, std:
         for (int k = 0; k < 9; ++k) f[9 * e + static_cast<std::size_t>(k)] = h[k];
         continue;
       }
+      if (Bound && in.nodeBound != nullptr) {
+        const std::array<double, 4>& gn = in.gradNorm[e];
+        for (int c = 0; c < 4; ++c) {
+          const double term = bnd[j] * gn[static_cast<std::size_t>(c)];
+          if (Split && (in.deferMask[e] & (1u << c)))
+            in.deferred[4 * (4 * e + static_cast<std::size_t>(c)) + 3] = term;
+          else
+            in.nodeBound[t[static_cast<std::size_t>(c)]] += term;
+        }
+      }
+      if (Split && in.deferMask[e] != 0) {
+        // Same values as below; the deferred ones are added later in the same order. Corner 0
+        // is stored negated: a - s and a + (-s) are the same IEEE operation.
+        const unsigned mask = in.deferMask[e];
+        double* d = in.deferred + 16 * e;
+        for (int r = 0; r < 3; ++r) {
+          const double a1 = h[r * 3 + 0], a2 = h[r * 3 + 1], a3 = h[r * 3 + 2];
+          const double s0 = a1 + a2 + a3;
+          if (mask & 1u) d[r] = -s0; else f[3 * t[0] + r] -= s0;
+          if (mask & 2u) d[4 + r] = a1; else f[3 * t[1] + r] += a1;
+          if (mask & 4u) d[8 + r] = a2; else f[3 * t[2] + r] += a2;
+          if (mask & 8u) d[12 + r] = a3; else f[3 * t[3] + r] += a3;
+        }
+        continue;
+      }
       double* f0 = f + 3 * t[0];
       double* f1 = f + 3 * t[1];
       double* f2 = f + 3 * t[2];
@@ -250,6 +289,58 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
     }
   });
   return static_cast<int>(guarded);
+}
+
+/// accumulateElementForces over all elements on plan.threads threads with the owner split
+/// (parallel.h, OwnerPlan): in one parallel region each thread zeroes f (and in.nodeBound)
+/// at the nodes it owns, scatters its element range, and after one barrier adds the deferred
+/// contributions to its nodes in element order, then calls nodeDone(i) for each of them
+/// (gravity, ground, kick, drift: anything that reads and writes node i only). The force at
+/// every node is the one-thread scatter's, bit for bit. `deferred` must hold 16 nTets.
+/// Returns the number of guarded elements.
+template <bool Damped, bool Bound, bool Plastic, class NodeDone>
+int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const OwnerPlan& plan,
+                          NodeDone&& nodeDone) {
+  const int parts = plan.threads;
+  int guarded = 0;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts) reduction(+ : guarded)
+#endif
+  {
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+    const int tid = 0, team = 1;
+#endif
+    // A smaller team than asked for takes several parts each; the result does not change.
+    for (int k = tid; k < parts; k += team) {
+      const auto uk = static_cast<std::size_t>(k);
+      for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a) {
+        const auto i = static_cast<std::size_t>(plan.ownedNodes[a]);
+        f[3 * i] = f[3 * i + 1] = f[3 * i + 2] = 0.0;
+        if (Bound && in.nodeBound != nullptr) in.nodeBound[i] = 0.0;
+      }
+      guarded += accumulateElementForces<Damped, Bound, Plastic, false, true>(
+          in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1]);
+    }
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+    for (int k = tid; k < parts; k += team) {
+      const auto uk = static_cast<std::size_t>(k);
+      for (std::size_t a = plan.deferBegin[uk]; a < plan.deferBegin[uk + 1]; ++a) {
+        const auto i = static_cast<std::size_t>(plan.deferNode[a]);
+        const double* d = in.deferred + 4 * static_cast<std::size_t>(plan.deferSlot[a]);
+        f[3 * i] += d[0];
+        f[3 * i + 1] += d[1];
+        f[3 * i + 2] += d[2];
+        if (Bound && in.nodeBound != nullptr) in.nodeBound[i] += d[3];
+      }
+      for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a)
+        nodeDone(static_cast<std::size_t>(plan.ownedNodes[a]));
+    }
+  }
+  return guarded;
 }
 
 }  // namespace bf::detail

@@ -164,9 +164,13 @@ int FemBody::fracturePass() {
   partsTensile_.resize(rest_.tets.size());
   const Eigen::Index n = nodes_.positions.cols();
   // Cheap filter: a node's separation eigenvalue is at most the sum of its elements' bounds.
-  nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
-  for (std::size_t e = 0; e < rest_.tets.size(); ++e)
-    for (int k = 0; k < 4; ++k) nodeBound_[rest_.tets[e][k]] += elementBound_[e] * rest_.gradNorm[e][k];
+  // The force loop that wrote elementBound_ usually summed it already, in this same order.
+  if (!nodeBoundFresh_ || nodeBound_.size() != static_cast<std::size_t>(n)) {
+    nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
+    for (std::size_t e = 0; e < rest_.tets.size(); ++e)
+      for (int k = 0; k < 4; ++k) nodeBound_[rest_.tets[e][k]] += elementBound_[e] * rest_.gradNorm[e][k];
+  }
+  nodeBoundFresh_ = false;
   const double threshold = fractureDef_.candidateMargin * minToughness_;
   candidates_.clear();
   for (Eigen::Index i = 0; i < n; ++i)

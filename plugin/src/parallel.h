@@ -70,6 +70,79 @@ long elementsThenNodes(int threads, std::size_t count, Body&& body, std::size_t 
   return total;
 }
 
+/// Node ownership for a scatter split between threads without a per-element buffer for all
+/// elements. The elements are cut into `threads` contiguous ranges; a node belongs to the thread
+/// whose range holds its lowest-numbered element. Thread k scatters its elements' corner
+/// contributions straight into the nodes it owns, in ascending element order, exactly as the
+/// one-thread scatter does; a corner whose node an earlier thread owns is "deferred": written
+/// to its slot of a buffer instead. After one barrier each owner adds the deferred
+/// contributions to its nodes in ascending element order. Every node therefore receives the
+/// same additions in the same order as on one thread (bit-identical), whatever the thread
+/// count, and only the few elements along the range boundaries touch the buffer.
+/// Built once per topology (and thread count), never inside a step that changed nothing.
+struct OwnerPlan {
+  int threads = 0;
+  std::size_t elements = 0, nodes = 0;
+  std::uint64_t revision = ~std::uint64_t{0};
+  std::vector<std::size_t> elementBegin;  // threads + 1: thread k has [elementBegin[k], [k+1])
+  std::vector<std::uint8_t> deferMask;    // per element: bit c when corner c is deferred
+  std::vector<std::size_t> ownedBegin;    // threads + 1 offsets into ownedNodes
+  std::vector<std::int32_t> ownedNodes;   // the nodes of each thread, ascending
+  std::vector<std::size_t> deferBegin;    // threads + 1 offsets into deferNode / deferSlot
+  std::vector<std::int32_t> deferNode;    // per owner: (node, slot 4 e + c), ascending e
+  std::vector<std::int32_t> deferSlot;
+
+  bool current(int t, std::size_t ne, std::size_t nn, std::uint64_t rev) const {
+    return threads == t && elements == ne && nodes == nn && revision == rev;
+  }
+
+  void build(int t, const std::vector<Tet>& tets, std::size_t nn, std::uint64_t rev) {
+    threads = t;
+    elements = tets.size();
+    nodes = nn;
+    revision = rev;
+    const std::size_t ne = elements;
+    const auto T = static_cast<std::size_t>(t);
+    elementBegin.assign(T + 1, ne);
+    for (std::size_t k = 0; k < T; ++k) elementBegin[k] = (k * ne / T) & ~std::size_t{7};
+    std::vector<std::int32_t> owner(nn, -1);
+    deferMask.assign(ne, 0);
+    std::vector<std::size_t> deferCount(T, 0);
+    for (std::size_t k = 0; k < T; ++k)
+      for (std::size_t e = elementBegin[k]; e < elementBegin[k + 1]; ++e)
+        for (int c = 0; c < 4; ++c) {
+          const auto v = static_cast<std::size_t>(tets[e][static_cast<std::size_t>(c)]);
+          if (owner[v] < 0) owner[v] = static_cast<std::int32_t>(k);
+          if (owner[v] != static_cast<std::int32_t>(k)) {
+            deferMask[e] = static_cast<std::uint8_t>(deferMask[e] | (1u << c));
+            ++deferCount[static_cast<std::size_t>(owner[v])];
+          }
+        }
+    for (auto& o : owner)
+      if (o < 0) o = 0;  // a node without elements: thread 0 zeroes and updates it
+    ownedBegin.assign(T + 1, 0);
+    for (std::size_t v = 0; v < nn; ++v) ++ownedBegin[static_cast<std::size_t>(owner[v]) + 1];
+    for (std::size_t k = 0; k < T; ++k) ownedBegin[k + 1] += ownedBegin[k];
+    ownedNodes.resize(nn);
+    std::vector<std::size_t> fill(ownedBegin.begin(), ownedBegin.end() - 1);
+    for (std::size_t v = 0; v < nn; ++v)
+      ownedNodes[fill[static_cast<std::size_t>(owner[v])]++] = static_cast<std::int32_t>(v);
+    deferBegin.assign(T + 1, 0);
+    for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] = deferBegin[k] + deferCount[k];
+    deferNode.resize(deferBegin[T]);
+    deferSlot.resize(deferBegin[T]);
+    fill.assign(deferBegin.begin(), deferBegin.end() - 1);
+    for (std::size_t e = 0; e < ne; ++e)  // ascending e: each owner's list in element order
+      for (int c = 0; c < 4; ++c) {
+        if (!(deferMask[e] & (1u << c))) continue;
+        const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
+        const std::size_t at = fill[static_cast<std::size_t>(owner[static_cast<std::size_t>(v)])]++;
+        deferNode[at] = v;
+        deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
+      }
+  }
+};
+
 /// Grows `buffer` to at least `size` entries; never shrinks it, so a body's steps allocate only
 /// after fracture has added elements.
 inline void reserveScratch(std::vector<double>& buffer, std::size_t size) {

@@ -95,6 +95,7 @@ namespace detail {
 class Remesher;
 struct ForceLoopInput;
 struct ForceLoopThreads;
+struct OwnerPlan;
 class ImplicitSolver;
 class FemContact;
 }
@@ -356,6 +357,12 @@ class FemBody {
   double elementElasticEnergy(std::size_t e) const;
   template <bool Plastic>
   int accumulate(const detail::ForceLoopInput& in, double* f, const detail::ForceLoopThreads& th) const;
+  // computeForces, then optionally the kick v += kickDt M^-1 f and the drift x += driftDt v,
+  // on threads in one parallel region (each node finished by the thread that owns it).
+  enum class NodeUpdate { None, Kick, KickDrift };
+  void forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double kickDt, double driftDt);
+  template <bool Plastic, class NodeDone>
+  int accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeDone&& nodeDone) const;
 
   std::string name_;
   Material material_;
@@ -380,6 +387,9 @@ class FemBody {
   std::uint64_t topologyRevision_ = 0;
   long forceEvaluations_ = 0;
   std::vector<double> elementScratch_;  // per-element force parts of the threaded loop
+  std::unique_ptr<detail::OwnerPlan> ownerPlan_;  // the explicit force loop's thread split
+  std::vector<double> deferredScratch_;           // its deferred corner contributions
+  bool nodeBoundFresh_ = false;  // nodeBound_ was filled by the last force loop (fracturePass)
   // Sleeping (sleep.cpp).
   SleepDef sleepDef_;
   bool sleeping_ = false;
