@@ -5,6 +5,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/world.h"
@@ -108,6 +109,64 @@ TEST(Threads, ImplicitFractureIsBitIdenticalOnTwoThreads) {
   const Outcome two = pullBar(2, IntegratorType::Implicit);
   EXPECT_EQ(two.events, one.events);
   EXPECT_EQ(two.hash, one.hash);
+}
+
+// Velocity Verlet: the closing force and kick run in the threaded region, the opening kick and
+// drift outside it.
+TEST(Threads, VerletStepIsBitIdenticalOnTwoAndFourThreads) {
+  auto run = [](int threads) {
+    WorldDef wd = defaultWorldDef();
+    wd.ground.enabled = true;
+    wd.threads = threads;
+    wd.integrator.scheme = ExplicitScheme::VelocityVerlet;
+    World world(wd);
+    BodyDef def = defaultBodyDef();
+    def.material = materialFromYoung(1000.0, 2e5, 0.3, 0.0, 5.0);
+    def.position = Vec3(0, 0.06, 0);
+    def.velocity = Vec3(0.1, -1.0, 0);
+    def.angularVelocity = Vec3(1, 2, 3);
+    FemBody& b = world.addBody(test::irregularBox(Vec3(0.1, 0.1, 0.1), {8, 8, 9}, 0.2, 7), def);
+    for (int i = 0; i < 2; ++i) world.step(0.004);
+    return test::nodeStateHash(b.nodes().positions, b.nodes().velocities);
+  };
+  const std::uint64_t one = run(1);
+  EXPECT_EQ(run(2), one);
+  EXPECT_EQ(run(4), one);
+}
+
+// The owner split: every node is owned by exactly one part, the one holding its first element;
+// a corner is deferred exactly when an earlier part owns its node, and each owner's deferred
+// list is in ascending element order.
+TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
+  const TetMesh mesh = test::irregularBox(Vec3(0.1, 0.1, 0.1), {6, 5, 7}, 0.2, 3);
+  const auto nn = static_cast<std::size_t>(mesh.nodes.cols());
+  for (int parts : {1, 2, 3, 5}) {
+    detail::OwnerPlan plan;
+    plan.build(parts, mesh.tets, nn, 0);
+    ASSERT_TRUE(plan.current(parts, mesh.tets.size(), nn, 0));
+    std::vector<int> owner(nn, -1);
+    for (int k = 0; k < parts; ++k)
+      for (std::size_t a = plan.ownedBegin[k]; a < plan.ownedBegin[k + 1]; ++a) {
+        ASSERT_EQ(owner[plan.ownedNodes[a]], -1) << "node owned twice";
+        owner[plan.ownedNodes[a]] = k;
+      }
+    std::vector<int> first(nn, -1);
+    for (int k = 0; k < parts; ++k)
+      for (std::size_t e = plan.elementBegin[k]; e < plan.elementBegin[k + 1]; ++e)
+        for (int c = 0; c < 4; ++c) {
+          const auto v = static_cast<std::size_t>(mesh.tets[e][c]);
+          if (first[v] < 0) first[v] = k;
+          EXPECT_EQ((plan.deferMask[e] >> c) & 1u, owner[v] != k ? 1u : 0u);
+        }
+    for (std::size_t v = 0; v < nn; ++v) EXPECT_EQ(owner[v], first[v]);
+    for (int k = 0; k < parts; ++k)
+      for (std::size_t a = plan.deferBegin[k]; a < plan.deferBegin[k + 1]; ++a) {
+        EXPECT_EQ(owner[plan.deferNode[a]], k);
+        if (a > plan.deferBegin[k]) {
+          EXPECT_LT(plan.deferSlot[a - 1], plan.deferSlot[a]);
+        }
+      }
+  }
 }
 
 TEST(Threads, CountBelowOneIsRefusedByName) {
