@@ -74,4 +74,8 @@ if(BF_BUILD_BENCHMARKS)
   add_executable(bf_operator_compare bench/implicit_operator_compare.cpp)
   target_include_directories(bf_operator_compare PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src)
   target_link_libraries(bf_operator_compare PRIVATE bullet_fracture bf_warnings OpenMP::OpenMP_CXX)
+  # Issue 6's figure: a 10k-tet slab shattered by a Bullet ball, ms per 1/60 s frame.
+  add_executable(bf_shatter_bench bench/shatter_bench.cpp)
+  target_include_directories(bf_shatter_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(bf_shatter_bench PRIVATE bullet_fracture_bullet benchmark::benchmark bf_warnings)
 endif()

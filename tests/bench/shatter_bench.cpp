@@ -1,0 +1,91 @@
+// Issue 6's figure: a 10k-tet slab shattered by a ball, with coupling, in ms per 1/60 s frame
+// (target <= 16.7 ms on one core). Not a test: run `build/tests/bf_shatter_bench`.
+//
+// The scene is demos/scenes/ball_on_slab.json refined to 10,368 tets (24 x 3 x 24 cells): a
+// glass_soft slab (E = 10 MPa, psi = 100) on a Bullet ground plane, struck at 3 m/s by a 4.1 kg
+// Bullet sphere, with a toughness low enough that it shatters. The scene is built and stepped up
+// to the first contact untimed (one Bullet substep of 1/240 s at a time); then 15 frames of
+// stepSimulation(1/60, 10, 1/240) (0.25 s after impact) are timed, wall clock, and the time per
+// frame is reported (UseManualTime). Counters: pieces and rigid shards at the end, FEM substeps
+// per frame.
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+
+#include "bullet_fracture/bullet/fracture_system.h"
+#include "bullet_fracture/material.h"
+#include "bullet_fracture/tet_mesh.h"
+#include "support/bullet_scene.h"
+
+namespace {
+
+constexpr double kToughness = 5.0;  // newtons: the 10k-tet slab shatters (100 N only cracks it)
+constexpr int kFrames = 15;         // 0.25 s at 60 frames per second
+
+// One run: state.range(0) = 0 explicit, 1 implicit; state.range(1) = threads.
+void BM_ShatterFrame(benchmark::State& state) {
+  const bool implicit = state.range(0) == 1;
+  const int threads = static_cast<int>(state.range(1));
+  double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0;
+  for (auto _ : state) {
+    bf::test::BulletScene scene;
+    scene.ground(0.0);
+    bf::bullet::FractureSystemDef sd = bf::bullet::defaultFractureSystemDef();
+    sd.integrator.safety = 0.5;  // as the scene
+    sd.threads = threads;
+    if (implicit) sd.integrator.type = bf::IntegratorType::Implicit;
+    bf::bullet::FractureSystem system(scene.world, sd);
+    bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
+    bf::Material m = bf::materialPreset("glass_soft");
+    const double e = 1e7, nu = m.poissonRatio();
+    m.mu = e / (2.0 * (1.0 + nu));
+    m.lambda = e * nu / ((1.0 + nu) * (1.0 - 2.0 * nu));
+    m.psi = 100.0;
+    m.toughness = kToughness;
+    def.body.material = m;
+    def.body.position = bf::Vec3(0, 0.02, 0);
+    def.body.fracture.snapDistance = 0.45;
+    def.body.fracture.snapEdge = 0.45;
+    def.body.fracture.qualityFloor = 0.3;
+    def.friction = 0.5;
+    def.restitution = 0.0;
+    bf::bullet::FractureBody& slab =
+        system.addBody(bf::makeBoxMesh(bf::Vec3(0.4, 0.04, 0.4), {24, 3, 24}), def);
+    btRigidBody* ball = scene.add(std::make_unique<btSphereShape>(btScalar(0.05)), 4.11,
+                                  btVector3(btScalar(0.02), btScalar(0.14), btScalar(0.01)),
+                                  btVector3(0, -3, 0));
+    ball->setFriction(btScalar(0.5));
+    ball->setRestitution(0);
+    const btScalar sub = btScalar(1.0 / 240.0);
+    // Untimed: up to the first contact (the ball's bottom within the contact margin of the top).
+    const double reach = 0.04 + 0.005 + 0.05;
+    for (int i = 0; i < 240 && ball->getCenterOfMassPosition().y() > reach; ++i)
+      scene.world.stepSimulation(sub, 1, sub);
+    const std::int64_t subBefore = system.femWorld().substepCount();
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int f = 0; f < kFrames; ++f) scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, sub);
+    const auto t1 = std::chrono::steady_clock::now();
+    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count() / kFrames);
+    femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;
+    pieces = slab.fem().pieceCount();
+    shards = system.rigidShardCount();
+    tets = slab.fem().elementCount();
+    if (!system.lastError().empty()) state.SkipWithError(system.lastError().c_str());
+  }
+  state.counters["fem_substeps_per_frame"] = femSubsteps;
+  state.counters["pieces"] = pieces;
+  state.counters["shards"] = shards;
+  state.counters["tets_end"] = tets;
+}
+
+BENCHMARK(BM_ShatterFrame)
+    ->ArgsProduct({{0, 1}, {1, 2}})
+    ->ArgNames({"implicit", "threads"})
+    ->UseManualTime()
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
+
+}  // namespace
+BENCHMARK_MAIN();
