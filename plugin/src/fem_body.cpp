@@ -295,9 +295,7 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   }
   // Threads: the owner split (parallel.h), everything per node done by the node's owner in the
   // same region, with the same operations in the same order as the serial code above.
-  if (!ownerPlan_) ownerPlan_ = std::make_unique<detail::OwnerPlan>();
-  if (!ownerPlan_->current(ctx.threads, in.count, static_cast<std::size_t>(n), topologyRevision_))
-    ownerPlan_->build(ctx.threads, rest_.tets, static_cast<std::size_t>(n), topologyRevision_);
+  ownerPlanFor(ctx.threads);
   detail::reserveScratch(deferredScratch_, 16 * in.count);
   in.deferMask = ownerPlan_->deferMask.data();
   in.deferred = deferredScratch_.data();
@@ -335,6 +333,14 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
       for (int r = 0; r < 3; ++r) xp[3 * i + static_cast<std::size_t>(r)] += driftDt * vi[r];
   };
   guarded_ = plastic_ ? accumulateOwned<true>(in, fp, nodeDone) : accumulateOwned<false>(in, fp, nodeDone);
+}
+
+const detail::OwnerPlan& FemBody::ownerPlanFor(int threads) {
+  if (!ownerPlan_) ownerPlan_ = std::make_unique<detail::OwnerPlan>();
+  const auto n = static_cast<std::size_t>(nodes_.positions.cols());
+  if (!ownerPlan_->current(threads, rest_.tets.size(), n, topologyRevision_))
+    ownerPlan_->build(threads, rest_.tets, n, topologyRevision_);
+  return *ownerPlan_;
 }
 
 template <bool Plastic, class NodeDone>

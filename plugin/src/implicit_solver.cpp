@@ -11,6 +11,10 @@
 #include "force_loop.h"
 #include "parallel.h"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace bf::detail {
 
 namespace {
@@ -186,7 +190,11 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   const double a = h2 * mat.lambda + h * mat.phi, twoB = 2.0 * (h2 * mat.mu + h * mat.psi);
   Eigen::Map<const Points> u(in, 3, n);
   Eigen::Map<Points> y(out, 3, n);
-  for (Eigen::Index i = 0; i < n; ++i) y.col(i) = b.nodes_.mass[i] * u.col(i);
+  const std::size_t ne = b.rest_.tets.size();
+  const bool owned = runParallel(threads_, ne) && b.ownerPlan_ &&
+                     b.ownerPlan_->current(threads_, ne, static_cast<std::size_t>(n), b.topologyRevision_);
+  if (!owned)  // (the owner split starts each node on its own thread)
+    for (Eigen::Index i = 0; i < n; ++i) y.col(i) = b.nodes_.mass[i] * u.col(i);
   // Written out on plain arrays (column-major 3x3, m[c * 3 + r]) like the force loop: the
   // Eigen expressions it replaced ran at about 19 M tets/s and very slowly at -O1.
   const std::uint8_t* fixed = fixed_.data();
@@ -239,7 +247,15 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
       for (int r = 0; r < 3; ++r)
         hm[r][j] = hv * (dp[r][0] * mi[0 * 3 + j] + dp[r][1] * mi[1 * 3 + j] + dp[r][2] * mi[2 * 3 + j]);
   };
-  const std::size_t ne = b.rest_.tets.size();
+  // After the element sums: projected rows of constrained nodes, the ground spring.
+  auto nodeTail = [&](Eigen::Index i) {
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) {
+      y.col(i) = u.col(i);
+    } else if (groundCoef_[s] != 0.0) {
+      y.col(i) += (groundCoef_[s] * groundNormal_.dot(u.col(i))) * groundNormal_;
+    }
+  };
   if (!runParallel(threads_, ne)) {
     for (std::size_t e = 0; e < ne; ++e) {
       double hm[3][3];
@@ -254,6 +270,71 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
         }
       }
     }
+  } else if (owned) {
+    // The owner split (parallel.h, as the explicit force loop): each thread scatters its
+    // elements into the nodes it owns with the operations of the loop above, defers the
+    // corners of nodes an earlier thread owns (corner 0: its three products, 9 values; corners
+    // 1-3: 3 values each), and after one barrier adds them in element order: bit-identical.
+    // The per-node tail below runs for each node on its owner.
+    const OwnerPlan& plan = *b.ownerPlan_;
+    reserveScratch(parts_, 18 * ne);
+    double* d = parts_.data();
+    const double* mass = b.nodes_.mass.data();
+    const int parts = plan.threads;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts)
+#endif
+    {
+#ifdef _OPENMP
+      const int tid = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+      const int tid = 0, team = 1;
+#endif
+      for (int k = tid; k < parts; k += team) {
+        const auto uk = static_cast<std::size_t>(k);
+        for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q) {
+          const auto i = static_cast<std::size_t>(plan.ownedNodes[q]);
+          for (int r = 0; r < 3; ++r) out[3 * i + r] = mass[i] * in[3 * i + r];
+        }
+        for (std::size_t e = plan.elementBegin[uk]; e < plan.elementBegin[uk + 1]; ++e) {
+          double hm[3][3];
+          element(e, hm);
+          const Tet& t = b.rest_.tets[e];
+          const unsigned mask = plan.deferMask[e];
+          double* de = d + 18 * e;
+          double* y0 = out + 3 * t[0];
+          for (int j = 0; j < 3; ++j) {
+            double* yj = out + 3 * t[j + 1];
+            const bool dj = (mask & (2u << j)) != 0;
+            for (int r = 0; r < 3; ++r) {
+              if (dj) de[9 + 3 * j + r] = hm[r][j]; else yj[r] += hm[r][j];
+              if (mask & 1u) de[r * 3 + j] = hm[r][j]; else y0[r] -= hm[r][j];
+            }
+          }
+        }
+      }
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+      for (int k = tid; k < parts; k += team) {
+        const auto uk = static_cast<std::size_t>(k);
+        for (std::size_t q = plan.deferBegin[uk]; q < plan.deferBegin[uk + 1]; ++q) {
+          const auto slot = static_cast<std::size_t>(plan.deferSlot[q]);
+          const std::size_t e = slot / 4, c = slot % 4;
+          double* yi = out + 3 * static_cast<std::size_t>(plan.deferNode[q]);
+          const double* de = d + 18 * e;
+          if (c == 0) {
+            for (int j = 0; j < 3; ++j)
+              for (int r = 0; r < 3; ++r) yi[r] -= de[r * 3 + j];
+          } else {
+            for (int r = 0; r < 3; ++r) yi[r] += de[9 + 3 * (c - 1) + static_cast<std::size_t>(r)];
+          }
+        }
+        for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q)
+          nodeTail(static_cast<Eigen::Index>(plan.ownedNodes[q]));
+      }
+    }
+    return;
   } else {
     // Products per element on threads, then per node in ascending element order with corner
     // 0's three subtractions in the order above (parallel.h): bit-identical.
@@ -279,14 +360,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
                   }
                 });
   }
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const auto s = static_cast<std::size_t>(i);
-    if (fixed_[s]) {
-      y.col(i) = u.col(i);
-    } else if (groundCoef_[s] != 0.0) {
-      y.col(i) += (groundCoef_[s] * groundNormal_.dot(u.col(i))) * groundNormal_;
-    }
-  }
+  for (Eigen::Index i = 0; i < n; ++i) nodeTail(i);
 }
 
 void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* out) {
@@ -434,6 +508,7 @@ void ImplicitSolver::addGroundNormal(const FemBody& b, const GroundDef& g, const
 void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& settings,
                           const ForceContext& ctx) {
   b.applyConstraints(t);
+  if (runParallel(ctx.threads, b.rest_.tets.size())) b.ownerPlanFor(ctx.threads);  // apply()'s split
   Points& x = b.nodes_.positions;
   Points& v = b.nodes_.velocities;
   const Eigen::Index n = x.cols();

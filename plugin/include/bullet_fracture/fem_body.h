@@ -361,6 +361,9 @@ class FemBody {
   // on threads in one parallel region (each node finished by the thread that owns it).
   enum class NodeUpdate { None, Kick, KickDrift };
   void forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double kickDt, double driftDt);
+  // The owner split of the element loops on `threads` threads (parallel.h), rebuilt after a
+  // topology change.
+  const detail::OwnerPlan& ownerPlanFor(int threads);
   template <bool Plastic, class NodeDone>
   int accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeDone&& nodeDone) const;
 
