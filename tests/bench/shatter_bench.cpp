@@ -7,11 +7,14 @@
 // to the first contact untimed (one Bullet substep of 1/240 s at a time); then 15 frames of
 // stepSimulation(1/60, 10, 1/240) (0.25 s after impact) are timed, wall clock, and the time per
 // frame is reported (UseManualTime). Counters: pieces and rigid shards at the end, FEM substeps
-// per frame.
+// per frame; each frame's time is also printed on stderr as it ends, because today a frame
+// takes minutes, not milliseconds (most of it in the rigid coupling once the slab has
+// shattered into a few hundred shards). `--benchmark_filter=frames:1` times the impact frame only.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
 #include <cstdint>
+#include <cstdio>
 #include <memory>
 
 #include "bullet_fracture/bullet/fracture_system.h"
@@ -22,12 +25,13 @@
 namespace {
 
 constexpr double kToughness = 5.0;  // newtons: the 10k-tet slab shatters (100 N only cracks it)
-constexpr int kFrames = 15;         // 0.25 s at 60 frames per second
 
-// One run: state.range(0) = 0 explicit, 1 implicit; state.range(1) = threads.
+// One run: state.range(0) = 0 explicit, 1 implicit; state.range(1) = threads; state.range(2)
+// = frames timed (15: the 0.25 s of the figure; 1: the impact frame alone, a quicker look).
 void BM_ShatterFrame(benchmark::State& state) {
   const bool implicit = state.range(0) == 1;
   const int threads = static_cast<int>(state.range(1));
+  const int kFrames = static_cast<int>(state.range(2));
   double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0;
   for (auto _ : state) {
     bf::test::BulletScene scene;
@@ -65,7 +69,16 @@ void BM_ShatterFrame(benchmark::State& state) {
       scene.world.stepSimulation(sub, 1, sub);
     const std::int64_t subBefore = system.femWorld().substepCount();
     const auto t0 = std::chrono::steady_clock::now();
-    for (int f = 0; f < kFrames; ++f) scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, sub);
+    for (int f = 0; f < kFrames; ++f) {
+      const auto a = std::chrono::steady_clock::now();
+      const std::int64_t s0 = system.femWorld().substepCount();
+      scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, sub);
+      // Progress on stderr: a frame can take seconds.
+      std::fprintf(stderr, "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards\n", f + 1,
+                   1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
+                   static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
+                   system.rigidShardCount());
+    }
     const auto t1 = std::chrono::steady_clock::now();
     state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count() / kFrames);
     femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;
@@ -81,8 +94,8 @@ void BM_ShatterFrame(benchmark::State& state) {
 }
 
 BENCHMARK(BM_ShatterFrame)
-    ->ArgsProduct({{0, 1}, {1, 2}})
-    ->ArgNames({"implicit", "threads"})
+    ->ArgsProduct({{0, 1}, {1, 2}, {1, 15}})
+    ->ArgNames({"implicit", "threads", "frames"})
     ->UseManualTime()
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
