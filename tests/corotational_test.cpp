@@ -4,6 +4,7 @@
 // small strain, a cantilever's static deflection against beam theory, stability of stiff
 // bodies at 1/30 s implicit steps, threads bit-identical, and the plasticity refusal.
 #include <cmath>
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -312,6 +313,37 @@ TEST(Corotational, ThreadsGiveTheSameBits) {
   };
   for (IntegratorType t : {IntegratorType::Explicit, IntegratorType::Implicit})
     EXPECT_EQ(run(2, t), run(1, t));
+}
+
+// Fracture reads the corotational element's stress too: a bar whose ends are pulled apart
+// breaks across its axis, on one thread and on two (the owner split sums the fracture pass's
+// node filter inside the force loop) with the same bits. With an infinite toughness it holds.
+TEST(Corotational, PulledBarBreaksOnOneAndTwoThreadsAlike) {
+  auto run = [](int threads, double toughness) {
+    WorldDef wd = defaultWorldDef();
+    wd.gravity = Vec3::Zero();
+    wd.threads = threads;
+    World world(wd);
+    Material m = corotational(1e5, 0.25, 5.0);
+    m.toughness = toughness;
+    BodyDef def = bodyWith(m);
+    for (double side : {-1.0, 1.0}) {
+      NodeConstraintDef c;
+      c.regionMin = Vec3(side > 0 ? 0.19 : -1.0, -1, -1);
+      c.regionMax = Vec3(side > 0 ? 1.0 : -0.19, 1, 1);
+      c.velocity = Vec3(0.2 * side, 0, 0);
+      def.constraints.push_back(c);
+    }
+    FemBody& bar = world.addBody(test::irregularBox(Vec3(0.4, 0.05, 0.05), {24, 4, 4}, 0.2, 7), def);
+    EXPECT_TRUE(threads == 1 || detail::runParallel(threads, static_cast<std::size_t>(bar.elementCount())));
+    for (int f = 0; f < 30 && bar.pieceCount() < 2; ++f) world.step(1.0 / 120.0);
+    return std::make_pair(bar.pieceCount(), test::nodeStateHash(bar.nodes().positions, bar.nodes().velocities));
+  };
+  const auto one = run(1, 2.0), two = run(2, 2.0);
+  EXPECT_GE(one.first, 2);
+  EXPECT_EQ(two.first, one.first);
+  EXPECT_EQ(two.second, one.second);
+  EXPECT_EQ(run(1, std::numeric_limits<double>::infinity()).first, 1);
 }
 
 TEST(Corotational, PlasticMaterialIsRefusedByName) {

@@ -14,6 +14,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/types.h"
+#include "element_scatter.h"
 
 namespace bf::detail {
 
@@ -49,10 +50,11 @@ void corotationalElementH(const In& in, std::size_t e, double h[9]) {
     for (int c = 0; c < 3; ++c) h[r * 3 + c] = hm(r, c);
 }
 
-/// Adds the corotational internal force of elements [begin, end) to f (3 x nNodes), or with
-/// Store writes each element's H to f[9 e ..] for the threaded gather. Returns 0 (no element
+/// Adds the corotational internal force of elements [begin, end) to f (3 x nNodes) as the
+/// St. Venant-Kirchhoff loop does (scatterElementH: bound, owner split), or with Store writes
+/// each element's H to f[9 e ..] for the threaded gather. Returns 0 (no element
 /// needs the inversion guard).
-template <bool Damped, bool Bound, bool Store = false, class In>
+template <bool Damped, bool Bound, bool Store = false, bool Split = false, class In>
 int accumulateCorotationalElementForces(const In& in, double* __restrict f, std::size_t begin,
                                         std::size_t end) {
   if (end > in.count) end = in.count;
@@ -63,17 +65,7 @@ int accumulateCorotationalElementForces(const In& in, double* __restrict f, std:
       for (int k = 0; k < 9; ++k) f[9 * e + static_cast<std::size_t>(k)] = h[k];
       continue;
     }
-    const Tet& t = in.tets[e];
-    double* f0 = f + 3 * t[0];
-    double* f1 = f + 3 * t[1];
-    double* f2 = f + 3 * t[2];
-    double* f3 = f + 3 * t[3];
-    for (int r = 0; r < 3; ++r) {
-      f1[r] += h[r * 3 + 0];
-      f2[r] += h[r * 3 + 1];
-      f3[r] += h[r * 3 + 2];
-      f0[r] -= h[r * 3 + 0] + h[r * 3 + 1] + h[r * 3 + 2];
-    }
+    scatterElementH<Bound, Split>(in, e, h, Bound ? in.bound[e] : 0.0, f);
   }
   return 0;
 }

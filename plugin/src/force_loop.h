@@ -8,6 +8,7 @@
 // instantiation, which reads and computes nothing of plasticity.
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -17,7 +18,12 @@
 #include "bullet_fracture/plasticity.h"
 #include "bullet_fracture/types.h"
 #include "corotational.h"
+#include "element_scatter.h"
 #include "parallel.h"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 namespace bf::detail {
 
@@ -34,6 +40,14 @@ struct ForceLoopInput {
   double* bound;           // out, per element (nTets), when Bound: see FemBody::elementBound_
   const Mat3* plastic = nullptr;  // plastic strain per element (nTets), read when Plastic
   bool corotational = false;      // the corotational element (corotational.h), never Plastic
+  // When Bound and nodeBound is set: nodeBound[t[c]] += bound[e] gradNorm[e][c] in the scatter,
+  // the fracture pass's per-node filter (FemBody::fracturePass) in the same order it adds them.
+  double* nodeBound = nullptr;
+  const std::array<double, 4>* gradNorm = nullptr;
+  // Split (OwnerPlan): per element, the corners whose node another thread owns; their
+  // contributions go to slot 4 e + c of `deferred` (4 doubles: force, then bound term).
+  const std::uint8_t* deferMask = nullptr;
+  double* deferred = nullptr;
 };
 
 // The reference path for one element near or past inversion: guard kernel for the elastic
@@ -61,7 +75,8 @@ void guardedElementH(const ForceLoopInput& in, std::size_t e, const Mat3& F, dou
 /// do the arithmetic in a loop the compiler vectorises across elements, then scatter.
 /// With Store, nothing is scattered: element e's H (9 entries, H(r, c) at 9 e + 3 r + c) is
 /// written to f instead, for a gather in a fixed order (accumulateForces on threads).
-template <bool Damped, bool Bound, bool Plastic = false, bool Store = false>
+/// With Split, corners in in.deferMask go to in.deferred instead of f (see OwnerPlan).
+template <bool Damped, bool Bound, bool Plastic = false, bool Store = false, bool Split = false>
 int accumulateElementForces(const ForceLoopInput& in, double* __restrict f, std::size_t begin = 0,
                             std::size_t end = static_cast<std::size_t>(-1)) {
   constexpr int B = 8;
@@ -187,7 +202,6 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f, std:
     // Scatter; elements near inversion are redone through the guard first.
     for (int j = 0; j < nb; ++j) {
       const std::size_t e = e0 + static_cast<std::size_t>(j);
-      const Tet& t = in.tets[e];
       double h[9];
       if (det[j] < guardDet) {
         Mat3 F;
@@ -203,16 +217,7 @@ int accumulateElementForces(const ForceLoopInput& in, double* __restrict f, std:
         for (int k = 0; k < 9; ++k) f[9 * e + static_cast<std::size_t>(k)] = h[k];
         continue;
       }
-      double* f0 = f + 3 * t[0];
-      double* f1 = f + 3 * t[1];
-      double* f2 = f + 3 * t[2];
-      double* f3 = f + 3 * t[3];
-      for (int r = 0; r < 3; ++r) {
-        f1[r] += h[r * 3 + 0];
-        f2[r] += h[r * 3 + 1];
-        f3[r] += h[r * 3 + 2];
-        f0[r] -= h[r * 3 + 0] + h[r * 3 + 1] + h[r * 3 + 2];
-      }
+      scatterElementH<Bound, Split>(in, e, h, Bound ? bnd[j] : 0.0, f);
     }
   }
   return guarded;
@@ -254,6 +259,61 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
     }
   });
   return static_cast<int>(guarded);
+}
+
+/// accumulateElementForces over all elements on plan.threads threads with the owner split
+/// (parallel.h, OwnerPlan): in one parallel region each thread zeroes f (and in.nodeBound)
+/// at the nodes it owns, scatters its element range, and after one barrier adds the deferred
+/// contributions to its nodes in element order, then calls nodeDone(i) for each of them
+/// (gravity, ground, kick, drift: anything that reads and writes node i only). The force at
+/// every node is the one-thread scatter's, bit for bit. `deferred` must hold 16 nTets.
+/// Returns the number of guarded elements.
+template <bool Damped, bool Bound, bool Plastic, class NodeDone>
+int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const OwnerPlan& plan,
+                          NodeDone&& nodeDone) {
+  const int parts = plan.threads;
+  int guarded = 0;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts) reduction(+ : guarded)
+#endif
+  {
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+    const int tid = 0, team = 1;
+#endif
+    // A smaller team than asked for takes several parts each; the result does not change.
+    for (int k = tid; k < parts; k += team) {
+      const auto uk = static_cast<std::size_t>(k);
+      for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a) {
+        const auto i = static_cast<std::size_t>(plan.ownedNodes[a]);
+        f[3 * i] = f[3 * i + 1] = f[3 * i + 2] = 0.0;
+        if (Bound && in.nodeBound != nullptr) in.nodeBound[i] = 0.0;
+      }
+      guarded += in.corotational
+                     ? accumulateCorotationalElementForces<Damped, Bound, false, true>(
+                           in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1])
+                     : accumulateElementForces<Damped, Bound, Plastic, false, true>(
+                           in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1]);
+    }
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+    for (int k = tid; k < parts; k += team) {
+      const auto uk = static_cast<std::size_t>(k);
+      for (std::size_t a = plan.deferBegin[uk]; a < plan.deferBegin[uk + 1]; ++a) {
+        const auto i = static_cast<std::size_t>(plan.deferNode[a]);
+        const double* d = in.deferred + 4 * static_cast<std::size_t>(plan.deferSlot[a]);
+        f[3 * i] += d[0];
+        f[3 * i + 1] += d[1];
+        f[3 * i + 2] += d[2];
+        if (Bound && in.nodeBound != nullptr) in.nodeBound[i] += d[3];
+      }
+      for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a)
+        nodeDone(static_cast<std::size_t>(plan.ownedNodes[a]));
+    }
+  }
+  return guarded;
 }
 
 }  // namespace bf::detail
