@@ -176,7 +176,9 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
     for (int i = 0; i < b.nodeCount(); ++i)
       driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.19 ? 1 : 0;
     detail::ImplicitSolver s;
+    s.forceCoarse();
     s.prepare(b, 1.0 / 60.0, ctx, driven);
+    ASSERT_TRUE(s.coarseActive());
     ASSERT_GT(s.aggregateCount(), 4);
     const Eigen::Index dim = s.coarseDimension();
     ASSERT_EQ(dim, 6 * s.aggregateCount());

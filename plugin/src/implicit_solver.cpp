@@ -159,7 +159,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   }
   for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
     diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
-  prepareCoarse(b);
+  // The coarse space costs an assembly and a dense factorisation per Newton iteration; it is
+  // made only for a body whose solves have needed it (see solve()).
+  if (coarseWanted_) prepareCoarse(b);
+  else coarseActive_ = false;
 }
 
 // Coarse space: piecewise rigid motions. For a stiff body the slowest modes of the
@@ -644,15 +647,38 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
     }
   }
   p_ = z_;
-  const double stop = tolerance * tolerance * rz0;
+  double stop = tolerance * tolerance * rz0;
   relativeResidual = std::sqrt(std::max(rz, 0.0) / rz0);
   if (rz <= stop) return 0;
   for (int it = 1; it <= maxIterations; ++it) {
+    if (it == kCoarseAfter + 1 && !coarseActive_) {
+      // Block-Jacobi alone is slow here (a stiff or clamped body): from now on the body uses
+      // the coarse space too. CG restarts from the iterate reached, the tolerance relative to
+      // the right-hand side's norm under the new preconditioner.
+      coarseWanted_ = true;
+      prepareCoarse(b);
+      if (coarseActive_) {
+        r_ = bvec;
+        for (Eigen::Index i = 0; i < n; ++i)
+          if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
+        precondition();
+        const double rz0New = r_.cwiseProduct(z_).sum();
+        apply(b, x, q_.data());
+        r_ -= q_;
+        for (Eigen::Index i = 0; i < n; ++i)
+          if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
+        precondition();
+        rz = r_.cwiseProduct(z_).sum();
+        p_ = z_;
+        stop = tolerance * tolerance * rz0New;
+        if (rz <= stop) return it - 1;
+      }
+    }
     apply(b, p_.data(), q_.data());
     const double pq = p_.cwiseProduct(q_).sum();
     if (!(pq > 0.0)) {  // cannot happen for a definite matrix; keep the iterate
       converged = false;
-      relativeResidual = std::sqrt(rz / rz0);
+      relativeResidual = std::sqrt(std::max(rz, 0.0) * (tolerance * tolerance) / stop);
       return it;
     }
     const double alpha = rz / pq;
@@ -660,7 +686,7 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
     r_ -= alpha * q_;
     precondition();
     const double rzNew = r_.cwiseProduct(z_).sum();
-    relativeResidual = std::sqrt(std::max(rzNew, 0.0) / rz0);
+    relativeResidual = std::sqrt(std::max(rzNew, 0.0) * (tolerance * tolerance) / stop);
     if (rzNew <= stop) return it;
     p_ = z_ + (rzNew / rz) * p_;
     rz = rzNew;

@@ -69,6 +69,14 @@ class ImplicitSolver {
   /// iterations taken; `converged` says whether the tolerance was met.
   int solve(const FemBody& b, const double* rhs, double* x, double tolerance, int maxIterations,
             bool& converged, double& relativeResidual, bool warmStart = false);
+  /// CG iterations with block-Jacobi alone after which a solve switches the body to the
+  /// two-level preconditioner (and keeps it for the later solves).
+  static constexpr int kCoarseAfter = 40;
+  /// Makes every following prepare() build the coarse space from the start (otherwise only
+  /// once a solve has needed it).
+  void forceCoarse() { coarseWanted_ = true; }
+  /// Whether the coarse correction is in use for the current Newton iteration.
+  bool coarseActive() const { return coarseActive_; }
   /// Number of node aggregates of the coarse space (each carries up to 6 rigid motions).
   int aggregateCount() const { return aggregates_; }
   /// Dimension of the coarse space (6 per aggregate; columns of inactive motions are zero).
@@ -130,6 +138,9 @@ class ImplicitSolver {
   Eigen::LLT<Eigen::MatrixXd> coarseLlt_;
   mutable Eigen::VectorXd coarseY_;
   bool coarseActive_ = false;
+  // Whether prepare() makes the coarse space: set (for good) by the first solve that has not
+  // converged after kCoarseAfter block-Jacobi iterations, or by forceCoarse().
+  bool coarseWanted_ = false;
   // The velocity change of the previous substep's first solve: the next one starts there.
   Points dvPrev_;
   bool havePrev_ = false;
