@@ -31,19 +31,6 @@ BodyDef bodyWith(const Material& m) {
   return d;
 }
 
-Points randomField(int n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Points p(3, n);
-  for (int i = 0; i < 3 * n; ++i) p.data()[i] = u(rng);
-  return p;
-}
-
-Points internalForces(FemBody& b) {
-  b.computeForces(ForceContext{});
-  return b.nodes().forces;
-}
-
 // A reference tet and its rest data.
 struct Element {
   Mat34 X;
@@ -169,9 +156,9 @@ Points finiteDifferenceStiffness(FemBody& b, double h, const Points& u, double s
   const Points x = b.nodes().positions;
   b.velocities().setZero();
   b.positions() = x + step * u;
-  const Points fp = internalForces(b);
+  const Points fp = test::internalForces(b);
   b.positions() = x - step * u;
-  const Points fm = internalForces(b);
+  const Points fm = test::internalForces(b);
   b.positions() = x;
   return -(h * h) * (fp - fm) / (2.0 * step);
 }
@@ -192,7 +179,7 @@ TEST(Corotational, ImplicitStiffnessIsTheRotatedRestStiffness) {
     detail::ImplicitSolver s;
     s.prepare(b, h, ForceContext{}, {});
     for (unsigned trial = 0; trial < 3; ++trial) {
-      const Points u = randomField(b.nodeCount(), 40 + trial);
+      const Points u = test::randomField(b.nodeCount(), 40 + trial);
       Points au(3, b.nodeCount());
       s.apply(b, u.data(), au.data());
       const Points k = au - u * b.nodes().mass.asDiagonal();
@@ -202,7 +189,7 @@ TEST(Corotational, ImplicitStiffnessIsTheRotatedRestStiffness) {
     }
     // Definite: u^T (A - M) u >= 0 for any u.
     for (unsigned trial = 0; trial < 10; ++trial) {
-      const Points u = randomField(b.nodeCount(), 70 + trial);
+      const Points u = test::randomField(b.nodeCount(), 70 + trial);
       Points au(3, b.nodeCount());
       s.apply(b, u.data(), au.data());
       EXPECT_GE(u.cwiseProduct(au - u * b.nodes().mass.asDiagonal()).sum(), 0.0);

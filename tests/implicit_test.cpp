@@ -35,20 +35,6 @@ WorldDef implicitWorld(double h, int newton = 1) {
   return wd;
 }
 
-Points randomField(int n, unsigned seed) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Points p(3, n);
-  for (int i = 0; i < 3 * n; ++i) p.data()[i] = u(rng);
-  return p;
-}
-
-// Internal forces of `b` at its current state (no gravity, ground or external force).
-Points internalForces(FemBody& b) {
-  b.computeForces(ForceContext{});
-  return b.nodes().forces;
-}
-
 Points applyOperator(const detail::ImplicitSolver& s, const FemBody& b, const Points& u) {
   Points y(3, u.cols());
   s.apply(b, u.data(), y.data());
@@ -62,14 +48,14 @@ Points finiteDifferenceOperator(FemBody& b, double h, const Points& u, double st
   const Points x = b.nodes().positions;
   b.velocities().setZero();
   b.positions() = x + step * u;
-  const Points fp = internalForces(b);
+  const Points fp = test::internalForces(b);
   b.positions() = x - step * u;
-  const Points fm = internalForces(b);
+  const Points fm = test::internalForces(b);
   b.positions() = x;
   b.velocities() = step * u;
-  const Points vp = internalForces(b);
+  const Points vp = test::internalForces(b);
   b.velocities() = -step * u;
-  const Points vm = internalForces(b);
+  const Points vm = test::internalForces(b);
   b.velocities().setZero();
   return -(h * h * (fp - fm) + h * (vp - vm)) / (2.0 * step);
 }
@@ -87,7 +73,7 @@ TEST(Implicit, NewtonMatrixTimesVectorMatchesForceDifferences) {
   detail::ImplicitSolver s;
   s.prepare(b, h, ForceContext{}, {});
   for (unsigned trial = 0; trial < 3; ++trial) {
-    const Points u = randomField(b.nodeCount(), 10 + trial);
+    const Points u = test::randomField(b.nodeCount(), 10 + trial);
     const Points matrixFree = applyOperator(s, b, u) - u * b.nodes().mass.asDiagonal();
     const Points fd = finiteDifferenceOperator(b, h, u, 1e-7);
     EXPECT_LT((matrixFree - fd).norm(), 1e-6 * fd.norm()) << "trial " << trial;
@@ -119,7 +105,7 @@ TEST(Implicit, ProjectedStiffnessStaysDefiniteUnderCompression) {
     return u.cwiseProduct(applyOperator(s, b, u) - u * b.nodes().mass.asDiagonal()).sum();
   };
   for (unsigned trial = 0; trial < 20; ++trial) {
-    const Points u = randomField(b.nodeCount(), 100 + trial);
+    const Points u = test::randomField(b.nodeCount(), 100 + trial);
     EXPECT_GE(projected(u), 0.0) << "trial " << trial;
   }
   const Vec3 w(0.3, -0.5, 0.8);
@@ -136,7 +122,7 @@ TEST(Implicit, ConjugateGradientsSolveTheDefiniteSystem) {
   b.positions() = Mat3(Vec3(1.0, 0.8, 1.05).asDiagonal()) * b.nodes().positions;
   detail::ImplicitSolver s;
   s.prepare(b, 1.0 / 30.0, ForceContext{}, {});
-  const Points rhs = randomField(b.nodeCount(), 7);
+  const Points rhs = test::randomField(b.nodeCount(), 7);
   Points x(3, b.nodeCount());
   for (double tol : {1e-4, 1e-8}) {
     bool converged = false;
@@ -204,7 +190,7 @@ TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
   FemBody b(test::irregularBox(Vec3(0.2, 0.1, 0.1), {6, 3, 3}, 0.3, 5), bodyWith(mat));
   detail::ImplicitSolver s;
   s.prepare(b, 1.0 / 30.0, ForceContext{}, {});
-  const Points rhs = randomField(b.nodeCount(), 7);
+  const Points rhs = test::randomField(b.nodeCount(), 7);
   Points exact(3, b.nodeCount());
   bool converged = false;
   double rel = 1.0;
@@ -232,8 +218,8 @@ TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
   // A guess within 1e-3 of the answer needs fewer iterations than a solve from zero to the
   // same tolerance; a useless guess (far worse than zero) is dropped and the solve still
   // converges.
-  check(exact + 1e-3 * exact.norm() / std::sqrt(3.0 * b.nodeCount()) * randomField(b.nodeCount(), 3), true);
-  check(1e6 * randomField(b.nodeCount(), 4), false);
+  check(exact + 1e-3 * exact.norm() / std::sqrt(3.0 * b.nodeCount()) * test::randomField(b.nodeCount(), 3), true);
+  check(1e6 * test::randomField(b.nodeCount(), 4), false);
 }
 
 TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {

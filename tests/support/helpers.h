@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 
+#include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "bullet_fracture/types.h"
 
@@ -52,6 +53,23 @@ inline Mat3 randomRotation(std::mt19937& rng) {
   Eigen::Quaterniond q(n(rng), n(rng), n(rng), n(rng));
   q.normalize();
   return q.toRotationMatrix();
+}
+
+/// A field of uniform random values in [-1, 1] (3 x n), e.g. velocities or a direction for a
+/// finite-difference check, from a fixed seed.
+inline Points randomField(int n, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Points p(3, n);
+  for (int i = 0; i < 3 * n; ++i) p.data()[i] = u(rng);
+  return p;
+}
+
+/// The internal (elastic and damping) forces of `b` at its current state, newtons (3 x
+/// nNodes): no gravity, ground or external force.
+inline Points internalForces(FemBody& b) {
+  b.computeForces(ForceContext{});
+  return b.nodes().forces;
 }
 
 }  // namespace bf::test
