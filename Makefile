@@ -53,7 +53,9 @@ test-sanitize: deps
 	@cmake --build $(BUILD_SAN) -j $(JOBS)
 	@cd $(BUILD_SAN) && ctest --output-on-failure -j $(JOBS)
 
+# The benchmarks are not part of `make build` (nor of `make test`): this builds them first.
 bench: build
+	@cmake --build $(BUILD) -j $(JOBS) --target benchmarks
 	$(BUILD)/tests/bf_bench
 
 # The full speed/accuracy study and its figures (about 15 minutes here; never part of `make test`):

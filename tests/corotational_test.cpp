@@ -5,6 +5,7 @@
 // bodies at 1/30 s implicit steps, threads bit-identical, and the plasticity refusal.
 #include <cmath>
 #include <limits>
+#include <tuple>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -306,7 +307,7 @@ TEST(Corotational, ThreadsGiveTheSameBits) {
 // breaks across its axis, on one thread and on two (the owner split sums the fracture pass's
 // node filter inside the force loop) with the same bits. With an infinite toughness it holds.
 TEST(Corotational, PulledBarBreaksOnOneAndTwoThreadsAlike) {
-  auto run = [](int threads, double toughness) {
+  auto run = [](int threads, double toughness, int maxFrames = 30) {
     WorldDef wd = defaultWorldDef();
     wd.gravity = Vec3::Zero();
     wd.threads = threads;
@@ -318,19 +319,22 @@ TEST(Corotational, PulledBarBreaksOnOneAndTwoThreadsAlike) {
       NodeConstraintDef c;
       c.regionMin = Vec3(side > 0 ? 0.19 : -1.0, -1, -1);
       c.regionMax = Vec3(side > 0 ? 1.0 : -0.19, 1, 1);
-      c.velocity = Vec3(0.2 * side, 0, 0);
+      c.velocity = Vec3(0.5 * side, 0, 0);
       def.constraints.push_back(c);
     }
-    FemBody& bar = world.addBody(test::irregularBox(Vec3(0.4, 0.05, 0.05), {24, 4, 4}, 0.2, 7), def);
+    // 1,152 tets: just above the size that runs on threads (two chunks of 512).
+    FemBody& bar = world.addBody(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 3, 4}, 0.2, 7), def);
     EXPECT_TRUE(threads == 1 || detail::runParallel(threads, static_cast<std::size_t>(bar.elementCount())));
-    for (int f = 0; f < 30 && bar.pieceCount() < 2; ++f) world.step(1.0 / 120.0);
-    return std::make_pair(bar.pieceCount(), test::nodeStateHash(bar.nodes().positions, bar.nodes().velocities));
+    int frames = 0;
+    for (; frames < maxFrames && bar.pieceCount() < 2; ++frames) world.step(1.0 / 120.0);
+    return std::make_tuple(bar.pieceCount(), test::nodeStateHash(bar.nodes().positions, bar.nodes().velocities), frames);
   };
   const auto one = run(1, 2.0), two = run(2, 2.0);
-  EXPECT_GE(one.first, 2);
-  EXPECT_EQ(two.first, one.first);
-  EXPECT_EQ(two.second, one.second);
-  EXPECT_EQ(run(1, std::numeric_limits<double>::infinity()).first, 1);
+  EXPECT_GE(std::get<0>(one), 2);
+  EXPECT_EQ(std::get<0>(two), std::get<0>(one));
+  EXPECT_EQ(std::get<1>(two), std::get<1>(one));
+  // Unbreakable, it holds over the frames in which the breakable one broke.
+  EXPECT_EQ(std::get<0>(run(1, std::numeric_limits<double>::infinity(), std::get<2>(one))), 1);
 }
 
 TEST(Corotational, PlasticMaterialIsRefusedByName) {

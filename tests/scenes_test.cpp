@@ -64,6 +64,9 @@ TEST_P(SceneSmoke, RunsAFrameWithoutNaNAndWritesIt) {
     throw;
   }
   const int frames = 1;  // enough for a first impact: the paper scenes' cost most there
+#ifdef BF_SANITIZED
+  scene.fps *= 4;  // a quarter of a frame under the sanitizers, which cost about five times more
+#endif
   scene.duration = (frames - 0.1) / scene.fps;
   scene.output.everyFrames = 1;
   const test::ScratchDir scratch("bf_scene");
