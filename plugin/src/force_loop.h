@@ -21,10 +21,6 @@
 #include "element_scatter.h"
 #include "parallel.h"
 
-#ifdef _OPENMP
-#include <omp.h>
-#endif
-
 namespace bf::detail {
 
 /// Inputs of the loop: rest data and runtime state as flat arrays.
@@ -271,49 +267,31 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
 template <bool Damped, bool Bound, bool Plastic, class NodeDone>
 int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const OwnerPlan& plan,
                           NodeDone&& nodeDone) {
-  const int parts = plan.threads;
-  int guarded = 0;
-#ifdef _OPENMP
-#pragma omp parallel num_threads(parts) reduction(+ : guarded)
-#endif
-  {
-#ifdef _OPENMP
-    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
-#else
-    const int tid = 0, team = 1;
-#endif
-    // A smaller team than asked for takes several parts each; the result does not change.
-    for (int k = tid; k < parts; k += team) {
-      const auto uk = static_cast<std::size_t>(k);
-      for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a) {
-        const auto i = static_cast<std::size_t>(plan.ownedNodes[a]);
-        f[3 * i] = f[3 * i + 1] = f[3 * i + 2] = 0.0;
-        if (Bound && in.nodeBound != nullptr) in.nodeBound[i] = 0.0;
-      }
-      guarded += in.corotational
-                     ? accumulateCorotationalElementForces<Damped, Bound, false, true>(
-                           in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1])
-                     : accumulateElementForces<Damped, Bound, Plastic, false, true>(
-                           in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1]);
+  const auto scatter = [&](std::size_t uk) {
+    for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a) {
+      const auto i = static_cast<std::size_t>(plan.ownedNodes[a]);
+      f[3 * i] = f[3 * i + 1] = f[3 * i + 2] = 0.0;
+      if (Bound && in.nodeBound != nullptr) in.nodeBound[i] = 0.0;
     }
-#ifdef _OPENMP
-#pragma omp barrier
-#endif
-    for (int k = tid; k < parts; k += team) {
-      const auto uk = static_cast<std::size_t>(k);
-      for (std::size_t a = plan.deferBegin[uk]; a < plan.deferBegin[uk + 1]; ++a) {
-        const auto i = static_cast<std::size_t>(plan.deferNode[a]);
-        const double* d = in.deferred + 4 * static_cast<std::size_t>(plan.deferSlot[a]);
-        f[3 * i] += d[0];
-        f[3 * i + 1] += d[1];
-        f[3 * i + 2] += d[2];
-        if (Bound && in.nodeBound != nullptr) in.nodeBound[i] += d[3];
-      }
-      for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a)
-        nodeDone(static_cast<std::size_t>(plan.ownedNodes[a]));
+    return in.corotational
+               ? accumulateCorotationalElementForces<Damped, Bound, false, true>(
+                     in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1])
+               : accumulateElementForces<Damped, Bound, Plastic, false, true>(
+                     in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1]);
+  };
+  const auto gather = [&](std::size_t uk) {
+    for (std::size_t a = plan.deferBegin[uk]; a < plan.deferBegin[uk + 1]; ++a) {
+      const auto i = static_cast<std::size_t>(plan.deferNode[a]);
+      const double* d = in.deferred + 4 * static_cast<std::size_t>(plan.deferSlot[a]);
+      f[3 * i] += d[0];
+      f[3 * i + 1] += d[1];
+      f[3 * i + 2] += d[2];
+      if (Bound && in.nodeBound != nullptr) in.nodeBound[i] += d[3];
     }
-  }
-  return guarded;
+    for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a)
+      nodeDone(static_cast<std::size_t>(plan.ownedNodes[a]));
+  };
+  return static_cast<int>(ownerRegion(plan.threads, scatter, gather));
 }
 
 }  // namespace bf::detail

@@ -448,60 +448,46 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
     reserveScratch(parts_, 18 * ne);
     double* d = parts_.data();
     const double* mass = b.nodes_.mass.data();
-    const int parts = plan.threads;
-#ifdef _OPENMP
-#pragma omp parallel num_threads(parts)
-#endif
-    {
-#ifdef _OPENMP
-      const int tid = omp_get_thread_num(), team = omp_get_num_threads();
-#else
-      const int tid = 0, team = 1;
-#endif
-      for (int k = tid; k < parts; k += team) {
-        const auto uk = static_cast<std::size_t>(k);
-        for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q) {
-          const auto i = static_cast<std::size_t>(plan.ownedNodes[q]);
-          for (int r = 0; r < 3; ++r) out[3 * i + r] = mass[i] * in[3 * i + r];
-        }
-        for (std::size_t e = plan.elementBegin[uk]; e < plan.elementBegin[uk + 1]; ++e) {
-          double hm[3][3];
-          element(e, hm);
-          const Tet& t = b.rest_.tets[e];
-          const unsigned mask = plan.deferMask[e];
-          double* de = d + 18 * e;
-          double* y0 = out + 3 * t[0];
-          for (int j = 0; j < 3; ++j) {
-            double* yj = out + 3 * t[j + 1];
-            const bool dj = (mask & (2u << j)) != 0;
-            for (int r = 0; r < 3; ++r) {
-              if (dj) de[9 + 3 * j + r] = hm[r][j]; else yj[r] += hm[r][j];
-              if (mask & 1u) de[r * 3 + j] = hm[r][j]; else y0[r] -= hm[r][j];
-            }
+    const auto scatter = [&](std::size_t uk) {
+      for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q) {
+        const auto i = static_cast<std::size_t>(plan.ownedNodes[q]);
+        for (int r = 0; r < 3; ++r) out[3 * i + r] = mass[i] * in[3 * i + r];
+      }
+      for (std::size_t e = plan.elementBegin[uk]; e < plan.elementBegin[uk + 1]; ++e) {
+        double hm[3][3];
+        element(e, hm);
+        const Tet& t = b.rest_.tets[e];
+        const unsigned mask = plan.deferMask[e];
+        double* de = d + 18 * e;
+        double* y0 = out + 3 * t[0];
+        for (int j = 0; j < 3; ++j) {
+          double* yj = out + 3 * t[j + 1];
+          const bool dj = (mask & (2u << j)) != 0;
+          for (int r = 0; r < 3; ++r) {
+            if (dj) de[9 + 3 * j + r] = hm[r][j]; else yj[r] += hm[r][j];
+            if (mask & 1u) de[r * 3 + j] = hm[r][j]; else y0[r] -= hm[r][j];
           }
         }
       }
-#ifdef _OPENMP
-#pragma omp barrier
-#endif
-      for (int k = tid; k < parts; k += team) {
-        const auto uk = static_cast<std::size_t>(k);
-        for (std::size_t q = plan.deferBegin[uk]; q < plan.deferBegin[uk + 1]; ++q) {
-          const auto slot = static_cast<std::size_t>(plan.deferSlot[q]);
-          const std::size_t e = slot / 4, c = slot % 4;
-          double* yi = out + 3 * static_cast<std::size_t>(plan.deferNode[q]);
-          const double* de = d + 18 * e;
-          if (c == 0) {
-            for (int j = 0; j < 3; ++j)
-              for (int r = 0; r < 3; ++r) yi[r] -= de[r * 3 + j];
-          } else {
-            for (int r = 0; r < 3; ++r) yi[r] += de[9 + 3 * (c - 1) + static_cast<std::size_t>(r)];
-          }
+      return 0;
+    };
+    const auto gather = [&](std::size_t uk) {
+      for (std::size_t q = plan.deferBegin[uk]; q < plan.deferBegin[uk + 1]; ++q) {
+        const auto slot = static_cast<std::size_t>(plan.deferSlot[q]);
+        const std::size_t e = slot / 4, c = slot % 4;
+        double* yi = out + 3 * static_cast<std::size_t>(plan.deferNode[q]);
+        const double* de = d + 18 * e;
+        if (c == 0) {
+          for (int j = 0; j < 3; ++j)
+            for (int r = 0; r < 3; ++r) yi[r] -= de[r * 3 + j];
+        } else {
+          for (int r = 0; r < 3; ++r) yi[r] += de[9 + 3 * (c - 1) + static_cast<std::size_t>(r)];
         }
-        for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q)
-          nodeTail(static_cast<Eigen::Index>(plan.ownedNodes[q]));
       }
-    }
+      for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q)
+        nodeTail(static_cast<Eigen::Index>(plan.ownedNodes[q]));
+    };
+    ownerRegion(plan.threads, scatter, gather);
     return;
   } else {
     // Products per element on threads, then per node in ascending element order with corner

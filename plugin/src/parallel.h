@@ -16,6 +16,10 @@
 
 #include "bullet_fracture/types.h"
 
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
 namespace bf::detail {
 
 /// Elements per work item of the parallel element loops (a multiple of the force loop's
@@ -147,6 +151,32 @@ struct OwnerPlan {
 /// after fracture has added elements.
 inline void reserveScratch(std::vector<double>& buffer, std::size_t size) {
   if (buffer.size() < size) buffer.resize(size);
+}
+
+/// The owner split's parallel region (OwnerPlan), one fork and join on `parts` threads:
+/// scatter(k) for every part k (the part's own nodes and elements), one barrier, then
+/// gather(k) for every part (the deferred corners of its nodes, and anything per node). A team
+/// smaller than asked for takes several parts per thread; the result does not change. Returns
+/// the sum of what scatter() returned (an integer, so the sum is order-independent).
+template <class Scatter, class Gather>
+long ownerRegion(int parts, Scatter&& scatter, Gather&& gather) {
+  long total = 0;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts) reduction(+ : total)
+#endif
+  {
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+    const int tid = 0, team = 1;
+#endif
+    for (int k = tid; k < parts; k += team) total += static_cast<long>(scatter(static_cast<std::size_t>(k)));
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+    for (int k = tid; k < parts; k += team) gather(static_cast<std::size_t>(k));
+  }
+  return total;
 }
 
 }  // namespace bf::detail
