@@ -49,7 +49,8 @@ test: build
 	@$(MAKE) --no-print-directory test-sanitize
 
 test-sanitize: deps
-	@cmake -S . -B $(BUILD_SAN) -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1" -DBF_SANITIZE=ON -DBF_BUILD_BENCHMARKS=OFF > /dev/null
+	@cmake -S . -B $(BUILD_SAN) -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1" -DBF_SANITIZE=ON \
+	  -DBF_BUILD_BENCHMARKS=OFF -DBF_MESH_CACHE_DIR=$(abspath $(BUILD))/mesh_cache > /dev/null
 	@cmake --build $(BUILD_SAN) -j $(JOBS)
 	@cd $(BUILD_SAN) && ctest --output-on-failure -j $(JOBS)
 

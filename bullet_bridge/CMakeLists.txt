@@ -37,4 +37,9 @@ function(bf_add_bridge name export_name bullet)
 endfunction()
 
 bf_add_bridge(bullet_fracture_bullet bullet PkgConfig::BF_BULLET)
+# The sanitizer pass (make test-sanitize) checks the bridge through double Bullet only: the code
+# is the same, and the float build is tested in the optimised pass.
+if(BF_SANITIZE)
+  set_target_properties(bullet_fracture_bullet PROPERTIES EXCLUDE_FROM_ALL TRUE)
+endif()
 bf_add_bridge(bullet_fracture_bullet64 bullet64 PkgConfig::BF_BULLET64)

@@ -33,7 +33,11 @@ target_link_libraries(bf_scene
   PUBLIC bullet_fracture bullet_fracture_io bf_render nlohmann_json::nlohmann_json
   PRIVATE bullet_fracture_bullet64 bf_warnings)  # double Bullet: scenes with rigid_bodies
 # Meshes made by gmsh from the scenes' .geo files are cached in the build folder.
-target_compile_definitions(bf_scene PRIVATE BF_MESH_CACHE_DIR="${PROJECT_BINARY_DIR}/mesh_cache")
+# make test-sanitize points its build at the optimised build's cache, so the pass meshes nothing
+# twice (entries are keyed by their inputs and written atomically).
+set(BF_MESH_CACHE_DIR "${PROJECT_BINARY_DIR}/mesh_cache" CACHE PATH
+    "Where fracture-sim caches the meshes gmsh makes (default for --mesh-cache)")
+target_compile_definitions(bf_scene PRIVATE BF_MESH_CACHE_DIR="${BF_MESH_CACHE_DIR}")
 
 # The speed/accuracy study (`fracture-sim study`): this project's integrators and Bullet's own
 # FEM (double Bullet, BulletSoftBody-float64 through pkg-config bullet-float64) on the same meshes.
@@ -61,3 +65,7 @@ set_target_properties(fracture-sim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_C
 add_executable(hello_fracture hello_fracture.cpp)
 target_link_libraries(hello_fracture PRIVATE bullet_fracture_bullet bf_warnings)
 set_target_properties(hello_fracture PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+# Not in the sanitizer pass, which builds no float bridge (bullet_bridge/CMakeLists.txt).
+if(BF_SANITIZE)
+  set_target_properties(hello_fracture PROPERTIES EXCLUDE_FROM_ALL TRUE)
+endif()

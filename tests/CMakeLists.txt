@@ -22,19 +22,33 @@ if(BF_BUILD_TESTS)
   endif()
   target_compile_definitions(bf_tests PRIVATE BF_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   if(BF_SANITIZE)
-    # The full-length scene tests are left to the optimised build (make test runs both).
+    # The long runs (support/long_run.h) are left to the optimised build (make test runs both).
     target_compile_definitions(bf_tests PRIVATE BF_SANITIZED=1)
+  endif()
+  # The tests' own code is set-up and checks: -O1 compiles it about a quarter faster than -O3,
+  # and the libraries under test keep the build type's optimisation.
+  if(CMAKE_BUILD_TYPE STREQUAL "Release")
+    target_compile_options(bf_tests PRIVATE -O1)
   endif()
   gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 
-  # The Bullet bridge's tests, built against float and against double Bullet.
+  # The Bullet bridge's tests, built against float and against double Bullet. Under the
+  # sanitizers against double Bullet only: the code they check is the same, and the float
+  # build's tests run in the optimised pass, so a second sanitized copy would only add minutes.
   file(GLOB BF_BRIDGE_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bridge/*_test.cpp)
-  foreach(prec bullet bullet64)
+  set(BF_BRIDGE_TEST_PRECISIONS bullet bullet64)
+  if(BF_SANITIZE)
+    set(BF_BRIDGE_TEST_PRECISIONS bullet64)
+  endif()
+  foreach(prec ${BF_BRIDGE_TEST_PRECISIONS})
     add_executable(bf_${prec}_tests ${BF_BRIDGE_TEST_SOURCES} support/test_main.cpp)
     target_include_directories(bf_${prec}_tests PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src
       ${PROJECT_SOURCE_DIR}/bullet_bridge/src ${CMAKE_CURRENT_SOURCE_DIR})
     target_link_libraries(bf_${prec}_tests PRIVATE bullet_fracture_${prec} GTest::gtest bf_warnings
                                                    OpenMP::OpenMP_CXX)
+    if(CMAKE_BUILD_TYPE STREQUAL "Release")
+      target_compile_options(bf_${prec}_tests PRIVATE -O1)
+    endif()
     gtest_discover_tests(bf_${prec}_tests TEST_PREFIX "${prec}." DISCOVERY_TIMEOUT 60
                          PROPERTIES TIMEOUT 600)
   endforeach()

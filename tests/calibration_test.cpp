@@ -11,11 +11,13 @@
 #include <gtest/gtest.h>
 
 #include "bullet_fracture/error.h"
+#include "support/long_run.h"
 
 namespace bf::scene {
 namespace {
 
 TEST(Calibration, ViolenceIsMonotoneOverFiveValues) {
+  BF_LONG_RUN();
   const std::vector<double> violence = {0.0, 0.25, 0.5, 0.75, 1.0};
   const auto points = runCalibration(violence, 1.0, {}, 0.5);
   ASSERT_EQ(points.size(), violence.size());

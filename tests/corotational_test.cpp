@@ -16,6 +16,7 @@
 #include "implicit_solver.h"
 #include "parallel.h"
 #include "support/helpers.h"
+#include "support/long_run.h"
 
 namespace bf {
 namespace {
@@ -152,18 +153,6 @@ TEST(Corotational, AgreesWithStVenantKirchhoffAtSmallStrain) {
   }
 }
 
-// (A - M) u from central differences of the forces, undamped body at rest: -h^2 df/dx u.
-Points finiteDifferenceStiffness(FemBody& b, double h, const Points& u, double step) {
-  const Points x = b.nodes().positions;
-  b.velocities().setZero();
-  b.positions() = x + step * u;
-  const Points fp = test::internalForces(b);
-  b.positions() = x - step * u;
-  const Points fm = test::internalForces(b);
-  b.positions() = x;
-  return -(h * h) * (fp - fm) / (2.0 * step);
-}
-
 TEST(Corotational, ImplicitStiffnessIsTheRotatedRestStiffness) {
   // R K R^T leaves out the derivative of R, which acts on the stress: exact for a rigidly
   // rotated body (no stress), and off by O(strain) relative to K under a strain.
@@ -184,7 +173,7 @@ TEST(Corotational, ImplicitStiffnessIsTheRotatedRestStiffness) {
       Points au(3, b.nodeCount());
       s.apply(b, u.data(), au.data());
       const Points k = au - u * b.nodes().mass.asDiagonal();
-      const Points fd = finiteDifferenceStiffness(b, h, u, 1e-7);
+      const Points fd = test::finiteDifferenceOperator(b, h, u, 1e-7);
       const double tol = strain == 0.0 ? 1e-6 : 5.0 * strain;
       EXPECT_LT((k - fd).norm(), tol * fd.norm()) << "strain " << strain << " trial " << trial;
     }
@@ -307,6 +296,7 @@ TEST(Corotational, ThreadsGiveTheSameBits) {
 // breaks across its axis, on one thread and on two (the owner split sums the fracture pass's
 // node filter inside the force loop) with the same bits. With an infinite toughness it holds.
 TEST(Corotational, PulledBarBreaksOnOneAndTwoThreadsAlike) {
+  BF_LONG_RUN();
   auto run = [](int threads, double toughness, int maxFrames = 30) {
     WorldDef wd = defaultWorldDef();
     wd.gravity = Vec3::Zero();
@@ -315,13 +305,7 @@ TEST(Corotational, PulledBarBreaksOnOneAndTwoThreadsAlike) {
     Material m = corotational(1e5, 0.25, 5.0);
     m.toughness = toughness;
     BodyDef def = bodyWith(m);
-    for (double side : {-1.0, 1.0}) {
-      NodeConstraintDef c;
-      c.regionMin = Vec3(side > 0 ? 0.19 : -1.0, -1, -1);
-      c.regionMax = Vec3(side > 0 ? 1.0 : -0.19, 1, 1);
-      c.velocity = Vec3(0.5 * side, 0, 0);
-      def.constraints.push_back(c);
-    }
+    test::pullEndsApart(def, 0.19, 0.5);
     // 1,152 tets: just above the size that runs on threads (two chunks of 512).
     FemBody& bar = world.addBody(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 3, 4}, 0.2, 7), def);
     EXPECT_TRUE(threads == 1 || detail::runParallel(threads, static_cast<std::size_t>(bar.elementCount())));

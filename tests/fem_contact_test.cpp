@@ -9,6 +9,7 @@
 #include "bullet_fracture/world.h"
 #include "fem_contact.h"
 #include "support/helpers.h"
+#include "support/long_run.h"
 
 namespace bf {
 namespace {
@@ -128,6 +129,7 @@ TEST(FemContact, HeadOnCollisionConservesMomentumAndRebounds) {
 // deeply and every pair changes) get, at every substep, the same overlapping pairs and the
 // same forces from a FemContact that keeps its lists as from a new one that makes them afresh.
 TEST(FemContact, KeptCandidateListsMissNoPair) {
+  BF_LONG_RUN();
   WorldDef wd = zeroGravity();
   wd.contact.enabled = false;
   World world(wd);

@@ -14,6 +14,7 @@
 #include "bullet_fracture/separation.h"
 #include "bullet_fracture/world.h"
 #include "support/helpers.h"
+#include "support/long_run.h"
 
 namespace bf {
 namespace {
@@ -94,13 +95,7 @@ struct PulledBar {
   explicit PulledBar(bool fracture, double toughness = 2.0) {
     BodyDef def = breakable(1e5, 0.25, 5.0, toughness);
     def.fracture.enabled = fracture;
-    for (double side : {-1.0, 1.0}) {
-      NodeConstraintDef c;
-      c.regionMin = Vec3(side > 0 ? 0.19 : -1.0, -1, -1);
-      c.regionMax = Vec3(side > 0 ? 1.0 : -0.19, 1, 1);
-      c.velocity = Vec3(0.2 * side, 0, 0);
-      def.constraints.push_back(c);
-    }
+    test::pullEndsApart(def, 0.19, 0.2);
     bar = &world.addBody(test::irregularBox(Vec3(0.4, 0.05, 0.05), {16, 2, 2}, 0.2, 7), def);
   }
 };
@@ -253,6 +248,7 @@ int slabPieces(double toughness) {
 }
 
 TEST(BrittleFracture, LowerToughnessNeverMakesFewerPieces) {
+  BF_LONG_RUN();
   // The papers' toughness sweep: from unbreakable-in-practice down to shattering.
   const std::vector<double> toughness = {100.0, 2.0, 1.0, 0.8};
   std::vector<int> pieces;

@@ -41,25 +41,6 @@ Points applyOperator(const detail::ImplicitSolver& s, const FemBody& b, const Po
   return y;
 }
 
-// (A - M) u from central differences of the forces: -(h^2 df/dx + h df/dv) u. At zero velocity
-// the damping force vanishes for every position, so the position difference sees elasticity
-// only, and the damping force is linear in the velocity, so that difference is exact.
-Points finiteDifferenceOperator(FemBody& b, double h, const Points& u, double step) {
-  const Points x = b.nodes().positions;
-  b.velocities().setZero();
-  b.positions() = x + step * u;
-  const Points fp = test::internalForces(b);
-  b.positions() = x - step * u;
-  const Points fm = test::internalForces(b);
-  b.positions() = x;
-  b.velocities() = step * u;
-  const Points vp = test::internalForces(b);
-  b.velocities() = -step * u;
-  const Points vm = test::internalForces(b);
-  b.velocities().setZero();
-  return -(h * h * (fp - fm) + h * (vp - vm)) / (2.0 * step);
-}
-
 TEST(Implicit, NewtonMatrixTimesVectorMatchesForceDifferences) {
   // Stretched in every direction: every principal stress is tensile, so the definite
   // tangent is the exact one and must match the force differences.
@@ -75,7 +56,7 @@ TEST(Implicit, NewtonMatrixTimesVectorMatchesForceDifferences) {
   for (unsigned trial = 0; trial < 3; ++trial) {
     const Points u = test::randomField(b.nodeCount(), 10 + trial);
     const Points matrixFree = applyOperator(s, b, u) - u * b.nodes().mass.asDiagonal();
-    const Points fd = finiteDifferenceOperator(b, h, u, 1e-7);
+    const Points fd = test::finiteDifferenceOperator(b, h, u, 1e-7);
     EXPECT_LT((matrixFree - fd).norm(), 1e-6 * fd.norm()) << "trial " << trial;
   }
   // The diagonal blocks used by the preconditioner are those of the operator.
@@ -111,7 +92,7 @@ TEST(Implicit, ProjectedStiffnessStaysDefiniteUnderCompression) {
   const Vec3 w(0.3, -0.5, 0.8);
   Points rot(3, b.nodeCount());
   for (int i = 0; i < b.nodeCount(); ++i) rot.col(i) = w.cross(Vec3(b.nodes().positions.col(i)));
-  const double exact = rot.cwiseProduct(finiteDifferenceOperator(b, h, rot, 1e-7)).sum();
+  const double exact = rot.cwiseProduct(test::finiteDifferenceOperator(b, h, rot, 1e-7)).sum();
   EXPECT_LT(exact, 0.0);
   EXPECT_GE(projected(rot), -1e-9 * std::abs(exact));
 }
@@ -455,14 +436,7 @@ TEST(Implicit, PulledBarBreaksUnderImplicitSteps) {
   Material mat = damped(1e5, 0.25, 0.0, 5.0, materialPreset("rubber").density);
   mat.toughness = 2.0;
   BodyDef def = bodyWith(mat);
-  NodeConstraintDef left, right;
-  left.regionMin = Vec3(-1, -1, -1);
-  left.regionMax = Vec3(-0.1749, 1, 1);
-  left.velocity = Vec3(-0.2, 0, 0);
-  right.regionMin = Vec3(0.1749, -1, -1);
-  right.regionMax = Vec3(1, 1, 1);
-  right.velocity = Vec3(0.2, 0, 0);
-  def.constraints = {left, right};
+  test::pullEndsApart(def, 0.1749, 0.2);
   FemBody& b = world.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.05), {16, 2, 2}), def);
   ASSERT_TRUE(b.canFracture());
   const double m0 = b.totalMass();

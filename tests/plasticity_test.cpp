@@ -15,6 +15,7 @@
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/world.h"
 #include "support/helpers.h"
+#include "support/long_run.h"
 
 namespace bf {
 namespace {
@@ -248,6 +249,7 @@ TEST(PlasticBar, BelowTheElasticLimitItReturnsToItsRestShape) {
 }
 
 TEST(PlasticBar, AboveItADeformationRemainsThatGrowsWithTheOverload) {
+  BF_LONG_RUN();
   const std::vector<double> stretch = {0.002, 0.003, 0.004};  // 2, 3 and 4 times the yield stretch
   std::vector<double> residual;
   for (double s : stretch) {
@@ -405,6 +407,7 @@ SheetRun strikeSheet(bool ductile) {
 }
 
 TEST(DuctileFracture, ADuctileSheetDeformsMoreAndBreaksIntoFewerLargerPiecesThanABrittleOne) {
+  BF_LONG_RUN();
   const SheetRun brittle = strikeSheet(false), ductile = strikeSheet(true);
   std::printf("brittle: %d pieces, largest %.3f, sag %.4g m; ductile: %d pieces, largest %.3f, "
               "sag %.4g m, max plastic %.3g\n",

@@ -388,14 +388,19 @@ struct BadValueCase {
   const char* path;  // the message must start with "<path>:"
 };
 
+// The check of every bad-value suite: the scene `j`, edited, is refused with a message that
+// starts with the case's path.
+void expectRefusedWithPath(json j, const BadValueCase& c) {
+  c.edit(j);
+  const std::string msg = errorOf(j);
+  EXPECT_EQ(msg.rfind(std::string(c.path) + ":", 0), 0u) << "message: " << msg;
+}
+
+std::string caseLabel(const ::testing::TestParamInfo<BadValueCase>& i) { return i.param.label; }
+
 class SceneBadValue : public ::testing::TestWithParam<BadValueCase> {};
 
-TEST_P(SceneBadValue, IsRejectedWithItsPath) {
-  json j = fullScene();
-  GetParam().edit(j);
-  const std::string msg = errorOf(j);
-  EXPECT_EQ(msg.rfind(std::string(GetParam().path) + ":", 0), 0u) << "message: " << msg;
-}
+TEST_P(SceneBadValue, IsRejectedWithItsPath) { expectRefusedWithPath(fullScene(), GetParam()); }
 
 json& box(json& j) { return j["bodies"][0]["mesh"]["box"]; }
 json& constraint(json& j) { return j["bodies"][0]["constraints"][0]; }
@@ -743,7 +748,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"CandidateMarginAboveOne",
                      [](json& j) { body(j)["fracture"] = {{"candidate_margin", 1.5}}; },
                      "bodies[0].fracture.candidate_margin"}),
-    [](const ::testing::TestParamInfo<BadValueCase>& i) { return std::string(i.param.label); });
+    caseLabel);
 
 // ---- Text-level errors and files ----------------------------------------------------------
 
@@ -1051,12 +1056,7 @@ TEST(Scene, RigidBodiesAloneNeedNoFemBody) {
 
 class SceneRigidBadValue : public ::testing::TestWithParam<BadValueCase> {};
 
-TEST_P(SceneRigidBadValue, IsRejectedWithItsPath) {
-  json j = rigidScene();
-  GetParam().edit(j);
-  const std::string msg = errorOf(j);
-  EXPECT_EQ(msg.rfind(std::string(GetParam().path) + ":", 0), 0u) << "message: " << msg;
-}
+TEST_P(SceneRigidBadValue, IsRejectedWithItsPath) { expectRefusedWithPath(rigidScene(), GetParam()); }
 
 json& rigid(json& j, int i) { return j["rigid_bodies"][static_cast<std::size_t>(i)]; }
 
@@ -1138,7 +1138,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"BulletSubstepHuge", [](json& j) { j["bullet"]["substep"] = 1; }, "bullet.substep"},
         BadValueCase{"BulletWithoutRigidBodies",
                      [](json& j) { j.erase("rigid_bodies"); }, "bullet"}),
-    [](const ::testing::TestParamInfo<BadValueCase>& i) { return std::string(i.param.label); });
+    caseLabel);
 
 TEST_F(SceneFiles, RigidMeshMustBeStaticAndIsRelativeToTheScene) {
   write(dir_ / "meshes" / "ramp.obj", "v 0 0 0\nv 1 0 0\nv 0 0 1\nf 1 2 3\n");
@@ -1233,12 +1233,7 @@ TEST(Scene, JointsAreParsed) {
 
 class SceneJointBadValue : public ::testing::TestWithParam<BadValueCase> {};
 
-TEST_P(SceneJointBadValue, IsRejectedWithItsPath) {
-  json j = jointScene();
-  GetParam().edit(j);
-  const std::string msg = errorOf(j);
-  EXPECT_EQ(msg.rfind(std::string(GetParam().path) + ":", 0), 0u) << "message: " << msg;
-}
+TEST_P(SceneJointBadValue, IsRejectedWithItsPath) { expectRefusedWithPath(jointScene(), GetParam()); }
 
 INSTANTIATE_TEST_SUITE_P(
     JointValues, SceneJointBadValue,
@@ -1261,7 +1256,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"HingeAxisMissing", [](json& j) { j["joints"][1].erase("axis"); }, "joints[1].axis"},
         BadValueCase{"HingeAxisZero", [](json& j) { j["joints"][1]["axis"] = {0, 0, 0}; }, "joints[1].axis"},
         BadValueCase{"PointAxis", [](json& j) { j["joints"][0]["axis"] = {1, 0, 0}; }, "joints[0].axis"}),
-    [](const ::testing::TestParamInfo<BadValueCase>& i) { return std::string(i.param.label); });
+    caseLabel);
 
 }  // namespace
 }  // namespace bf::scene

@@ -18,6 +18,7 @@
 #include "scene/run.h"
 #include "scene/scene.h"
 #include "support/scratch_dir.h"
+#include "support/long_run.h"
 
 namespace bf::scene {
 namespace {
@@ -142,9 +143,7 @@ std::vector<Vec3> crackCentroids(const std::string& path) {
 // shards, by where they came from in the slab) that started within 0.1 m of the impact are
 // lighter on average than those from farther out.
 TEST(PaperScenes, GlassSlabBreaksRadiallyWithSmallerPiecesNearTheImpact) {
-#ifdef BF_SANITIZED
-  GTEST_SKIP() << "a 0.1 s shattering run: left to the optimised build";
-#endif
+  BF_LONG_RUN();
   SceneDef scene = loadScene(kScenes + "/glass_slab_heavy_weight.json");
   scene.duration = 0.1;
   scene.output.everyFrames = 1000;  // frame 0 and the last
@@ -198,9 +197,7 @@ TEST(PaperScenes, GlassSlabBreaksRadiallyWithSmallerPiecesNearTheImpact) {
 // The papers' four bowls: identical but for the toughness, dropped alike; a lower toughness
 // never gives fewer pieces, and the weakest breaks into more than the toughest.
 TEST(PaperScenes, BowlsNeverBreakIntoFewerPiecesAsToughnessFalls) {
-#ifdef BF_SANITIZED
-  GTEST_SKIP() << "four full drops: left to the optimised build";
-#endif
+  BF_LONG_RUN();
   if (!haveGmsh()) GTEST_SKIP() << "gmsh not installed";
   SceneDef scene = loadScene(kScenes + "/bowls.json");
   ASSERT_EQ(scene.bodies.size(), 4u);

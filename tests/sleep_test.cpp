@@ -10,6 +10,7 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/world.h"
 #include "support/helpers.h"
+#include "support/long_run.h"
 
 #ifdef BF_HAVE_SCENE
 #include "scene/scene.h"
@@ -128,6 +129,7 @@ TEST(Sleep, DisabledNeverSleeps) {
 }
 
 TEST(Sleep, ImplicitBoxFallsAsleepToo) {
+  BF_LONG_RUN();
   Drop d(true, IntegratorType::Implicit);
   ASSERT_LT(d.stepUntilAsleep(kSleepBound), kSleepBound);
   const std::uint64_t before = hashOf(*d.body);

@@ -24,11 +24,13 @@ struct Outcome {
 
 // A 3,456-tet box (above the threaded loops' threshold of two chunks), spinning and falling
 // onto the ground so contact, friction and damping all act.
-Outcome dropBox(int threads, IntegratorType type, bool plastic) {
+Outcome dropBox(int threads, IntegratorType type, bool plastic,
+                ExplicitScheme scheme = defaultWorldDef().integrator.scheme) {
   WorldDef wd = defaultWorldDef();
   wd.ground.enabled = true;
   wd.threads = threads;
   wd.integrator.type = type;
+  wd.integrator.scheme = scheme;
   wd.integrator.implicitDt = 1e-3;
   wd.integrator.newtonIterations = 2;  // the second iteration re-assembles at the iterate
   World world(wd);
@@ -80,14 +82,7 @@ Outcome pullBar(int threads, IntegratorType type) {
   BodyDef def = defaultBodyDef();
   def.material = materialFromYoung(1000.0, 1e5, 0.25, 0.0, 5.0);
   def.material.toughness = 2.0;
-  NodeConstraintDef left, right;
-  left.regionMin = Vec3(-1, -1, -1);
-  left.regionMax = Vec3(-0.1874, 1, 1);
-  left.velocity = Vec3(-0.4, 0, 0);
-  right.regionMin = Vec3(0.1874, -1, -1);
-  right.regionMax = Vec3(1, 1, 1);
-  right.velocity = Vec3(0.4, 0, 0);
-  def.constraints = {left, right};
+  test::pullEndsApart(def, 0.1874, 0.4);
   FemBody& b = world.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.05), {32, 4, 2}), def);
   for (int i = 0; i < 25; ++i) world.step(1e-3);
   return {test::nodeStateHash(b.nodes().positions, b.nodes().velocities),
@@ -115,19 +110,7 @@ TEST(Threads, ImplicitFractureIsBitIdenticalOnTwoThreads) {
 // drift outside it.
 TEST(Threads, VerletStepIsBitIdenticalOnTwoAndFourThreads) {
   auto run = [](int threads) {
-    WorldDef wd = defaultWorldDef();
-    wd.ground.enabled = true;
-    wd.threads = threads;
-    wd.integrator.scheme = ExplicitScheme::VelocityVerlet;
-    World world(wd);
-    BodyDef def = defaultBodyDef();
-    def.material = materialFromYoung(1000.0, 2e5, 0.3, 0.0, 5.0);
-    def.position = Vec3(0, 0.06, 0);
-    def.velocity = Vec3(0.1, -1.0, 0);
-    def.angularVelocity = Vec3(1, 2, 3);
-    FemBody& b = world.addBody(test::irregularBox(Vec3(0.1, 0.1, 0.1), {8, 8, 9}, 0.2, 7), def);
-    for (int i = 0; i < 2; ++i) world.step(0.004);
-    return test::nodeStateHash(b.nodes().positions, b.nodes().velocities);
+    return dropBox(threads, IntegratorType::Explicit, false, ExplicitScheme::VelocityVerlet).hash;
   };
   const std::uint64_t one = run(1);
   EXPECT_EQ(run(2), one);

@@ -6,6 +6,7 @@
 
 #include <Eigen/Geometry>
 
+#include "bullet_fracture/body_def.h"
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "bullet_fracture/types.h"
@@ -70,6 +71,40 @@ inline Points randomField(int n, unsigned seed) {
 inline Points internalForces(FemBody& b) {
   b.computeForces(ForceContext{});
   return b.nodes().forces;
+}
+
+/// Drives the nodes with |x| >= `inner` (metres) at `speed` m/s outwards along x, one
+/// velocity constraint per end: a bar along x (within |y|, |z| < 1 m) pulled apart.
+inline void pullEndsApart(BodyDef& def, double inner, double speed) {
+  for (double side : {-1.0, 1.0}) {
+    NodeConstraintDef c;
+    c.regionMin = Vec3(side > 0 ? inner : -1.0, -1, -1);
+    c.regionMax = Vec3(side > 0 ? 1.0 : -inner, 1, 1);
+    c.velocity = Vec3(speed * side, 0, 0);
+    def.constraints.push_back(c);
+  }
+}
+
+/// The backward-Euler operator minus the mass, (A - M) u = -(h^2 df/dx + h df/dv) u (3 x
+/// nNodes, kg m for u in metres), from central differences of the internal forces with a step
+/// `step` along u; h is the time step in seconds. At zero velocity the damping force vanishes
+/// for every position, so the position difference sees elasticity only, and the damping force
+/// is linear in the velocity, so that difference is exact. Leaves the body at rest at its
+/// positions.
+inline Points finiteDifferenceOperator(FemBody& b, double h, const Points& u, double step) {
+  const Points x = b.nodes().positions;
+  b.velocities().setZero();
+  b.positions() = x + step * u;
+  const Points fp = test::internalForces(b);
+  b.positions() = x - step * u;
+  const Points fm = test::internalForces(b);
+  b.positions() = x;
+  b.velocities() = step * u;
+  const Points vp = test::internalForces(b);
+  b.velocities() = -step * u;
+  const Points vm = test::internalForces(b);
+  b.velocities().setZero();
+  return -(h * h * (fp - fm) + h * (vp - vm)) / (2.0 * step);
 }
 
 }  // namespace bf::test
