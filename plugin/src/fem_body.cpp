@@ -217,7 +217,7 @@ void FemBody::computeForces(const ForceContext& ctx) {
 
 namespace {
 
-// The ground's penalty and friction force on one node (FemBody::addGroundForces).
+// The ground's penalty and friction force on one node (FemBody::forcesAndUpdate).
 struct GroundForce {
   Vec3 n;
   double height, k, c, friction, dt;
@@ -273,67 +273,60 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   }
   ++forceEvaluations_;
   nodeBoundFresh_ = fractureActive_;
-  if (!detail::runParallel(ctx.threads, in.count)) {
-    f.setZero();
-    if (fractureActive_) std::fill(nodeBound_.begin(), nodeBound_.end(), 0.0);
-    detail::ForceLoopThreads th;  // one thread: the serial scatter
-    guarded_ = plastic_ ? accumulate<true>(in, f.data(), th) : accumulate<false>(in, f.data(), th);
-    if (ctx.gravity != Vec3::Zero()) f.noalias() += ctx.gravity * nodes_.mass.transpose();
-    if (ctx.ground != nullptr && ctx.ground->enabled) addGroundForces(*ctx.ground, ctx.dt);
-    // Nodes fracture added since the adapter last wrote the buffer carry no external force.
-    if (externalActive_) f.leftCols(external_.cols()) += external_;
-    if (contactActive_) f.leftCols(contact_.cols()) += contact_;
-    if (update == NodeUpdate::None) return;
-    Points& v = nodes_.velocities;
-    if (constraints_.empty()) {
-      v.noalias() += f * (kickDt * nodes_.invMass).asDiagonal();
-    } else {
-      for (Eigen::Index i = 0; i < n; ++i)
-        if (!driven_[i]) v.col(i) += (kickDt * nodes_.invMass[i]) * f.col(i);
-    }
-    if (update == NodeUpdate::KickDrift) nodes_.positions.noalias() += driftDt * v;
-    return;
-  }
-  // Threads: the owner split (parallel.h), everything per node done by the node's owner in the
-  // same region, with the same operations in the same order as the serial code above.
-  ownerPlanFor(ctx.threads);
-  detail::reserveScratch(deferredScratch_, 16 * in.count);
-  in.deferMask = ownerPlan_->deferMask.data();
-  in.deferred = deferredScratch_.data();
+  // Everything per node after the element sum, on the nodes [b, e): gravity, ground, the
+  // adapter's external and contact forces, then the kick and drift. In passes over the range
+  // so the plain ones vectorise; each node gets the same operations in the same order whoever
+  // runs the range (one thread below, or a share of the owner split's region).
   const bool gravity = ctx.gravity != Vec3::Zero();
   const double g[3] = {ctx.gravity[0], ctx.gravity[1], ctx.gravity[2]};
   const bool ground = ctx.ground != nullptr && ctx.ground->enabled;
   const GroundForce gf = ground ? GroundForce(*ctx.ground, ctx.dt) : GroundForce(GroundDef{}, 0.0);
   const double* mass = nodes_.mass.data();
   const double* invMass = nodes_.invMass.data();
+  // Nodes fracture added since the adapter last wrote these buffers carry no such force.
   const double* ext = externalActive_ ? external_.data() : nullptr;
   const auto extCols = static_cast<std::size_t>(externalActive_ ? external_.cols() : 0);
   const double* con = contactActive_ ? contact_.data() : nullptr;
   const auto conCols = static_cast<std::size_t>(contactActive_ ? contact_.cols() : 0);
   const bool constrained = !constraints_.empty();
   const std::uint8_t* driven = driven_.data();
-  double* fp = f.data();
-  double* xp = nodes_.positions.data();
-  double* vp = nodes_.velocities.data();
-  auto nodeDone = [&](std::size_t i) {
-    double* fi = fp + 3 * i;
+  double* __restrict fp = f.data();
+  double* __restrict xp = nodes_.positions.data();
+  double* __restrict vp = nodes_.velocities.data();
+  auto nodeTail = [&](std::size_t b, std::size_t e) {
     if (gravity)
-      for (int r = 0; r < 3; ++r) fi[r] += g[r] * mass[i];
-    if (ground) gf.add(xp + 3 * i, vp + 3 * i, mass[i], fi);
-    if (i < extCols)
-      for (int r = 0; r < 3; ++r) fi[r] += ext[3 * i + static_cast<std::size_t>(r)];
-    if (i < conCols)
-      for (int r = 0; r < 3; ++r) fi[r] += con[3 * i + static_cast<std::size_t>(r)];
+      for (std::size_t i = b; i < e; ++i)
+        for (std::size_t r = 0; r < 3; ++r) fp[3 * i + r] += g[r] * mass[i];
+    if (ground)
+      for (std::size_t i = b; i < e; ++i) gf.add(xp + 3 * i, vp + 3 * i, mass[i], fp + 3 * i);
+    for (std::size_t i = b; i < std::min(e, extCols); ++i)
+      for (std::size_t r = 0; r < 3; ++r) fp[3 * i + r] += ext[3 * i + r];
+    for (std::size_t i = b; i < std::min(e, conCols); ++i)
+      for (std::size_t r = 0; r < 3; ++r) fp[3 * i + r] += con[3 * i + r];
     if (update == NodeUpdate::None) return;
-    double* vi = vp + 3 * i;
-    if (!constrained || !driven[i]) {
-      const double s = kickDt * invMass[i];
-      for (int r = 0; r < 3; ++r) vi[r] += fi[r] * s;
+    for (std::size_t i = b; i < e; ++i) {
+      if (constrained && driven[i]) continue;
+      const double sc = kickDt * invMass[i];
+      for (std::size_t r = 0; r < 3; ++r) vp[3 * i + r] += fp[3 * i + r] * sc;
     }
     if (update == NodeUpdate::KickDrift)
-      for (int r = 0; r < 3; ++r) xp[3 * i + static_cast<std::size_t>(r)] += driftDt * vi[r];
+      for (std::size_t i = 3 * b; i < 3 * e; ++i) xp[i] += driftDt * vp[i];
   };
-  guarded_ = plastic_ ? accumulateOwned<true>(in, fp, nodeDone) : accumulateOwned<false>(in, fp, nodeDone);
+  if (!detail::runParallel(ctx.threads, in.count)) {
+    f.setZero();
+    if (fractureActive_) std::fill(nodeBound_.begin(), nodeBound_.end(), 0.0);
+    detail::ForceLoopThreads th;  // one thread: the serial scatter
+    guarded_ = plastic_ ? accumulate<true>(in, f.data(), th) : accumulate<false>(in, f.data(), th);
+    nodeTail(0, static_cast<std::size_t>(n));
+    return;
+  }
+  // Threads: the owner split (parallel.h), the node tail on contiguous shares of the nodes in
+  // the same region.
+  ownerPlanFor(ctx.threads);
+  detail::reserveScratch(deferredScratch_, 16 * in.count);
+  in.deferMask = ownerPlan_->deferMask.data();
+  in.deferred = deferredScratch_.data();
+  guarded_ = plastic_ ? accumulateOwned<true>(in, fp, nodeTail) : accumulateOwned<false>(in, fp, nodeTail);
 }
 
 const detail::OwnerPlan& FemBody::ownerPlanFor(int threads) {
@@ -344,14 +337,14 @@ const detail::OwnerPlan& FemBody::ownerPlanFor(int threads) {
   return *ownerPlan_;
 }
 
-template <bool Plastic, class NodeDone>
-int FemBody::accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeDone&& nodeDone) const {
+template <bool Plastic, class NodeTail>
+int FemBody::accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeTail&& nodeTail) const {
   const detail::OwnerPlan& plan = *ownerPlan_;
   if (fractureActive_)
-    return damped_ ? detail::accumulateForcesOwned<true, true, Plastic>(in, f, plan, nodeDone)
-                   : detail::accumulateForcesOwned<false, true, Plastic>(in, f, plan, nodeDone);
-  return damped_ ? detail::accumulateForcesOwned<true, false, Plastic>(in, f, plan, nodeDone)
-                 : detail::accumulateForcesOwned<false, false, Plastic>(in, f, plan, nodeDone);
+    return damped_ ? detail::accumulateForcesOwned<true, true, Plastic>(in, f, plan, nodeTail)
+                   : detail::accumulateForcesOwned<false, true, Plastic>(in, f, plan, nodeTail);
+  return damped_ ? detail::accumulateForcesOwned<true, false, Plastic>(in, f, plan, nodeTail)
+                 : detail::accumulateForcesOwned<false, false, Plastic>(in, f, plan, nodeTail);
 }
 
 Points& FemBody::externalForces() {
@@ -382,14 +375,6 @@ int FemBody::accumulate(const detail::ForceLoopInput& in, double* f,
                    : detail::accumulateForces<false, true, Plastic>(in, f, th);
   return damped_ ? detail::accumulateForces<true, false, Plastic>(in, f, th)
                  : detail::accumulateForces<false, false, Plastic>(in, f, th);
-}
-
-void FemBody::addGroundForces(const GroundDef& g, double dt) {
-  const GroundForce gf(g, dt);
-  const Eigen::Index nn = nodes_.positions.cols();
-  for (Eigen::Index i = 0; i < nn; ++i)
-    gf.add(nodes_.positions.col(i).data(), nodes_.velocities.col(i).data(), nodes_.mass[i],
-           nodes_.forces.col(i).data());
 }
 
 void FemBody::applyConstraints(double t) {

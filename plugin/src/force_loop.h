@@ -258,21 +258,20 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
 }
 
 /// accumulateElementForces over all elements on plan.threads threads with the owner split
-/// (parallel.h, OwnerPlan): in one parallel region each thread zeroes f (and in.nodeBound)
-/// at the nodes it owns, scatters its element range, and after one barrier adds the deferred
-/// contributions to its nodes in element order, then calls nodeDone(i) for each of them
-/// (gravity, ground, kick, drift: anything that reads and writes node i only). The force at
-/// every node is the one-thread scatter's, bit for bit. `deferred` must hold 16 nTets.
-/// Returns the number of guarded elements.
-template <bool Damped, bool Bound, bool Plastic, class NodeDone>
+/// (parallel.h, OwnerPlan, ownerRegionRanges): in one parallel region the threads zero f (and
+/// in.nodeBound) over contiguous node ranges, scatter their element ranges, add the deferred
+/// contributions to the nodes they own in element order, and then call nodeTail(begin, end)
+/// on contiguous node ranges (gravity, ground, kick, drift: anything that reads and writes the
+/// nodes of the range only). The force at every node is the one-thread scatter's, bit for bit.
+/// `deferred` must hold 16 nTets. Returns the number of guarded elements.
+template <bool Damped, bool Bound, bool Plastic, class NodeTail>
 int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const OwnerPlan& plan,
-                          NodeDone&& nodeDone) {
+                          NodeTail&& nodeTail) {
+  const auto zero = [&](std::size_t b, std::size_t e) {
+    std::fill(f + 3 * b, f + 3 * e, 0.0);
+    if (Bound && in.nodeBound != nullptr) std::fill(in.nodeBound + b, in.nodeBound + e, 0.0);
+  };
   const auto scatter = [&](std::size_t uk) {
-    for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a) {
-      const auto i = static_cast<std::size_t>(plan.ownedNodes[a]);
-      f[3 * i] = f[3 * i + 1] = f[3 * i + 2] = 0.0;
-      if (Bound && in.nodeBound != nullptr) in.nodeBound[i] = 0.0;
-    }
     return in.corotational
                ? accumulateCorotationalElementForces<Damped, Bound, false, true>(
                      in, f, plan.elementBegin[uk], plan.elementBegin[uk + 1])
@@ -288,10 +287,8 @@ int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const 
       f[3 * i + 2] += d[2];
       if (Bound && in.nodeBound != nullptr) in.nodeBound[i] += d[3];
     }
-    for (std::size_t a = plan.ownedBegin[uk]; a < plan.ownedBegin[uk + 1]; ++a)
-      nodeDone(static_cast<std::size_t>(plan.ownedNodes[a]));
   };
-  return static_cast<int>(ownerRegion(plan.threads, scatter, gather));
+  return static_cast<int>(ownerRegionRanges(plan.threads, plan.nodes, zero, scatter, gather, nodeTail));
 }
 
 }  // namespace bf::detail

@@ -179,4 +179,52 @@ long ownerRegion(int parts, Scatter&& scatter, Gather&& gather) {
   return total;
 }
 
+/// The owner split's region with per-node work on contiguous node ranges, which vectorises
+/// where the owned-node lists of ownerRegion do not: one fork and join on `parts` threads, and
+/// for every part k with its share [begin, end) = [k n / parts, (k + 1) n / parts) of the
+/// `nodes` nodes:
+///   1. before(begin, end), e.g. zeroing the sums; barrier;
+///   2. scatter(k); barrier;
+///   3. gather(k) (the deferred corners of part k's nodes); barrier;
+///   4. after(begin, end): anything per node that needs its finished sum.
+/// Each node's result is computed by the same operations whoever runs it, so the outcome does
+/// not depend on the team size. Returns the sum of what scatter() returned.
+template <class Before, class Scatter, class Gather, class After>
+long ownerRegionRanges(int parts, std::size_t nodes, Before&& before, Scatter&& scatter,
+                       Gather&& gather, After&& after) {
+  long total = 0;
+  const auto P = static_cast<std::size_t>(parts);
+  auto share = [&](std::size_t k) { return k * nodes / P; };
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts) reduction(+ : total)
+#endif
+  {
+#ifdef _OPENMP
+    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+    const int tid = 0, team = 1;
+#endif
+    for (int k = tid; k < parts; k += team) {
+      const auto uk = static_cast<std::size_t>(k);
+      before(share(uk), share(uk + 1));
+    }
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+    for (int k = tid; k < parts; k += team) total += static_cast<long>(scatter(static_cast<std::size_t>(k)));
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+    for (int k = tid; k < parts; k += team) gather(static_cast<std::size_t>(k));
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+    for (int k = tid; k < parts; k += team) {
+      const auto uk = static_cast<std::size_t>(k);
+      after(share(uk), share(uk + 1));
+    }
+  }
+  return total;
+}
+
 }  // namespace bf::detail

@@ -348,7 +348,6 @@ class FemBody {
   double gershgorinRow(std::int32_t node) const;
   void refreshStabilityBound();
   void applyConstraints(double t);
-  void addGroundForces(const GroundDef& g, double dt);
   void rebuildSurface() const;
   void relabelPieces(const std::vector<std::int32_t>& seeds);
   void finishChange();
@@ -367,8 +366,8 @@ class FemBody {
   // The owner split of the element loops on `threads` threads (parallel.h), rebuilt after a
   // topology change.
   const detail::OwnerPlan& ownerPlanFor(int threads);
-  template <bool Plastic, class NodeDone>
-  int accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeDone&& nodeDone) const;
+  template <bool Plastic, class NodeTail>
+  int accumulateOwned(const detail::ForceLoopInput& in, double* f, NodeTail&& nodeTail) const;
 
   std::string name_;
   Material material_;
