@@ -27,29 +27,18 @@ Material corotational(double E, double nu, double psi = 0.0, double rho = 1000.0
   return m;
 }
 
-BodyDef bodyWith(const Material& m) {
-  BodyDef d = defaultBodyDef();
-  d.material = m;
-  return d;
-}
+using test::bodyWith;
 
 // A reference tet and its rest data.
-struct Element {
-  Mat34 X;
-  Mat3 dmInv;
-  double vol;
-};
+using Element = test::RestTet;
 
 Element restTet() {
-  Element e;
-  e.X.col(0) = Vec3(0.0, 0.0, 0.0);
-  e.X.col(1) = Vec3(0.10, 0.01, -0.02);
-  e.X.col(2) = Vec3(0.02, 0.09, 0.01);
-  e.X.col(3) = Vec3(-0.01, 0.02, 0.11);
-  const Mat3 dm = kernels::edgeMatrix(e.X.col(0), e.X.col(1), e.X.col(2), e.X.col(3));
-  e.dmInv = dm.inverse();
-  e.vol = std::abs(dm.determinant()) / 6.0;
-  return e;
+  Mat34 x;
+  x.col(0) = Vec3(0.0, 0.0, 0.0);
+  x.col(1) = Vec3(0.10, 0.01, -0.02);
+  x.col(2) = Vec3(0.02, 0.09, 0.01);
+  x.col(3) = Vec3(-0.01, 0.02, 0.11);
+  return test::restTetOf(x);
 }
 
 double energy(const Element& e, const Mat34& x, double lambda, double mu) {
@@ -93,7 +82,7 @@ TEST(Corotational, ForcesAreMinusEnergyGradientAlsoWhenInverted) {
   for (int c = 0; c < 2; ++c) {
     Mat3 A = Q * (Mat3::Identity() + 0.15 * Mat3::Random());
     if (c == 1) A.col(2) *= -1.0;  // reflected: det F < 0, the SVD branch
-    const Mat34 x = A * e.X;
+    const Mat34 x = A * e.rest;
     const Mat3 F = kernels::edgeMatrix(x.col(0), x.col(1), x.col(2), x.col(3)) * e.dmInv;
     EXPECT_EQ(F.determinant() < 0.0, c == 1);
     const Mat34 f = forces(e, x, lambda, mu);
@@ -121,14 +110,14 @@ TEST(Corotational, RigidlyRotatedElementHasNoForceAtAnyAngle) {
   std::mt19937 rng(5);
   for (int trial = 0; trial < 20; ++trial) {
     const Mat3 Q = test::randomRotation(rng);
-    const Mat34 x = (Q * e.X).colwise() + Vec3(0.3, -1.0, 2.0);
+    const Mat34 x = (Q * e.rest).colwise() + Vec3(0.3, -1.0, 2.0);
     EXPECT_LT(forces(e, x, lambda, mu).norm(), 1e-12 * scale) << trial;
     EXPECT_LT(energy(e, x, lambda, mu), 1e-20 * scale * 0.1);
   }
   // The plain linear element (no rotation) is not invariant: 90 degrees about z gives a
   // force of the order of the stiffness; the corotational one none.
   const Mat3 Rz = Eigen::AngleAxisd(M_PI / 2, Vec3::UnitZ()).toRotationMatrix();
-  const Mat34 x = Rz * e.X;
+  const Mat34 x = Rz * e.rest;
   const Mat3 F = kernels::edgeMatrix(x.col(0), x.col(1), x.col(2), x.col(3)) * e.dmInv;
   const Mat3 lin = kernels::elasticStress(F + F.transpose() - 2.0 * Mat3::Identity(), lambda, mu);
   EXPECT_GT(kernels::nodalForces(Mat3::Identity(), lin, e.dmInv, e.vol).norm(), 0.1 * scale);
@@ -144,7 +133,7 @@ TEST(Corotational, AgreesWithStVenantKirchhoffAtSmallStrain) {
   std::mt19937 rng(21);
   for (int trial = 0; trial < 10; ++trial) {
     const Mat3 Q = test::randomRotation(rng);
-    const Mat34 x = Q * (Mat3::Identity() + 1e-4 * Mat3::Random()) * e.X;
+    const Mat34 x = Q * (Mat3::Identity() + 1e-4 * Mat3::Random()) * e.rest;
     const Mat3 F = kernels::edgeMatrix(x.col(0), x.col(1), x.col(2), x.col(3)) * e.dmInv;
     const Mat34 stvk = kernels::nodalForces(
         F, kernels::elasticStress(kernels::greenStrain(F), lambda, mu), e.dmInv, e.vol);

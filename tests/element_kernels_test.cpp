@@ -13,30 +13,20 @@ namespace {
 
 using kernels::edgeMatrix;
 
-struct Element {
-  Mat34 rest;
-  Mat3 dmInv;
-  double vol;
-};
+using Element = test::RestTet;
 
 // A random, reasonably shaped rest tetrahedron (quality bounded away from 0).
 Element randomElement(std::mt19937& rng) {
   std::uniform_real_distribution<double> u(-0.3, 0.3);
-  Element el;
-  Mat34 base;
+  Mat34 base, rest;
   base << 0, 1, 0, 0,  //
       0, 0, 1, 0,      //
       0, 0, 0, 1;
   for (int k = 0; k < 4; ++k)
-    for (int a = 0; a < 3; ++a) el.rest(a, k) = 0.1 * (base(a, k) + u(rng));
-  Mat3 dm = edgeMatrix(el.rest.col(0), el.rest.col(1), el.rest.col(2), el.rest.col(3));
-  if (dm.determinant() < 0) {
-    el.rest.col(1).swap(el.rest.col(2));
-    dm = edgeMatrix(el.rest.col(0), el.rest.col(1), el.rest.col(2), el.rest.col(3));
-  }
-  el.dmInv = dm.inverse();
-  el.vol = dm.determinant() / 6.0;
-  return el;
+    for (int a = 0; a < 3; ++a) rest(a, k) = 0.1 * (base(a, k) + u(rng));
+  if (edgeMatrix(rest.col(0), rest.col(1), rest.col(2), rest.col(3)).determinant() < 0)
+    rest.col(1).swap(rest.col(2));
+  return test::restTetOf(rest);
 }
 
 Mat3 gradientOf(const Element& el, const Mat34& x) {

@@ -20,11 +20,7 @@ Material soft(double E = 1e5, double nu = 0.3, double psi = 0.0) {
   return materialFromYoung(1000.0, E, nu, 0.0, psi);
 }
 
-BodyDef bodyWith(const Material& m) {
-  BodyDef d = defaultBodyDef();
-  d.material = m;
-  return d;
-}
+using test::bodyWith;
 
 // Nodes that lie on no boundary face.
 std::vector<int> interiorNodes(const FemBody& b) {

@@ -23,13 +23,14 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "support/scratch_dir.h"
+#include "support/tools.h"
 
 namespace bf::scene {
 namespace {
 
 namespace fs = std::filesystem;
 
-bool haveGmsh() { return std::system("command -v gmsh > /dev/null 2>&1") == 0; }
+using test::haveGmsh;
 
 std::string errorOf(const std::function<void()>& f) {
   try {

@@ -21,11 +21,7 @@ Material damped(double E, double nu, double phi, double psi, double rho = 1000.0
   return materialFromYoung(rho, E, nu, phi, psi);
 }
 
-BodyDef bodyWith(const Material& m) {
-  BodyDef d = defaultBodyDef();
-  d.material = m;
-  return d;
-}
+using test::bodyWith;
 
 WorldDef implicitWorld(double h, int newton = 1) {
   WorldDef wd = defaultWorldDef();

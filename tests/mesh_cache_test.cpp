@@ -13,13 +13,14 @@
 
 #include "bullet_fracture/error.h"
 #include "support/scratch_dir.h"
+#include "support/tools.h"
 
 namespace bf::scene {
 namespace {
 
 namespace fs = std::filesystem;
 
-bool haveGmsh() { return std::system("command -v gmsh > /dev/null 2>&1") == 0; }
+using test::haveGmsh;
 
 class MeshCacheTest : public ::testing::Test {
  protected:

@@ -27,7 +27,6 @@ namespace bf::render {
 namespace {
 
 namespace fs = std::filesystem;
-constexpr double kPi = 3.14159265358979323846;
 
 // An axis-aligned cube of edge `edge` centred at `centre`, outward-wound, 12 triangles;
 // `frontCrack` flags the two triangles of the +z face as crack faces.

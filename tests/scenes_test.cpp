@@ -19,6 +19,7 @@
 #include "scene/scene.h"
 #include "support/scratch_dir.h"
 #include "support/long_run.h"
+#include "support/tools.h"
 
 namespace bf::scene {
 namespace {
@@ -35,7 +36,7 @@ std::vector<std::string> shippedScenes() {
   return names;
 }
 
-bool haveGmsh() { return std::system("command -v gmsh > /dev/null 2>&1") == 0; }
+using test::haveGmsh;
 
 // A scene that needs a tool or package this machine lacks is skipped, not failed: the
 // loader's error names what is missing.

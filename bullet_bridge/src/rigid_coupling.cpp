@@ -21,7 +21,6 @@ using bf::Vec3;
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 // Damping ratio of a contact spring whose bounce keeps the fraction e of the approach speed.
 double dampingRatio(double e) {

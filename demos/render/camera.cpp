@@ -6,12 +6,12 @@
 #include <Eigen/Geometry>
 
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/types.h"
 
 namespace bf::render {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 double radians(double deg) { return deg * kPi / 180.0; }
 

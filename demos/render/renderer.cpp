@@ -12,6 +12,7 @@
 #include <Eigen/Geometry>
 
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/types.h"
 #include "render/tessellate.h"
 
 #if defined(__SANITIZE_ADDRESS__)
@@ -79,7 +80,7 @@ void groundVertices(const GroundPlane& g, const Camera& c, const Palette& pal,
   const Eigen::Vector3d origin = g.height * n;  // the plane's point nearest the world origin
   // Half the view's height at the target: fixed by the camera, so fixed for a whole run.
   const double radius =
-      (c.target - c.eye).norm() * std::tan(0.5 * c.fovDeg * 3.14159265358979323846 / 180.0);
+      (c.target - c.eye).norm() * std::tan(0.5 * c.fovDeg * kPi / 180.0);
   const double s = checkerSize(radius);
   const int half = static_cast<int>(std::ceil(8.0 * radius / s));
   const Eigen::Vector3d foot = c.target - (n.dot(c.target) - g.height) * n;

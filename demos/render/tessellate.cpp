@@ -4,11 +4,12 @@
 
 #include <Eigen/Geometry>
 
+#include "bullet_fracture/types.h"
+
 namespace bf::render {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 // A point of a profile revolved around the local y axis: radius, height, and the normal's
 // radial and y components.

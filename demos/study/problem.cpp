@@ -9,7 +9,6 @@ namespace bf::study {
 
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
 
 // Bar.
 constexpr double kBarLength = 1.0, kBarWidth = 0.05, kBarYoung = 1e6, kBarPoisson = 0.3,

@@ -5,8 +5,10 @@
 #include <random>
 
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 
 #include "bullet_fracture/body_def.h"
+#include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "bullet_fracture/types.h"
@@ -33,6 +35,30 @@ inline TetMesh irregularBox(const Vec3& size, const std::array<int, 3>& cells, d
     }
   }
   return m;
+}
+
+/// A rest tetrahedron: its corners (3 x 4, metres), Dm^-1 (3 x 3, 1/m) and volume (m^3).
+struct RestTet {
+  Mat34 rest;
+  Mat3 dmInv;
+  double vol;
+};
+
+/// The rest data of a tetrahedron with corners `rest` (3 x 4, metres), positively oriented.
+inline RestTet restTetOf(const Mat34& rest) {
+  RestTet t;
+  t.rest = rest;
+  const Mat3 dm = kernels::edgeMatrix(rest.col(0), rest.col(1), rest.col(2), rest.col(3));
+  t.dmInv = dm.inverse();
+  t.vol = dm.determinant() / 6.0;
+  return t;
+}
+
+/// A default body (defaultBodyDef()) of material `m`.
+inline BodyDef bodyWith(const Material& m) {
+  BodyDef d = defaultBodyDef();
+  d.material = m;
+  return d;
 }
 
 /// FNV-1a 64 over raw bytes, chained through `h`: equal hashes of a state mean bit-identical.

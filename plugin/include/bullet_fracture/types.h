@@ -17,6 +17,9 @@ using Points = Eigen::Matrix<double, 3, Eigen::Dynamic>;  ///< points as columns
 using Tet = std::array<std::int32_t, 4>;      ///< the four node indices of a tetrahedron
 using Tri = std::array<std::int32_t, 3>;      ///< the three node indices of a triangle
 
+/// pi, to double precision (std::numbers::pi is C++20)
+inline constexpr double kPi = 3.14159265358979323846;
+
 /// True if every coefficient is finite. Unlike Eigen's allFinite() it does no arithmetic on
 /// the values, so an infinity does not raise an invalid-operation trap (inf - inf).
 template <typename Derived>
