@@ -46,6 +46,16 @@ struct TriangleCollector : btTriangleCallback {
   }
 };
 
+using Mat36 = Eigen::Matrix<double, 3, 6>;
+
+// The velocity of a point at `arm` from a rigid body's centre of mass: J (v, w) = v + w x arm.
+Mat36 pointMap(const Vec3& arm) {
+  Mat36 j;
+  j.leftCols<3>().setIdentity();
+  j.rightCols<3>() << 0, arm[2], -arm[1], -arm[2], 0, arm[0], arm[1], -arm[0], 0;
+  return j;
+}
+
 void aabbUnion(btVector3& lo, btVector3& hi, const btVector3& lo2, const btVector3& hi2) {
   lo.setMin(lo2);
   hi.setMax(hi2);
@@ -60,6 +70,8 @@ RigidCoupling::~RigidCoupling() = default;
 
 void RigidCoupling::forget(const FractureBody* body) {
   broadphase_.erase(body);
+  explicitStep_.erase(body);
+  implicit_.clear();
   for (auto it = anchors_.begin(); it != anchors_.end();)
     it = std::get<0>(it->first) == body ? anchors_.erase(it) : std::next(it);
   candidates_.clear();
@@ -79,6 +91,7 @@ void RigidCoupling::remapNodes(const FractureBody* body, const std::vector<std::
   }
   anchors_ = std::move(kept);
   candidates_.clear();
+  implicit_.clear();
 }
 
 int RigidCoupling::proxyFor(const btCollisionObject* object, double dt) {
@@ -236,8 +249,17 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   faces_.clear();
   faceProbes_.clear();
   tris_.clear();
+  implicit_.clear();
   bodies_.clear();
-  for (const auto& b : bodies) bodies_.push_back(b.get());
+  for (const auto& b : bodies) {
+    bodies_.push_back(b.get());
+    if (implicitMode()) {
+      // The longest explicit substep the body has needed: fracture only shortens it, and a
+      // spring stiffened under an existing depth would make energy (see beforeSubstep).
+      double& step = explicitStep_[b.get()];
+      step = std::max(step, def_.integrator.safety * b->fem().stableTimeStep(nullptr));
+    }
+  }
   hadForces_.assign(bodies_.size(), 0);
   const double margin = def_.contact.margin;
   const double fall = gravity.norm() * dt * dt;
@@ -424,6 +446,14 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
   hStiffness_ = std::max(hStiffness_, h);
   const double kappa = def_.contact.stiffness * 4.0 / (hStiffness_ * hStiffness_);
   const double kinetic = def_.contact.kineticRatio;
+  const bool implicit = implicitMode();
+  if (implicit) {
+    implicit_.clear();
+    for (FractureBody* b : bodies_) {
+      b->fem().externalJacobian().clear();
+      b->fem().externalRigidLinks().clear();
+    }
+  }
   active_ = 0;
   for (Candidate& c : candidates_) {
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
@@ -436,6 +466,10 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
       continue;
     }
     ++active_;
+    if (implicit) {
+      implicitNode(c, p, n, d, kinetic);
+      continue;
+    }
     const double mNode = fem.nodes().mass[c.node];
     const Vec3 arm = x - p.x;
     const double mEff = mNode / (1.0 + mNode * inverseMassAt(p, arm, n) * std::max(1, p.share));
@@ -484,18 +518,247 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     if (!(n.dot(centre - a) > 0.0)) continue;
     FaceHit hit;
     if (prim.probes.empty()) {
-      if (faceHit(c, centre + toWorld * support(prim, toWorld.transpose() * (-n)), hit))
-        faceForce(c, p, hit, kappa, kinetic);
+      if (faceHit(c, centre + toWorld * support(prim, toWorld.transpose() * (-n)), hit)) {
+        if (implicit) implicitFace(c, p, hit, kinetic);
+        else faceForce(c, p, hit, kappa, kinetic);
+      }
       continue;
     }
     for (int k = c.probeBegin; k < c.probeEnd; ++k) {
       const Vec3& probe = prim.probes[static_cast<std::size_t>(faceProbes_[static_cast<std::size_t>(k)])];
-      if (faceHit(c, centre + toWorld * probe, hit)) faceForce(c, p, hit, kappa, kinetic);
+      if (faceHit(c, centre + toWorld * probe, hit)) {
+        if (implicit) implicitFace(c, p, hit, kinetic);
+        else faceForce(c, p, hit, kappa, kinetic);
+      }
     }
+  }
+  if (implicit) writeImplicit(h);
+}
+
+double RigidCoupling::implicitKappa(const FractureBody* body) const {
+  const auto it = explicitStep_.find(body);
+  const double step = it != explicitStep_.end() && it->second > 0.0 ? it->second : 0.0;
+  if (!(step > 0.0 && std::isfinite(step))) return def_.contact.stiffness * 4.0 / (hStiffness_ * hStiffness_);
+  return def_.contact.stiffness * 4.0 / (step * step);
+}
+
+void RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d, double kinetic) {
+  const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
+  const bf::FemBody& fem = body->fem();
+  const Vec3 x = fem.nodes().positions.col(c.node);
+  const Vec3 vNode = fem.nodes().velocities.col(c.node);
+  const double mNode = fem.nodes().mass[c.node];
+  const Vec3 arm = x - p.x;
+  // The spring the explicit coupling would use at the body's explicit substep (the node side
+  // is implicit now, so the FEM substep does not limit it; the rigid body's end velocity is
+  // predicted implicitly too, see writeImplicit), damped for the pair's reduced mass.
+  const double k = implicitKappa(body) * mNode / (1.0 + mNode * inverseMassAt(p, arm, n) * std::max(1, p.share));
+  const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, n));
+  const double damp = 2.0 * c.zeta * std::sqrt(k * mRed);
+  const Vec3 vr0 = p.v + p.w.cross(arm);
+  const Vec3 vRel = vNode - vr0;
+  const double vn = vRel.dot(n);
+  const double push = -k * d - damp * vn;
+  const double fn = std::max(0.0, push);
+  const bf::Mat3 nn = n * n.transpose();
+  ImplicitContact ic;
+  ic.body = c.body;
+  ic.proxy = c.proxy;
+  ic.count = 1;
+  ic.nodes = {c.node, c.node, c.node};
+  ic.arm = arm;
+  if (push > 0.0) {
+    ic.k = k * nn;
+    ic.c = damp * nn;
+  }
+  Vec3 f = fn * n;
+  if (c.mu > 0.0) {
+    // The stick spring of the explicit coupling; while it sticks it is implicit too.
+    if (!c.anchored) {
+      c.anchor = p.r.transpose() * arm;
+      c.anchored = true;
+    }
+    const Vec3 s = x - (p.x + p.r * c.anchor);
+    const Vec3 st = s - s.dot(n) * n;
+    const Vec3 vt = vRel - vn * n;
+    Vec3 ft = -k * st - damp * vt;
+    const double limit = c.mu * fn;
+    if (ft.norm() > limit) {
+      const double len = ft.norm();
+      ft *= kinetic * limit / len;
+      c.anchor = p.r.transpose() * (x + ft / k - p.x);
+    } else {
+      const bf::Mat3 tangent = bf::Mat3::Identity() - nn;
+      ic.k += k * tangent;
+      ic.c += damp * tangent;
+    }
+    f += ft;
+  }
+  if (f.isZero(0.0) && ic.k.isZero(0.0)) return;
+  ic.f0 = f;
+  ic.vr0 = vr0;
+  ic.vbar0 = vNode;
+  ++p.touching;
+  implicit_.push_back(ic);
+}
+
+void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic) {
+  const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
+  const bf::FemBody& fem = body->fem();
+  double mNode = std::numeric_limits<double>::infinity();
+  Vec3 vFace = Vec3::Zero();
+  for (int i = 0; i < 3; ++i) {
+    mNode = std::min(mNode, fem.nodes().mass[c.nodes[i]]);
+    vFace += hit.weights[i] * fem.nodes().velocities.col(c.nodes[i]);
+  }
+  const Vec3 arm = hit.point - p.x;
+  const double k = implicitKappa(body) * mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal) * std::max(1, p.share));
+  const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal));
+  const double damp = 2.0 * c.zeta * std::sqrt(k * mRed);
+  const Vec3 vr0 = p.v + p.w.cross(arm);
+  const Vec3 vRel = vr0 - vFace;  // rigid point relative to the face
+  const double vn = vRel.dot(hit.normal);
+  const double push = k * hit.depth - damp * vn;
+  if (!(push > 0.0)) return;
+  const double fn = hit.fade * push;
+  const bf::Mat3 nn = hit.normal * hit.normal.transpose();
+  ImplicitContact ic;
+  ic.body = c.body;
+  ic.proxy = c.proxy;
+  ic.count = 3;
+  ic.nodes = c.nodes;
+  ic.weights = hit.weights;
+  ic.arm = arm;
+  ic.k = (hit.fade * k) * nn;
+  ic.c = (hit.fade * damp) * nn;
+  Vec3 f = fn * hit.normal;  // on the rigid body
+  if (c.mu > 0.0) {
+    const Vec3 vt = vRel - vn * hit.normal;
+    const double speed = vt.norm();
+    const double limit = kinetic * c.mu * fn;
+    if (speed > 0.0) f -= std::min(limit, damp * speed) / speed * vt;
+    if (damp * speed < limit) ic.c += damp * (bf::Mat3::Identity() - nn);  // viscous, not saturated
+  }
+  ic.f0 = -f;
+  ic.vr0 = vr0;
+  ic.vbar0 = vFace;
+  ++p.touching;
+  ++active_;
+  implicit_.push_back(ic);
+}
+
+void RigidCoupling::writeImplicit(double h) {
+  using Mat66 = Eigen::Matrix<double, 6, 6>;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  // A contact's force on its nodes at the end of the substep, u = vbar - vr the relative
+  // velocity, B = h k + c:  F = f0 - k h u1 - c (u1 - u0) = e - B u1, e = f0 + c u0.
+  // A dynamic rigid body touching one FEM body is eliminated from that body's system
+  // (FemBody::externalRigidLinks): with vr1 = vr0 + J dV, its backward-Euler equation
+  //   (M + h sum J^T B J) dV = h sum J^T (B (vbar1 - vr0) - e) + h M g
+  // gives dV = S^-1 U^T v1 + dv0, S = M + h sum J^T B J, U_i = h sum_c w_ic B_c J_c. Other
+  // rigid bodies (static, kinematic, or touching several FEM bodies) keep their velocity
+  // within the substep and take the reaction afterwards.
+  linkOf_.assign(proxies_.size(), -1);
+  linkBody_.assign(proxies_.size(), -2);
+  for (const ImplicitContact& ic : implicit_) {
+    const auto pi = static_cast<std::size_t>(ic.proxy);
+    if (!proxies_[pi].dynamic) continue;
+    linkBody_[pi] = linkBody_[pi] == -2 || linkBody_[pi] == ic.body ? ic.body : -1;
+  }
+  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
+    if (linkBody_[pi] < 0) continue;
+    const Proxy& p = proxies_[pi];
+    Mat66 hj = Mat66::Zero();  // h sum J^T B J
+    Vec6 rhs = Vec6::Zero();   // h sum J^T (-B vr0 - e)
+    for (const ImplicitContact& ic : implicit_) {
+      if (ic.proxy != static_cast<int>(pi)) continue;
+      const Mat36 j = pointMap(ic.arm);
+      const bf::Mat3 bm = h * ic.k + ic.c;
+      hj.noalias() += h * (j.transpose() * bm * j);
+      rhs.noalias() += h * (j.transpose() * (-bm * ic.vr0 - (ic.f0 + ic.c * (ic.vbar0 - ic.vr0))));
+    }
+    Mat66 minv = Mat66::Zero();
+    minv.topLeftCorner<3, 3>() = p.invMass * bf::Mat3::Identity();
+    minv.bottomRightCorner<3, 3>() = p.r * p.invInertiaLocal.asDiagonal() * p.r.transpose();
+    // S^-1 = (I + M^-1 hJ)^-1 M^-1, which also serves a body with an infinite inertia.
+    const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
+    bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
+    std::vector<bf::ExternalRigidLink>& links = fem.externalRigidLinks();
+    links.emplace_back();
+    bf::ExternalRigidLink& link = links.back();
+    Mat66 sInv = lu.solve(minv);
+    link.sInverse = 0.5 * (sInv + sInv.transpose());
+    Vec6 grav = Vec6::Zero();
+    grav.head<3>() = h * p.gravity;
+    link.dv0 = link.sInverse * rhs + lu.solve(grav);
+    linkOf_[pi] = static_cast<int>(links.size()) - 1;
+    // U, one block per node (first appearance order: deterministic).
+    if (slot_.size() < static_cast<std::size_t>(fem.nodeCount())) slot_.resize(static_cast<std::size_t>(fem.nodeCount()), -1);
+    for (const ImplicitContact& ic : implicit_) {
+      if (ic.proxy != static_cast<int>(pi)) continue;
+      const Mat36 bj = h * ((h * ic.k + ic.c) * pointMap(ic.arm));
+      for (int i = 0; i < ic.count; ++i) {
+        const auto node = ic.nodes[static_cast<std::size_t>(i)];
+        std::int32_t& sl = slot_[static_cast<std::size_t>(node)];
+        if (sl < 0) {
+          sl = static_cast<std::int32_t>(link.nodes.size());
+          link.nodes.push_back(node);
+          link.u.push_back(Mat36::Zero());
+        }
+        link.u[static_cast<std::size_t>(sl)] += ic.weights[i] * bj;
+      }
+    }
+    for (std::int32_t node : link.nodes) slot_[static_cast<std::size_t>(node)] = -1;
+  }
+  for (ImplicitContact& ic : implicit_) {
+    // Written force f0 + k h vr0 with the blocks (k, c): F = that - k h vbar1 - c (vbar1 - vbar0)
+    // is e - B (vbar1 - vr0); the link adds B J dV.
+    ic.g = ic.f0 + h * (ic.k * ic.vr0);
+    bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
+    bf::Points& ext = fem.externalForces();
+    std::vector<bf::ExternalJacobianBlock>& jac = fem.externalJacobian();
+    for (int i = 0; i < ic.count; ++i) {
+      ext.col(ic.nodes[static_cast<std::size_t>(i)]) += ic.weights[i] * ic.g;
+      for (int j = 0; j < ic.count; ++j) {
+        const double w = ic.weights[i] * ic.weights[j];
+        jac.push_back({ic.nodes[static_cast<std::size_t>(i)], ic.nodes[static_cast<std::size_t>(j)], w * ic.k,
+                       w * ic.c});
+      }
+    }
+    hadForces_[static_cast<std::size_t>(ic.body)] = 1;
   }
 }
 
 void RigidCoupling::afterSubstep(bf::World&, double, double h) {
+  // Implicit: the rigid bodies take the reaction to the contact forces the FEM's substep
+  // ended with (equal and opposite: momentum is exchanged exactly).
+  if (!implicit_.empty()) {
+    // The eliminated rigid bodies' velocity changes at the FEM's end state.
+    linkDv_.assign(proxies_.size(), Eigen::Matrix<double, 6, 1>::Zero());
+    for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
+      if (linkOf_[pi] < 0) continue;
+      const bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
+      const bf::ExternalRigidLink& link =
+          fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])];
+      Eigen::Matrix<double, 6, 1> t = Eigen::Matrix<double, 6, 1>::Zero();
+      for (std::size_t j = 0; j < link.nodes.size(); ++j)
+        t.noalias() += link.u[j].transpose() * fem.nodes().velocities.col(link.nodes[j]);
+      linkDv_[pi] = link.sInverse * t + link.dv0;
+    }
+  }
+  for (const ImplicitContact& ic : implicit_) {
+    const bf::Points& v = bodies_[static_cast<std::size_t>(ic.body)]->fem().nodes().velocities;
+    Vec3 vbar = Vec3::Zero();
+    for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * v.col(ic.nodes[static_cast<std::size_t>(i)]);
+    const auto pi = static_cast<std::size_t>(ic.proxy);
+    Vec3 vr1 = ic.vr0;
+    if (linkOf_[pi] >= 0) vr1 += pointMap(ic.arm) * linkDv_[pi];
+    const Vec3 f = ic.f0 + ic.c * (ic.vbar0 - ic.vr0) - (h * ic.k + ic.c) * (vbar - vr1);
+    Proxy& p = proxies_[pi];
+    p.force -= f;
+    p.torque -= ic.arm.cross(f);
+  }
+  implicit_.clear();
   for (Proxy& p : proxies_) {
     p.touching = 0;
     if (p.dynamic) {
@@ -541,11 +804,14 @@ void RigidCoupling::finish(double dt) {
       anchors_.emplace(AnchorKey{bodies_[static_cast<std::size_t>(c.body)], c.node,
                                  proxies_[static_cast<std::size_t>(c.proxy)].object},
                        c.anchor);
-  for (std::size_t bi = 0; bi < bodies_.size(); ++bi)
+  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
     if (hadForces_[bi]) {
       bodies_[bi]->fem().clearExternalForces();
       hadForces_[bi] = 0;
     }
+    bodies_[bi]->fem().externalJacobian().clear();
+    bodies_[bi]->fem().externalRigidLinks().clear();
+  }
 }
 
 BF_BULLET_END

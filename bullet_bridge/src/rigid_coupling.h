@@ -107,6 +107,35 @@ class RigidCoupling : public bf::SubstepListener {
   bool faceHit(const FaceCandidate& c, const bf::Vec3& point, FaceHit& hit) const;
   void faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa, double kinetic);
 
+  // Implicit integrator: a contact whose spring the FEM's backward-Euler substep takes
+  // implicitly (FemBody::externalJacobian). The force on the contact's nodes (total, shared
+  // out by `weights`) at the end of the substep is
+  //   g - k h vbar1 - c (vbar1 - vbar0),  g = f0 + k h vr1 + c (vr1 - vr0),
+  // vbar the weighted node velocity, vr the rigid body's velocity at the contact point: f0 at
+  // the start state, vr1 the rigid body's predicted (backward-Euler) end velocity there.
+  struct ImplicitContact {
+    int body = 0;
+    int proxy = 0;
+    int count = 1;                             // 1: a node, 3: a face
+    std::array<std::int32_t, 3> nodes{0, 0, 0};
+    bf::Vec3 weights{1, 0, 0};
+    bf::Vec3 arm{0, 0, 0};                     // contact point - rigid centre of mass, world, m
+    bf::Mat3 k = bf::Mat3::Zero();             // N/m
+    bf::Mat3 c = bf::Mat3::Zero();             // N s/m
+    bf::Vec3 f0{0, 0, 0}, g{0, 0, 0};          // N, on the nodes
+    bf::Vec3 vr0{0, 0, 0}, vbar0{0, 0, 0};     // m/s
+  };
+  bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
+  // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
+  // coupling's at the explicit substep the body would need (its longest seen).
+  double implicitKappa(const FractureBody* body) const;
+  void implicitNode(Candidate& c, Proxy& p, const bf::Vec3& n, double d, double kinetic);
+  void implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic);
+  // Predicts each dynamic rigid body's end velocity by backward Euler under its implicit
+  // contacts (the FEM nodes moving on at their start velocities), then writes the FEM's
+  // external forces and Jacobian blocks.
+  void writeImplicit(double h);
+
   using AnchorKey = std::tuple<const FractureBody*, std::int32_t, const btCollisionObject*>;
 
   // Smallest signed distance of world point x to proxy p (its state now); false if none.
@@ -129,6 +158,13 @@ class RigidCoupling : public bf::SubstepListener {
   std::vector<std::int32_t> scratchNodes_;
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
+  std::vector<ImplicitContact> implicit_;
+  // Implicit, per proxy: index of its FemBody::externalRigidLinks entry (-1 none), the body
+  // index it links to (-1 several, -2 none), its velocity change after the substep.
+  std::vector<int> linkOf_, linkBody_;
+  std::vector<Eigen::Matrix<double, 6, 1>> linkDv_;
+  std::vector<std::int32_t> slot_;  // per node: its block in the link being written, -1 none
+  std::map<const FractureBody*, double> explicitStep_;  // lookup only: longest explicit substep seen, s
   int active_ = 0;
   double hStiffness_ = 0.0;  // longest substep seen: sets the contact springs (see beforeSubstep)
 };

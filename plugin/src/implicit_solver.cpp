@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <map>
+#include <utility>
 
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
@@ -10,6 +12,7 @@
 #include <Eigen/SVD>
 
 #include "bullet_fracture/element_kernels.h"
+#include "bullet_fracture/error.h"
 #include "force_loop.h"
 #include "parallel.h"
 
@@ -157,6 +160,28 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       anyFixedOrGround_ = true;
     }
   }
+  // The adapters' implicit springs (FemBody::externalJacobian): h^2 K + h C per block, zero
+  // where a constrained node is involved.
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  extJ_.resize(ext.size());
+  for (std::size_t k = 0; k < ext.size(); ++k) {
+    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
+    if (fixed_[r] || fixed_[c]) {
+      extJ_[k].setZero();
+      continue;
+    }
+    extJ_[k] = h2 * ext[k].stiffness + h * ext[k].damping;
+    if (r == c) diag_[r] += extJ_[k];
+    anyFixedOrGround_ = true;  // the rigid translation is no longer an eigenvector
+  }
+  if (!b.externalRigid_.empty()) anyFixedOrGround_ = true;
+  // The eliminated rigid bodies' part of the diagonal blocks: -U_i S^-1 U_i^T (the blocks
+  // stay definite: they are diagonal blocks of the definite matrix).
+  for (const ExternalRigidLink& link : b.externalRigid_)
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) {
+      const auto i = static_cast<std::size_t>(link.nodes[j]);
+      if (!fixed_[i]) diag_[i] -= link.u[j] * link.sInverse * link.u[j].transpose();
+    }
   for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
     diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
   // The coarse space costs an assembly and a dense factorisation per Newton iteration; it is
@@ -187,6 +212,7 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   aggElements_ = b.rest_.tets.size();
   const int target = std::clamp(static_cast<int>(n / kNodesPerAggregate), 1, kMaxAggregates);
   aggregates_ = 1;
+  std::vector<long> cellOf(static_cast<std::size_t>(n), 0);
   if (target > 1 && n > 0) {
     const Vec3 lo = X.rowwise().minCoeff(), hi = X.rowwise().maxCoeff();
     const Vec3 ext = (hi - lo).cwiseMax(1e-12);
@@ -199,20 +225,27 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
       if (cells[0] * cells[1] * cells[2] <= 2 * target) break;
       edge *= 1.1;
     }
-    // Aggregate ids in order of first appearance over the nodes (deterministic).
-    std::vector<std::int32_t> id(static_cast<std::size_t>(cells[0] * cells[1] * cells[2]), -1);
-    int next = 0;
     for (Eigen::Index i = 0; i < n; ++i) {
       long c[3];
       for (int k = 0; k < 3; ++k) {
         const long m = cells[static_cast<std::size_t>(k)];
         c[k] = std::clamp(static_cast<long>(std::floor((X(k, i) - lo[k]) / ext[k] * static_cast<double>(m))), 0L, m - 1);
       }
-      const auto cell = static_cast<std::size_t>((c[2] * cells[1] + c[1]) * cells[0] + c[0]);
-      if (id[cell] < 0) id[cell] = next++;
-      aggregate_[static_cast<std::size_t>(i)] = id[cell];
+      cellOf[static_cast<std::size_t>(i)] = (c[2] * cells[1] + c[1]) * cells[0] + c[0];
     }
-    aggregates_ = next;
+  }
+  // An aggregate never spans two pieces: the rigid motion of a cell cut by a crack is not a
+  // motion of either side, while each piece's own rigid motions are the slow modes a free
+  // piece adds. Ids in order of first appearance over the nodes (deterministic).
+  {
+    std::map<std::pair<long, std::int32_t>, std::int32_t> id;
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto s = static_cast<std::size_t>(i);
+      const std::int32_t piece = b.incident_[s].empty() ? 0 : b.pieceOf_[static_cast<std::size_t>(b.incident_[s].front())];
+      const auto it = id.emplace(std::make_pair(cellOf[s], piece), static_cast<std::int32_t>(id.size())).first;
+      aggregate_[s] = it->second;
+    }
+    aggregates_ = std::max(1, static_cast<int>(id.size()));
   }
   const auto g = static_cast<std::size_t>(aggregates_);
   aggCentre_.resize(g);
@@ -291,6 +324,28 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     const Eigen::Index o = 6 * aggregate_[s];
     coarseA_.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
   }
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  for (std::size_t k = 0; k < ext.size() && k < extJ_.size(); ++k) {
+    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
+    if (fixed_[r] || fixed_[c]) continue;
+    coarseA_.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) += coarseZ_[r].transpose() * extJ_[k] * coarseZ_[c];
+  }
+  for (const ExternalRigidLink& link : b.externalRigid_) {  // - (Z^T U) S^-1 (Z^T U)^T
+    // Z^T U per aggregate the link touches (a handful), in order of first appearance.
+    linkAgg_.clear();
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) {
+      const auto i = static_cast<std::size_t>(link.nodes[j]);
+      if (fixed_[i]) continue;
+      std::size_t a = 0;
+      while (a < linkAgg_.size() && linkAgg_[a].first != aggregate_[i]) ++a;
+      if (a == linkAgg_.size()) linkAgg_.emplace_back(aggregate_[i], Mat66::Zero());
+      linkAgg_[a].second.noalias() += coarseZ_[i].transpose() * link.u[j];
+    }
+    for (const auto& [ra, zr] : linkAgg_) {
+      const Mat66 zs = zr * link.sInverse;
+      for (const auto& [ca, zc] : linkAgg_) coarseA_.block<6, 6>(6 * ra, 6 * ca).noalias() -= zs * zc.transpose();
+    }
+  }
   const Material& mat = b.material_;
   const double h = h_, h2 = h * h;
   const bool damped = b.damped_;
@@ -338,7 +393,12 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   // columns of Z are zero, so they add nothing to the preconditioner.
   for (Eigen::Index j = 0; j < coarseA_.rows(); ++j)
     if (coarseA_(j, j) == 0.0) coarseA_(j, j) = 1.0;
+  // Eigen's blocked factorisation runs its products on OpenMP threads of its own: as many as
+  // the body was given, not every core.
+  const int eigenThreads = Eigen::nbThreads();
+  Eigen::setNbThreads(std::max(1, threads_));
   coarseLlt_.compute(coarseA_);
+  Eigen::setNbThreads(eigenThreads);
   coarseActive_ = coarseLlt_.info() == Eigen::Success;
 }
 
@@ -488,6 +548,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
         nodeTail(static_cast<Eigen::Index>(plan.ownedNodes[q]));
     };
     ownerRegion(plan.threads, scatter, gather);
+    applyExternal(b, in, out);
     return;
   } else {
     // Products per element on threads, then per node in ascending element order with corner
@@ -515,6 +576,38 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
                 });
   }
   for (Eigen::Index i = 0; i < n; ++i) nodeTail(i);
+  applyExternal(b, in, out);
+}
+
+void ImplicitSolver::applyExternal(const FemBody& b, const double* in, double* out) const {
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  for (std::size_t k = 0; k < ext.size() && k < extJ_.size(); ++k) {
+    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
+    if (fixed_[r] || fixed_[c]) continue;
+    Eigen::Map<Vec3>(out + 3 * r) += extJ_[k] * Eigen::Map<const Vec3>(in + 3 * c);
+  }
+  // The eliminated rigid bodies: -U S^-1 U^T in (free nodes only).
+  for (const ExternalRigidLink& link : b.externalRigid_) {
+    Vec6 t = Vec6::Zero();
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) {
+      const auto i = static_cast<std::size_t>(link.nodes[j]);
+      if (!fixed_[i]) t.noalias() += link.u[j].transpose() * Eigen::Map<const Vec3>(in + 3 * i);
+    }
+    const Vec6 s = link.sInverse * t;
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) {
+      const auto i = static_cast<std::size_t>(link.nodes[j]);
+      if (!fixed_[i]) Eigen::Map<Vec3>(out + 3 * i) -= link.u[j] * s;
+    }
+  }
+}
+
+void ImplicitSolver::addRigidLinkForces(const FemBody& b, const Points& v, double h, Points& f) const {
+  for (const ExternalRigidLink& link : b.externalRigid_) {
+    Vec6 t = Vec6::Zero();
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) t.noalias() += link.u[j].transpose() * v.col(link.nodes[j]);
+    const Vec6 dV = link.sInverse * t + link.dv0;
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) f.col(link.nodes[j]) += (link.u[j] * dV) / h;
+  }
 }
 
 void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* out) {
@@ -757,6 +850,17 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     }
   }
 
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  for (const ExternalJacobianBlock& blk : ext)
+    if (blk.row < 0 || blk.row >= n || blk.col < 0 || blk.col >= n)
+      throw Error("FemBody::externalJacobian: a block names a node out of range");
+  for (const ExternalRigidLink& link : b.externalRigid_) {
+    if (link.u.size() != link.nodes.size())
+      throw Error("FemBody::externalRigidLinks: one block of u per listed node");
+    for (std::int32_t i : link.nodes)
+      if (i < 0 || i >= n) throw Error("FemBody::externalRigidLinks: a node out of range");
+  }
+
   ImplicitStats& stats = b.implicitStats_;
   ++stats.substeps;
   std::fill(contact_.begin(), contact_.end(), 0);
@@ -784,11 +888,19 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     if (ctx.gravity != Vec3::Zero()) force_.noalias() += ctx.gravity * m.transpose();
     if (b.externalActive_) force_.leftCols(b.external_.cols()) += b.external_;
     if (b.contactActive_) force_.leftCols(b.contact_.cols()) += b.contact_;
+    // The implicit springs at this iterate (at iteration 0, x = x0 and v = v0: no change).
+    if (it > 0)
+      for (const ExternalJacobianBlock& blk : ext)
+        force_.col(blk.row) -= blk.stiffness * (x.col(blk.col) - x0_.col(blk.col)) +
+                               blk.damping * (v.col(blk.col) - v0_.col(blk.col));
+    addRigidLinkForces(b, v, h, force_);
     force_ += friction_;
     if (ground) addGroundNormal(b, *ctx.ground, it == 0 ? q_ : x, force_.data());
     if (it == 0) {
       prepare(b, h, ctx, b.driven_, true);
       elasticTimes(b, v0_.data(), r_.data());  // h^2 K v0
+      for (const ExternalJacobianBlock& blk : ext)  // and the implicit springs' h^2 K v0
+        r_.col(blk.row) += (h * h) * (blk.stiffness * v0_.col(blk.col));
       rhs_ = h * force_ - r_;
     } else {
       rhs_ = h * force_ - (v - v0_) * m.asDiagonal();  // -r = h f - M (v - v0)

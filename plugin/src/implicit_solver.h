@@ -28,6 +28,7 @@
 // left out (it is not symmetric), which again only slows Newton, never changes its answer.
 
 #include <cstdint>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -89,6 +90,11 @@ class ImplicitSolver {
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
+  // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian).
+  void applyExternal(const FemBody& b, const double* in, double* out) const;
+  // f += U_i dV / h of the eliminated rigid bodies at node velocities v (FemBody::externalRigidLinks).
+  void addRigidLinkForces(const FemBody& b, const Points& v, double h, Points& f) const;
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
   void internalForces(FemBody& b, const ForceContext& ctx, double* f);
   void addGroundNormal(const FemBody& b, const GroundDef& g, const Points& x, double* f);
   void prepareCoarse(const FemBody& b);
@@ -110,6 +116,10 @@ class ImplicitSolver {
   std::vector<std::uint8_t> guarded_;
   // Per node.
   std::vector<Mat3> diag_, diagInv_;
+  std::vector<std::pair<std::int32_t, Eigen::Matrix<double, 6, 6>>,
+              Eigen::aligned_allocator<std::pair<std::int32_t, Eigen::Matrix<double, 6, 6>>>>
+      linkAgg_;  // prepareCoarse's scratch: Z^T U of one rigid link per aggregate
+  std::vector<Mat3> extJ_;  // h^2 K + h C per FemBody::externalJacobian block (0: constrained), kg
   std::vector<double> groundCoef_;  // m (h^2 k + h c) where the ground spring acts, else 0, kg
   std::vector<std::uint8_t> fixed_;  // 1: velocity prescribed, row and column projected out
   // 1: the ground spring acts on this node for the rest of the substep (it was below the

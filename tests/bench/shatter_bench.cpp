@@ -15,6 +15,7 @@
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 
 #include "bullet_fracture/bullet/fracture_system.h"
@@ -40,6 +41,8 @@ void BM_ShatterFrame(benchmark::State& state) {
     sd.integrator.safety = 0.5;  // as the scene
     sd.threads = threads;
     if (implicit) sd.integrator.type = bf::IntegratorType::Implicit;
+    if (std::getenv("BF_NO_FEMCONTACT")) sd.femContact.enabled = false;
+    if (std::getenv("BF_NO_SHARDS")) sd.shards.enabled = false;
     bf::bullet::FractureSystem system(scene.world, sd);
     bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
     bf::Material m = bf::materialPreset("glass_soft");
@@ -72,12 +75,23 @@ void BM_ShatterFrame(benchmark::State& state) {
     for (int f = 0; f < kFrames; ++f) {
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
+      const bf::ImplicitStats is0 = slab.fem().implicitStats();
       scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, sub);
       // Progress on stderr: a frame can take seconds.
-      std::fprintf(stderr, "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards\n", f + 1,
-                   1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
+      const bf::ImplicitStats& is = slab.fem().implicitStats();
+      std::fprintf(stderr,
+                   "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "
+                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J, elastic %.3g J\n",
+                   f + 1, 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
-                   system.rigidShardCount());
+                   system.rigidShardCount(), static_cast<double>(ball->getCenterOfMassPosition().y()),
+                   static_cast<double>(ball->getLinearVelocity().y()),
+                   is.newtonIterations > is0.newtonIterations
+                       ? static_cast<double>(is.cgIterations - is0.cgIterations) /
+                             static_cast<double>(is.newtonIterations - is0.newtonIterations)
+                       : 0.0,
+                   is.cgUnconverged - is0.cgUnconverged, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
+                   slab.fem().elasticEnergy());
     }
     const auto t1 = std::chrono::steady_clock::now();
     state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count() / kFrames);

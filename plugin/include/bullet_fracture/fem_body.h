@@ -85,6 +85,32 @@ struct ExtractedPiece {
 };
 
 /// Running totals of a body's implicit (backward Euler) substeps.
+/// One block of the linear dependence of the external forces on the state at the end of an
+/// implicit substep (an adapter's penalty contact taken implicitly): the force on node `row`
+/// changes by -stiffness (x1 - x0) - damping (v1 - v0) of node `col`, x0, v0 the positions
+/// (m) and velocities (m/s) at the start of the substep, x1, v1 at its end.
+struct ExternalJacobianBlock {
+  std::int32_t row = 0;           ///< node the force acts on
+  std::int32_t col = 0;           ///< node whose motion changes it
+  Mat3 stiffness = Mat3::Zero();  ///< N/m
+  Mat3 damping = Mat3::Zero();    ///< N s/m
+};
+
+/// A rigid body whose velocity change over an implicit substep is eliminated from the
+/// backward-Euler system (an adapter's rigid body in stiff penalty contact: it and the body
+/// are then integrated together instead of one after the other). Its change of velocity
+/// dV = (dv, dw) (m/s, rad/s) over the substep is dV = sInverse U^T v1 + dv0, U the 3 x 6
+/// blocks `u` of the listed nodes (kg, kg m), v1 the nodes' end velocities; node i's
+/// external force gains U_i dV / h. The Newton matrix gains -U sInverse U^T, so sInverse must
+/// make the whole system definite (it does when it is the Schur complement of the rigid
+/// body's mass plus its contact springs, as written by the adapter).
+struct ExternalRigidLink {
+  Eigen::Matrix<double, 6, 6> sInverse = Eigen::Matrix<double, 6, 6>::Zero();  ///< 1/kg, 1/(kg m^2)
+  Eigen::Matrix<double, 6, 1> dv0 = Eigen::Matrix<double, 6, 1>::Zero();        ///< m/s, rad/s
+  std::vector<std::int32_t> nodes;                                              ///< rows of U
+  std::vector<Eigen::Matrix<double, 3, 6>> u;  ///< U's block per listed node, kg (linear), kg m (angular)
+};
+
 struct ImplicitStats {
   long substeps = 0;           ///< implicit substeps taken
   long newtonIterations = 0;   ///< Newton iterations (one linear solve each)
@@ -216,6 +242,23 @@ class FemBody {
   bool hasExternalForces() const { return externalActive_; }
   /// Sets every external force to zero (keeps the buffer).
   void clearExternalForces();
+  /// Implicit integrator only (the explicit one ignores it): blocks of the Jacobian of
+  /// externalForces() with respect to the end state of the substep, so that an adapter's
+  /// penalty springs are integrated by backward Euler with the body instead of explicitly.
+  /// The substep takes node i's external force at its end as externalForces().col(i) minus
+  /// the sum over the blocks with row i of stiffness (x1 - x0) + damping (v1 - v0) of node
+  /// col, and its Newton matrix gains h^2 stiffness + h damping. The blocks must make a
+  /// symmetric positive semi-definite matrix (write (i, j) and (j, i) alike); several blocks
+  /// for one pair add. Rows or columns of nodes a constraint drives are ignored. The adapter
+  /// writes them before a substep and clears them; they refer to the node numbering of that
+  /// substep.
+  std::vector<ExternalJacobianBlock>& externalJacobian() { return externalJacobian_; }
+  const std::vector<ExternalJacobianBlock>& externalJacobian() const { return externalJacobian_; }
+  /// Implicit integrator only: rigid bodies coupled through the external springs, eliminated
+  /// from the substep's system (see ExternalRigidLink). Written and cleared by the adapter,
+  /// like externalJacobian().
+  std::vector<ExternalRigidLink>& externalRigidLinks() { return externalRigid_; }
+  const std::vector<ExternalRigidLink>& externalRigidLinkList() const { return externalRigid_; }
   /// Advances by one substep dt (seconds) at time t (seconds) with the given scheme, then runs
   /// the fracture pass if the body can break. Returns true if the mesh changed (the stable
   /// step may then be shorter).
@@ -386,6 +429,8 @@ class FemBody {
   bool externalActive_ = false;
   bool externalWritten_ = false;  // externalForces() handed out since the last wake check
   Points external_;  // adapters' forces, newtons (3 x nNodes once active)
+  std::vector<ExternalJacobianBlock> externalJacobian_;  // implicit only, see externalJacobian()
+  std::vector<ExternalRigidLink> externalRigid_;         // implicit only, see externalRigidLinks()
   // FEM-FEM contact forces of the current substep, written by detail::FemContact.
   bool contactActive_ = false;
   Points contact_;
