@@ -488,6 +488,138 @@ std::uint64_t runImplicitAndHash() {
   return test::nodeStateHash(b.nodes().positions, b.nodes().velocities);
 }
 
+// Springs from every node to its starting place, written as an adapter's implicit contact
+// springs would be (FemBody::externalJacobian), k h^2 / m = 1e4: far beyond the explicit
+// limit of 4, yet stable, and the body comes to rest at the static sag of a uniform
+// translation by m g / k (the springs carry its weight; a translation strains nothing).
+class AnchorSprings : public SubstepListener {
+ public:
+  AnchorSprings(const Points& anchors, double ratio) : anchors_(anchors), ratio_(ratio) {}
+  void beforeSubstep(World& world, double, double h) override {
+    FemBody& b = *world.bodies().front();
+    Points& ext = b.externalForces();
+    std::vector<ExternalJacobianBlock>& jac = b.externalJacobian();
+    jac.clear();
+    for (int i = 0; i < b.nodeCount(); ++i) {
+      const double m = b.nodes().mass[i], k = ratio_ * m / (h * h), c = 2.0 * std::sqrt(k * m);
+      ext.col(i) = -k * (b.nodes().positions.col(i) - anchors_.col(i)) - c * b.nodes().velocities.col(i);
+      jac.push_back({i, i, k * Mat3::Identity(), c * Mat3::Identity()});
+    }
+  }
+  void afterSubstep(World&, double, double) override {}
+  double stiffnessPerMass(double h) const { return ratio_ / (h * h); }
+
+ private:
+  Points anchors_;
+  double ratio_;
+};
+
+TEST(Implicit, ImplicitExternalSpringsFarBeyondTheExplicitLimitHoldTheStaticSag) {
+  const double h = 1.0 / 60.0;
+  WorldDef wd = implicitWorld(h);
+  World world(wd);
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), bodyWith(damped(1e6, 0.3, 0.0, 10.0)));
+  const Points start = b.nodes().positions;
+  AnchorSprings springs(start, 1e4);
+  world.setSubstepListener(&springs);
+  double peak = 0.0;
+  for (int s = 0; s < 120; ++s) {
+    world.step(h);
+    peak = std::max(peak, b.kineticEnergy());
+  }
+  const double sag = 9.81 / springs.stiffnessPerMass(h);  // m g / k, metres
+  const Points d = b.nodes().positions - start;
+  for (int i = 0; i < b.nodeCount(); ++i) {
+    EXPECT_NEAR(d(1, i), -sag, 1e-3 * sag) << "node " << i;
+    EXPECT_NEAR(d(0, i), 0.0, 1e-3 * sag);
+    EXPECT_NEAR(d(2, i), 0.0, 1e-3 * sag);
+  }
+  // Bounded: never more kinetic energy than the weight could give falling through the sag.
+  EXPECT_LT(peak, b.totalMass() * 9.81 * sag);
+}
+
+// A rigid body of mass M moving at V into a free FEM body through stiff springs on the
+// body's top nodes, eliminated from each substep's system as an adapter does it
+// (FemBody::externalRigidLinks: dV = S^-1 U^T v1 + dv0, S = M + h sum B, U_i = h B_i,
+// B = h k + c): momentum is exchanged exactly (to the CG tolerance), and the springs being
+// critically damped the two end up moving together at the centre-of-mass velocity.
+class RigidThroughSprings : public SubstepListener {
+ public:
+  RigidThroughSprings(FemBody& b, double mass, const Vec3& v, double ratio) : mass_(mass), v_(v), ratio_(ratio) {
+    for (int i = 0; i < b.nodeCount(); ++i)
+      if (b.nodes().positions(1, i) > b.nodes().positions.row(1).maxCoeff() - 1e-9) {
+        nodes_.push_back(i);
+        offsets_.push_back(b.nodes().positions.col(i));
+      }
+  }
+  void beforeSubstep(World& world, double, double h) override {
+    FemBody& b = *world.bodies().front();
+    Points& ext = b.externalForces();
+    ext.setZero();
+    b.externalJacobian().clear();
+    b.externalRigidLinks().clear();
+    ExternalRigidLink link;
+    Mat3 hb = Mat3::Zero();
+    Vec3 rhs = Vec3::Zero();
+    for (std::size_t j = 0; j < nodes_.size(); ++j) {
+      const int i = nodes_[j];
+      const double m = b.nodes().mass[i], k = ratio_ * m / (h * h), c = 2.0 * std::sqrt(k * m);
+      const Vec3 vi = b.nodes().velocities.col(i);
+      const Vec3 f0 = -k * (Vec3(b.nodes().positions.col(i)) - (x_ + offsets_[j])) - c * (vi - v_);
+      ext.col(i) = f0 + h * k * v_;
+      b.externalJacobian().push_back({i, i, k * Mat3::Identity(), c * Mat3::Identity()});
+      const Mat3 bm = (h * k + c) * Mat3::Identity();
+      hb += h * bm;
+      rhs += h * (-bm * v_ - (f0 + c * (vi - v_)));
+      Eigen::Matrix<double, 3, 6> u = Eigen::Matrix<double, 3, 6>::Zero();
+      u.leftCols<3>() = h * bm;
+      link.nodes.push_back(i);
+      link.u.push_back(u);
+    }
+    link.sInverse.topLeftCorner<3, 3>() = (mass_ * Mat3::Identity() + hb).inverse();  // no rotation
+    link.dv0.head<3>() = link.sInverse.topLeftCorner<3, 3>() * rhs;
+    b.externalRigidLinks().push_back(link);
+  }
+  void afterSubstep(World& world, double, double h) override {
+    const FemBody& b = *world.bodies().front();
+    const ExternalRigidLink& link = b.externalRigidLinkList().front();
+    Eigen::Matrix<double, 6, 1> t = Eigen::Matrix<double, 6, 1>::Zero();
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) t += link.u[j].transpose() * b.nodes().velocities.col(link.nodes[j]);
+    v_ += (link.sInverse * t + link.dv0).head<3>();
+    x_ += h * v_;
+  }
+  Vec3 momentum() const { return mass_ * v_; }
+  const Vec3& velocity() const { return v_; }
+
+ private:
+  double mass_;
+  Vec3 v_, x_{0, 0, 0};
+  double ratio_;
+  std::vector<int> nodes_;
+  std::vector<Vec3> offsets_;
+};
+
+TEST(Implicit, EliminatedRigidBodyExchangesMomentumExactlyAndMovesOnWithTheBody) {
+  const double h = 1.0 / 60.0;
+  WorldDef wd = implicitWorld(h);
+  wd.gravity = Vec3::Zero();
+  wd.integrator.cgTolerance = 1e-9;
+  World world(wd);
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), bodyWith(damped(1e6, 0.3, 0.0, 10.0)));
+  const double mass = 3.0 * b.totalMass();
+  RigidThroughSprings rigid(b, mass, Vec3(0.3, -1.0, 0.2), 1e3);
+  world.setSubstepListener(&rigid);
+  const Vec3 p0 = rigid.momentum() + b.linearMomentum();
+  for (int s = 0; s < 90; ++s) {
+    world.step(h);
+    // Each solve meets 1e-9 relative to its right-hand side (at most the body's momentum).
+    EXPECT_LT((rigid.momentum() + b.linearMomentum() - p0).norm(), 1e-6 * p0.norm()) << "step " << s;
+  }
+  const Vec3 vcm = p0 / (mass + b.totalMass());
+  EXPECT_LT((rigid.velocity() - vcm).norm(), 1e-2 * vcm.norm());
+  EXPECT_LT((b.linearMomentum() / b.totalMass() - vcm).norm(), 1e-2 * vcm.norm());
+}
+
 TEST(Implicit, SameInputGivesBitIdenticalState) { EXPECT_EQ(runImplicitAndHash(), runImplicitAndHash()); }
 
 TEST(Implicit, SettingsValidationNamesTheField) {

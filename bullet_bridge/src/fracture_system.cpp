@@ -28,6 +28,9 @@ bf::WorldDef femWorldDef(const FractureSystemDef& def, const btVector3& gravity)
   wd.gravity = toEigen(gravity);
   wd.ground.enabled = false;  // the ground is a Bullet body like any other
   wd.integrator = def.integrator;
+  // Bullet's ticks are btScalar: a 1/60 s tick in float is 4e-8 longer than 1/60 s in double,
+  // and would take two implicit substeps of 1/120 s where one of implicit_dt = 1/60 s is meant.
+  wd.integrator.implicitDt *= 1.0 + 1e-6;
   wd.guardSingularValue = def.guardSingularValue;
   wd.contact = def.femContact;
   wd.threads = def.threads;

@@ -131,13 +131,22 @@ int RigidCoupling::proxyFor(const btCollisionObject* object, double dt) {
 }
 
 bool RigidCoupling::distance(const Candidate& c, const Proxy& p, const Vec3& x, double& d,
-                             Vec3& n) const {
+                             Vec3& n, bool penetrationOnly) const {
   const Vec3 local = p.r.transpose() * (x - p.x);
   bool any = false;
   d = std::numeric_limits<double>::infinity();
   for (std::size_t k = 0; k < p.prims.size(); ++k) {
     const Primitive& prim = p.prims[k];
     const Vec3 q = prim.fromBody * local;
+    if (penetrationOnly && prim.kind == Primitive::Kind::Polytope) {
+      // Outside a face plane is outside the polytope, at a positive distance: it cannot be
+      // the (negative) smallest distance the caller looks for. Skipping it changes nothing.
+      const geo::ConvexPolytope& poly = *prim.polytope;
+      bool outside = false;
+      for (std::size_t f = 0; f < poly.normals.size() && !outside; ++f)
+        outside = poly.normals[f].dot(q) - poly.offsets[f] > 0.0;
+      if (outside) continue;
+    }
     if (prim.kind != Primitive::Kind::TriangleMesh) {
       const geo::SignedDistance s = primitiveDistance(prim, q);
       if (s.distance < d) {
@@ -461,15 +470,20 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     const Vec3 x = fem.nodes().positions.col(c.node);
     double d;
     Vec3 n;
-    if (!distance(c, p, x, d, n) || d >= 0.0) {
+    if (implicit) {
+      // Implicit: also the nodes within the margin that the substep's motion would carry in.
+      if (!distance(c, p, x, d, n) || d > def_.contact.margin || !implicitNode(c, p, n, d, h, kinetic)) {
+        c.anchored = false;
+        continue;
+      }
+      ++active_;
+      continue;
+    }
+    if (!distance(c, p, x, d, n, true) || d >= 0.0) {
       c.anchored = false;
       continue;
     }
     ++active_;
-    if (implicit) {
-      implicitNode(c, p, n, d, kinetic);
-      continue;
-    }
     const double mNode = fem.nodes().mass[c.node];
     const Vec3 arm = x - p.x;
     const double mEff = mNode / (1.0 + mNode * inverseMassAt(p, arm, n) * std::max(1, p.share));
@@ -542,7 +556,7 @@ double RigidCoupling::implicitKappa(const FractureBody* body) const {
   return def_.contact.stiffness * 4.0 / (step * step);
 }
 
-void RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d, double kinetic) {
+bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d, double h, double kinetic) {
   const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
   const bf::FemBody& fem = body->fem();
   const Vec3 x = fem.nodes().positions.col(c.node);
@@ -559,8 +573,29 @@ void RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
   const Vec3 vRel = vNode - vr0;
   const double vn = vRel.dot(n);
   const double push = -k * d - damp * vn;
-  const double fn = std::max(0.0, push);
   const bf::Mat3 nn = n * n.transpose();
+  if (d >= 0.0) {
+    // Not touching yet, but the start velocities carry it in within the substep: the spring
+    // on the end state's depth, linear (the start part of its force may pull; the end force
+    // pushes while the prediction holds). No friction until it touches.
+    if (!(d + h * vn < 0.0)) return false;
+    ImplicitContact ic;
+    ic.body = c.body;
+    ic.proxy = c.proxy;
+    ic.count = 1;
+    ic.nodes = {c.node, c.node, c.node};
+    ic.arm = arm;
+    ic.k = k * nn;
+    ic.c = damp * nn;
+    ic.f0 = push * n;
+    ic.vr0 = vr0;
+    ic.vbar0 = vNode;
+    c.anchored = false;
+    ++p.touching;
+    implicit_.push_back(ic);
+    return true;
+  }
+  const double fn = std::max(0.0, push);
   ImplicitContact ic;
   ic.body = c.body;
   ic.proxy = c.proxy;
@@ -594,12 +629,13 @@ void RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
     }
     f += ft;
   }
-  if (f.isZero(0.0) && ic.k.isZero(0.0)) return;
+  if (f.isZero(0.0) && ic.k.isZero(0.0)) return true;
   ic.f0 = f;
   ic.vr0 = vr0;
   ic.vbar0 = vNode;
   ++p.touching;
   implicit_.push_back(ic);
+  return true;
 }
 
 void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic) {

@@ -129,7 +129,9 @@ class RigidCoupling : public bf::SubstepListener {
   // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
   // coupling's at the explicit substep the body would need (its longest seen).
   double implicitKappa(const FractureBody* body) const;
-  void implicitNode(Candidate& c, Proxy& p, const bf::Vec3& n, double d, double kinetic);
+  // A node candidate at signed distance d (m) along n; false if it is not in contact, nor
+  // carried into contact within the substep h (s) by the start velocities.
+  bool implicitNode(Candidate& c, Proxy& p, const bf::Vec3& n, double d, double h, double kinetic);
   void implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic);
   // Predicts each dynamic rigid body's end velocity by backward Euler under its implicit
   // contacts (the FEM nodes moving on at their start velocities), then writes the FEM's
@@ -139,7 +141,10 @@ class RigidCoupling : public bf::SubstepListener {
   using AnchorKey = std::tuple<const FractureBody*, std::int32_t, const btCollisionObject*>;
 
   // Smallest signed distance of world point x to proxy p (its state now); false if none.
-  bool distance(const Candidate& c, const Proxy& p, const bf::Vec3& x, double& d, bf::Vec3& n) const;
+  // With penetrationOnly, primitives the point is certainly outside of are skipped (the
+  // answer is the same whenever it is negative).
+  bool distance(const Candidate& c, const Proxy& p, const bf::Vec3& x, double& d, bf::Vec3& n,
+                bool penetrationOnly = false) const;
   int proxyFor(const btCollisionObject* object, double dt);
   static double inverseMassAt(const Proxy& p, const bf::Vec3& arm, const bf::Vec3& n);
 

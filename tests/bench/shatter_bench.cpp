@@ -10,6 +10,9 @@
 // per frame; each frame's time is also printed on stderr as it ends, because today a frame
 // takes minutes, not milliseconds (most of it in the rigid coupling once the slab has
 // shattered into a few hundred shards). `--benchmark_filter=frames:1` times the impact frame only.
+// `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
+// 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
+// ball's height and speed, CG iterations per solve and the slab's energies.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -33,6 +36,9 @@ void BM_ShatterFrame(benchmark::State& state) {
   const bool implicit = state.range(0) == 1;
   const int threads = static_cast<int>(state.range(1));
   const int kFrames = static_cast<int>(state.range(2));
+  // Bullet ticks per second: 240 (the scene's 1/240 s, one FEM coupling step each), or 60 for
+  // the implicit integrator at one substep per frame.
+  const int ticks = state.range(3) > 0 ? static_cast<int>(state.range(3)) : 240;
   double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0;
   for (auto _ : state) {
     bf::test::BulletScene scene;
@@ -76,7 +82,7 @@ void BM_ShatterFrame(benchmark::State& state) {
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
       const bf::ImplicitStats is0 = slab.fem().implicitStats();
-      scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, sub);
+      scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / ticks));
       // Progress on stderr: a frame can take seconds.
       const bf::ImplicitStats& is = slab.fem().implicitStats();
       std::fprintf(stderr,
@@ -108,8 +114,10 @@ void BM_ShatterFrame(benchmark::State& state) {
 }
 
 BENCHMARK(BM_ShatterFrame)
-    ->ArgsProduct({{0, 1}, {1, 2}, {1, 15}})
-    ->ArgNames({"implicit", "threads", "frames"})
+    ->ArgsProduct({{0, 1}, {1, 2}, {1, 15}, {240}})
+    ->Args({1, 1, 1, 60})
+    ->Args({1, 1, 15, 60})
+    ->ArgNames({"implicit", "threads", "frames", "tick"})
     ->UseManualTime()
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);

@@ -31,10 +31,16 @@ Vec3 v3(const btVector3& v) { return Vec3(v.x(), v.y(), v.z()); }
 // A rigid body resting on a FEM slab that rests on a Bullet ground comes to rest at the
 // slab's surface: no jitter (speed and position range over the last quarter second), no
 // sinking beyond the penetration the contact's stiffness explains.
-void restsOnSlab(std::unique_ptr<btCollisionShape> shape, double halfHeight) {
+FractureSystemDef systemDef(bool implicit) {
+  FractureSystemDef sd = defaultFractureSystemDef();
+  if (implicit) sd.integrator.type = IntegratorType::Implicit;  // one substep per Bullet tick
+  return sd;
+}
+
+void restsOnSlab(std::unique_ptr<btCollisionShape> shape, double halfHeight, bool implicit = false) {
   test::BulletScene s;
   s.ground();
-  FractureSystem system(s.world);
+  FractureSystem system(s.world, systemDef(implicit));
   // Slab 0.4 x 0.05 x 0.4, bottom at y = 0.
   FractureBody& slab =
       system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));
@@ -67,6 +73,12 @@ TEST(RigidCoupling, SphereRestsOnASlabWithoutJitter) {
   restsOnSlab(std::make_unique<btSphereShape>(btScalar(0.05)), 0.05);
 }
 
+// Implicit: the contact springs are integrated with the slab and the sphere is eliminated
+// from each substep's system; the same resting contact at 1/240 s steps.
+TEST(RigidCoupling, ImplicitSphereRestsOnASlabWithoutJitter) {
+  restsOnSlab(std::make_unique<btSphereShape>(btScalar(0.05)), 0.05, true);
+}
+
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {
   restsOnSlab(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.03), btScalar(0.05))), 0.03);
 }
@@ -95,9 +107,9 @@ TEST(RigidCoupling, FemBodyRestsOnAStaticTriangleMeshGround) {
   EXPECT_LT(box.fem().linearMomentum().norm() / box.fem().totalMass(), 1e-2);
 }
 
-TEST(RigidCoupling, HeadOnCollisionInZeroGravityConservesMomentumAndSlowsTheBall) {
+void headOn(bool implicit) {
   test::BulletScene s(btVector3(0, 0, 0));
-  FractureSystem system(s.world);
+  FractureSystem system(s.world, systemDef(implicit));
   FractureBody& block = system.addBody(makeBoxMesh(Vec3(0.2, 0.2, 0.2), {4, 4, 4}), slabDef(1e7, 0.0, 50.0));
   const double r = 0.05, mass = 7800.0 * 4.0 / 3.0 * 3.14159265358979 * r * r * r;
   btRigidBody* ball = s.add(std::make_unique<btSphereShape>(btScalar(r)), mass,
@@ -111,12 +123,15 @@ TEST(RigidCoupling, HeadOnCollisionInZeroGravityConservesMomentumAndSlowsTheBall
   EXPECT_GT(block.fem().linearMomentum().x(), 0.2 * p0.x()) << "the block was not pushed";
 }
 
+TEST(RigidCoupling, HeadOnCollisionInZeroGravityConservesMomentumAndSlowsTheBall) { headOn(false); }
+TEST(RigidCoupling, ImplicitHeadOnCollisionConservesMomentumAndSlowsTheBall) { headOn(true); }
+
 // A ball shatters a weak slab in zero gravity, with pieces handed to Bullet as they come off:
 // linear momentum of ball, FEM and shards stays within 1 %, and no energy is made (kinetic
 // energy at the end at most what the ball brought, plus the round-off of the hand-offs).
-TEST(RigidCoupling, ShatteringInZeroGravityConservesMomentumAndMakesNoEnergy) {
+void shatterInZeroGravity(bool implicit) {
   test::BulletScene s(btVector3(0, 0, 0));
-  FractureSystem system(s.world);
+  FractureSystem system(s.world, systemDef(implicit));
   FractureBodyDef def = slabDef(1e7, 0.0, 50.0);
   def.body.material.density = 2500.0;
   def.body.material.toughness = 5.0;
@@ -154,9 +169,14 @@ TEST(RigidCoupling, ShatteringInZeroGravityConservesMomentumAndMakesNoEnergy) {
   EXPECT_LT(ke1, ke0 * 1.01);
 }
 
-TEST(RigidCoupling, FastBallDoesNotPassThroughAThinSlab) {
+TEST(RigidCoupling, ShatteringInZeroGravityConservesMomentumAndMakesNoEnergy) { shatterInZeroGravity(false); }
+// Implicit at the Bullet tick (1/240 s, about 40 explicit substeps): the ball still loads the
+// slab past its toughness, and the exchange is as exact.
+TEST(RigidCoupling, ImplicitShatteringConservesMomentumAndMakesNoEnergy) { shatterInZeroGravity(true); }
+
+void fastBall(bool implicit) {
   test::BulletScene s(btVector3(0, 0, 0));
-  FractureSystem system(s.world);
+  FractureSystem system(s.world, systemDef(implicit));
   // A stiff 5 cm slab held at two edges; a 10 cm ball at 30 m/s straight down onto its middle.
   FractureBodyDef def = slabDef(5e8, 0.0, 2000.0);
   def.body.material.density = 2500.0;
@@ -183,6 +203,11 @@ TEST(RigidCoupling, FastBallDoesNotPassThroughAThinSlab) {
   EXPECT_GT(ball->getCenterOfMassPosition().y(), top);
   EXPECT_GT(ball->getLinearVelocity().y(), -30.0 * 0.5);
 }
+
+TEST(RigidCoupling, FastBallDoesNotPassThroughAThinSlab) { fastBall(false); }
+// Implicit: each 1/240 s substep moves the ball 12.5 cm, more than the slab's thickness; the
+// springs taken implicitly with the ball eliminated still stop it on the slab.
+TEST(RigidCoupling, ImplicitFastBallDoesNotPassThroughAThinSlab) { fastBall(true); }
 
 TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
   test::BulletScene s;
