@@ -290,11 +290,19 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   // a crack, not the size of the body.
   const std::size_t ne = rest_.tets.size();
   if (bfsLabel_.size() < ne) bfsLabel_.resize(ne, -1);
-  // Seeds: every element around a touched node.
+  // Seeds: every element around a touched node. When the seeds are already every element in
+  // order (a relabelling from scratch), that set is the seeds themselves: the sort of every
+  // incidence list it would take (most of an extraction's cost) is skipped.
+  bool everyElement = seedElements.size() == ne;
+  for (std::size_t e = 0; e < ne && everyElement; ++e) everyElement = seedElements[e] == static_cast<std::int32_t>(e);
   std::vector<std::int32_t> seeds;
-  for (std::int32_t e : seedElements)
-    for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
-  sortUnique(seeds);
+  if (everyElement) {
+    seeds = seedElements;
+  } else {
+    for (std::int32_t e : seedElements)
+      for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
+    sortUnique(seeds);
+  }
   std::vector<std::int32_t> pieces;
   for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
   sortUnique(pieces);
