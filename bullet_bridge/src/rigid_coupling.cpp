@@ -458,9 +458,24 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
   const bool implicit = implicitMode();
   if (implicit) {
     implicit_.clear();
+    // A dynamic rigid body whose candidates are on several FEM bodies cannot be eliminated
+    // from one body's system: its springs keep the explicit coupling's bound at this substep.
+    linkBody_.assign(proxies_.size(), -2);
+    auto note = [&](int proxy, int body) {
+      int& l = linkBody_[static_cast<std::size_t>(proxy)];
+      l = l == -2 || l == body ? body : -1;
+    };
+    for (const Candidate& c : candidates_) note(c.proxy, c.body);
+    for (const FaceCandidate& c : faces_) note(c.proxy, c.body);
+    hImplicit_ = h;
     for (FractureBody* b : bodies_) {
       b->fem().externalJacobian().clear();
-      b->fem().externalRigidLinks().clear();
+      // Links are reused (their node lists keep their capacity): writeImplicit trims them.
+      for (bf::ExternalRigidLink& l : b->fem().externalRigidLinks()) {
+        l.nodes.clear();
+        l.u.clear();
+        l.dv0.setZero();
+      }
     }
   }
   active_ = 0;
@@ -556,6 +571,17 @@ double RigidCoupling::implicitKappa(const FractureBody* body) const {
   return def_.contact.stiffness * 4.0 / (step * step);
 }
 
+double RigidCoupling::implicitStiffness(int proxy, const FractureBody* body, double mNode, double invMassRigid,
+                                        int share) const {
+  // The explicit coupling's spring at the body's explicit substep, for the node and its share
+  // of the rigid body's effective mass.
+  const double mEff = mNode / (1.0 + mNode * invMassRigid * std::max(1, share));
+  const double k = implicitKappa(body) * mEff;
+  if (linkBody_[static_cast<std::size_t>(proxy)] != -1 || !proxies_[static_cast<std::size_t>(proxy)].dynamic) return k;
+  // Not eliminated: integrated after the FEM, so held to the explicit bound at this substep.
+  return std::min(k, def_.contact.stiffness * 4.0 / (hImplicit_ * hImplicit_) * mEff);
+}
+
 bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d, double h, double kinetic) {
   const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
   const bf::FemBody& fem = body->fem();
@@ -566,7 +592,7 @@ bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
   // The spring the explicit coupling would use at the body's explicit substep (the node side
   // is implicit now, so the FEM substep does not limit it; the rigid body's end velocity is
   // predicted implicitly too, see writeImplicit), damped for the pair's reduced mass.
-  const double k = implicitKappa(body) * mNode / (1.0 + mNode * inverseMassAt(p, arm, n) * std::max(1, p.share));
+  const double k = implicitStiffness(c.proxy, body, mNode, inverseMassAt(p, arm, n), p.share);
   const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, n));
   const double damp = 2.0 * c.zeta * std::sqrt(k * mRed);
   const Vec3 vr0 = p.v + p.w.cross(arm);
@@ -648,7 +674,7 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
     vFace += hit.weights[i] * fem.nodes().velocities.col(c.nodes[i]);
   }
   const Vec3 arm = hit.point - p.x;
-  const double k = implicitKappa(body) * mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal) * std::max(1, p.share));
+  const double k = implicitStiffness(c.proxy, body, mNode, inverseMassAt(p, arm, hit.normal), p.share);
   const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal));
   const double damp = 2.0 * c.zeta * std::sqrt(k * mRed);
   const Vec3 vr0 = p.v + p.w.cross(arm);
@@ -695,14 +721,11 @@ void RigidCoupling::writeImplicit(double h) {
   // rigid bodies (static, kinematic, or touching several FEM bodies) keep their velocity
   // within the substep and take the reaction afterwards.
   linkOf_.assign(proxies_.size(), -1);
-  linkBody_.assign(proxies_.size(), -2);
-  for (const ImplicitContact& ic : implicit_) {
-    const auto pi = static_cast<std::size_t>(ic.proxy);
-    if (!proxies_[pi].dynamic) continue;
-    linkBody_[pi] = linkBody_[pi] == -2 || linkBody_[pi] == ic.body ? ic.body : -1;
-  }
+  linksUsed_.assign(bodies_.size(), 0);
+  touched_.assign(proxies_.size(), 0);
+  for (const ImplicitContact& ic : implicit_) touched_[static_cast<std::size_t>(ic.proxy)] = 1;
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
-    if (linkBody_[pi] < 0) continue;
+    if (linkBody_[pi] < 0 || !proxies_[pi].dynamic || !touched_[pi]) continue;
     const Proxy& p = proxies_[pi];
     Mat66 hj = Mat66::Zero();  // h sum J^T B J
     Vec6 rhs = Vec6::Zero();   // h sum J^T (-B vr0 - e)
@@ -720,14 +743,17 @@ void RigidCoupling::writeImplicit(double h) {
     const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
     bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
     std::vector<bf::ExternalRigidLink>& links = fem.externalRigidLinks();
-    links.emplace_back();
-    bf::ExternalRigidLink& link = links.back();
+    const std::size_t bi = static_cast<std::size_t>(linkBody_[pi]);
+    if (linksUsed_[bi] == links.size()) links.emplace_back();
+    bf::ExternalRigidLink& link = links[linksUsed_[bi]++];
+    link.nodes.clear();
+    link.u.clear();
     Mat66 sInv = lu.solve(minv);
     link.sInverse = 0.5 * (sInv + sInv.transpose());
     Vec6 grav = Vec6::Zero();
     grav.head<3>() = h * p.gravity;
     link.dv0 = link.sInverse * rhs + lu.solve(grav);
-    linkOf_[pi] = static_cast<int>(links.size()) - 1;
+    linkOf_[pi] = static_cast<int>(linksUsed_[bi]) - 1;
     // U, one block per node (first appearance order: deterministic).
     if (slot_.size() < static_cast<std::size_t>(fem.nodeCount())) slot_.resize(static_cast<std::size_t>(fem.nodeCount()), -1);
     for (const ImplicitContact& ic : implicit_) {
@@ -745,6 +771,10 @@ void RigidCoupling::writeImplicit(double h) {
       }
     }
     for (std::int32_t node : link.nodes) slot_[static_cast<std::size_t>(node)] = -1;
+  }
+  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
+    std::vector<bf::ExternalRigidLink>& links = bodies_[bi]->fem().externalRigidLinks();
+    if (links.size() > linksUsed_[bi]) links.resize(linksUsed_[bi]);  // unused ones drop
   }
   for (ImplicitContact& ic : implicit_) {
     // Written force f0 + k h vr0 with the blocks (k, c): F = that - k h vbar1 - c (vbar1 - vbar0)
@@ -846,7 +876,11 @@ void RigidCoupling::finish(double dt) {
       hadForces_[bi] = 0;
     }
     bodies_[bi]->fem().externalJacobian().clear();
-    bodies_[bi]->fem().externalRigidLinks().clear();
+    for (bf::ExternalRigidLink& l : bodies_[bi]->fem().externalRigidLinks()) {  // kept for reuse, inert
+      l.nodes.clear();
+      l.u.clear();
+      l.dv0.setZero();
+    }
   }
 }
 

@@ -133,6 +133,9 @@ class RigidCoupling : public bf::SubstepListener {
   // carried into contact within the substep h (s) by the start velocities.
   bool implicitNode(Candidate& c, Proxy& p, const bf::Vec3& n, double d, double h, double kinetic);
   void implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic);
+  // Implicit: a contact spring's stiffness, N/m, for a node (or face) of mass mNode (kg)
+  // against proxy `proxy` with inverse effective mass invMassRigid (1/kg) there.
+  double implicitStiffness(int proxy, const FractureBody* body, double mNode, double invMassRigid, int share) const;
   // Predicts each dynamic rigid body's end velocity by backward Euler under its implicit
   // contacts (the FEM nodes moving on at their start velocities), then writes the FEM's
   // external forces and Jacobian blocks.
@@ -167,6 +170,9 @@ class RigidCoupling : public bf::SubstepListener {
   // Implicit, per proxy: index of its FemBody::externalRigidLinks entry (-1 none), the body
   // index it links to (-1 several, -2 none), its velocity change after the substep.
   std::vector<int> linkOf_, linkBody_;
+  std::vector<std::size_t> linksUsed_;  // per body: externalRigidLinks entries written
+  std::vector<std::uint8_t> touched_;  // per proxy: has an implicit contact this substep
+  double hImplicit_ = 0.0;             // the implicit substep being written, s
   std::vector<Eigen::Matrix<double, 6, 1>> linkDv_;
   std::vector<std::int32_t> slot_;  // per node: its block in the link being written, -1 none
   std::map<const FractureBody*, double> explicitStep_;  // lookup only: longest explicit substep seen, s

@@ -174,7 +174,8 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     if (r == c) diag_[r] += extJ_[k];
     anyFixedOrGround_ = true;  // the rigid translation is no longer an eigenvector
   }
-  if (!b.externalRigid_.empty()) anyFixedOrGround_ = true;
+  for (const ExternalRigidLink& link : b.externalRigid_)
+    if (!link.nodes.empty()) anyFixedOrGround_ = true;
   // The eliminated rigid bodies' part of the diagonal blocks: -U_i S^-1 U_i^T (the blocks
   // stay definite: they are diagonal blocks of the definite matrix).
   for (const ExternalRigidLink& link : b.externalRigid_)
@@ -605,6 +606,7 @@ void ImplicitSolver::addRigidLinkForces(const FemBody& b, const Points& v, doubl
   for (const ExternalRigidLink& link : b.externalRigid_) {
     Vec6 t = Vec6::Zero();
     for (std::size_t j = 0; j < link.nodes.size(); ++j) t.noalias() += link.u[j].transpose() * v.col(link.nodes[j]);
+    if (link.nodes.empty()) continue;  // an inert entry an adapter keeps for reuse
     const Vec6 dV = link.sInverse * t + link.dv0;
     for (std::size_t j = 0; j < link.nodes.size(); ++j) f.col(link.nodes[j]) += (link.u[j] * dV) / h;
   }

@@ -79,6 +79,35 @@ TEST(RigidCoupling, ImplicitSphereRestsOnASlabWithoutJitter) {
   restsOnSlab(std::make_unique<btSphereShape>(btScalar(0.05)), 0.05, true);
 }
 
+// Implicit, a ball landing on the seam of two slabs: touching two FEM bodies it cannot be
+// eliminated from either system, and its springs keep the explicit bound at the substep. It
+// must not bounce back faster than it came (no energy made). (Those springs are soft at
+// 1/240 s: today such a ball sinks through the slabs onto the Bullet ground.)
+TEST(RigidCoupling, ImplicitBallOnTwoSlabsMakesNoEnergy) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystem system(s.world, systemDef(true));
+  FractureBodyDef left = slabDef(2e6, 0.025, 200.0), right = left;
+  left.body.position = Vec3(-0.1, 0.025, 0);
+  right.body.position = Vec3(0.1, 0.025, 0);
+  system.addBody(makeBoxMesh(Vec3(0.2, 0.05, 0.3), {4, 2, 6}), left);
+  system.addBody(makeBoxMesh(Vec3(0.2, 0.05, 0.3), {4, 2, 6}), right);
+  const double r = 0.05, v0 = 2.0;
+  btRigidBody* ball = s.add(std::make_unique<btSphereShape>(btScalar(r)), 2.0,
+                            btVector3(0, btScalar(0.05 + r + 0.004), 0), btVector3(0, btScalar(-v0), 0));
+  ball->setDamping(0, 0);
+  double up = 0.0, lowest = 1e9;
+  for (int i = 0; i < 60; ++i) {
+    step(s, 1);
+    up = std::max(up, double(ball->getLinearVelocity().y()));
+    lowest = std::min(lowest, double(ball->getCenterOfMassPosition().y()));
+  }
+  // The impact speed is at most v0 plus what 4 mm of fall adds; the rebound no faster.
+  EXPECT_LT(up, std::sqrt(v0 * v0 + 2.0 * 9.81 * 0.004));
+  // Held by the ground at least (its own contact is Bullet's).
+  EXPECT_GT(lowest - r, -0.005);
+}
+
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {
   restsOnSlab(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.03), btScalar(0.05))), 0.03);
 }

@@ -256,7 +256,7 @@ class FemBody {
   const std::vector<ExternalJacobianBlock>& externalJacobian() const { return externalJacobian_; }
   /// Implicit integrator only: rigid bodies coupled through the external springs, eliminated
   /// from the substep's system (see ExternalRigidLink). Written and cleared by the adapter,
-  /// like externalJacobian().
+  /// like externalJacobian(); an entry with no nodes is inert.
   std::vector<ExternalRigidLink>& externalRigidLinks() { return externalRigid_; }
   const std::vector<ExternalRigidLink>& externalRigidLinkList() const { return externalRigid_; }
   /// Advances by one substep dt (seconds) at time t (seconds) with the given scheme, then runs
