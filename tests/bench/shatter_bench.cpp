@@ -12,7 +12,8 @@
 // shattered into a few hundred shards). `--benchmark_filter=frames:1` times the impact frame only.
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
-// ball's height and speed, CG iterations per solve and the slab's energies.
+// ball's height and speed, CG iterations per solve and the slab's energies. For ablations,
+// BF_NO_FEMCONTACT=1 turns off contact between pieces and BF_NO_SHARDS=1 the rigid hand-off.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
