@@ -10,11 +10,16 @@
 // per frame; each frame's time is also printed on stderr as it ends, because today a frame
 // takes minutes, not milliseconds (most of it in the rigid coupling once the slab has
 // shattered into a few hundred shards). `--benchmark_filter=frames:1` times the impact frame only.
+// `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
+// 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
+// ball's height and speed, CG iterations per solve and the slab's energies. For ablations,
+// BF_NO_FEMCONTACT=1 turns off contact between pieces and BF_NO_SHARDS=1 the rigid hand-off.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
+#include <cstdlib>
 #include <memory>
 
 #include "bullet_fracture/bullet/fracture_system.h"
@@ -32,6 +37,9 @@ void BM_ShatterFrame(benchmark::State& state) {
   const bool implicit = state.range(0) == 1;
   const int threads = static_cast<int>(state.range(1));
   const int kFrames = static_cast<int>(state.range(2));
+  // Bullet ticks per second: 240 (the scene's 1/240 s, one FEM coupling step each), or 60 for
+  // the implicit integrator at one substep per frame.
+  const int ticks = state.range(3) > 0 ? static_cast<int>(state.range(3)) : 240;
   double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0;
   for (auto _ : state) {
     bf::test::BulletScene scene;
@@ -40,6 +48,8 @@ void BM_ShatterFrame(benchmark::State& state) {
     sd.integrator.safety = 0.5;  // as the scene
     sd.threads = threads;
     if (implicit) sd.integrator.type = bf::IntegratorType::Implicit;
+    if (std::getenv("BF_NO_FEMCONTACT")) sd.femContact.enabled = false;
+    if (std::getenv("BF_NO_SHARDS")) sd.shards.enabled = false;
     bf::bullet::FractureSystem system(scene.world, sd);
     bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
     bf::Material m = bf::materialPreset("glass_soft");
@@ -72,12 +82,23 @@ void BM_ShatterFrame(benchmark::State& state) {
     for (int f = 0; f < kFrames; ++f) {
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
-      scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, sub);
+      const bf::ImplicitStats is0 = slab.fem().implicitStats();
+      scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / ticks));
       // Progress on stderr: a frame can take seconds.
-      std::fprintf(stderr, "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards\n", f + 1,
-                   1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
+      const bf::ImplicitStats& is = slab.fem().implicitStats();
+      std::fprintf(stderr,
+                   "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "
+                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J, elastic %.3g J\n",
+                   f + 1, 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
-                   system.rigidShardCount());
+                   system.rigidShardCount(), static_cast<double>(ball->getCenterOfMassPosition().y()),
+                   static_cast<double>(ball->getLinearVelocity().y()),
+                   is.newtonIterations > is0.newtonIterations
+                       ? static_cast<double>(is.cgIterations - is0.cgIterations) /
+                             static_cast<double>(is.newtonIterations - is0.newtonIterations)
+                       : 0.0,
+                   is.cgUnconverged - is0.cgUnconverged, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
+                   slab.fem().elasticEnergy());
     }
     const auto t1 = std::chrono::steady_clock::now();
     state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count() / kFrames);
@@ -94,8 +115,10 @@ void BM_ShatterFrame(benchmark::State& state) {
 }
 
 BENCHMARK(BM_ShatterFrame)
-    ->ArgsProduct({{0, 1}, {1, 2}, {1, 15}})
-    ->ArgNames({"implicit", "threads", "frames"})
+    ->ArgsProduct({{0, 1}, {1, 2}, {1, 15}, {240}})
+    ->Args({1, 1, 1, 60})
+    ->Args({1, 1, 15, 60})
+    ->ArgNames({"implicit", "threads", "frames", "tick"})
     ->UseManualTime()
     ->Iterations(1)
     ->Unit(benchmark::kMillisecond);
