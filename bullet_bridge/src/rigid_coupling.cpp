@@ -509,23 +509,8 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     const double fn = std::max(0.0, -k * d - damp * vn);
     Vec3 f = fn * n;
     if (c.mu > 0.0) {
-      // Stick spring to an anchor on the rigid body; it slides (kinetic friction) when the
-      // spring force would pass the static limit.
-      if (!c.anchored) {
-        c.anchor = p.r.transpose() * arm;
-        c.anchored = true;
-      }
-      const Vec3 s = x - (p.x + p.r * c.anchor);
-      const Vec3 st = s - s.dot(n) * n;
-      const Vec3 vt = vRel - vn * n;
-      Vec3 ft = -k * st - damp * vt;
-      const double limit = c.mu * fn;
-      if (ft.norm() > limit) {
-        const double len = ft.norm();
-        ft *= kinetic * limit / len;
-        // Move the anchor so the spring alone carries the sliding force.
-        c.anchor = p.r.transpose() * (x + ft / k - p.x);
-      }
+      Vec3 ft;
+      stickFriction(c, p, x, arm, n, vRel, fn, k, damp, kinetic, ft);
       f += ft;
     }
     fem.externalForces().col(c.node) += f;
@@ -561,6 +546,28 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     }
   }
   if (implicit) writeImplicit(h);
+}
+
+bool RigidCoupling::stickFriction(Candidate& c, const Proxy& p, const Vec3& x, const Vec3& arm,
+                                  const Vec3& n, const Vec3& vRel, double fn, double k, double damp,
+                                  double kinetic, Vec3& ft) {
+  // Stick spring to an anchor on the rigid body; it slides (kinetic friction) when the spring
+  // force would pass the static limit.
+  if (!c.anchored) {
+    c.anchor = p.r.transpose() * arm;
+    c.anchored = true;
+  }
+  const Vec3 s = x - (p.x + p.r * c.anchor);
+  const Vec3 st = s - s.dot(n) * n;
+  const Vec3 vt = vRel - vRel.dot(n) * n;
+  ft = -k * st - damp * vt;
+  const double limit = c.mu * fn;
+  if (!(ft.norm() > limit)) return true;
+  const double len = ft.norm();
+  ft *= kinetic * limit / len;
+  // Move the anchor so the spring alone carries the sliding force.
+  c.anchor = p.r.transpose() * (x + ft / k - p.x);
+  return false;
 }
 
 double RigidCoupling::implicitKappa(const FractureBody* body) const {
@@ -634,20 +641,8 @@ bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
   Vec3 f = fn * n;
   if (c.mu > 0.0) {
     // The stick spring of the explicit coupling; while it sticks it is implicit too.
-    if (!c.anchored) {
-      c.anchor = p.r.transpose() * arm;
-      c.anchored = true;
-    }
-    const Vec3 s = x - (p.x + p.r * c.anchor);
-    const Vec3 st = s - s.dot(n) * n;
-    const Vec3 vt = vRel - vn * n;
-    Vec3 ft = -k * st - damp * vt;
-    const double limit = c.mu * fn;
-    if (ft.norm() > limit) {
-      const double len = ft.norm();
-      ft *= kinetic * limit / len;
-      c.anchor = p.r.transpose() * (x + ft / k - p.x);
-    } else {
+    Vec3 ft;
+    if (stickFriction(c, p, x, arm, n, vRel, fn, k, damp, kinetic, ft)) {
       const bf::Mat3 tangent = bf::Mat3::Identity() - nn;
       ic.k += k * tangent;
       ic.c += damp * tangent;

@@ -150,6 +150,13 @@ class RigidCoupling : public bf::SubstepListener {
                 bool penetrationOnly = false) const;
   int proxyFor(const btCollisionObject* object, double dt);
   static double inverseMassAt(const Proxy& p, const bf::Vec3& arm, const bf::Vec3& n);
+  // The Coulomb stick spring of node contact c (its anchor fixed in p's frame) for a node at x,
+  // `arm` from p's centre of mass, moving at vRel relative to p, normal n, normal force fn,
+  // spring k and damping damp: writes the tangential force to ft and returns true while it
+  // sticks; past mu fn it slides at `kinetic` times that and the anchor moves with it.
+  static bool stickFriction(Candidate& c, const Proxy& p, const bf::Vec3& x, const bf::Vec3& arm,
+                            const bf::Vec3& n, const bf::Vec3& vRel, double fn, double k,
+                            double damp, double kinetic, bf::Vec3& ft);
 
   btDiscreteDynamicsWorld& world_;
   FractureSystemDef def_;

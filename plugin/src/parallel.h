@@ -153,6 +153,25 @@ inline void reserveScratch(std::vector<double>& buffer, std::size_t size) {
   if (buffer.size() < size) buffer.resize(size);
 }
 
+/// Inside a parallel region: f(k) for the parts k of [0, parts) this thread takes (its number,
+/// then every team size further on), so a team smaller than `parts` still covers them all.
+template <class F>
+void forThreadParts(int parts, F&& f) {
+#ifdef _OPENMP
+  const int tid = omp_get_thread_num(), team = omp_get_num_threads();
+#else
+  const int tid = 0, team = 1;
+#endif
+  for (int k = tid; k < parts; k += team) f(static_cast<std::size_t>(k));
+}
+
+/// A barrier of the enclosing parallel region (nothing without OpenMP).
+inline void regionBarrier() {
+#ifdef _OPENMP
+#pragma omp barrier
+#endif
+}
+
 /// The owner split's parallel region (OwnerPlan), one fork and join on `parts` threads:
 /// scatter(k) for every part k (the part's own nodes and elements), one barrier, then
 /// gather(k) for every part (the deferred corners of its nodes, and anything per node). A team
@@ -165,16 +184,9 @@ long ownerRegion(int parts, Scatter&& scatter, Gather&& gather) {
 #pragma omp parallel num_threads(parts) reduction(+ : total)
 #endif
   {
-#ifdef _OPENMP
-    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
-#else
-    const int tid = 0, team = 1;
-#endif
-    for (int k = tid; k < parts; k += team) total += static_cast<long>(scatter(static_cast<std::size_t>(k)));
-#ifdef _OPENMP
-#pragma omp barrier
-#endif
-    for (int k = tid; k < parts; k += team) gather(static_cast<std::size_t>(k));
+    forThreadParts(parts, [&](std::size_t k) { total += static_cast<long>(scatter(k)); });
+    regionBarrier();
+    forThreadParts(parts, gather);
   }
   return total;
 }
@@ -194,35 +206,18 @@ long ownerRegionRanges(int parts, std::size_t nodes, Before&& before, Scatter&& 
                        Gather&& gather, After&& after) {
   long total = 0;
   const auto P = static_cast<std::size_t>(parts);
-  auto share = [&](std::size_t k) { return k * nodes / P; };
+  const auto share = [&](std::size_t k) { return k * nodes / P; };
 #ifdef _OPENMP
 #pragma omp parallel num_threads(parts) reduction(+ : total)
 #endif
   {
-#ifdef _OPENMP
-    const int tid = omp_get_thread_num(), team = omp_get_num_threads();
-#else
-    const int tid = 0, team = 1;
-#endif
-    for (int k = tid; k < parts; k += team) {
-      const auto uk = static_cast<std::size_t>(k);
-      before(share(uk), share(uk + 1));
-    }
-#ifdef _OPENMP
-#pragma omp barrier
-#endif
-    for (int k = tid; k < parts; k += team) total += static_cast<long>(scatter(static_cast<std::size_t>(k)));
-#ifdef _OPENMP
-#pragma omp barrier
-#endif
-    for (int k = tid; k < parts; k += team) gather(static_cast<std::size_t>(k));
-#ifdef _OPENMP
-#pragma omp barrier
-#endif
-    for (int k = tid; k < parts; k += team) {
-      const auto uk = static_cast<std::size_t>(k);
-      after(share(uk), share(uk + 1));
-    }
+    forThreadParts(parts, [&](std::size_t k) { before(share(k), share(k + 1)); });
+    regionBarrier();
+    forThreadParts(parts, [&](std::size_t k) { total += static_cast<long>(scatter(k)); });
+    regionBarrier();
+    forThreadParts(parts, gather);
+    regionBarrier();
+    forThreadParts(parts, [&](std::size_t k) { after(share(k), share(k + 1)); });
   }
   return total;
 }
