@@ -290,10 +290,14 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   const auto conCols = static_cast<std::size_t>(contactActive_ ? contact_.cols() : 0);
   const bool constrained = !constraints_.empty();
   const std::uint8_t* driven = driven_.data();
-  double* __restrict fp = f.data();
-  double* __restrict xp = nodes_.positions.data();
-  double* __restrict vp = nodes_.velocities.data();
+  double* const fData = f.data();
+  double* const xData = nodes_.positions.data();
+  double* const vData = nodes_.velocities.data();
   auto nodeTail = [&](std::size_t b, std::size_t e) {
+    // Within the tail the three arrays are written through these pointers only.
+    double* __restrict fp = fData;
+    double* __restrict xp = xData;
+    double* __restrict vp = vData;
     if (gravity)
       for (std::size_t i = b; i < e; ++i)
         for (std::size_t r = 0; r < 3; ++r) fp[3 * i + r] += g[r] * mass[i];
@@ -326,7 +330,7 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   detail::reserveScratch(deferredScratch_, 16 * in.count);
   in.deferMask = ownerPlan_->deferMask.data();
   in.deferred = deferredScratch_.data();
-  guarded_ = plastic_ ? accumulateOwned<true>(in, fp, nodeTail) : accumulateOwned<false>(in, fp, nodeTail);
+  guarded_ = plastic_ ? accumulateOwned<true>(in, fData, nodeTail) : accumulateOwned<false>(in, fData, nodeTail);
 }
 
 const detail::OwnerPlan& FemBody::ownerPlanFor(int threads) {
