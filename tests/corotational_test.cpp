@@ -179,30 +179,9 @@ TEST(Corotational, ImplicitStiffnessIsTheRotatedRestStiffness) {
 // Static tip deflection (m, mean over the free end face) of the study's beam clamped at
 // x = -L/2, settled by long implicit steps (a damped quasi-static Newton solve).
 double settledTip(ElementModel model, int nx, int ny) {
-  const double L = 0.5, w = 0.05;
-  WorldDef wd = defaultWorldDef();
-  wd.integrator.type = IntegratorType::Implicit;
-  wd.integrator.implicitDt = 10.0;
-  wd.integrator.newtonIterations = 3;
-  wd.integrator.cgTolerance = 1e-8;
-  World world(wd);
   Material m = materialFromYoung(1000.0, 1e8, 0.3);
   m.model = model;
-  BodyDef def = bodyWith(m);
-  NodeConstraintDef clamp;
-  clamp.regionMin = Vec3(-1, -1, -1);
-  clamp.regionMax = Vec3(-L / 2 + 1e-9, 1, 1);
-  def.constraints.push_back(clamp);
-  FemBody& b = world.addBody(makeBoxMesh(Vec3(L, w, w), {nx, ny, ny}), def);
-  for (int s = 0; s < 4; ++s) world.step(10.0);
-  double tip = 0.0;
-  int count = 0;
-  for (int i = 0; i < b.nodeCount(); ++i)
-    if (b.nodes().restPositions(0, i) > L / 2 - 1e-9) {
-      tip -= b.nodes().positions(1, i) - b.nodes().restPositions(1, i);
-      ++count;
-    }
-  return tip / count;
+  return test::settleCantilever(0.5, 0.05, m, nx, ny).tip;
 }
 
 TEST(Corotational, CantileverDeflectsLikeTheLinearElementsBelowBeamTheory) {

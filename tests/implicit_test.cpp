@@ -23,13 +23,9 @@ Material damped(double E, double nu, double phi, double psi, double rho = 1000.0
 
 using test::bodyWith;
 
-WorldDef implicitWorld(double h, int newton = 1) {
-  WorldDef wd = defaultWorldDef();
-  wd.integrator.type = IntegratorType::Implicit;
-  wd.integrator.implicitDt = h;
-  wd.integrator.newtonIterations = newton;
-  return wd;
-}
+using test::implicitWorld;
+using test::Cantilever;
+using test::settleCantilever;
 
 Points applyOperator(const detail::ImplicitSolver& s, const FemBody& b, const Points& u) {
   Points y(3, u.cols());
@@ -215,44 +211,6 @@ TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {
   const ImplicitStats& st = b.implicitStats();
   EXPECT_EQ(st.cgUnconverged, 0);
   EXPECT_LT(static_cast<double>(st.cgIterations) / static_cast<double>(st.newtonIterations), 50.0);
-}
-
-// Tip deflection (mean over the free end face, m) and the load's compliance sum m g u_y (J)
-// of a cantilever clamped at x = -L/2, after settling under gravity with implicit steps.
-struct Cantilever {
-  double tip = 0.0, compliance = 0.0, maxResidualOverWeight = 0.0;
-};
-
-Cantilever settleCantilever(double L, double w, const Material& mat, int nx, int ny) {
-  // Backward Euler with steps far longer than the beam's periods (0.1 s) is a damped
-  // quasi-static solve: each substep is a Newton step towards the static equilibrium.
-  WorldDef wd = implicitWorld(10.0, 3);
-  wd.integrator.cgTolerance = 1e-8;
-  World world(wd);
-  BodyDef def = bodyWith(mat);
-  NodeConstraintDef clamp;
-  clamp.regionMin = Vec3(-1, -1, -1);
-  clamp.regionMax = Vec3(-L / 2 + 1e-9, 1, 1);
-  def.constraints.push_back(clamp);
-  FemBody& b = world.addBody(makeBoxMesh(Vec3(L, w, w), {nx, ny, ny}), def);
-  for (int s = 0; s < 4; ++s) world.step(10.0);
-  Cantilever c;
-  int count = 0;
-  const double g = -wd.gravity.y();
-  b.computeForces(ForceContext{wd.gravity, nullptr, 0.0, wd.guardSingularValue});
-  for (int i = 0; i < b.nodeCount(); ++i) {
-    const double uy = b.nodes().positions(1, i) - b.nodes().restPositions(1, i);
-    c.compliance += -b.nodes().mass[i] * g * uy;
-    if (b.nodes().restPositions(0, i) > L / 2 - 1e-9) {
-      c.tip += -uy;
-      ++count;
-    }
-    if (b.nodes().restPositions(0, i) > -L / 2 + 1e-9)
-      c.maxResidualOverWeight = std::max(c.maxResidualOverWeight,
-                                         b.nodes().forces.col(i).norm() / (b.nodes().mass[i] * g));
-  }
-  c.tip /= count;
-  return c;
 }
 
 TEST(Implicit, CantileverSettlesBelowTheBeamTheoryDeflectionAndConvergesTowardIt) {

@@ -215,16 +215,22 @@ bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& 
   return true;
 }
 
-void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa,
-                              double kinetic) {
-  bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
-  // The force on node i is w_i f, so node i sees stiffness w_i^2 k: the lightest node limits k.
-  double mNode = std::numeric_limits<double>::infinity();
-  Vec3 vFace = Vec3::Zero();
+void RigidCoupling::faceMassAndVelocity(const bf::FemBody& fem, const FaceCandidate& c,
+                                        const FaceHit& hit, double& mNode, Vec3& vFace) {
+  mNode = std::numeric_limits<double>::infinity();
+  vFace = Vec3::Zero();
   for (int i = 0; i < 3; ++i) {
     mNode = std::min(mNode, fem.nodes().mass[c.nodes[i]]);
     vFace += hit.weights[i] * fem.nodes().velocities.col(c.nodes[i]);
   }
+}
+
+void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa,
+                              double kinetic) {
+  bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
+  double mNode;
+  Vec3 vFace;
+  faceMassAndVelocity(fem, c, hit, mNode, vFace);
   const Vec3 arm = hit.point - p.x;
   const double mEff =
       mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal) * std::max(1, p.share));
@@ -661,12 +667,9 @@ bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
 void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic) {
   const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
   const bf::FemBody& fem = body->fem();
-  double mNode = std::numeric_limits<double>::infinity();
-  Vec3 vFace = Vec3::Zero();
-  for (int i = 0; i < 3; ++i) {
-    mNode = std::min(mNode, fem.nodes().mass[c.nodes[i]]);
-    vFace += hit.weights[i] * fem.nodes().velocities.col(c.nodes[i]);
-  }
+  double mNode;
+  Vec3 vFace;
+  faceMassAndVelocity(fem, c, hit, mNode, vFace);
   const Vec3 arm = hit.point - p.x;
   const double k = implicitStiffness(c.proxy, body, mNode, inverseMassAt(p, arm, hit.normal), p.share);
   const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, hit.normal));

@@ -150,6 +150,10 @@ class RigidCoupling : public bf::SubstepListener {
                 bool penetrationOnly = false) const;
   int proxyFor(const btCollisionObject* object, double dt);
   static double inverseMassAt(const Proxy& p, const bf::Vec3& arm, const bf::Vec3& n);
+  // The lightest node of face c (the force on node i is w_i f, so node i sees stiffness
+  // w_i^2 k: the lightest node limits k), and the face's velocity at the hit's weights.
+  static void faceMassAndVelocity(const bf::FemBody& fem, const FaceCandidate& c, const FaceHit& hit,
+                                  double& mNode, bf::Vec3& vFace);
   // The Coulomb stick spring of node contact c (its anchor fixed in p's frame) for a node at x,
   // `arm` from p's centre of mass, moving at vRel relative to p, normal n, normal force fn,
   // spring k and damping damp: writes the tangential force to ft and returns true while it

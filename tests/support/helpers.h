@@ -1,5 +1,6 @@
 #pragma once
 // Shared test helpers: random irregular meshes, random rotations, tolerances.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <random>
@@ -11,6 +12,7 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/tet_mesh.h"
+#include "bullet_fracture/world.h"
 #include "bullet_fracture/types.h"
 
 namespace bf::test {
@@ -131,6 +133,57 @@ inline Points finiteDifferenceOperator(FemBody& b, double h, const Points& u, do
   const Points vm = test::internalForces(b);
   b.velocities().setZero();
   return -(h * h * (fp - fm) + h * (vp - vm)) / (2.0 * step);
+}
+
+/// A default world integrated by backward Euler at substeps of at most h seconds, with
+/// `newton` Newton iterations per substep.
+inline WorldDef implicitWorld(double h, int newton = 1) {
+  WorldDef wd = defaultWorldDef();
+  wd.integrator.type = IntegratorType::Implicit;
+  wd.integrator.implicitDt = h;
+  wd.integrator.newtonIterations = newton;
+  return wd;
+}
+
+/// Tip deflection (mean over the free end face, m), the load's compliance sum m g u_y (J) and
+/// the largest nodal residual over its weight, of a settled cantilever (settleCantilever).
+struct Cantilever {
+  double tip = 0.0, compliance = 0.0, maxResidualOverWeight = 0.0;
+};
+
+/// A cantilever L x w x w (metres) of material `mat`, nx x ny x ny cells, clamped at x = -L/2
+/// and settled under gravity by four implicit steps of 10 s: the static solution, whichever
+/// element the material names.
+inline Cantilever settleCantilever(double L, double w, const Material& mat, int nx, int ny) {
+  // Backward Euler with steps far longer than the beam's periods (0.1 s) is a damped
+  // quasi-static solve: each substep is a Newton step towards the static equilibrium.
+  WorldDef wd = implicitWorld(10.0, 3);
+  wd.integrator.cgTolerance = 1e-8;
+  World world(wd);
+  BodyDef def = bodyWith(mat);
+  NodeConstraintDef clamp;
+  clamp.regionMin = Vec3(-1, -1, -1);
+  clamp.regionMax = Vec3(-L / 2 + 1e-9, 1, 1);
+  def.constraints.push_back(clamp);
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(L, w, w), {nx, ny, ny}), def);
+  for (int s = 0; s < 4; ++s) world.step(10.0);
+  Cantilever c;
+  int count = 0;
+  const double g = -wd.gravity.y();
+  b.computeForces(ForceContext{wd.gravity, nullptr, 0.0, wd.guardSingularValue});
+  for (int i = 0; i < b.nodeCount(); ++i) {
+    const double uy = b.nodes().positions(1, i) - b.nodes().restPositions(1, i);
+    c.compliance += -b.nodes().mass[i] * g * uy;
+    if (b.nodes().restPositions(0, i) > L / 2 - 1e-9) {
+      c.tip += -uy;
+      ++count;
+    }
+    if (b.nodes().restPositions(0, i) > -L / 2 + 1e-9)
+      c.maxResidualOverWeight = std::max(c.maxResidualOverWeight,
+                                         b.nodes().forces.col(i).norm() / (b.nodes().mass[i] * g));
+  }
+  c.tip /= count;
+  return c;
 }
 
 }  // namespace bf::test
