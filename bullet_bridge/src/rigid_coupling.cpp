@@ -612,34 +612,28 @@ bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
   const double vn = vRel.dot(n);
   const double push = -k * d - damp * vn;
   const bf::Mat3 nn = n * n.transpose();
-  if (d >= 0.0) {
-    // Not touching yet, but the start velocities carry it in within the substep: the spring
-    // on the end state's depth, linear (the start part of its force may pull; the end force
-    // pushes while the prediction holds). No friction until it touches.
-    if (!(d + h * vn < 0.0)) return false;
-    ImplicitContact ic;
-    ic.body = c.body;
-    ic.proxy = c.proxy;
-    ic.count = 1;
-    ic.nodes = {c.node, c.node, c.node};
-    ic.arm = arm;
-    ic.k = k * nn;
-    ic.c = damp * nn;
-    ic.f0 = push * n;
-    ic.vr0 = vr0;
-    ic.vbar0 = vNode;
-    c.anchored = false;
-    ++p.touching;
-    implicit_.push_back(ic);
-    return true;
-  }
-  const double fn = std::max(0.0, push);
   ImplicitContact ic;
   ic.body = c.body;
   ic.proxy = c.proxy;
   ic.count = 1;
   ic.nodes = {c.node, c.node, c.node};
   ic.arm = arm;
+  ic.vr0 = vr0;
+  ic.vbar0 = vNode;
+  if (d >= 0.0) {
+    // Not touching yet, but the start velocities carry it in within the substep: the spring
+    // on the end state's depth, linear (the start part of its force may pull; the end force
+    // pushes while the prediction holds). No friction until it touches.
+    if (!(d + h * vn < 0.0)) return false;
+    ic.k = k * nn;
+    ic.c = damp * nn;
+    ic.f0 = push * n;
+    c.anchored = false;
+    ++p.touching;
+    implicit_.push_back(ic);
+    return true;
+  }
+  const double fn = std::max(0.0, push);
   if (push > 0.0) {
     ic.k = k * nn;
     ic.c = damp * nn;
@@ -657,8 +651,6 @@ bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
   }
   if (f.isZero(0.0) && ic.k.isZero(0.0)) return true;
   ic.f0 = f;
-  ic.vr0 = vr0;
-  ic.vbar0 = vNode;
   ++p.touching;
   implicit_.push_back(ic);
   return true;
