@@ -174,15 +174,15 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     if (r == c) diag_[r] += extJ_[k];
     anyFixedOrGround_ = true;  // the rigid translation is no longer an eigenvector
   }
-  for (const ExternalRigidLink& link : b.externalRigid_)
-    if (!link.nodes.empty()) anyFixedOrGround_ = true;
   // The eliminated rigid bodies' part of the diagonal blocks: -U_i S^-1 U_i^T (the blocks
   // stay definite: they are diagonal blocks of the definite matrix).
-  for (const ExternalRigidLink& link : b.externalRigid_)
+  for (const ExternalRigidLink& link : b.externalRigid_) {
+    if (!link.nodes.empty()) anyFixedOrGround_ = true;
     for (std::size_t j = 0; j < link.nodes.size(); ++j) {
       const auto i = static_cast<std::size_t>(link.nodes[j]);
       if (!fixed_[i]) diag_[i] -= link.u[j] * link.sInverse * link.u[j].transpose();
     }
+  }
   for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
     diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
   // The coarse space costs an assembly and a dense factorisation per Newton iteration; it is
@@ -604,9 +604,9 @@ void ImplicitSolver::applyExternal(const FemBody& b, const double* in, double* o
 
 void ImplicitSolver::addRigidLinkForces(const FemBody& b, const Points& v, double h, Points& f) const {
   for (const ExternalRigidLink& link : b.externalRigid_) {
+    if (link.nodes.empty()) continue;  // an inert entry an adapter keeps for reuse
     Vec6 t = Vec6::Zero();
     for (std::size_t j = 0; j < link.nodes.size(); ++j) t.noalias() += link.u[j].transpose() * v.col(link.nodes[j]);
-    if (link.nodes.empty()) continue;  // an inert entry an adapter keeps for reuse
     const Vec6 dV = link.sInverse * t + link.dv0;
     for (std::size_t j = 0; j < link.nodes.size(); ++j) f.col(link.nodes[j]) += (link.u[j] * dV) / h;
   }
