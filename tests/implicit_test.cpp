@@ -158,6 +158,66 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
   }
 }
 
+TEST(Implicit, AggregatesDoNotSpanACrack) {
+  // A bar cracked through its lower half at x = 0 (the nodes there split, the elements on the
+  // right given the copies) is still one piece, joined above the crack. Every aggregate must
+  // be connected through edges of its own elements: an aggregate that held both faces of the
+  // crack would carry a rigid motion that opens it, far from a slow mode.
+  TetMesh mesh = makeBoxMesh(Vec3(0.4, 0.2, 0.1), {8, 4, 2});
+  const int n0 = mesh.nodeCount();
+  std::vector<int> copy(static_cast<std::size_t>(n0), -1);
+  int copies = 0;
+  for (int i = 0; i < n0; ++i)
+    if (std::abs(mesh.nodes(0, i)) < 1e-9 && mesh.nodes(1, i) < 0.01) copy[static_cast<std::size_t>(i)] = n0 + copies++;
+  Points nodes(3, n0 + copies);
+  nodes.leftCols(n0) = mesh.nodes;
+  for (int i = 0; i < n0; ++i)
+    if (copy[static_cast<std::size_t>(i)] >= 0) nodes.col(copy[static_cast<std::size_t>(i)]) = mesh.nodes.col(i);
+  mesh.nodes = nodes;
+  for (Tet& t : mesh.tets) {
+    double cx = 0.0;
+    for (int c = 0; c < 4; ++c) cx += mesh.nodes(0, t[c]) / 4.0;
+    if (cx > 0.0)
+      for (int c = 0; c < 4; ++c)
+        if (copy[static_cast<std::size_t>(t[c])] >= 0) t[c] = copy[static_cast<std::size_t>(t[c])];
+  }
+  FemBody b(mesh, bodyWith(damped(1e6, 0.3, 0.0, 0.0)));
+  ASSERT_EQ(b.pieceCount(), 1);
+  detail::ImplicitSolver s;
+  s.forceCoarse();
+  s.prepare(b, 1.0 / 60.0, ForceContext{}, {});
+  ASSERT_TRUE(s.coarseActive());
+  const int n = b.nodeCount();
+  Points z(3, n);
+  bool crackSplitsACell = false;
+  for (int g = 0; g < s.aggregateCount(); ++g) {
+    s.coarseColumn(6 * g, z.data());  // the aggregate's x translation: 1 on its nodes
+    std::vector<int> root(static_cast<std::size_t>(n));
+    for (int i = 0; i < n; ++i) root[static_cast<std::size_t>(i)] = i;
+    auto find = [&](int i) {
+      while (root[static_cast<std::size_t>(i)] != i) i = root[static_cast<std::size_t>(i)];
+      return i;
+    };
+    auto in = [&](int i) { return z(0, i) != 0.0; };
+    for (const Tet& t : b.rest().tets)
+      for (int a = 0; a < 4; ++a)
+        for (int c = a + 1; c < 4; ++c)
+          if (in(t[a]) && in(t[c])) root[static_cast<std::size_t>(find(t[a]))] = find(t[c]);
+    int parts = 0, members = 0;
+    for (int i = 0; i < n; ++i)
+      if (in(i)) {
+        ++members;
+        if (find(i) == i) ++parts;
+      }
+    ASSERT_GT(members, 0) << g;
+    EXPECT_EQ(parts, 1) << "aggregate " << g << " has " << members << " nodes";
+    for (int i = 0; i < n; ++i)  // an aggregate holding split nodes on one face only
+      if (in(i) && copy[static_cast<std::size_t>(i)] >= 0 && !in(copy[static_cast<std::size_t>(i)]))
+        crackSplitsACell = true;
+  }
+  EXPECT_TRUE(crackSplitsACell);  // the test reaches the case it is about
+}
+
 TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
   const Material mat = damped(1e7, 0.45, 0.0, 100.0);
   FemBody b(test::irregularBox(Vec3(0.2, 0.1, 0.1), {6, 3, 3}, 0.3, 5), bodyWith(mat));

@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <map>
 #include <utility>
 
 #include <Eigen/Cholesky>
@@ -235,19 +234,37 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
       cellOf[static_cast<std::size_t>(i)] = (c[2] * cells[1] + c[1]) * cells[0] + c[0];
     }
   }
-  // An aggregate never spans two pieces: the rigid motion of a cell cut by a crack is not a
-  // motion of either side, while each piece's own rigid motions are the slow modes a free
-  // piece adds. Ids in order of first appearance over the nodes (deterministic).
-  {
-    std::map<std::pair<long, std::int32_t>, std::int32_t> id;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const auto s = static_cast<std::size_t>(i);
-      const std::int32_t piece = b.incident_[s].empty() ? 0 : b.pieceOf_[static_cast<std::size_t>(b.incident_[s].front())];
-      const auto it = id.emplace(std::make_pair(cellOf[s], piece), static_cast<std::int32_t>(id.size())).first;
-      aggregate_[s] = it->second;
+  // An aggregate is a connected part of one cell: nodes joined through the cell's elements.
+  // It never spans a crack (nor two pieces): the rigid motion of a cell cut by a crack is not
+  // a slow motion of either side, while the sides' own rigid motions are the slow modes a
+  // crack adds. Union-find over the nodes, then ids in order of first appearance over the
+  // nodes (deterministic).
+  std::vector<std::int32_t>& root = aggRoot_;
+  root.resize(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) root[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
+  auto find = [&](std::int32_t i) {
+    while (root[static_cast<std::size_t>(i)] != i) {
+      root[static_cast<std::size_t>(i)] = root[static_cast<std::size_t>(root[static_cast<std::size_t>(i)])];
+      i = root[static_cast<std::size_t>(i)];
     }
-    aggregates_ = std::max(1, static_cast<int>(id.size()));
+    return i;
+  };
+  for (const Tet& t : b.rest_.tets)
+    for (int a = 0; a < 4; ++a)
+      for (int c = a + 1; c < 4; ++c) {
+        if (cellOf[static_cast<std::size_t>(t[a])] != cellOf[static_cast<std::size_t>(t[c])]) continue;
+        const std::int32_t ra = find(t[a]), rc = find(t[c]);
+        if (ra != rc) root[static_cast<std::size_t>(std::max(ra, rc))] = std::min(ra, rc);
+      }
+  std::vector<std::int32_t>& idOf = aggId_;
+  idOf.assign(static_cast<std::size_t>(n), -1);
+  int count = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto r = static_cast<std::size_t>(find(static_cast<std::int32_t>(i)));
+    if (idOf[r] < 0) idOf[r] = count++;
+    aggregate_[static_cast<std::size_t>(i)] = idOf[r];
   }
+  aggregates_ = std::max(1, count);
   const auto g = static_cast<std::size_t>(aggregates_);
   aggCentre_.resize(g);
   aggMoment_.resize(g);

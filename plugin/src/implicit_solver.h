@@ -127,8 +127,9 @@ class ImplicitSolver {
   std::vector<std::uint8_t> contact_;
   Vec3 groundNormal_{0.0, 1.0, 0.0};
   bool anyFixedOrGround_ = false;
-  // Two-level preconditioner. Nodes are grouped into aggregates by a grid over the rest
-  // positions (rebuilt when the node or element count changes); each aggregate contributes
+  // Two-level preconditioner. Nodes are grouped into aggregates: the connected parts of the
+  // cells of a grid over the rest positions (rebuilt when the node or element count
+  // changes, so a crack splits the cells it crosses); each aggregate contributes
   // its six rigid motions about its free nodes' centroid (rotations scaled by its radius),
   // zero on constrained nodes. Node i's block of Z is coarseZ_[i] (3 x 6) in the columns of
   // aggregate aggregate_[i]. The Galerkin matrix Z^T A Z is assembled from the element
@@ -136,6 +137,7 @@ class ImplicitSolver {
   using Mat36 = Eigen::Matrix<double, 3, 6>;
   using Mat66 = Eigen::Matrix<double, 6, 6>;
   std::vector<std::int32_t> aggregate_;
+  std::vector<std::int32_t> aggRoot_, aggId_;  // buildAggregates' union-find scratch
   int aggregates_ = 0;
   std::size_t aggNodes_ = 0, aggElements_ = 0;  // the counts the aggregates were built for
   std::vector<Mat36, Eigen::aligned_allocator<Mat36>> coarseZ_;
