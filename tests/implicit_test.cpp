@@ -122,7 +122,7 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
   for (bool corot : {false, true}) {
     Material mat = damped(1e6, 0.3, 5.0, 20.0);
     if (corot) mat.model = ElementModel::Corotational;
-    FemBody b(test::irregularBox(Vec3(0.4, 0.1, 0.1), {12, 3, 3}, 0.3, 9), bodyWith(mat));
+    FemBody b(test::irregularBox(Vec3(0.8, 0.1, 0.1), {24, 3, 3}, 0.3, 9), bodyWith(mat));
     Mat3 A;
     A << 1.05, 0.02, -0.01, -0.01, 0.97, 0.02, 0.015, -0.02, 1.03;
     b.positions() = A * b.nodes().positions;
@@ -133,7 +133,7 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
     ctx.ground = &ground;
     std::vector<std::uint8_t> driven(static_cast<std::size_t>(b.nodeCount()), 0);
     for (int i = 0; i < b.nodeCount(); ++i)
-      driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.19 ? 1 : 0;
+      driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.39 ? 1 : 0;
     detail::ImplicitSolver s;
     s.forceCoarse();
     s.prepare(b, 1.0 / 60.0, ctx, driven);
@@ -163,7 +163,7 @@ TEST(Implicit, AggregatesDoNotSpanACrack) {
   // right given the copies) is still one piece, joined above the crack. Every aggregate must
   // be connected through edges of its own elements: an aggregate that held both faces of the
   // crack would carry a rigid motion that opens it, far from a slow mode.
-  TetMesh mesh = makeBoxMesh(Vec3(0.4, 0.2, 0.1), {8, 4, 2});
+  TetMesh mesh = makeBoxMesh(Vec3(0.4, 0.2, 0.1), {16, 6, 2});
   const int n0 = mesh.nodeCount();
   std::vector<int> copy(static_cast<std::size_t>(n0), -1);
   int copies = 0;
@@ -211,7 +211,7 @@ TEST(Implicit, AggregatesDoNotSpanACrack) {
       }
     ASSERT_GT(members, 0) << g;
     EXPECT_EQ(parts, 1) << "aggregate " << g << " has " << members << " nodes";
-    for (int i = 0; i < n; ++i)  // an aggregate holding split nodes on one face only
+    for (int i = 0; i < n0; ++i)  // an aggregate holding split nodes on one face only
       if (in(i) && copy[static_cast<std::size_t>(i)] >= 0 && !in(copy[static_cast<std::size_t>(i)]))
         crackSplitsACell = true;
   }
