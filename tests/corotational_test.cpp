@@ -240,24 +240,13 @@ TEST(Corotational, InvertedElementIsPushedBackOut) {
 }
 
 TEST(Corotational, ThreadsGiveTheSameBits) {
-  auto run = [](int threads, IntegratorType type) {
-    WorldDef wd = defaultWorldDef();
-    wd.threads = threads;
-    wd.ground.enabled = true;
-    wd.integrator.type = type;
-    wd.integrator.implicitDt = 1e-3;
-    World world(wd);
-    BodyDef def = bodyWith(corotational(2e5, 0.3, 5.0));
-    def.position = Vec3(0, 0.06, 0);
-    def.velocity = Vec3(0.1, -1.0, 0);
-    def.angularVelocity = Vec3(1, 2, 3);
-    FemBody& b = world.addBody(test::irregularBox(Vec3(0.1, 0.1, 0.1), {8, 8, 9}, 0.2, 7), def);
-    EXPECT_TRUE(detail::runParallel(2, static_cast<std::size_t>(b.elementCount())));
-    for (int i = 0; i < 2; ++i) world.step(0.004);
-    return test::nodeStateHash(b.nodes().positions, b.nodes().velocities);
-  };
-  for (IntegratorType t : {IntegratorType::Explicit, IntegratorType::Implicit})
-    EXPECT_EQ(run(2, t), run(1, t));
+  // The threads tests' spinning, falling box, of the corotational element.
+  const Material m = corotational(2e5, 0.3, 5.0);
+  for (IntegratorType t : {IntegratorType::Explicit, IntegratorType::Implicit}) {
+    const test::DropOutcome two = test::dropSpinningBox(m, 2, t);
+    EXPECT_TRUE(detail::runParallel(2, static_cast<std::size_t>(two.tets)));
+    EXPECT_EQ(two.hash, test::dropSpinningBox(m, 1, t).hash);
+  }
 }
 
 // Fracture reads the corotational element's stress too: a bar whose ends are pulled apart

@@ -22,32 +22,19 @@ struct Outcome {
   long cg = 0;
 };
 
-// A 3,456-tet box (above the threaded loops' threshold of two chunks), spinning and falling
-// onto the ground so contact, friction and damping all act.
+// The spinning, falling box (test::dropSpinningBox) of a damped St. Venant–Kirchhoff
+// material, plastic or not; implicit with two Newton iterations (the second re-assembles at
+// the iterate).
 Outcome dropBox(int threads, IntegratorType type, bool plastic,
                 ExplicitScheme scheme = defaultWorldDef().integrator.scheme) {
-  WorldDef wd = defaultWorldDef();
-  wd.ground.enabled = true;
-  wd.threads = threads;
-  wd.integrator.type = type;
-  wd.integrator.scheme = scheme;
-  wd.integrator.implicitDt = 1e-3;
-  wd.integrator.newtonIterations = 2;  // the second iteration re-assembles at the iterate
-  World world(wd);
-  BodyDef def = defaultBodyDef();
-  def.material = materialFromYoung(1000.0, 2e5, 0.3, 0.0, 5.0);
+  Material m = materialFromYoung(1000.0, 2e5, 0.3, 0.0, 5.0);
   if (plastic) {
-    def.material.yield = 1e-3;
-    def.material.creep = 100.0;
+    m.yield = 1e-3;
+    m.creep = 100.0;
   }
-  def.position = Vec3(0, 0.06, 0);
-  def.velocity = Vec3(0.1, -1.0, 0);
-  def.angularVelocity = Vec3(1, 2, 3);
-  FemBody& b = world.addBody(test::irregularBox(Vec3(0.1, 0.1, 0.1), {8, 8, 9}, 0.2, 7), def);
-  EXPECT_TRUE(detail::runParallel(2, static_cast<std::size_t>(b.elementCount())));
-  for (int i = 0; i < 2; ++i) world.step(0.004);
-  return {test::nodeStateHash(b.nodes().positions, b.nodes().velocities), 0, b.elementCount(),
-          b.implicitStats().cgIterations};
+  const test::DropOutcome d = test::dropSpinningBox(m, threads, type, 2, scheme);
+  EXPECT_TRUE(detail::runParallel(2, static_cast<std::size_t>(d.tets)));
+  return {d.hash, 0, d.tets, d.cg};
 }
 
 TEST(Threads, ExplicitStepIsBitIdenticalOnTwoAndThreeThreads) {

@@ -145,6 +145,38 @@ inline WorldDef implicitWorld(double h, int newton = 1) {
   return wd;
 }
 
+/// What dropSpinningBox() ends with: the body's state hash, its element count and the CG
+/// iterations its implicit solves took (0 for explicit).
+struct DropOutcome {
+  std::uint64_t hash = 0;
+  int tets = 0;
+  long cg = 0;
+};
+
+/// The threads tests' scene: a 3,456-tet irregular box of material `mat` (above the threaded
+/// loops' threshold of two chunks), spinning and falling onto the ground so contact, friction
+/// and damping all act, stepped twice by 4 ms on `threads` threads (implicit substeps of 1 ms
+/// with `newton` Newton iterations).
+inline DropOutcome dropSpinningBox(const Material& mat, int threads, IntegratorType type, int newton = 1,
+                                   ExplicitScheme scheme = defaultWorldDef().integrator.scheme) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  wd.threads = threads;
+  wd.integrator.type = type;
+  wd.integrator.scheme = scheme;
+  wd.integrator.implicitDt = 1e-3;
+  wd.integrator.newtonIterations = newton;
+  World world(wd);
+  BodyDef def = defaultBodyDef();
+  def.material = mat;
+  def.position = Vec3(0, 0.06, 0);
+  def.velocity = Vec3(0.1, -1.0, 0);
+  def.angularVelocity = Vec3(1, 2, 3);
+  FemBody& b = world.addBody(irregularBox(Vec3(0.1, 0.1, 0.1), {8, 8, 9}, 0.2, 7), def);
+  for (int i = 0; i < 2; ++i) world.step(0.004);
+  return {nodeStateHash(b.nodes().positions, b.nodes().velocities), b.elementCount(), b.implicitStats().cgIterations};
+}
+
 /// Tip deflection (mean over the free end face, m), the load's compliance sum m g u_y (J) and
 /// the largest nodal residual over its weight, of a settled cantilever (settleCantilever).
 struct Cantilever {
