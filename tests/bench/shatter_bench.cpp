@@ -13,7 +13,8 @@
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
 // ball's height and speed, CG iterations per solve and the slab's energies. For ablations,
-// BF_NO_FEMCONTACT=1 turns off contact between pieces and BF_NO_SHARDS=1 the rigid hand-off.
+// BF_NO_FEMCONTACT=1 turns off contact between pieces, BF_NO_SHARDS=1 the rigid hand-off, and
+// BF_CG_TOLERANCE=x sets integrator.cg_tolerance (default 1e-4).
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -50,6 +51,7 @@ void BM_ShatterFrame(benchmark::State& state) {
     if (implicit) sd.integrator.type = bf::IntegratorType::Implicit;
     if (std::getenv("BF_NO_FEMCONTACT")) sd.femContact.enabled = false;
     if (std::getenv("BF_NO_SHARDS")) sd.shards.enabled = false;
+    if (const char* tol = std::getenv("BF_CG_TOLERANCE")) sd.integrator.cgTolerance = std::atof(tol);
     bf::bullet::FractureSystem system(scene.world, sd);
     bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
     bf::Material m = bf::materialPreset("glass_soft");
