@@ -1,6 +1,7 @@
 // The deformable body: forces on whole meshes, conservation, waves, ground, constraints, guard.
 #include "bullet_fracture/fem_body.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 #include <random>
@@ -441,6 +442,160 @@ TEST(FemBody, ExtractPieceOfAPlasticBodyCarriesItsPlasticState) {
   body.computeForces(ctx);
   EXPECT_LT(body.nodes().forces.norm(), 1e-6);
   EXPECT_LT(body.elasticEnergy(), 1e-20);
+}
+
+// Four separate boxes of different sizes in one mesh, their nodes shuffled so that every
+// piece's nodes are spread through the node order.
+TetMesh fourShuffledBoxes() {
+  TetMesh m;
+  std::vector<Vec3> nodes;
+  const Vec3 sizes[4] = {Vec3(0.1, 0.1, 0.1), Vec3(0.05, 0.05, 0.05), Vec3(0.08, 0.04, 0.06), Vec3(0.06, 0.06, 0.06)};
+  const std::array<int, 3> cells[4] = {{2, 2, 2}, {1, 1, 1}, {2, 1, 1}, {1, 2, 1}};
+  for (int b = 0; b < 4; ++b) {
+    const TetMesh box = makeBoxMesh(sizes[b], cells[b]);
+    const auto off = static_cast<std::int32_t>(nodes.size());
+    for (Eigen::Index i = 0; i < box.nodes.cols(); ++i) nodes.push_back(Vec3(box.nodes.col(i)) + Vec3(0.3 * b, 0, 0));
+    for (Tet t : box.tets) m.tets.push_back({t[0] + off, t[1] + off, t[2] + off, t[3] + off});
+  }
+  std::vector<std::int32_t> perm(nodes.size());
+  for (std::size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<std::int32_t>(i);
+  std::mt19937 rng(7);
+  std::shuffle(perm.begin(), perm.end(), rng);
+  m.nodes.resize(3, static_cast<Eigen::Index>(nodes.size()));
+  for (std::size_t i = 0; i < nodes.size(); ++i) m.nodes.col(perm[i]) = nodes[i];
+  for (Tet& t : m.tets)
+    for (std::int32_t& v : t) v = perm[static_cast<std::size_t>(v)];
+  return m;
+}
+
+// The body of fourShuffledBoxes(), moving and spinning, with external forces written and a
+// crack inside the first box (crack faces on its surface).
+FemBody fourPieceBody() {
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e5, 0.3);
+  def.angularVelocity = Vec3(0.3, -1.0, 2.0);
+  def.velocity = Vec3(1.0, 0.5, -0.2);
+  FemBody body(fourShuffledBoxes(), def);
+  Points& f = body.externalForces();
+  for (Eigen::Index i = 0; i < f.cols(); ++i) f.col(i) = Vec3(double(i), 1.0, -double(i));
+  int centre = -1;
+  for (int i = 0; i < body.nodeCount(); ++i)
+    if (body.nodes().positions.col(i).norm() < 1e-12) centre = i;
+  EXPECT_GE(centre, 0);
+  EXPECT_TRUE(body.splitNode(centre, Vec3(1.0, 0.0, 0.0)));
+  return body;
+}
+
+int pieceOfElementNear(const FemBody& b, double x) {
+  for (int e = 0; e < b.elementCount(); ++e)
+    if (std::abs(b.nodes().restPositions.col(b.rest().tets[e][0]).x() - x) < 0.1)
+      return b.pieceOf()[static_cast<std::size_t>(e)];
+  return -1;
+}
+
+void expectSamePiece(const ExtractedPiece& a, const ExtractedPiece& b) {
+  EXPECT_EQ(a.tets, b.tets);
+  EXPECT_EQ(a.restPositions, b.restPositions);
+  EXPECT_EQ(a.positions, b.positions);
+  EXPECT_EQ(a.velocities, b.velocities);
+  EXPECT_EQ(a.mass, b.mass);
+  EXPECT_EQ(a.surface, b.surface);
+  EXPECT_EQ(a.surfaceIsCrack, b.surfaceIsCrack);
+  EXPECT_EQ(a.density, b.density);
+}
+
+void expectSameBody(const FemBody& a, const FemBody& b) {
+  ASSERT_EQ(a.nodeCount(), b.nodeCount());
+  ASSERT_EQ(a.elementCount(), b.elementCount());
+  EXPECT_EQ(a.nodes().restPositions, b.nodes().restPositions);
+  EXPECT_EQ(a.nodes().positions, b.nodes().positions);
+  EXPECT_EQ(a.nodes().velocities, b.nodes().velocities);
+  EXPECT_EQ(a.nodes().mass, b.nodes().mass);
+  EXPECT_EQ(a.rest().tets, b.rest().tets);
+  EXPECT_EQ(a.rest().volume, b.rest().volume);
+  EXPECT_EQ(a.pieceCount(), b.pieceCount());
+  EXPECT_EQ(a.pieceOf(), b.pieceOf());
+  EXPECT_EQ(a.surface(), b.surface());
+  EXPECT_EQ(a.surfaceIsCrack(), b.surfaceIsCrack());
+  EXPECT_EQ(a.surfaceElement(), b.surfaceElement());
+  EXPECT_EQ(a.stableTimeStep(nullptr), b.stableTimeStep(nullptr));
+  const Points& fa = const_cast<FemBody&>(a).externalForces();
+  const Points& fb = const_cast<FemBody&>(b).externalForces();
+  EXPECT_EQ(fa, fb);
+}
+
+TEST(FemBody, ExtractPiecesAtOnceGivesWhatExtractingThemOneByOneGives) {
+  FemBody once = fourPieceBody(), oneByOne = fourPieceBody();
+  ASSERT_EQ(once.pieceCount(), 4);
+  const double m0 = once.totalMass();
+  const Vec3 p0 = once.linearMomentum(), l0 = once.angularMomentum();
+  const int nodes0 = once.nodeCount(), tets0 = once.elementCount();
+  // The cracked first box, the third and the small second, in that order; the fourth stays.
+  const std::vector<int> asked = {pieceOfElementNear(once, 0.0), pieceOfElementNear(once, 0.6),
+                                  pieceOfElementNear(once, 0.3)};
+  const ExtractedPieces all = once.extractPieces(asked);
+  ASSERT_EQ(all.pieces.size(), asked.size());
+
+  // One by one: each later piece found again through the maps of the extractions before it.
+  std::vector<std::int32_t> nodeMap(static_cast<std::size_t>(nodes0)), elementMap(static_cast<std::size_t>(tets0));
+  for (std::size_t i = 0; i < nodeMap.size(); ++i) nodeMap[i] = static_cast<std::int32_t>(i);
+  for (std::size_t e = 0; e < elementMap.size(); ++e) elementMap[e] = static_cast<std::int32_t>(e);
+  const FemBody fresh = fourPieceBody();
+  double mLeft = 0.0;
+  Vec3 pLeft = Vec3::Zero(), lLeft = Vec3::Zero();
+  bool crackFaces = false;
+  for (std::size_t k = 0; k < asked.size(); ++k) {
+    int first = 0;
+    while (fresh.pieceOf()[static_cast<std::size_t>(first)] != asked[k]) ++first;
+    const std::int32_t now = elementMap[static_cast<std::size_t>(first)];
+    ASSERT_GE(now, 0);
+    const ExtractedPiece piece = oneByOne.extractPiece(oneByOne.pieceOf()[static_cast<std::size_t>(now)]);
+    expectSamePiece(all.pieces[k], piece);
+    for (std::int32_t& m : nodeMap) m = m < 0 ? -1 : piece.nodeMap[static_cast<std::size_t>(m)];
+    for (std::int32_t& m : elementMap) m = m < 0 ? -1 : piece.elementMap[static_cast<std::size_t>(m)];
+    EXPECT_TRUE(all.pieces[k].nodeMap.empty());  // the batch's maps are shared
+    mLeft += piece.mass.sum();
+    pLeft += piece.velocities * piece.mass;
+    for (Eigen::Index i = 0; i < piece.positions.cols(); ++i)
+      lLeft += piece.mass[i] * Vec3(piece.positions.col(i)).cross(Vec3(piece.velocities.col(i)));
+    for (std::uint8_t c : piece.surfaceIsCrack) crackFaces = crackFaces || c;
+  }
+  EXPECT_TRUE(crackFaces);  // the cracked box's faces went with it
+  EXPECT_EQ(all.nodeMap, nodeMap);
+  EXPECT_EQ(all.elementMap, elementMap);
+  expectSameBody(once, oneByOne);
+  EXPECT_EQ(once.pieceCount(), 1);
+
+  // Mass and momentum are shared out, not made: what left and what stayed add up.
+  EXPECT_NEAR(once.totalMass() + mLeft, m0, 1e-14 * m0);
+  EXPECT_LT((once.linearMomentum() + pLeft - p0).norm(), 1e-13 * p0.norm());
+  EXPECT_LT((once.angularMomentum() + lLeft - l0).norm(), 1e-13 * (l0.norm() + 1.0));
+  // The compacted surface is the remaining mesh's boundary.
+  std::vector<Tri> rebuilt;
+  for (const BoundaryFace& f : boundaryFacesOwned(once.rest().tets)) rebuilt.push_back(f.tri);
+  EXPECT_EQ(once.surface(), rebuilt);
+  // The remaining body works: unstressed at rest, stable step positive.
+  EXPECT_GT(once.stableTimeStep(nullptr), 0.0);
+  once.clearExternalForces();
+  ForceContext ctx;
+  once.computeForces(ctx);
+  EXPECT_LT(once.nodes().forces.norm(), 1e-9);
+}
+
+TEST(FemBody, ExtractPiecesRefusesBadListsAndTakesAnEmptyOne) {
+  FemBody body = fourPieceBody();
+  const int nodes = body.nodeCount(), tets = body.elementCount();
+  EXPECT_THROW(body.extractPieces({0, 4}), Error);     // out of range
+  EXPECT_THROW(body.extractPieces({1, 1}), Error);     // twice
+  EXPECT_THROW(body.extractPieces({0, 1, 2, 3}), Error);  // would empty the body
+  EXPECT_EQ(body.nodeCount(), nodes);
+  EXPECT_EQ(body.pieceCount(), 4);
+  const ExtractedPieces none = body.extractPieces({});
+  EXPECT_TRUE(none.pieces.empty());
+  EXPECT_EQ(body.nodeCount(), nodes);
+  EXPECT_EQ(body.elementCount(), tets);
+  for (std::size_t i = 0; i < none.nodeMap.size(); ++i) EXPECT_EQ(none.nodeMap[i], static_cast<std::int32_t>(i));
+  EXPECT_EQ(static_cast<int>(none.elementMap.size()), tets);
 }
 }  // namespace
 }  // namespace bf

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <sstream>
+#include <vector>
 
 #include <BulletDynamics/Dynamics/btDiscreteDynamicsWorld.h>
 
@@ -211,31 +213,46 @@ void FractureSystem::handOffMarked() {
   if (marked_.empty()) return;
   std::vector<Marked> marked = std::move(marked_);
   marked_.clear();
+  // Each body's marked pieces leave in one extraction (one pass over the body); the shards
+  // are built in the marked order (markShards lists a body's pieces together).
+  std::vector<std::uint8_t> done(marked.size(), 0);
+  std::vector<int> pieces;
+  std::vector<std::uint8_t> listed;
   for (std::size_t i = 0; i < marked.size(); ++i) {
+    if (done[i]) continue;
     FractureBody& body = *marked[i].body;
     bf::FemBody& fem = body.fem();
-    if (fem.pieceCount() < 2 || marked[i].firstElement < 0 ||
-        marked[i].firstElement >= fem.elementCount())
-      continue;
-    const int piece = fem.pieceOf()[static_cast<std::size_t>(marked[i].firstElement)];
-    bf::ExtractedPiece extracted = fem.extractPiece(piece);
+    pieces.clear();
+    listed.assign(static_cast<std::size_t>(fem.pieceCount()), 0);
+    for (std::size_t j = i; j < marked.size(); ++j) {
+      if (marked[j].body != &body) continue;
+      done[j] = 1;
+      const std::int32_t e = marked[j].firstElement;
+      // At least one piece stays.
+      if (static_cast<int>(pieces.size()) + 1 >= fem.pieceCount()) continue;
+      if (e < 0 || e >= fem.elementCount()) continue;
+      const int piece = fem.pieceOf()[static_cast<std::size_t>(e)];
+      if (listed[static_cast<std::size_t>(piece)]) continue;
+      listed[static_cast<std::size_t>(piece)] = 1;
+      pieces.push_back(piece);
+    }
+    if (pieces.empty()) continue;
+    bf::ExtractedPieces extracted = fem.extractPieces(pieces);
     coupling_->remapNodes(&body, extracted.nodeMap);
-    for (std::size_t j = i + 1; j < marked.size(); ++j)
-      if (marked[j].body == &body && marked[j].firstElement >= 0)
-        marked[j].firstElement = extracted.elementMap[static_cast<std::size_t>(marked[j].firstElement)];
-    std::unique_ptr<RigidShard> shard =
-        buildShard(extracted, def_.shards, body.def().friction, body.def().restitution, &world_, nullptr);
-    shard->setSourceName(body.name());
-    if (extracted.mass.sum() > 0.0)
-      shard->setRestCentroid(extracted.restPositions * extracted.mass / extracted.mass.sum());
-    world_.addRigidBody(shard->body(), def_.shards.collisionGroup, def_.shards.collisionMask);
-    // stepSimulation applied gravity before its substeps; a body added now needs its own.
-    shard->body()->applyGravity();
-    ++shardCount_;
-    ++body.rigidShards_;
     body.lastPieceCount_ = fem.pieceCount();
-    if (shardCallback_) shardCallback_(std::move(shard));
-    else shards_.push_back(std::move(shard));
+    for (const bf::ExtractedPiece& piece : extracted.pieces) {
+      std::unique_ptr<RigidShard> shard =
+          buildShard(piece, def_.shards, body.def().friction, body.def().restitution, &world_, nullptr);
+      shard->setSourceName(body.name());
+      if (piece.mass.sum() > 0.0) shard->setRestCentroid(piece.restPositions * piece.mass / piece.mass.sum());
+      world_.addRigidBody(shard->body(), def_.shards.collisionGroup, def_.shards.collisionMask);
+      // stepSimulation applied gravity before its substeps; a body added now needs its own.
+      shard->body()->applyGravity();
+      ++shardCount_;
+      ++body.rigidShards_;
+      if (shardCallback_) shardCallback_(std::move(shard));
+      else shards_.push_back(std::move(shard));
+    }
   }
   for (const auto& b : bodies_) b->updateBounds();
 }

@@ -45,59 +45,126 @@ ExtractedPiece FemBody::extractPiece(int piece) {
     throw Error(s.str());
   }
   if (pieceCount_ == 1) throw Error(name_ + ": extractPiece: cannot remove the only piece of a body");
-  wake();  // the remaining body changed from outside the step
+  ExtractedPieces all = extractPieces({piece});
+  ExtractedPiece out = std::move(all.pieces.front());
+  out.nodeMap = std::move(all.nodeMap);
+  out.elementMap = std::move(all.elementMap);
+  return out;
+}
+
+ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
+  const std::size_t np = pieces.size();
+  // slot[p]: where piece p goes in the result, -1 if it stays.
+  std::vector<std::int32_t> slot(static_cast<std::size_t>(pieceCount_), -1);
+  for (std::size_t k = 0; k < np; ++k) {
+    const int p = pieces[k];
+    if (p < 0 || p >= pieceCount_) {
+      std::ostringstream s;
+      s << name_ << ": extractPieces: piece " << p << " out of range (the body has " << pieceCount_ << ")";
+      throw Error(s.str());
+    }
+    if (slot[static_cast<std::size_t>(p)] >= 0) {
+      std::ostringstream s;
+      s << name_ << ": extractPieces: piece " << p << " listed twice";
+      throw Error(s.str());
+    }
+    slot[static_cast<std::size_t>(p)] = static_cast<std::int32_t>(k);
+  }
+  if (np >= static_cast<std::size_t>(pieceCount_))
+    throw Error(name_ + ": extractPieces: cannot remove every piece of a body");
 
   const std::size_t ne = rest_.tets.size();
   const Eigen::Index nn = nodes_.positions.cols();
-  ExtractedPiece out;
-  out.density = material_.density;
+  ExtractedPieces out;
   out.nodeMap.assign(static_cast<std::size_t>(nn), -1);
   out.elementMap.assign(ne, -1);
-  // Pieces share no node (they are the components joined through nodes), so every node of the
-  // piece's elements leaves with it.
-  std::vector<std::int32_t> local(static_cast<std::size_t>(nn), -1);
-  std::int32_t keptElements = 0, pieceNodes = 0;
+  if (np == 0) {
+    for (Eigen::Index i = 0; i < nn; ++i) out.nodeMap[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
+    for (std::size_t e = 0; e < ne; ++e) out.elementMap[e] = static_cast<std::int32_t>(e);
+    return out;
+  }
+  wake();  // the remaining body changed from outside the step
+
+  // Pieces share no node (they are the components joined through nodes), so every node of a
+  // leaving piece's elements leaves with it: owner[v] is that piece's slot, -1 for a node
+  // that stays. Both sides keep their old order (nodes by index, elements by index).
+  std::vector<std::int32_t> owner(static_cast<std::size_t>(nn), -1), local(static_cast<std::size_t>(nn), -1);
+  std::vector<std::int32_t> nodeCount(np, 0), tetCount(np, 0);
+  std::int32_t keptElements = 0;
   for (std::size_t e = 0; e < ne; ++e) {
-    if (pieceOf_[e] != piece) {
+    const std::int32_t k = slot[static_cast<std::size_t>(pieceOf_[e])];
+    if (k < 0) {
       out.elementMap[e] = keptElements++;
       continue;
     }
-    for (std::int32_t v : rest_.tets[e])
-      if (local[v] < 0) local[v] = 0;  // numbered below, in node order
+    ++tetCount[static_cast<std::size_t>(k)];
+    for (std::int32_t v : rest_.tets[e]) owner[static_cast<std::size_t>(v)] = k;
   }
-  for (Eigen::Index i = 0; i < nn; ++i)
-    if (local[i] >= 0) local[i] = pieceNodes++;
   std::int32_t keptNodes = 0;
-  for (Eigen::Index i = 0; i < nn; ++i)
-    if (local[i] < 0) out.nodeMap[i] = keptNodes++;
-
-  // The piece, in its own numbering.
-  out.restPositions.resize(3, pieceNodes);
-  out.positions.resize(3, pieceNodes);
-  out.velocities.resize(3, pieceNodes);
-  out.mass.resize(pieceNodes);
   for (Eigen::Index i = 0; i < nn; ++i) {
-    if (local[i] < 0) continue;
-    out.restPositions.col(local[i]) = nodes_.restPositions.col(i);
-    out.positions.col(local[i]) = nodes_.positions.col(i);
-    out.velocities.col(local[i]) = nodes_.velocities.col(i);
-    out.mass[local[i]] = nodes_.mass[i];
+    const std::int32_t k = owner[static_cast<std::size_t>(i)];
+    if (k < 0) out.nodeMap[static_cast<std::size_t>(i)] = keptNodes++;
+    else local[static_cast<std::size_t>(i)] = nodeCount[static_cast<std::size_t>(k)]++;
   }
-  for (std::size_t e = 0; e < ne; ++e)
-    if (pieceOf_[e] == piece) {
-      const Tet& t = rest_.tets[e];
-      out.tets.push_back({local[t[0]], local[t[1]], local[t[2]], local[t[3]]});
-      if (plastic_) out.plasticStrain.push_back(plasticStrain_[e]);
-    }
-  const std::vector<Tri>& surf = surface();
-  const std::vector<std::uint8_t>& crack = surfaceIsCrack();
-  const std::vector<std::int32_t>& owner = surfaceElement();
-  for (std::size_t f = 0; f < surf.size(); ++f)
-    if (pieceOf_[owner[f]] == piece) {
+
+  // The pieces, each in its own numbering.
+  out.pieces.resize(np);
+  for (std::size_t k = 0; k < np; ++k) {
+    ExtractedPiece& p = out.pieces[k];
+    const Eigen::Index n = nodeCount[k];
+    p.density = material_.density;
+    p.restPositions.resize(3, n);
+    p.positions.resize(3, n);
+    p.velocities.resize(3, n);
+    p.mass.resize(n);
+    p.tets.reserve(static_cast<std::size_t>(tetCount[k]));
+    if (plastic_) p.plasticStrain.reserve(static_cast<std::size_t>(tetCount[k]));
+  }
+  for (Eigen::Index i = 0; i < nn; ++i) {
+    const std::int32_t k = owner[static_cast<std::size_t>(i)];
+    if (k < 0) continue;
+    ExtractedPiece& p = out.pieces[static_cast<std::size_t>(k)];
+    const std::int32_t j = local[static_cast<std::size_t>(i)];
+    p.restPositions.col(j) = nodes_.restPositions.col(i);
+    p.positions.col(j) = nodes_.positions.col(i);
+    p.velocities.col(j) = nodes_.velocities.col(i);
+    p.mass[j] = nodes_.mass[i];
+  }
+  for (std::size_t e = 0; e < ne; ++e) {
+    const std::int32_t k = slot[static_cast<std::size_t>(pieceOf_[e])];
+    if (k < 0) continue;
+    ExtractedPiece& p = out.pieces[static_cast<std::size_t>(k)];
+    const Tet& t = rest_.tets[e];
+    p.tets.push_back({local[t[0]], local[t[1]], local[t[2]], local[t[3]]});
+    if (plastic_) p.plasticStrain.push_back(plasticStrain_[e]);
+  }
+  // The surface splits the same way. A face stays a boundary face when the pieces around it
+  // leave (no face is shared across pieces), and the node and element maps keep order, so the
+  // remaining part of the sorted surface is exactly what a rebuild would give: it is
+  // compacted, not rebuilt.
+  {
+    const std::vector<Tri>& surf = surface();
+    const std::size_t nf = surf.size();
+    std::size_t kept = 0;
+    for (std::size_t f = 0; f < nf; ++f) {
+      const std::int32_t e = surfaceElement_[f];
+      const std::int32_t k = slot[static_cast<std::size_t>(pieceOf_[static_cast<std::size_t>(e)])];
       const Tri& t = surf[f];
-      out.surface.push_back({local[t[0]], local[t[1]], local[t[2]]});
-      out.surfaceIsCrack.push_back(crack[f]);
+      if (k >= 0) {
+        ExtractedPiece& p = out.pieces[static_cast<std::size_t>(k)];
+        p.surface.push_back({local[t[0]], local[t[1]], local[t[2]]});
+        p.surfaceIsCrack.push_back(surfaceCrack_[f]);
+        continue;
+      }
+      surface_[kept] = {out.nodeMap[t[0]], out.nodeMap[t[1]], out.nodeMap[t[2]]};
+      surfaceCrack_[kept] = surfaceCrack_[f];
+      surfaceElement_[kept] = out.elementMap[static_cast<std::size_t>(e)];
+      ++kept;
     }
+    surface_.resize(kept);
+    surfaceCrack_.resize(kept);
+    surfaceElement_.resize(kept);
+  }
 
   // What stays: per-node arrays.
   compactColumns(nodes_.restPositions, out.nodeMap, keptNodes);
@@ -124,6 +191,11 @@ ExtractedPiece FemBody::extractPiece(int piece) {
   }
   nodeBound_.clear();
   refusedUntil_.clear();  // node numbers changed; refused nodes simply become candidates again
+  // A staying node's elements all stay, and the element map keeps order: its sorted
+  // incidence list is renumbered in place.
+  compactVector(incident_, out.nodeMap, static_cast<std::size_t>(keptNodes));
+  for (std::vector<std::int32_t>& list : incident_)
+    for (std::int32_t& e : list) e = out.elementMap[static_cast<std::size_t>(e)];
 
   // Per-element arrays.
   const std::size_t ke = static_cast<std::size_t>(keptElements);
@@ -142,10 +214,6 @@ ExtractedPiece FemBody::extractPiece(int piece) {
   partsTensile_.assign(ke, Mat3::Zero());
   bfsLabel_.assign(ke, -1);
 
-  incident_.assign(static_cast<std::size_t>(keptNodes), {});
-  for (std::size_t e = 0; e < ke; ++e)
-    for (std::int32_t v : rest_.tets[e]) incident_[v].push_back(static_cast<std::int32_t>(e));
-
   pieceOf_.assign(ke, 0);
   pieceSize_.assign(1, keptElements);
   pieceCount_ = 1;
@@ -153,7 +221,6 @@ ExtractedPiece FemBody::extractPiece(int piece) {
   for (std::size_t e = 0; e < ke; ++e) all[e] = static_cast<std::int32_t>(e);
   relabelPieces(all);
   refreshStabilityBound();
-  surfaceDirty_ = true;
   ++topologyRevision_;
   forcesValid_ = false;
   change_ = MeshChange{};

@@ -84,6 +84,17 @@ struct ExtractedPiece {
   std::vector<std::int32_t> elementMap;
 };
 
+/// Several pieces taken out of a body at once by FemBody::extractPieces().
+struct ExtractedPieces {
+  /// One per requested piece, in the order asked for; their nodeMap and elementMap are empty
+  /// (the maps below cover the whole extraction).
+  std::vector<ExtractedPiece> pieces;
+  /// Old node index -> new index in the body, -1 for nodes that left (old nNodes).
+  std::vector<std::int32_t> nodeMap;
+  /// Old element index -> new index in the body, -1 for elements that left (old nTets).
+  std::vector<std::int32_t> elementMap;
+};
+
 /// Running totals of a body's implicit (backward Euler) substeps.
 /// One block of the linear dependence of the external forces on the state at the end of an
 /// implicit substep (an adapter's penalty contact taken implicitly): the force on node `row`
@@ -332,6 +343,12 @@ class FemBody {
   /// pieces are relabelled, and everything derived is rebuilt. Throws bf::Error for a piece
   /// out of range or the only piece (a body cannot be emptied).
   ExtractedPiece extractPiece(int piece);
+  /// Removes every listed piece (each 0 .. pieceCount()-1, none twice, not all of them) in
+  /// one pass over the body, O(body) once instead of once per piece. The pieces and the
+  /// remaining body are the same as extracting them one by one with extractPiece(). An
+  /// empty list changes nothing (identity maps). Throws bf::Error for a piece out of range,
+  /// one listed twice, or a list that would empty the body.
+  ExtractedPieces extractPieces(const std::vector<int>& pieces);
 
   /// Largest stable explicit substep without a safety factor, seconds: the smaller of the
   /// central-difference limit of the highest mode (bounded from above by Gershgorin's theorem
