@@ -582,6 +582,22 @@ TEST(FemBody, ExtractPiecesAtOnceGivesWhatExtractingThemOneByOneGives) {
   EXPECT_LT(once.nodes().forces.norm(), 1e-9);
 }
 
+// The pieces that stay are numbered as in a body made from the remaining mesh.
+TEST(FemBody, ExtractPiecesNumbersTheRemainingPiecesAsAFreshBodyWould) {
+  for (double x : {0.0, 0.3, 0.6, 0.9}) {
+    FemBody body = fourPieceBody();
+    body.extractPieces({pieceOfElementNear(body, x)});
+    ASSERT_EQ(body.pieceCount(), 3);
+    TetMesh rest;
+    rest.nodes = body.nodes().restPositions;
+    rest.tets = body.rest().tets;
+    const FemBody fresh(rest, defaultBodyDef());
+    EXPECT_EQ(body.pieceOf(), fresh.pieceOf()) << "without the piece at x = " << x;
+    const std::vector<PieceInfo> a = body.pieces(), b = fresh.pieces();
+    for (int p = 0; p < 3; ++p) EXPECT_EQ(a[p].tets, b[p].tets);
+  }
+}
+
 TEST(FemBody, ExtractPiecesRefusesBadListsAndTakesAnEmptyOne) {
   FemBody body = fourPieceBody();
   const int nodes = body.nodeCount(), tets = body.elementCount();

@@ -340,12 +340,13 @@ class FemBody {
   std::vector<double> pieceElasticEnergies() const;
   /// Removes piece `piece` (0 .. pieceCount()-1) from the body and returns it. The remaining
   /// nodes and elements are renumbered in their old order (the maps in the result say how),
-  /// pieces are relabelled, and everything derived is rebuilt. Throws bf::Error for a piece
+  /// pieces are relabelled, and everything derived is updated. Throws bf::Error for a piece
   /// out of range or the only piece (a body cannot be emptied).
   ExtractedPiece extractPiece(int piece);
   /// Removes every listed piece (each 0 .. pieceCount()-1, none twice, not all of them) in
   /// one pass over the body, O(body) once instead of once per piece. The pieces and the
-  /// remaining body are the same as extracting them one by one with extractPiece(). An
+  /// remaining body are the same as extracting them one by one with extractPiece(); the
+  /// pieces that stay are numbered as in a body made from the remaining mesh. An
   /// empty list changes nothing (identity maps). Throws bf::Error for a piece out of range,
   /// one listed twice, or a list that would empty the body.
   ExtractedPieces extractPieces(const std::vector<int>& pieces);
