@@ -60,6 +60,33 @@ void aabbUnion(btVector3& lo, btVector3& hi, const btVector3& lo2, const btVecto
   hi.setMax(hi2);
 }
 
+// Slack of the conservative culls in gather(), metres: they drop only what the exact tests
+// after them would drop, and this covers their different rounding.
+constexpr double kCullSlack = 1e-9;
+
+// The box of a rigid body's primitives in its own frame, from their exact support points,
+// when every one has an exact signed distance (spheres, boxes, polytopes with face loops):
+// then no point farther than r from the box is within r of the shape. False otherwise.
+bool exactBodyBox(const std::vector<Primitive>& prims, Vec3& lo, Vec3& hi) {
+  if (prims.empty()) return false;
+  lo = Vec3::Constant(std::numeric_limits<double>::infinity());
+  hi = -lo;
+  for (const Primitive& prim : prims) {
+    const bool exact = prim.kind == Primitive::Kind::Sphere || prim.kind == Primitive::Kind::Box ||
+                       (prim.kind == Primitive::Kind::Polytope && prim.polytope != nullptr &&
+                        !prim.polytope->faceStart.empty());
+    if (!exact) return false;
+    const bf::Mat3 axes = prim.toBody.linear().transpose();  // body axes in the primitive frame
+    for (int i = 0; i < 3; ++i) {
+      hi[i] = std::max(hi[i], (prim.toBody * support(prim, axes.col(i)))[i]);
+      lo[i] = std::min(lo[i], (prim.toBody * support(prim, Vec3(-axes.col(i))))[i]);
+    }
+  }
+  lo.array() -= kCullSlack;
+  hi.array() += kCullSlack;
+  return true;
+}
+
 }  // namespace
 
 RigidCoupling::RigidCoupling(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
@@ -341,9 +368,17 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       }
       const Vec3 sweptLo = toEigen(slo).array() - margin, sweptHi = toEigen(shi).array() + margin;
       if ((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any()) continue;
+      // One query: the nodes of the boundary tets found are the corners of their surface
+      // triangles (what queryNodes would return for the same box, sorted and unique).
+      scratchFaces_.clear();
+      tree->queryFaces(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_);
+      if (scratchFaces_.empty()) continue;
+      const std::vector<bf::Tri>& surface = fem.surface();
       scratchNodes_.clear();
-      tree->queryNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchNodes_);
-      if (scratchNodes_.empty()) continue;
+      for (std::int32_t f : scratchFaces_)
+        for (std::int32_t n : surface[static_cast<std::size_t>(f)]) scratchNodes_.push_back(n);
+      std::sort(scratchNodes_.begin(), scratchNodes_.end());
+      scratchNodes_.erase(std::unique(scratchNodes_.begin(), scratchNodes_.end()), scratchNodes_.end());
       if (rb != nullptr && !object->isActive() && !object->isStaticOrKinematicObject() &&
           nodeSpeed > rb->getLinearSleepingThreshold())
         const_cast<btRigidBody*>(rb)->activate();  // the FEM moves against it: wake it up
@@ -354,11 +389,21 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       });
       const double mu = body.def().friction * q.friction;
       const double zeta = dampingRatio(body.def().restitution * q.restitution);
+      // The rigid body's box in its own frame, for shapes whose signed distance is exact: a
+      // node farther than its reach from the box is farther from the shape, and is dropped
+      // before the exact distance (which would drop it too). A shard's box in its principal
+      // axes is much tighter than its world bounds, which take in most of the slab around it.
+      Vec3 boxLo, boxHi;
+      const bool boxed = exactBodyBox(q.prims, boxLo, boxHi);
       for (std::int32_t node : scratchNodes_) {
         const Vec3 xn = x.col(node);
         // How far node and rigid surface can approach within the substep.
         const double rel = v.col(node).norm() + q.v.norm() + q.w.norm() * (xn - q.x).norm();
         const double nodeReach = rel * dt + margin + fall;
+        if (boxed) {
+          const Vec3 local = q.r.transpose() * (xn - q.x);
+          if ((boxLo - local).cwiseMax(local - boxHi).cwiseMax(0.0).norm() > nodeReach + kCullSlack) continue;
+        }
         Candidate c;
         c.body = static_cast<int>(bi);
         c.node = node;
@@ -394,16 +439,49 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         ++proxies_[static_cast<std::size_t>(c.proxy)].share;
       }
       // Faces against the bounded convex primitives.
-      scratchFaces_.clear();
-      tree->queryFaces(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_);
-      const std::vector<bf::Tri>& surface = fem.surface();
       const std::vector<std::int32_t>& owner = fem.surfaceElement();
+      // What the probe test needs of each face, computed once for all primitives.
+      const bool anyProbes = std::any_of(q.prims.begin(), q.prims.end(), [](const Primitive& pr) {
+        return hasSupport(pr) && !pr.probes.empty();
+      });
+      if (anyProbes) {
+        faceGeometry_.resize(scratchFaces_.size());
+        for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
+          const bf::Tri& t = surface[static_cast<std::size_t>(scratchFaces_[i])];
+          FaceGeometry& g = faceGeometry_[i];
+          g.a = x.col(t[0]);
+          const Vec3 b = x.col(t[1]), d = x.col(t[2]);
+          const Vec3 cross = (b - g.a).cross(d - g.a);
+          const double len = cross.norm();
+          g.n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
+          g.mid = (g.a + b + d) / 3.0;
+          g.radius = std::sqrt(std::max((g.a - g.mid).squaredNorm(),
+                                        std::max((b - g.mid).squaredNorm(), (d - g.mid).squaredNorm())));
+          g.speed = std::max(v.col(t[0]).norm(), std::max(v.col(t[1]).norm(), v.col(t[2]).norm()));
+          g.depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(owner[static_cast<std::size_t>(scratchFaces_[i])])];
+        }
+      }
       for (std::size_t k = 0; k < q.prims.size(); ++k) {
         const Primitive& prim = q.prims[k];
         if (!hasSupport(prim)) continue;
         const bf::Mat3 toWorld = q.r * prim.toBody.linear();
         const Vec3 centre = q.x + q.r * prim.toBody.translation();
-        for (std::int32_t f : scratchFaces_) {
+        // The probes in the world, their spin term of the reach, and their bounds: a face
+        // farther from the bounds than the largest reach has no probe that can reach it.
+        const std::size_t np = prim.probes.size();
+        probeWorld_.resize(np);
+        probeSpin_.resize(np);
+        Vec3 probeLo = Vec3::Constant(std::numeric_limits<double>::infinity()), probeHi = -probeLo;
+        double spinMax = 0.0;
+        for (std::size_t pr = 0; pr < np; ++pr) {
+          probeWorld_[pr] = centre + toWorld * prim.probes[pr];
+          probeSpin_[pr] = q.w.norm() * (probeWorld_[pr] - q.x).norm();
+          probeLo = probeLo.cwiseMin(probeWorld_[pr]);
+          probeHi = probeHi.cwiseMax(probeWorld_[pr]);
+          spinMax = std::max(spinMax, probeSpin_[pr]);
+        }
+        for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
+          const std::int32_t f = scratchFaces_[i];
           FaceCandidate fc;
           fc.body = static_cast<int>(bi);
           fc.nodes = surface[static_cast<std::size_t>(f)];
@@ -415,26 +493,23 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           // Every face in the swept bounds shares the rigid mass, reachable or not, as before
           // the probe culling below, which only drops tests that cannot succeed.
           ++proxies_[static_cast<std::size_t>(fc.proxy)].share;
-          if (!prim.probes.empty()) {
+          if (np > 0) {
             // Keep the probes that can come within the owning tet's depth of the face in this
             // Bullet substep: a lower bound on the probe's distance to the triangle (to its
             // plane, and to its bounding sphere) against twice the relative reach.
-            const Vec3 a = x.col(fc.nodes[0]), b = x.col(fc.nodes[1]), d = x.col(fc.nodes[2]);
-            const Vec3 cross = (b - a).cross(d - a);
-            const double len = cross.norm();
-            const Vec3 n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
-            const Vec3 mid = (a + b + d) / 3.0;
-            const double radius = std::sqrt(std::max((a - mid).squaredNorm(),
-                                                     std::max((b - mid).squaredNorm(), (d - mid).squaredNorm())));
-            const double faceSpeed = std::max(v.col(fc.nodes[0]).norm(),
-                                              std::max(v.col(fc.nodes[1]).norm(), v.col(fc.nodes[2]).norm()));
-            const double depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(fc.element)];
+            const FaceGeometry& g = faceGeometry_[i];
+            const double base = g.speed + q.v.norm();
+            // The whole face first: no probe is nearer its centre than the probes' bounds
+            // (the margin covers rounding; the test per probe decides the rest).
+            const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
+            const double gap = (probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm() - g.radius;
+            if (gap > reachMax + kCullSlack) continue;
             fc.probeBegin = static_cast<int>(faceProbes_.size());
-            for (std::size_t pr = 0; pr < prim.probes.size(); ++pr) {
-              const Vec3 point = centre + toWorld * prim.probes[pr];
-              const double rel = faceSpeed + q.v.norm() + q.w.norm() * (point - q.x).norm();
-              const double probeReach = 2.0 * rel * dt + margin + fall + depthLimit;
-              const double lower = std::max(std::abs(n.dot(point - a)), (point - mid).norm() - radius);
+            for (std::size_t pr = 0; pr < np; ++pr) {
+              const Vec3& point = probeWorld_[pr];
+              const double rel = base + probeSpin_[pr];
+              const double probeReach = 2.0 * rel * dt + margin + fall + g.depthLimit;
+              const double lower = std::max(std::abs(g.n.dot(point - g.a)), (point - g.mid).norm() - g.radius);
               if (lower <= probeReach) faceProbes_.push_back(static_cast<std::int32_t>(pr));
             }
             fc.probeEnd = static_cast<int>(faceProbes_.size());

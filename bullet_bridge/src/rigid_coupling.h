@@ -173,6 +173,17 @@ class RigidCoupling : public bf::SubstepListener {
   std::vector<FaceCandidate> faces_;
   std::vector<std::int32_t> faceProbes_;  // probe indices of the face candidates (see there)
   std::vector<std::int32_t> scratchFaces_;
+  // gather's reused buffers for the face probes: per face of the current query what the
+  // probe test needs, per probe of the current primitive its world point and spin term.
+  struct FaceGeometry {
+    bf::Vec3 a{0, 0, 0}, n{0, 0, 0}, mid{0, 0, 0};  // first corner, unit normal, centroid (m)
+    double radius = 0.0;      // centroid to the farthest corner, m
+    double speed = 0.0;       // fastest corner, m/s
+    double depthLimit = 0.0;  // owning tet's smallest altitude, m
+  };
+  std::vector<FaceGeometry> faceGeometry_;
+  std::vector<bf::Vec3> probeWorld_;  // m
+  std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
   std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
   std::vector<std::int32_t> scratchNodes_;
   std::vector<const btCollisionObject*> scratchObjects_;
