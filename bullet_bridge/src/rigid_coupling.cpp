@@ -369,16 +369,27 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       const Vec3 sweptLo = toEigen(slo).array() - margin, sweptHi = toEigen(shi).array() + margin;
       if ((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any()) continue;
       // One query: the nodes of the boundary tets found are the corners of their surface
-      // triangles (what queryNodes would return for the same box, sorted and unique).
+      // triangles (what queryNodes would return for the same box, sorted and unique; marked
+      // and collected in node order instead of sorted).
       scratchFaces_.clear();
       tree->queryFaces(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_);
       if (scratchFaces_.empty()) continue;
       const std::vector<bf::Tri>& surface = fem.surface();
-      scratchNodes_.clear();
+      if (nodeMark_.size() < static_cast<std::size_t>(fem.nodeCount()))
+        nodeMark_.resize(static_cast<std::size_t>(fem.nodeCount()), 0);
+      std::int32_t first = fem.nodeCount(), last = -1;
       for (std::int32_t f : scratchFaces_)
-        for (std::int32_t n : surface[static_cast<std::size_t>(f)]) scratchNodes_.push_back(n);
-      std::sort(scratchNodes_.begin(), scratchNodes_.end());
-      scratchNodes_.erase(std::unique(scratchNodes_.begin(), scratchNodes_.end()), scratchNodes_.end());
+        for (std::int32_t n : surface[static_cast<std::size_t>(f)]) {
+          nodeMark_[static_cast<std::size_t>(n)] = 1;
+          first = std::min(first, n);
+          last = std::max(last, n);
+        }
+      scratchNodes_.clear();
+      for (std::int32_t n = first; n <= last; ++n)
+        if (nodeMark_[static_cast<std::size_t>(n)]) {
+          nodeMark_[static_cast<std::size_t>(n)] = 0;
+          scratchNodes_.push_back(n);
+        }
       if (rb != nullptr && !object->isActive() && !object->isStaticOrKinematicObject() &&
           nodeSpeed > rb->getLinearSleepingThreshold())
         const_cast<btRigidBody*>(rb)->activate();  // the FEM moves against it: wake it up
@@ -455,6 +466,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           const double len = cross.norm();
           g.n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
           g.mid = (g.a + b + d) / 3.0;
+          g.midLocal = q.r.transpose() * (g.mid - q.x);
           g.radius = std::sqrt(std::max((g.a - g.mid).squaredNorm(),
                                         std::max((b - g.mid).squaredNorm(), (d - g.mid).squaredNorm())));
           g.speed = std::max(v.col(t[0]).norm(), std::max(v.col(t[1]).norm(), v.col(t[2]).norm()));
@@ -466,18 +478,23 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         if (!hasSupport(prim)) continue;
         const bf::Mat3 toWorld = q.r * prim.toBody.linear();
         const Vec3 centre = q.x + q.r * prim.toBody.translation();
-        // The probes in the world, their spin term of the reach, and their bounds: a face
-        // farther from the bounds than the largest reach has no probe that can reach it.
+        // The probes in the world, their spin term of the reach, and their bounds, in the
+        // world and in the rigid body's frame (each is the tighter one for some shards): a
+        // face farther from either than the largest reach has no probe that can reach it.
         const std::size_t np = prim.probes.size();
         probeWorld_.resize(np);
         probeSpin_.resize(np);
         Vec3 probeLo = Vec3::Constant(std::numeric_limits<double>::infinity()), probeHi = -probeLo;
+        Vec3 localLo = probeLo, localHi = probeHi;
         double spinMax = 0.0;
         for (std::size_t pr = 0; pr < np; ++pr) {
           probeWorld_[pr] = centre + toWorld * prim.probes[pr];
           probeSpin_[pr] = q.w.norm() * (probeWorld_[pr] - q.x).norm();
           probeLo = probeLo.cwiseMin(probeWorld_[pr]);
           probeHi = probeHi.cwiseMax(probeWorld_[pr]);
+          const Vec3 local = prim.toBody * prim.probes[pr];
+          localLo = localLo.cwiseMin(local);
+          localHi = localHi.cwiseMax(local);
           spinMax = std::max(spinMax, probeSpin_[pr]);
         }
         for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
@@ -502,7 +519,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
             // The whole face first: no probe is nearer its centre than the probes' bounds
             // (the margin covers rounding; the test per probe decides the rest).
             const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
-            const double gap = (probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm() - g.radius;
+            const double gap =
+                std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
+                         (localLo - g.midLocal).cwiseMax(g.midLocal - localHi).cwiseMax(0.0).norm()) -
+                g.radius;
             if (gap > reachMax + kCullSlack) continue;
             fc.probeBegin = static_cast<int>(faceProbes_.size());
             for (std::size_t pr = 0; pr < np; ++pr) {

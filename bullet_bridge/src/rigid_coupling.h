@@ -177,6 +177,7 @@ class RigidCoupling : public bf::SubstepListener {
   // probe test needs, per probe of the current primitive its world point and spin term.
   struct FaceGeometry {
     bf::Vec3 a{0, 0, 0}, n{0, 0, 0}, mid{0, 0, 0};  // first corner, unit normal, centroid (m)
+    bf::Vec3 midLocal{0, 0, 0};                      // centroid in the rigid body's frame, m
     double radius = 0.0;      // centroid to the farthest corner, m
     double speed = 0.0;       // fastest corner, m/s
     double depthLimit = 0.0;  // owning tet's smallest altitude, m
@@ -186,6 +187,7 @@ class RigidCoupling : public bf::SubstepListener {
   std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
   std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
   std::vector<std::int32_t> scratchNodes_;
+  std::vector<std::uint8_t> nodeMark_;  // gather: per node 1 while collected, else 0
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
   std::vector<ImplicitContact> implicit_;
