@@ -213,48 +213,72 @@ void FractureSystem::handOffMarked() {
   if (marked_.empty()) return;
   std::vector<Marked> marked = std::move(marked_);
   marked_.clear();
-  // Each body's marked pieces leave in one extraction (one pass over the body); the shards
-  // are built in the marked order (markShards lists a body's pieces together).
   std::vector<std::uint8_t> done(marked.size(), 0);
+  std::vector<std::size_t> mine;
   std::vector<int> pieces;
   std::vector<std::uint8_t> listed;
   for (std::size_t i = 0; i < marked.size(); ++i) {
     if (done[i]) continue;
     FractureBody& body = *marked[i].body;
     bf::FemBody& fem = body.fem();
+    mine.clear();
+    for (std::size_t j = i; j < marked.size(); ++j)
+      if (marked[j].body == &body) {
+        done[j] = 1;
+        mine.push_back(j);
+      }
+    const auto valid = [&](std::size_t j) {
+      return marked[j].firstElement >= 0 && marked[j].firstElement < fem.elementCount();
+    };
+    // Two extractions, each one pass over the body, take what extracting the marked pieces
+    // one by one took. The first marked piece leaves by the label it was marked with; the
+    // extraction numbers the remaining pieces from scratch, which splits a label the fracture
+    // passes kept for parts that have come apart; the other marked pieces then leave together,
+    // each the part its marked element is in.
+    std::size_t k = 0;
+    while (k < mine.size() && !valid(mine[k])) ++k;
+    if (k == mine.size() || fem.pieceCount() < 2) continue;
+    const int first = fem.pieceOf()[static_cast<std::size_t>(marked[mine[k]].firstElement)];
+    bf::ExtractedPieces extracted = fem.extractPieces({first});
+    handOff(body, extracted);
     pieces.clear();
     listed.assign(static_cast<std::size_t>(fem.pieceCount()), 0);
-    for (std::size_t j = i; j < marked.size(); ++j) {
-      if (marked[j].body != &body) continue;
-      done[j] = 1;
-      const std::int32_t e = marked[j].firstElement;
+    for (++k; k < mine.size(); ++k) {
+      const std::int32_t e = marked[mine[k]].firstElement;
+      if (e < 0 || e >= static_cast<std::int32_t>(extracted.elementMap.size())) continue;
+      const std::int32_t now = extracted.elementMap[static_cast<std::size_t>(e)];
       // At least one piece stays.
-      if (static_cast<int>(pieces.size()) + 1 >= fem.pieceCount()) continue;
-      if (e < 0 || e >= fem.elementCount()) continue;
-      const int piece = fem.pieceOf()[static_cast<std::size_t>(e)];
+      if (now < 0 || static_cast<int>(pieces.size()) + 1 >= fem.pieceCount()) continue;
+      const int piece = fem.pieceOf()[static_cast<std::size_t>(now)];
       if (listed[static_cast<std::size_t>(piece)]) continue;
       listed[static_cast<std::size_t>(piece)] = 1;
       pieces.push_back(piece);
     }
-    if (pieces.empty()) continue;
-    bf::ExtractedPieces extracted = fem.extractPieces(pieces);
-    coupling_->remapNodes(&body, extracted.nodeMap);
-    body.lastPieceCount_ = fem.pieceCount();
-    for (const bf::ExtractedPiece& piece : extracted.pieces) {
-      std::unique_ptr<RigidShard> shard =
-          buildShard(piece, def_.shards, body.def().friction, body.def().restitution, &world_, nullptr);
-      shard->setSourceName(body.name());
-      if (piece.mass.sum() > 0.0) shard->setRestCentroid(piece.restPositions * piece.mass / piece.mass.sum());
-      world_.addRigidBody(shard->body(), def_.shards.collisionGroup, def_.shards.collisionMask);
-      // stepSimulation applied gravity before its substeps; a body added now needs its own.
-      shard->body()->applyGravity();
-      ++shardCount_;
-      ++body.rigidShards_;
-      if (shardCallback_) shardCallback_(std::move(shard));
-      else shards_.push_back(std::move(shard));
+    if (!pieces.empty()) {
+      extracted = fem.extractPieces(pieces);
+      handOff(body, extracted);
     }
   }
   for (const auto& b : bodies_) b->updateBounds();
+}
+
+void FractureSystem::handOff(FractureBody& body, const bf::ExtractedPieces& extracted) {
+  bf::FemBody& fem = body.fem();
+  coupling_->remapNodes(&body, extracted.nodeMap);
+  body.lastPieceCount_ = fem.pieceCount();
+  for (const bf::ExtractedPiece& piece : extracted.pieces) {
+    std::unique_ptr<RigidShard> shard =
+        buildShard(piece, def_.shards, body.def().friction, body.def().restitution, &world_, nullptr);
+    shard->setSourceName(body.name());
+    if (piece.mass.sum() > 0.0) shard->setRestCentroid(piece.restPositions * piece.mass / piece.mass.sum());
+    world_.addRigidBody(shard->body(), def_.shards.collisionGroup, def_.shards.collisionMask);
+    // stepSimulation applied gravity before its substeps; a body added now needs its own.
+    shard->body()->applyGravity();
+    ++shardCount_;
+    ++body.rigidShards_;
+    if (shardCallback_) shardCallback_(std::move(shard));
+    else shards_.push_back(std::move(shard));
+  }
 }
 
 BF_BULLET_END

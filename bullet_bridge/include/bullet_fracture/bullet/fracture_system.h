@@ -179,6 +179,8 @@ class FractureSystem {
  private:
   friend class TickHook;
   void handOffMarked();
+  // Makes a rigid shard of every piece in `extracted` (just taken out of `body`).
+  void handOff(FractureBody& body, const bf::ExtractedPieces& extracted);
   void markShards(double dt);
   void reportPieces();
   void step(double dt);
