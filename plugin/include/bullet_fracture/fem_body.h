@@ -344,11 +344,13 @@ class FemBody {
   /// out of range or the only piece (a body cannot be emptied).
   ExtractedPiece extractPiece(int piece);
   /// Removes every listed piece (each 0 .. pieceCount()-1, none twice, not all of them) in
-  /// one pass over the body, O(body) once instead of once per piece. The pieces and the
-  /// remaining body are the same as extracting them one by one with extractPiece(); the
-  /// pieces that stay are numbered as in a body made from the remaining mesh. An
-  /// empty list changes nothing (identity maps). Throws bf::Error for a piece out of range,
-  /// one listed twice, or a list that would empty the body.
+  /// one pass over the body, O(body) once instead of once per piece. Each listed piece leaves
+  /// whole, as pieceOf() labels it; the pieces that stay are then numbered from scratch, as
+  /// in a body made from the remaining mesh (which splits a label that covered parts that
+  /// had come apart). For pieces that are each connected, the pieces and the remaining body
+  /// are the same as extracting them one by one with extractPiece(). An empty list changes
+  /// nothing (identity maps). Throws bf::Error for a piece out of range, one listed twice,
+  /// or a list that would empty the body.
   ExtractedPieces extractPieces(const std::vector<int>& pieces);
 
   /// Largest stable explicit substep without a safety factor, seconds: the smaller of the
