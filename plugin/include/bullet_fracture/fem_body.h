@@ -84,6 +84,17 @@ struct ExtractedPiece {
   std::vector<std::int32_t> elementMap;
 };
 
+/// Several pieces taken out of a body at once by FemBody::extractPieces().
+struct ExtractedPieces {
+  /// One per requested piece, in the order asked for; their nodeMap and elementMap are empty
+  /// (the maps below cover the whole extraction).
+  std::vector<ExtractedPiece> pieces;
+  /// Old node index -> new index in the body, -1 for nodes that left (old nNodes).
+  std::vector<std::int32_t> nodeMap;
+  /// Old element index -> new index in the body, -1 for elements that left (old nTets).
+  std::vector<std::int32_t> elementMap;
+};
+
 /// Running totals of a body's implicit (backward Euler) substeps.
 /// One block of the linear dependence of the external forces on the state at the end of an
 /// implicit substep (an adapter's penalty contact taken implicitly): the force on node `row`
@@ -329,9 +340,18 @@ class FemBody {
   std::vector<double> pieceElasticEnergies() const;
   /// Removes piece `piece` (0 .. pieceCount()-1) from the body and returns it. The remaining
   /// nodes and elements are renumbered in their old order (the maps in the result say how),
-  /// pieces are relabelled, and everything derived is rebuilt. Throws bf::Error for a piece
+  /// pieces are relabelled, and everything derived is updated. Throws bf::Error for a piece
   /// out of range or the only piece (a body cannot be emptied).
   ExtractedPiece extractPiece(int piece);
+  /// Removes every listed piece (each 0 .. pieceCount()-1, none twice, not all of them) in
+  /// one pass over the body, O(body) once instead of once per piece. Each listed piece leaves
+  /// whole, as pieceOf() labels it; the pieces that stay are then numbered from scratch, as
+  /// in a body made from the remaining mesh (which splits a label that covered parts that
+  /// had come apart). For pieces that are each connected, the pieces and the remaining body
+  /// are the same as extracting them one by one with extractPiece(). An empty list changes
+  /// nothing (identity maps). Throws bf::Error for a piece out of range, one listed twice,
+  /// or a list that would empty the body.
+  ExtractedPieces extractPieces(const std::vector<int>& pieces);
 
   /// Largest stable explicit substep without a safety factor, seconds: the smaller of the
   /// central-difference limit of the highest mode (bounded from above by Gershgorin's theorem
