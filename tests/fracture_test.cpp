@@ -159,6 +159,35 @@ void expectManifoldPieces(const FemBody& b) {
   }
 }
 
+// The piece labels are the connected components of the mesh (elements joined through shared
+// nodes), found here from scratch: as many pieces as components, one label per component.
+void expectPiecesAreComponents(const FemBody& b) {
+  const auto ne = static_cast<std::size_t>(b.elementCount());
+  std::vector<int> root(ne), elementOfNode(static_cast<std::size_t>(b.nodeCount()), -1);
+  for (std::size_t e = 0; e < ne; ++e) root[e] = static_cast<int>(e);
+  auto find = [&](int i) {
+    while (root[static_cast<std::size_t>(i)] != i) i = root[static_cast<std::size_t>(i)];
+    return i;
+  };
+  for (std::size_t e = 0; e < ne; ++e)
+    for (std::int32_t v : b.rest().tets[e]) {
+      int& first = elementOfNode[static_cast<std::size_t>(v)];
+      if (first < 0) {
+        first = static_cast<int>(e);
+        continue;
+      }
+      const int a = find(first), c = find(static_cast<int>(e));
+      if (a != c) root[static_cast<std::size_t>(std::max(a, c))] = std::min(a, c);
+    }
+  std::map<int, int> labelOf, componentOf;
+  for (std::size_t e = 0; e < ne; ++e) {
+    const int c = find(static_cast<int>(e)), l = b.pieceOf()[e];
+    ASSERT_EQ(labelOf.emplace(c, l).first->second, l) << "a component with two labels, element " << e;
+    ASSERT_EQ(componentOf.emplace(l, c).first->second, c) << "label " << l << " on two components";
+  }
+  EXPECT_EQ(static_cast<int>(labelOf.size()), b.pieceCount());
+}
+
 TEST(BrittleFracture, MeshStaysValidAfterAThousandForcedSplits) {
   BodyDef def = breakable(1e5, 0.3, 0.0, 1e9);
   FemBody b(test::irregularBox(Vec3(0.2, 0.2, 0.2), {4, 4, 4}, 0.25, 71), def);
@@ -188,6 +217,11 @@ TEST(BrittleFracture, MeshStaysValidAfterAThousandForcedSplits) {
       ASSERT_EQ(c.newNodes.front(), nodesBefore);
     }
     for (std::int32_t e : c.changedElements) ASSERT_LT(e, elemsBefore);
+    expectPiecesAreComponents(b);
+    if (HasFatalFailure()) {
+      printf("pieces wrong after split %d (node %d)\n", done, node);
+      return;
+    }
     if (getenv("BF_DEBUG_EVERY")) {
       expectManifoldPieces(b);
       if (HasFatalFailure() || HasNonfatalFailure()) {

@@ -270,8 +270,12 @@ void FemBody::finishChange() {
   sortUnique(rows);
   for (std::int32_t v : rows) gershgorin_[v] = gershgorinRow(v);
   refreshStabilityBound();
+  // Seeds: the changed and new elements, and the elements still around every node that lost
+  // some (an element that took copies of all its corners has left the others no element in
+  // common with it: they are reached through the nodes it left).
   std::vector<std::int32_t> seeds = change_.changedElements;
   seeds.insert(seeds.end(), change_.newElements.begin(), change_.newElements.end());
+  for (std::int32_t v : change_.changedNodes) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
   relabelPieces(seeds);
   driven_.resize(static_cast<std::size_t>(nodeCount()), 0);
   for (auto& c : constraints_) sortUnique(c.nodes);
