@@ -34,6 +34,27 @@ TEST(Calibration, ViolenceIsMonotoneOverFiveValues) {
   }
 }
 
+TEST(Calibration, MonotoneAllowsTheWeightedVolumeOneFragmentOfNoise) {
+  // Two settings of 100 and 120 pieces of a 1e-3 m^3 slab: mean volumes 1e-5 and 8.3e-6, the
+  // largest piece 20 % of the mass. The mass-weighted mean may grow by one fragment's worth,
+  // 2 v v_L / V = 4e-6 m^3, and no more; fewer pieces or a larger mean is refused outright.
+  auto point = [](int pieces, double weighted) {
+    CalibrationPoint p;
+    p.control = "violence";
+    p.pieces = pieces;
+    p.meanPieceVolume = 1e-3 / pieces;
+    p.weightedPieceVolume = weighted;
+    p.largestPieceFraction = 0.2;
+    return p;
+  };
+  std::string why;
+  EXPECT_TRUE(calibrationMonotone({point(100, 5e-5), point(120, 5e-5 + 3.9e-6)}, "violence", why)) << why;
+  EXPECT_FALSE(calibrationMonotone({point(100, 5e-5), point(120, 5e-5 + 4.1e-6)}, "violence", why));
+  EXPECT_NE(why.find("larger"), std::string::npos) << why;
+  EXPECT_FALSE(calibrationMonotone({point(100, 5e-5), point(99, 4e-5)}, "violence", why));
+  EXPECT_NE(why.find("fewer"), std::string::npos) << why;
+}
+
 TEST(Calibration, ControlsOutOfRangeNameTheKey) {
   try {
     standardDropScene(1.5, 1.0);

@@ -113,8 +113,13 @@ bool calibrationMonotone(const std::vector<CalibrationPoint>& points, const std:
         why = msg;
         return false;
       }
+      // The mass-weighted mean, sum v^2 / V, is set by the largest pieces, and one run's
+      // largest piece is a matter of where a few cracks happened to stop: one fragment of
+      // the mean size v staying on a piece of volume v_L instead of breaking off changes it
+      // by about 2 v v_L / V. It may not grow by more than that from one setting to the next.
+      const double oneFragment = 2.0 * last->meanPieceVolume * last->largestPieceFraction;
       if (p.meanPieceVolume > last->meanPieceVolume * (1.0 + 1e-12) ||
-          p.weightedPieceVolume > last->weightedPieceVolume * (1.0 + 1e-12)) {
+          p.weightedPieceVolume > last->weightedPieceVolume * (1.0 + 1e-12) + oneFragment) {
         std::snprintf(msg, sizeof msg, "%s %g: pieces larger than before (mean %g, weighted %g m^3)",
                       control.c_str(), at, p.meanPieceVolume, p.weightedPieceVolume);
         why = msg;

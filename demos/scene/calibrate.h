@@ -55,9 +55,9 @@ std::vector<CalibrationPoint> runCalibration(const std::vector<double>& violence
 void writeCalibrationCsv(const std::string& path, const std::vector<CalibrationPoint>& points);
 
 /// Whether, over the points of `control` ("violence" or "brittleness") taken in the order
-/// they were run (ascending values of the control), the piece count never decreases and the
-/// mean and mass-weighted mean piece volumes never increase. `why` receives the first
-/// violation.
+/// they were run (ascending values of the control), the piece count never decreases, the
+/// mean piece volume never increases, and the mass-weighted mean piece volume never grows by
+/// more than one fragment's worth (see calibrate.cpp). `why` receives the first violation.
 bool calibrationMonotone(const std::vector<CalibrationPoint>& points, const std::string& control,
                          std::string& why);
 
