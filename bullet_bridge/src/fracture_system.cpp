@@ -230,34 +230,20 @@ void FractureSystem::handOffMarked() {
     const auto valid = [&](std::size_t j) {
       return marked[j].firstElement >= 0 && marked[j].firstElement < fem.elementCount();
     };
-    // Two extractions, each one pass over the body, take what extracting the marked pieces
-    // one by one took. The first marked piece leaves by the label it was marked with; the
-    // extraction numbers the remaining pieces from scratch, which splits a label the fracture
-    // passes kept for parts that have come apart; the other marked pieces then leave together,
-    // each the part its marked element is in.
-    std::size_t k = 0;
-    while (k < mine.size() && !valid(mine[k])) ++k;
-    if (k == mine.size() || fem.pieceCount() < 2) continue;
-    const int first = fem.pieceOf()[static_cast<std::size_t>(marked[mine[k]].firstElement)];
-    bf::ExtractedPieces extracted = fem.extractPieces({first});
-    handOff(body, extracted);
+    // The marked pieces by the labels they were marked with (marking ends the previous step,
+    // so they still hold), all in one extraction: one pass over the body.
+    if (fem.pieceCount() < 2) continue;
     pieces.clear();
     listed.assign(static_cast<std::size_t>(fem.pieceCount()), 0);
-    for (++k; k < mine.size(); ++k) {
-      const std::int32_t e = marked[mine[k]].firstElement;
-      if (e < 0 || e >= static_cast<std::int32_t>(extracted.elementMap.size())) continue;
-      const std::int32_t now = extracted.elementMap[static_cast<std::size_t>(e)];
-      // At least one piece stays.
-      if (now < 0 || static_cast<int>(pieces.size()) + 1 >= fem.pieceCount()) continue;
-      const int piece = fem.pieceOf()[static_cast<std::size_t>(now)];
+    for (std::size_t j : mine) {
+      if (!valid(j)) continue;
+      const int piece = fem.pieceOf()[static_cast<std::size_t>(marked[j].firstElement)];
       if (listed[static_cast<std::size_t>(piece)]) continue;
+      if (static_cast<int>(pieces.size()) + 1 >= fem.pieceCount()) break;  // at least one piece stays
       listed[static_cast<std::size_t>(piece)] = 1;
       pieces.push_back(piece);
     }
-    if (!pieces.empty()) {
-      extracted = fem.extractPieces(pieces);
-      handOff(body, extracted);
-    }
+    if (!pieces.empty()) handOff(body, fem.extractPieces(pieces));
   }
   for (const auto& b : bodies_) b->updateBounds();
 }
