@@ -7,9 +7,9 @@
 // to the first contact untimed (one Bullet substep of 1/240 s at a time); then 15 frames of
 // stepSimulation(1/60, 10, 1/240) (0.25 s after impact) are timed, wall clock, and the time per
 // frame is reported (UseManualTime). Counters: pieces and rigid shards at the end, FEM substeps
-// per frame; each frame's time is also printed on stderr as it ends, because today a frame
-// takes minutes, not milliseconds (most of it in the rigid coupling once the slab has
-// shattered into a few hundred shards). `--benchmark_filter=frames:1` times the impact frame only.
+// per frame; each frame's time is also printed on stderr as it ends, because an explicit
+// frame takes tens of seconds (its substep is set by the slivers fracture makes).
+// `--benchmark_filter=frames:1` times the impact frame only.
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
 // ball's height and speed, CG iterations per solve and the slab's energies. For ablations,
