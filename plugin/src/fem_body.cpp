@@ -142,12 +142,7 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
   altitudeFloor_ = fractureDef_.sizeFloor *
                    (ne > 0 ? *std::min_element(rest_.minAltitude.begin(), rest_.minAltitude.end()) : 0.0);
   elementBound_.assign(ne, std::numeric_limits<double>::infinity());
-  pieceOf_.assign(ne, 0);
-  pieceSize_.assign(1, static_cast<std::int32_t>(ne));
-  pieceCount_ = 1;
-  std::vector<std::int32_t> all(ne);
-  for (std::size_t e = 0; e < ne; ++e) all[e] = static_cast<std::int32_t>(e);
-  relabelPieces(all);  // an input mesh may already be in several pieces
+  labelPiecesFromScratch();  // an input mesh may already be in several pieces
 }
 
 FemBody::FemBody(FemBody&&) noexcept = default;

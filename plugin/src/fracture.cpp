@@ -10,6 +10,7 @@
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/separation.h"
 #include "remesher.h"
+#include "union_find.h"
 
 namespace bf {
 
@@ -294,19 +295,11 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   // a crack, not the size of the body.
   const std::size_t ne = rest_.tets.size();
   if (bfsLabel_.size() < ne) bfsLabel_.resize(ne, -1);
-  // Seeds: every element around a touched node. When the seeds are already every element in
-  // order (a relabelling from scratch), that set is the seeds themselves: the sort of every
-  // incidence list it would take (most of an extraction's cost) is skipped.
-  bool everyElement = seedElements.size() == ne;
-  for (std::size_t e = 0; e < ne && everyElement; ++e) everyElement = seedElements[e] == static_cast<std::int32_t>(e);
+  // Seeds: every element around a touched node.
   std::vector<std::int32_t> seeds;
-  if (everyElement) {
-    seeds = seedElements;
-  } else {
-    for (std::int32_t e : seedElements)
-      for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
-    sortUnique(seeds);
-  }
+  for (std::int32_t e : seedElements)
+    for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
+  sortUnique(seeds);
   std::vector<std::int32_t> pieces;
   for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
   sortUnique(pieces);
@@ -324,10 +317,7 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
     const int n = static_cast<int>(queue.size());
     std::vector<int> parent(n), active(n, 1);  // union-find; searches not yet dry per set
     for (int k = 0; k < n; ++k) parent[k] = k;
-    auto find = [&](int k) {
-      while (parent[k] != k) k = parent[k] = parent[parent[k]];
-      return k;
-    };
+    auto find = [&](int k) { return detail::findRoot(parent, k); };
     int live = n;  // sets neither merged away nor complete
     while (live > 1) {
       for (int k = 0; k < n && live > 1; ++k) {
@@ -365,6 +355,54 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
     }
   }
   for (std::int32_t e : visitedAll) bfsLabel_[e] = -1;
+}
+
+void FemBody::labelPiecesFromScratch() {
+  // The components joined through nodes, by one flood fill through the incidence lists with
+  // one stack. Numbered as the incremental relabelling numbers parts it finds: a component
+  // gets the next number when the search reaches its last element, and the component of the
+  // very last element is the one left over and keeps 0.
+  const std::size_t ne = rest_.tets.size();
+  if (ne == 0) {  // no elements: one empty piece
+    pieceCount_ = 1;
+    pieceSize_.assign(1, 0);
+    pieceOf_.clear();
+    return;
+  }
+  std::vector<std::int32_t> component(ne, -1), last, stack;
+  for (std::size_t seed = 0; seed < ne; ++seed) {
+    if (component[seed] >= 0) continue;
+    const auto c = static_cast<std::int32_t>(last.size());
+    last.push_back(static_cast<std::int32_t>(seed));
+    component[seed] = c;
+    stack.assign(1, static_cast<std::int32_t>(seed));
+    while (!stack.empty()) {
+      const std::int32_t e = stack.back();
+      stack.pop_back();
+      last[static_cast<std::size_t>(c)] = std::max(last[static_cast<std::size_t>(c)], e);
+      for (std::int32_t v : rest_.tets[static_cast<std::size_t>(e)])
+        for (std::int32_t f : incident_[static_cast<std::size_t>(v)])
+          if (component[static_cast<std::size_t>(f)] < 0) {
+            component[static_cast<std::size_t>(f)] = c;
+            stack.push_back(f);
+          }
+    }
+  }
+  // Components by their last element; the last of them keeps 0.
+  std::vector<std::int32_t> order(last.size()), label(last.size());
+  for (std::size_t c = 0; c < order.size(); ++c) order[c] = static_cast<std::int32_t>(c);
+  std::sort(order.begin(), order.end(), [&](std::int32_t x, std::int32_t y) {
+    return last[static_cast<std::size_t>(x)] < last[static_cast<std::size_t>(y)];
+  });
+  for (std::size_t i = 0; i < order.size(); ++i)
+    label[static_cast<std::size_t>(order[i])] = i + 1 == order.size() ? 0 : static_cast<std::int32_t>(i + 1);
+  pieceCount_ = static_cast<int>(order.size());
+  pieceSize_.assign(order.size(), 0);
+  pieceOf_.resize(ne);
+  for (std::size_t e = 0; e < ne; ++e) {
+    pieceOf_[e] = label[static_cast<std::size_t>(component[e])];
+    ++pieceSize_[static_cast<std::size_t>(pieceOf_[e])];
+  }
 }
 
 std::vector<PieceInfo> FemBody::pieces() const {

@@ -14,6 +14,7 @@
 #include "bullet_fracture/error.h"
 #include "force_loop.h"
 #include "parallel.h"
+#include "union_find.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -244,25 +245,15 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   std::vector<std::int32_t>& root = aggRoot_;
   root.resize(static_cast<std::size_t>(n));
   for (Eigen::Index i = 0; i < n; ++i) root[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
-  auto find = [&](std::int32_t i) {
-    while (root[static_cast<std::size_t>(i)] != i) {
-      root[static_cast<std::size_t>(i)] = root[static_cast<std::size_t>(root[static_cast<std::size_t>(i)])];
-      i = root[static_cast<std::size_t>(i)];
-    }
-    return i;
-  };
   for (const Tet& t : b.rest_.tets)
     for (int a = 0; a < 4; ++a)
-      for (int c = a + 1; c < 4; ++c) {
-        if (cellOf[static_cast<std::size_t>(t[a])] != cellOf[static_cast<std::size_t>(t[c])]) continue;
-        const std::int32_t ra = find(t[a]), rc = find(t[c]);
-        if (ra != rc) root[static_cast<std::size_t>(std::max(ra, rc))] = std::min(ra, rc);
-      }
+      for (int c = a + 1; c < 4; ++c)
+        if (cellOf[static_cast<std::size_t>(t[a])] == cellOf[static_cast<std::size_t>(t[c])]) unite(root, t[a], t[c]);
   std::vector<std::int32_t>& idOf = aggId_;
   idOf.assign(static_cast<std::size_t>(n), -1);
   int count = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
-    const auto r = static_cast<std::size_t>(find(static_cast<std::int32_t>(i)));
+    const auto r = static_cast<std::size_t>(findRoot(root, static_cast<std::int32_t>(i)));
     if (idOf[r] < 0) idOf[r] = count++;
     aggregate_[static_cast<std::size_t>(i)] = idOf[r];
   }

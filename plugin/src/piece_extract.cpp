@@ -215,49 +215,8 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
   partsTensile_.assign(ke, Mat3::Zero());
   bfsLabel_.assign(ke, -1);
 
-  // The pieces that stay, found from scratch: the labels the fracture passes kept can join
-  // parts that came apart (a from-scratch search finds them), and the hand-off has always
-  // made the remaining body's pieces exact. One flood fill through the incidence lists, with
-  // one reused stack, where relabelPieces from scratch runs a search per element. The numbers
-  // are those relabelPieces from scratch gives (and so a body made from the remaining mesh):
-  // its searches complete a component when they reach its last element, and give it the next
-  // number; the component of the very last element is the one left over and keeps 0.
-  {
-    std::vector<std::int32_t> component(ke, -1), last, stack;
-    for (std::size_t seed = 0; seed < ke; ++seed) {
-      if (component[seed] >= 0) continue;
-      const auto c = static_cast<std::int32_t>(last.size());
-      last.push_back(static_cast<std::int32_t>(seed));
-      component[seed] = c;
-      stack.assign(1, static_cast<std::int32_t>(seed));
-      while (!stack.empty()) {
-        const std::int32_t e = stack.back();
-        stack.pop_back();
-        last[static_cast<std::size_t>(c)] = std::max(last[static_cast<std::size_t>(c)], e);
-        for (std::int32_t v : rest_.tets[static_cast<std::size_t>(e)])
-          for (std::int32_t f : incident_[static_cast<std::size_t>(v)])
-            if (component[static_cast<std::size_t>(f)] < 0) {
-              component[static_cast<std::size_t>(f)] = c;
-              stack.push_back(f);
-            }
-      }
-    }
-    // Components by their last element; the last of them keeps 0.
-    std::vector<std::int32_t> order(last.size()), label(last.size());
-    for (std::size_t c = 0; c < order.size(); ++c) order[c] = static_cast<std::int32_t>(c);
-    std::sort(order.begin(), order.end(), [&](std::int32_t x, std::int32_t y) {
-      return last[static_cast<std::size_t>(x)] < last[static_cast<std::size_t>(y)];
-    });
-    for (std::size_t i = 0; i < order.size(); ++i)
-      label[static_cast<std::size_t>(order[i])] = i + 1 == order.size() ? 0 : static_cast<std::int32_t>(i + 1);
-    pieceCount_ = static_cast<int>(order.size());
-    pieceSize_.assign(order.size(), 0);
-    pieceOf_.resize(ke);
-    for (std::size_t e = 0; e < ke; ++e) {
-      pieceOf_[e] = label[static_cast<std::size_t>(component[e])];
-      ++pieceSize_[static_cast<std::size_t>(pieceOf_[e])];
-    }
-  }
+  // The pieces that stay, numbered as in a body made from the remaining mesh.
+  labelPiecesFromScratch();
   refreshStabilityBound();
   ++topologyRevision_;
   forcesValid_ = false;

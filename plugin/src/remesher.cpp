@@ -5,6 +5,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "union_find.h"
 
 namespace bf::detail {
 
@@ -490,17 +491,10 @@ void Remesher::splitFans(std::int32_t v) {
   const std::size_t m = inc.size();
   std::vector<std::size_t> comp(m);
   for (std::size_t i = 0; i < m; ++i) comp[i] = i;
-  auto find = [&](std::size_t i) {
-    while (comp[i] != i) i = comp[i] = comp[comp[i]];
-    return i;
-  };
+  auto find = [&](std::size_t i) { return findRoot(comp, i); };
   for (std::size_t i = 0; i < m; ++i)
-    for (std::size_t j = i + 1; j < m; ++j) {
-      if (sharedCorners(b_.rest_.tets[inc[i]], b_.rest_.tets[inc[j]], v) >= 2) {
-        const std::size_t ri = find(i), rj = find(j);
-        if (ri != rj) comp[std::max(ri, rj)] = std::min(ri, rj);
-      }
-    }
+    for (std::size_t j = i + 1; j < m; ++j)
+      if (sharedCorners(b_.rest_.tets[inc[i]], b_.rest_.tets[inc[j]], v) >= 2) unite(comp, i, j);
   touchedNodes_.clear();
   bool split = false;
   std::vector<std::int32_t> copyOf(m, -1);  // per root

@@ -346,8 +346,7 @@ class FemBody {
   /// Removes every listed piece (each 0 .. pieceCount()-1, none twice, not all of them) in
   /// one pass over the body, O(body) once instead of once per piece. Each listed piece leaves
   /// whole, as pieceOf() labels it; the pieces that stay are then numbered from scratch, as
-  /// in a body made from the remaining mesh (which splits a label that covered parts that
-  /// had come apart). For pieces that are each connected, the pieces and the remaining body
+  /// in a body made from the remaining mesh. For pieces that are each connected, the pieces and the remaining body
   /// are the same as extracting them one by one with extractPiece(). An empty list changes
   /// nothing (identity maps). Throws bf::Error for a piece out of range, one listed twice,
   /// or a list that would empty the body.
@@ -413,6 +412,7 @@ class FemBody {
   void applyConstraints(double t);
   void rebuildSurface() const;
   void relabelPieces(const std::vector<std::int32_t>& seeds);
+  void labelPiecesFromScratch();
   void finishChange();
   bool evaluateNode(std::int32_t node, Vec3& normal, double& excess) const;
   Mat3 separationAt(std::int32_t node, bool cached) const;
