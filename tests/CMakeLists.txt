@@ -25,6 +25,22 @@ if(BF_BUILD_TESTS)
     # The long runs (support/long_run.h) are left to the optimised build (make test runs both).
     target_compile_definitions(bf_tests PRIVATE BF_SANITIZED=1)
   endif()
+  # Under the sanitizers the code under test (the libraries, the runner) is instrumented and the
+  # tests' own code (set-up and checks) is not: it is linked with both runtimes, so every call
+  # into the libraries is checked, and the tests compile in less than half the time (scene_test:
+  # 59 s instrumented, 25 s not), which keeps `make test` within its budget. Uninstrumented at
+  # -O1 with Eigen's assertions on, GCC 12 sees Eigen's aliasing check read the matrix being
+  # constructed (element_kernels.h, `const Mat3 dEps = a + a.transpose()`) as a use before
+  # initialisation; it compares addresses only, so that warning is off here. Eigen takes
+  # malloc as 16-byte aligned unless __SANITIZE_ADDRESS__ is defined, so the uninstrumented code
+  # is told what the instrumented code assumes: a matrix one side allocates, the other frees.
+  function(bf_test_uninstrumented target)
+    if(BF_SANITIZE)
+      target_compile_options(${target} PRIVATE -fno-sanitize=all -Wno-maybe-uninitialized)
+      target_compile_definitions(${target} PRIVATE EIGEN_MALLOC_ALREADY_ALIGNED=0)
+    endif()
+  endfunction()
+  bf_test_uninstrumented(bf_tests)
   # The tests' own code is set-up and checks: -O1 compiles it about a quarter faster than -O3,
   # and the libraries under test keep the build type's optimisation.
   if(CMAKE_BUILD_TYPE STREQUAL "Release")
@@ -49,6 +65,7 @@ if(BF_BUILD_TESTS)
     if(CMAKE_BUILD_TYPE STREQUAL "Release")
       target_compile_options(bf_${prec}_tests PRIVATE -O1)
     endif()
+    bf_test_uninstrumented(bf_${prec}_tests)
     gtest_discover_tests(bf_${prec}_tests TEST_PREFIX "${prec}." DISCOVERY_TIMEOUT 60
                          PROPERTIES TIMEOUT 600)
   endforeach()
@@ -56,6 +73,7 @@ if(BF_BUILD_TESTS)
   # Replaces the global operator new to count allocations, so it is its own executable.
   add_executable(bf_alloc_test alloc/step_allocation_test.cpp support/test_main.cpp)
   target_link_libraries(bf_alloc_test PRIVATE bullet_fracture GTest::gtest bf_warnings)
+  bf_test_uninstrumented(bf_alloc_test)
   gtest_discover_tests(bf_alloc_test DISCOVERY_TIMEOUT 60)
 
   # The CMake package, used by a separate project (tests/consumer): found in the build tree,
