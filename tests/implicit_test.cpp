@@ -4,6 +4,7 @@
 #include "implicit_solver.h"
 
 #include <cmath>
+#include <cstring>
 #include <random>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/world.h"
+#include "parallel.h"
 #include "support/helpers.h"
 
 namespace bf {
@@ -155,6 +157,52 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
       }
     }
     EXPECT_LT(worst, 1e-10) << (corot ? "corotational" : "stvk");
+  }
+}
+
+TEST(Implicit, CoarseSpaceIsBitIdenticalOnTwoAndThreeThreads) {
+  // The Galerkin matrix is assembled with each thread adding into its own aggregates' rows
+  // (implicit_solver.cpp): the matrix, and so the preconditioner, must equal the one-thread
+  // result bit for bit, with the ground and a clamp in the matrix too.
+  Material mat = damped(1e6, 0.3, 5.0, 20.0);
+  FemBody b(test::irregularBox(Vec3(0.8, 0.1, 0.1), {24, 3, 3}, 0.3, 9), bodyWith(mat));
+  ASSERT_TRUE(detail::runParallel(2, static_cast<std::size_t>(b.elementCount())));
+  Mat3 A;
+  A << 1.05, 0.02, -0.01, -0.01, 0.97, 0.02, 0.015, -0.02, 1.03;
+  b.positions() = A * b.nodes().positions;
+  GroundDef ground;
+  ground.enabled = true;
+  ground.height = b.nodes().positions.row(1).minCoeff() + 0.01;
+  std::vector<std::uint8_t> driven(static_cast<std::size_t>(b.nodeCount()), 0);
+  for (int i = 0; i < b.nodeCount(); ++i)
+    driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.39 ? 1 : 0;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Points r(3, b.nodeCount());
+  for (Eigen::Index i = 0; i < r.size(); ++i) r.data()[i] = u(rng);
+  auto run = [&](int threads, Eigen::MatrixXd& coarse, Points& z) {
+    ForceContext ctx;
+    ctx.ground = &ground;
+    ctx.threads = threads;
+    detail::ImplicitSolver s;
+    s.forceCoarse();
+    s.prepare(b, 1.0 / 60.0, ctx, driven);
+    ASSERT_TRUE(s.coarseActive());
+    ASSERT_GT(s.aggregateCount(), 4);
+    coarse = s.coarseMatrix();
+    z.resize(3, b.nodeCount());
+    s.applyPreconditioner(b, r.data(), z.data());
+  };
+  Eigen::MatrixXd one, many;
+  Points zOne, zMany;
+  run(1, one, zOne);
+  for (int threads : {2, 3}) {
+    run(threads, many, zMany);
+    ASSERT_EQ(many.size(), one.size());
+    EXPECT_EQ(std::memcmp(many.data(), one.data(), sizeof(double) * static_cast<std::size_t>(one.size())), 0)
+        << threads << " threads: Galerkin matrix";
+    EXPECT_EQ(std::memcmp(zMany.data(), zOne.data(), sizeof(double) * static_cast<std::size_t>(zOne.size())), 0)
+        << threads << " threads: preconditioner";
   }
 }
 

@@ -360,98 +360,125 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   const Material& mat = b.material_;
   const double h = h_, h2 = h * h;
   const bool damped = b.damped_;
-  for (std::size_t e = 0; e < b.rest_.tets.size(); ++e) {
-    const Tet& t = b.rest_.tets[e];
-    bool allFree = true, anyFree = false, oneAggregate = true;
-    const std::int32_t g0 = aggregate_[static_cast<std::size_t>(t[0])];
-    for (int c = 0; c < 4; ++c) {
-      const bool f = !fixed_[static_cast<std::size_t>(t[c])];
-      allFree = allFree && f;
-      anyFree = anyFree || f;
-      oneAggregate = oneAggregate && aggregate_[static_cast<std::size_t>(t[c])] == g0;
-    }
-    if (!anyFree) continue;
-    const double hv = 0.5 * b.rest_.volume[e];
-    const Mat3& fe = fe_[e];
-    const Mat3& fd = fd_[e];
-    if (allFree && oneAggregate) {
-      // The element matrix annihilates translations (its blocks sum to zero over either
-      // corner), so inside one aggregate only the rotation-rotation block is left. Rotation k
-      // moves corner a by e_k x s (x_a - centre), a deformation-gradient change
-      // dF_k = s [e_k]x F with F the current one, and the block is the element's bilinear form
-      // on those: (vol/2) [h^2 (dF_k S+ : dF_l + 2 mu (G_k : G_l + G_k : G_l^T)
-      //   + 2 lambda tr G_k tr G_l) + h (the same in Fd with psi, phi)], G_k = Fe^T dF_k.
-      const auto g = static_cast<std::size_t>(g0);
-      if (!aggRotations_[g]) continue;
-      const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * b.rest_.dmInv[e];
-      Mat3 dF[3], ge[3], gd[3], dFs[3];
-      for (int k = 0; k < 3; ++k) {
-        for (int j = 0; j < 3; ++j) dF[k].col(j) = scale[g] * Vec3::Unit(k).cross(F.col(j));
-        ge[k].noalias() = fe.transpose() * dF[k];
-        dFs[k].noalias() = dF[k] * sPlus_[e];
-        if (damped) gd[k].noalias() = fd.transpose() * dF[k];
+  // Element blocks, row-owned: part k of P adds only into the block rows of its aggregates
+  // [k G / P, (k + 1) G / P), going through the elements in ascending order like one thread
+  // does. Every entry therefore receives the same additions in the same order whatever the
+  // thread count (bit-identical); an element with corners in two parts' aggregates is
+  // computed by both.
+  const int parts = runParallel(threads_, b.rest_.tets.size()) ? threads_ : 1;
+  const auto elementBlocks = [&](std::size_t part) {
+    const auto P = static_cast<std::size_t>(parts);
+    const auto rowBegin = static_cast<std::int32_t>(part * G / P), rowEnd = static_cast<std::int32_t>((part + 1) * G / P);
+    const auto mine = [&](std::size_t node) {
+      const std::int32_t g = aggregate_[node];
+      return g >= rowBegin && g < rowEnd;
+    };
+    for (std::size_t e = 0; e < b.rest_.tets.size(); ++e) {
+      const Tet& t = b.rest_.tets[e];
+      if (!mine(static_cast<std::size_t>(t[0])) && !mine(static_cast<std::size_t>(t[1])) &&
+          !mine(static_cast<std::size_t>(t[2])) && !mine(static_cast<std::size_t>(t[3])))
+        continue;
+      bool allFree = true, anyFree = false, oneAggregate = true;
+      const std::int32_t g0 = aggregate_[static_cast<std::size_t>(t[0])];
+      for (int c = 0; c < 4; ++c) {
+        const bool f = !fixed_[static_cast<std::size_t>(t[c])];
+        allFree = allFree && f;
+        anyFree = anyFree || f;
+        oneAggregate = oneAggregate && aggregate_[static_cast<std::size_t>(t[c])] == g0;
       }
-      const Eigen::Index o = 6 * g0 + 3;
-      for (int k = 0; k < 3; ++k)
-        for (int l = k; l < 3; ++l) {
-          double v = h2 * (dFs[k].cwiseProduct(dF[l]).sum() +
-                           2.0 * mat.mu * (ge[k].cwiseProduct(ge[l]).sum() + ge[k].cwiseProduct(ge[l].transpose()).sum()) +
-                           2.0 * mat.lambda * ge[k].trace() * ge[l].trace());
+      if (!anyFree) continue;
+      const double hv = 0.5 * b.rest_.volume[e];
+      const Mat3& fe = fe_[e];
+      const Mat3& fd = fd_[e];
+      if (allFree && oneAggregate) {
+        // The element matrix annihilates translations (its blocks sum to zero over either
+        // corner), so inside one aggregate only the rotation-rotation block is left. Rotation k
+        // moves corner a by e_k x s (x_a - centre), a deformation-gradient change
+        // dF_k = s [e_k]x F with F the current one, and the block is the element's bilinear form
+        // on those: (vol/2) [h^2 (dF_k S+ : dF_l + 2 mu (G_k : G_l + G_k : G_l^T)
+        //   + 2 lambda tr G_k tr G_l) + h (the same in Fd with psi, phi)], G_k = Fe^T dF_k.
+        const auto g = static_cast<std::size_t>(g0);
+        if (!aggRotations_[g] || !mine(static_cast<std::size_t>(t[0]))) continue;
+        const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * b.rest_.dmInv[e];
+        Mat3 dF[3], ge[3], gd[3], dFs[3];
+        for (int k = 0; k < 3; ++k) {
+          for (int j = 0; j < 3; ++j) dF[k].col(j) = scale[g] * Vec3::Unit(k).cross(F.col(j));
+          ge[k].noalias() = fe.transpose() * dF[k];
+          dFs[k].noalias() = dF[k] * sPlus_[e];
+          if (damped) gd[k].noalias() = fd.transpose() * dF[k];
+        }
+        const Eigen::Index o = 6 * g0 + 3;
+        for (int k = 0; k < 3; ++k)
+          for (int l = k; l < 3; ++l) {
+            double v = h2 * (dFs[k].cwiseProduct(dF[l]).sum() +
+                             2.0 * mat.mu * (ge[k].cwiseProduct(ge[l]).sum() + ge[k].cwiseProduct(ge[l].transpose()).sum()) +
+                             2.0 * mat.lambda * ge[k].trace() * ge[l].trace());
+            if (damped)
+              v += h * (2.0 * mat.psi * (gd[k].cwiseProduct(gd[l]).sum() + gd[k].cwiseProduct(gd[l].transpose()).sum()) +
+                        2.0 * mat.phi * gd[k].trace() * gd[l].trace());
+            v *= hv;
+            coarseA_(o + k, o + l) += v;
+            if (l != k) coarseA_(o + l, o + k) += v;
+          }
+        continue;
+      }
+      const Mat43 B = kernels::shapeGradients(b.rest_.dmInv[e]);
+      const Mat3 feT = (2.0 * h2 * mat.mu) * (fe * fe.transpose());
+      const Mat3 fdT = damped ? Mat3((2.0 * h * mat.psi) * (fd * fd.transpose())) : Mat3::Zero();
+      Vec3 bc[4], ge[4], gd[4];
+      for (int c = 0; c < 4; ++c) {
+        bc[c] = B.row(c).transpose();
+        ge[c] = fe * bc[c];
+        gd[c] = fd * bc[c];
+      }
+      for (int c = 0; c < 4; ++c) {
+        const auto sc = static_cast<std::size_t>(t[c]);
+        if (fixed_[sc]) continue;
+        const Vec3 sb = sPlus_[e] * bc[c];
+        const bool rc = aggRotations_[static_cast<std::size_t>(aggregate_[sc])] != 0;
+        for (int a = c; a < 4; ++a) {
+          const auto sa = static_cast<std::size_t>(t[a]);
+          if (fixed_[sa]) continue;
+          const bool rowC = mine(sc), rowA = a != c && mine(sa);
+          if (!rowC && !rowA) continue;
+          const double bb = bc[a].dot(bc[c]);
+          Mat3 k = (h2 * bc[a].dot(sb)) * Mat3::Identity() + bb * feT +
+                   (2.0 * h2 * mat.mu) * ge[a] * ge[c].transpose() +
+                   (2.0 * h2 * mat.lambda) * ge[c] * ge[a].transpose();
           if (damped)
-            v += h * (2.0 * mat.psi * (gd[k].cwiseProduct(gd[l]).sum() + gd[k].cwiseProduct(gd[l].transpose()).sum()) +
-                      2.0 * mat.phi * gd[k].trace() * gd[l].trace());
-          v *= hv;
-          coarseA_(o + k, o + l) += v;
-          if (l != k) coarseA_(o + l, o + k) += v;
+            k += bb * fdT + (2.0 * h * mat.psi) * gd[a] * gd[c].transpose() +
+                 (2.0 * h * mat.phi) * gd[c] * gd[a].transpose();
+          k *= hv;
+          // Z = [I | R] per node (R = 0 where the aggregate has no rotations):
+          // Z_c^T k Z_a = [k, k R_a; R_c^T k, R_c^T k R_a].
+          Mat66 blk;
+          blk.topLeftCorner<3, 3>() = k;
+          const bool ra = aggRotations_[static_cast<std::size_t>(aggregate_[sa])] != 0;
+          if (ra) {
+            blk.topRightCorner<3, 3>().noalias() = k * coarseZ_[sa].rightCols<3>();
+          } else {
+            blk.topRightCorner<3, 3>().setZero();
+          }
+          if (rc) {
+            blk.bottomLeftCorner<3, 3>().noalias() = coarseZ_[sc].rightCols<3>().transpose() * k;
+            blk.bottomRightCorner<3, 3>().noalias() = coarseZ_[sc].rightCols<3>().transpose() * blk.topRightCorner<3, 3>();
+          } else {
+            blk.bottomRows<3>().setZero();
+          }
+          const Eigen::Index oc = 6 * aggregate_[sc], oa = 6 * aggregate_[sa];
+          if (rowC) coarseA_.block<6, 6>(oc, oa) += blk;
+          if (rowA) coarseA_.block<6, 6>(oa, oc) += blk.transpose();
         }
-      continue;
-    }
-    const Mat43 B = kernels::shapeGradients(b.rest_.dmInv[e]);
-    const Mat3 feT = (2.0 * h2 * mat.mu) * (fe * fe.transpose());
-    const Mat3 fdT = damped ? Mat3((2.0 * h * mat.psi) * (fd * fd.transpose())) : Mat3::Zero();
-    Vec3 bc[4], ge[4], gd[4];
-    for (int c = 0; c < 4; ++c) {
-      bc[c] = B.row(c).transpose();
-      ge[c] = fe * bc[c];
-      gd[c] = fd * bc[c];
-    }
-    for (int c = 0; c < 4; ++c) {
-      const auto sc = static_cast<std::size_t>(t[c]);
-      if (fixed_[sc]) continue;
-      const Vec3 sb = sPlus_[e] * bc[c];
-      const bool rc = aggRotations_[static_cast<std::size_t>(aggregate_[sc])] != 0;
-      for (int a = c; a < 4; ++a) {
-        const auto sa = static_cast<std::size_t>(t[a]);
-        if (fixed_[sa]) continue;
-        const double bb = bc[a].dot(bc[c]);
-        Mat3 k = (h2 * bc[a].dot(sb)) * Mat3::Identity() + bb * feT +
-                 (2.0 * h2 * mat.mu) * ge[a] * ge[c].transpose() +
-                 (2.0 * h2 * mat.lambda) * ge[c] * ge[a].transpose();
-        if (damped)
-          k += bb * fdT + (2.0 * h * mat.psi) * gd[a] * gd[c].transpose() +
-               (2.0 * h * mat.phi) * gd[c] * gd[a].transpose();
-        k *= hv;
-        // Z = [I | R] per node (R = 0 where the aggregate has no rotations):
-        // Z_c^T k Z_a = [k, k R_a; R_c^T k, R_c^T k R_a].
-        Mat66 blk;
-        blk.topLeftCorner<3, 3>() = k;
-        const bool ra = aggRotations_[static_cast<std::size_t>(aggregate_[sa])] != 0;
-        if (ra) {
-          blk.topRightCorner<3, 3>().noalias() = k * coarseZ_[sa].rightCols<3>();
-        } else {
-          blk.topRightCorner<3, 3>().setZero();
-        }
-        if (rc) {
-          blk.bottomLeftCorner<3, 3>().noalias() = coarseZ_[sc].rightCols<3>().transpose() * k;
-          blk.bottomRightCorner<3, 3>().noalias() = coarseZ_[sc].rightCols<3>().transpose() * blk.topRightCorner<3, 3>();
-        } else {
-          blk.bottomRows<3>().setZero();
-        }
-        const Eigen::Index oc = 6 * aggregate_[sc], oa = 6 * aggregate_[sa];
-        coarseA_.block<6, 6>(oc, oa) += blk;
-        if (a != c) coarseA_.block<6, 6>(oa, oc) += blk.transpose();
       }
     }
+  };
+  if (parts == 1) {
+    elementBlocks(0);
+  } else {
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts)
+#endif
+    forThreadParts(parts, elementBlocks);
   }
   // Motions that are not in the space (constrained or collinear aggregates) have zero rows
   // and columns: an identity diagonal entry keeps the factorisation definite, and their
