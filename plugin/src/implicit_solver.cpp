@@ -917,18 +917,24 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
   }
 
   const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
-  for (const ExternalJacobianBlock& blk : ext)
-    if (blk.row < 0 || blk.row >= n || blk.col < 0 || blk.col >= n)
-      throw Error("FemBody::externalJacobian: a block names a node out of range");
-  for (const ExternalRigidLink& link : b.externalRigid_) {
-    if (link.u.size() != link.nodes.size())
-      throw Error("FemBody::externalRigidLinks: one block of u per listed node");
-    for (std::int32_t i : link.nodes)
-      if (i < 0 || i >= n) throw Error("FemBody::externalRigidLinks: a node out of range");
-  }
+  const auto checkExternal = [&] {
+    for (const ExternalJacobianBlock& blk : ext)
+      if (blk.row < 0 || blk.row >= n || blk.col < 0 || blk.col >= n)
+        throw Error("FemBody::externalJacobian: a block names a node out of range");
+    for (const ExternalRigidLink& link : b.externalRigid_) {
+      if (link.u.size() != link.nodes.size())
+        throw Error("FemBody::externalRigidLinks: one block of u per listed node");
+      for (std::int32_t i : link.nodes)
+        if (i < 0 || i >= n) throw Error("FemBody::externalRigidLinks: a node out of range");
+    }
+  };
+  checkExternal();
 
   ImplicitStats& stats = b.implicitStats_;
   ++stats.substeps;
+  // An adapter's one-sided springs (ExternalEndCheck) may be dropped at the end state; the
+  // substep is then solved again from its start without them.
+  for (int round = 1;; ++round) {
   std::fill(contact_.begin(), contact_.end(), 0);
   double norm0 = 0.0;
   for (int it = 0; it < settings.newtonIterations; ++it) {
@@ -1012,6 +1018,13 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     if (!converged) ++stats.cgUnconverged;
   }
   x = x0_ + h * v;
+  if (b.externalCheck_ == nullptr || round >= ExternalEndCheck::kMaxRounds ||
+      !b.externalCheck_->rewriteAfterSolve(b, round))
+    break;
+  checkExternal();
+  x = x0_;
+  v = v0_;
+  }
   b.nodes_.forces = force_;  // the total force at the last Newton iterate
   // The fracture pass's candidate filter reads element bounds from the last force evaluation:
   // refresh them at the new state (one force evaluation, small beside the solve).

@@ -122,6 +122,23 @@ struct ExternalRigidLink {
   std::vector<Eigen::Matrix<double, 3, 6>> u;  ///< U's block per listed node, kg (linear), kg m (angular)
 };
 
+class FemBody;
+
+/// An adapter's one-sided implicit contacts (springs that may push but never pull): the
+/// implicit substep asks it, after solving, whether its end state is acceptable.
+class ExternalEndCheck {
+ public:
+  virtual ~ExternalEndCheck() = default;
+  /// `body` holds the substep's end state (positions, m; velocities, m/s). Return true after
+  /// rewriting externalForces(), externalJacobian() and externalRigidLinks() of `body` (e.g.
+  /// without the springs that would pull): the substep is then solved again from its start
+  /// state. Return false to accept the end state. `round` counts the solves so far (1 after
+  /// the first); the substep accepts whatever round kMaxRounds ends with.
+  virtual bool rewriteAfterSolve(FemBody& body, int round) = 0;
+  /// Solves per substep at most: the adapter's last rewrite should leave nothing to drop.
+  static constexpr int kMaxRounds = 4;
+};
+
 struct ImplicitStats {
   long substeps = 0;           ///< implicit substeps taken
   long newtonIterations = 0;   ///< Newton iterations (one linear solve each)
@@ -270,6 +287,10 @@ class FemBody {
   /// like externalJacobian(); an entry with no nodes is inert.
   std::vector<ExternalRigidLink>& externalRigidLinks() { return externalRigid_; }
   const std::vector<ExternalRigidLink>& externalRigidLinkList() const { return externalRigid_; }
+  /// Implicit integrator only: the adapter asked after each solve of a substep whether to
+  /// solve it again (see ExternalEndCheck); null: none. Not owned; set by the adapter before
+  /// a substep and cleared after it.
+  void setExternalEndCheck(ExternalEndCheck* check) { externalCheck_ = check; }
   /// Advances by one substep dt (seconds) at time t (seconds) with the given scheme, then runs
   /// the fracture pass if the body can break. Returns true if the mesh changed (the stable
   /// step may then be shorter).
@@ -450,6 +471,7 @@ class FemBody {
   Points external_;  // adapters' forces, newtons (3 x nNodes once active)
   std::vector<ExternalJacobianBlock> externalJacobian_;  // implicit only, see externalJacobian()
   std::vector<ExternalRigidLink> externalRigid_;         // implicit only, see externalRigidLinks()
+  ExternalEndCheck* externalCheck_ = nullptr;             // implicit only, see setExternalEndCheck()
   // FEM-FEM contact forces of the current substep, written by detail::FemContact.
   bool contactActive_ = false;
   Points contact_;
