@@ -569,6 +569,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     for (const FaceCandidate& c : faces_) note(c.proxy, c.body);
     hImplicit_ = h;
     for (FractureBody* b : bodies_) {
+      b->fem().setExternalEndCheck(this);  // one-sided look-ahead contacts, see rewriteAfterSolve
       b->fem().externalJacobian().clear();
       // Links are reused (their node lists keep their capacity): writeImplicit trims them.
       for (bf::ExternalRigidLink& l : b->fem().externalRigidLinks()) {
@@ -579,15 +580,18 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     }
   }
   active_ = 0;
-  for (Candidate& c : candidates_) {
+  for (std::size_t ci = 0; ci < candidates_.size(); ++ci) {
+    Candidate& c = candidates_[ci];
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
     bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
     const Vec3 x = fem.nodes().positions.col(c.node);
     double d;
     Vec3 n;
     if (implicit) {
-      // Implicit: also the nodes within the margin that the substep's motion would carry in.
-      if (!distance(c, p, x, d, n) || d > def_.contact.margin || !implicitNode(c, p, n, d, h, kinetic)) {
+      // Implicit: also the nodes that the substep's motion would carry in, within the margin
+      // or (look-ahead) anywhere gather found them.
+      if (!distance(c, p, x, d, n) || (!def_.contact.lookAhead && d > def_.contact.margin) ||
+          !implicitNode(static_cast<int>(ci), p, n, d, h, kinetic)) {
         c.anchored = false;
         continue;
       }
@@ -689,7 +693,8 @@ double RigidCoupling::implicitStiffness(int proxy, const FractureBody* body, dou
   return std::min(k, def_.contact.stiffness * 4.0 / (hImplicit_ * hImplicit_) * mEff);
 }
 
-bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d, double h, double kinetic) {
+bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& n, double d, double h, double kinetic) {
+  Candidate& c = candidates_[static_cast<std::size_t>(candidate)];
   const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
   const bf::FemBody& fem = body->fem();
   const Vec3 x = fem.nodes().positions.col(c.node);
@@ -717,12 +722,21 @@ bool RigidCoupling::implicitNode(Candidate& c, Proxy& p, const Vec3& n, double d
   ic.vbar0 = vNode;
   if (d >= 0.0) {
     // Not touching yet, but the start velocities carry it in within the substep: the spring
-    // on the end state's depth, linear (the start part of its force may pull; the end force
-    // pushes while the prediction holds). No friction until it touches.
+    // on the end state's depth, linear. Its start part pulls (d > 0), and where the prediction
+    // overshoots (the rigid body is stopped sooner by others) so does its end force: it is
+    // one-sided, dropped after the solve where it would pull (rewriteAfterSolve). No friction
+    // until it touches.
     if (!(d + h * vn < 0.0)) return false;
+    // The linearisation along the start normal also sees a rigid body passing by, or a node
+    // carried past its surface's edge, as going in: the exact shape along the free flight
+    // decides.
+    if (d > 0.0 && !reachesInFreeFlight(c, p, x, vNode, h)) return false;
     ic.k = k * nn;
     ic.c = damp * nn;
     ic.f0 = push * n;
+    ic.lookAhead = true;
+    ic.candidate = candidate;
+    ic.normal = n;
     c.anchored = false;
     ++p.touching;
     implicit_.push_back(ic);
@@ -794,6 +808,12 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
 }
 
 void RigidCoupling::writeImplicit(double h) {
+  linkOf_.assign(proxies_.size(), -1);
+  linksUsed_.assign(bodies_.size(), 0);
+  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) writeImplicitBody(bi, h);
+}
+
+void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
   using Mat66 = Eigen::Matrix<double, 6, 6>;
   using Vec6 = Eigen::Matrix<double, 6, 1>;
   // A contact's force on its nodes at the end of the substep, u = vbar - vr the relative
@@ -804,17 +824,27 @@ void RigidCoupling::writeImplicit(double h) {
   // gives dV = S^-1 U^T v1 + dv0, S = M + h sum J^T B J, U_i = h sum_c w_ic B_c J_c. Other
   // rigid bodies (static, kinematic, or touching several FEM bodies) keep their velocity
   // within the substep and take the reaction afterwards.
-  linkOf_.assign(proxies_.size(), -1);
-  linksUsed_.assign(bodies_.size(), 0);
+  bf::FemBody& fem = bodies_[bi]->fem();
+  // From scratch: a rewrite after a solve must leave nothing of the contacts it dropped.
+  if (hadForces_[bi]) {
+    fem.clearExternalForces();
+    hadForces_[bi] = 0;
+  }
+  fem.externalJacobian().clear();
+  linksUsed_[bi] = 0;
   touched_.assign(proxies_.size(), 0);
-  for (const ImplicitContact& ic : implicit_) touched_[static_cast<std::size_t>(ic.proxy)] = 1;
+  for (const ImplicitContact& ic : implicit_)
+    if (ic.active) touched_[static_cast<std::size_t>(ic.proxy)] = 1;
+  std::vector<bf::ExternalRigidLink>& links = fem.externalRigidLinks();
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
-    if (linkBody_[pi] < 0 || !proxies_[pi].dynamic || !touched_[pi]) continue;
+    if (linkBody_[pi] != static_cast<int>(bi)) continue;
+    linkOf_[pi] = -1;
+    if (!proxies_[pi].dynamic || !touched_[pi]) continue;
     const Proxy& p = proxies_[pi];
     Mat66 hj = Mat66::Zero();  // h sum J^T B J
     Vec6 rhs = Vec6::Zero();   // h sum J^T (-B vr0 - e)
     for (const ImplicitContact& ic : implicit_) {
-      if (ic.proxy != static_cast<int>(pi)) continue;
+      if (ic.proxy != static_cast<int>(pi) || !ic.active) continue;
       const Mat36 j = pointMap(ic.arm);
       const bf::Mat3 bm = h * ic.k + ic.c;
       hj.noalias() += h * (j.transpose() * bm * j);
@@ -825,9 +855,6 @@ void RigidCoupling::writeImplicit(double h) {
     minv.bottomRightCorner<3, 3>() = p.r * p.invInertiaLocal.asDiagonal() * p.r.transpose();
     // S^-1 = (I + M^-1 hJ)^-1 M^-1, which also serves a body with an infinite inertia.
     const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
-    bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
-    std::vector<bf::ExternalRigidLink>& links = fem.externalRigidLinks();
-    const std::size_t bi = static_cast<std::size_t>(linkBody_[pi]);
     if (linksUsed_[bi] == links.size()) links.emplace_back();
     bf::ExternalRigidLink& link = links[linksUsed_[bi]++];
     link.nodes.clear();
@@ -841,7 +868,7 @@ void RigidCoupling::writeImplicit(double h) {
     // U, one block per node (first appearance order: deterministic).
     if (slot_.size() < static_cast<std::size_t>(fem.nodeCount())) slot_.resize(static_cast<std::size_t>(fem.nodeCount()), -1);
     for (const ImplicitContact& ic : implicit_) {
-      if (ic.proxy != static_cast<int>(pi)) continue;
+      if (ic.proxy != static_cast<int>(pi) || !ic.active) continue;
       const Mat36 bj = h * ((h * ic.k + ic.c) * pointMap(ic.arm));
       for (int i = 0; i < ic.count; ++i) {
         const auto node = ic.nodes[static_cast<std::size_t>(i)];
@@ -856,15 +883,12 @@ void RigidCoupling::writeImplicit(double h) {
     }
     for (std::int32_t node : link.nodes) slot_[static_cast<std::size_t>(node)] = -1;
   }
-  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
-    std::vector<bf::ExternalRigidLink>& links = bodies_[bi]->fem().externalRigidLinks();
-    if (links.size() > linksUsed_[bi]) links.resize(linksUsed_[bi]);  // unused ones drop
-  }
+  if (links.size() > linksUsed_[bi]) links.resize(linksUsed_[bi]);  // unused ones drop
   for (ImplicitContact& ic : implicit_) {
+    if (ic.body != static_cast<int>(bi) || !ic.active) continue;
     // Written force f0 + k h vr0 with the blocks (k, c): F = that - k h vbar1 - c (vbar1 - vbar0)
     // is e - B (vbar1 - vr0); the link adds B J dV.
     ic.g = ic.f0 + h * (ic.k * ic.vr0);
-    bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
     bf::Points& ext = fem.externalForces();
     std::vector<bf::ExternalJacobianBlock>& jac = fem.externalJacobian();
     for (int i = 0; i < ic.count; ++i) {
@@ -875,8 +899,76 @@ void RigidCoupling::writeImplicit(double h) {
                        w * ic.c});
       }
     }
-    hadForces_[static_cast<std::size_t>(ic.body)] = 1;
+    hadForces_[bi] = 1;
   }
+}
+
+Eigen::Matrix<double, 6, 1> RigidCoupling::linkVelocityChange(std::size_t pi) const {
+  Eigen::Matrix<double, 6, 1> dv = Eigen::Matrix<double, 6, 1>::Zero();
+  if (linkOf_[pi] < 0) return dv;
+  const bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
+  const bf::ExternalRigidLink& link = fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])];
+  for (std::size_t j = 0; j < link.nodes.size(); ++j)
+    dv.noalias() += link.u[j].transpose() * fem.nodes().velocities.col(link.nodes[j]);
+  return link.sInverse * dv + link.dv0;
+}
+
+bool RigidCoupling::pushesAtEnd(const ImplicitContact& ic, const Eigen::Matrix<double, 6, 1>& dv, double h) const {
+  const bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
+  const Vec3 vbar = fem.nodes().velocities.col(ic.nodes[0]);
+  const Vec3 vr1 = ic.vr0 + pointMap(ic.arm) * dv;
+  // The linear spring's force at the end state (what afterSubstep would exchange). The same
+  // linear model as the solve's: with the exact geometry instead, the set need not settle.
+  const Vec3 f = ic.f0 + ic.c * (ic.vbar0 - ic.vr0) - (h * ic.k + ic.c) * (vbar - vr1);
+  return ic.normal.dot(f) > 0.0;
+}
+
+bool RigidCoupling::reachesInFreeFlight(const Candidate& c, const Proxy& p, const Vec3& x, const Vec3& vNode,
+                                        double h) const {
+  // Sampled along the substep, not at its end only: a thin slab a fast ball would pass
+  // right through is inside it halfway.
+  constexpr int kSamples = 8;
+  const Vec3 v1 = p.v + (p.dynamic ? Vec3(h * p.gravity) : Vec3::Zero());
+  for (int k = 1; k <= kSamples; ++k) {
+    const double t = h * k / kSamples;
+    const Vec3 xt = p.x + t * v1;
+    bf::Mat3 rt = p.r;
+    const double angle = p.w.norm() * t;
+    if (angle > 0.0) rt = Eigen::AngleAxisd(angle, p.w.normalized()).toRotationMatrix() * p.r;
+    // The node's position in the rigid body's frame at t, mapped to its start frame.
+    const Vec3 local = rt.transpose() * (x + t * vNode - xt);
+    double d;
+    Vec3 n;
+    if (distance(c, p, p.x + p.r * local, d, n) && d < 0.0) return true;
+  }
+  return false;
+}
+
+bool RigidCoupling::rewriteAfterSolve(bf::FemBody& body, int round) {
+  std::size_t bi = 0;
+  while (bi < bodies_.size() && &bodies_[bi]->fem() != &body) ++bi;
+  if (bi == bodies_.size()) return false;
+  const double h = hImplicit_;
+  linkDv_.assign(proxies_.size(), Eigen::Matrix<double, 6, 1>::Zero());
+  for (std::size_t pi = 0; pi < proxies_.size(); ++pi)
+    if (linkBody_[pi] == static_cast<int>(bi)) linkDv_[pi] = linkVelocityChange(pi);
+  // An active set: a look-ahead spring is in the system where it pushes at the end state.
+  // A dropped one is asked again at the next end state (the rigid body
+  // may go deeper without it).
+  bool changed = false;
+  for (ImplicitContact& ic : implicit_) {
+    if (ic.body != static_cast<int>(bi) || !ic.lookAhead) continue;
+    ic.wanted = pushesAtEnd(ic, linkDv_[static_cast<std::size_t>(ic.proxy)], h);
+    changed = changed || ic.wanted != ic.active;
+  }
+  if (!changed) return false;
+  // The last solve the substep allows must not pull: if the set has not settled by then, it
+  // goes without look-ahead springs (the penetrating contacts catch the rigid body next).
+  const bool last = round + 1 >= bf::ExternalEndCheck::kMaxRounds;
+  for (ImplicitContact& ic : implicit_)
+    if (ic.body == static_cast<int>(bi) && ic.lookAhead) ic.active = ic.wanted && !last;
+  writeImplicitBody(bi, h);
+  return true;
 }
 
 void RigidCoupling::afterSubstep(bf::World&, double, double h) {
@@ -885,18 +977,11 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   if (!implicit_.empty()) {
     // The eliminated rigid bodies' velocity changes at the FEM's end state.
     linkDv_.assign(proxies_.size(), Eigen::Matrix<double, 6, 1>::Zero());
-    for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
-      if (linkOf_[pi] < 0) continue;
-      const bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
-      const bf::ExternalRigidLink& link =
-          fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])];
-      Eigen::Matrix<double, 6, 1> t = Eigen::Matrix<double, 6, 1>::Zero();
-      for (std::size_t j = 0; j < link.nodes.size(); ++j)
-        t.noalias() += link.u[j].transpose() * fem.nodes().velocities.col(link.nodes[j]);
-      linkDv_[pi] = link.sInverse * t + link.dv0;
-    }
+    for (std::size_t pi = 0; pi < proxies_.size(); ++pi) linkDv_[pi] = linkVelocityChange(pi);
   }
+  for (FractureBody* b : bodies_) b->fem().setExternalEndCheck(nullptr);
   for (const ImplicitContact& ic : implicit_) {
+    if (!ic.active) continue;  // a look-ahead spring the FEM's last solve went without
     const bf::Points& v = bodies_[static_cast<std::size_t>(ic.body)]->fem().nodes().velocities;
     Vec3 vbar = Vec3::Zero();
     for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * v.col(ic.nodes[static_cast<std::size_t>(i)]);

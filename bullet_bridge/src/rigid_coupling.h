@@ -24,7 +24,7 @@ class btRigidBody;
 
 BF_BULLET_BEGIN
 
-class RigidCoupling : public bf::SubstepListener {
+class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
  public:
   RigidCoupling(btDiscreteDynamicsWorld& world, const FractureSystemDef& def);
   ~RigidCoupling() override;
@@ -34,6 +34,10 @@ class RigidCoupling : public bf::SubstepListener {
               const bf::Vec3& gravity);
   void beforeSubstep(bf::World& world, double t, double h) override;
   void afterSubstep(bf::World& world, double t, double h) override;
+  // Implicit: after a solve of `body`'s substep, the look-ahead contacts that would pull at its
+  // end state, or end it apart, leave the system and those that would push join it again;
+  // true if the set changed (the substep is solved again).
+  bool rewriteAfterSolve(bf::FemBody& body, int round) override;
   // After the FEM advanced: each dynamic rigid body gets its net contact impulse.
   void finish(double dt);
   // A body is going away, or its nodes were renumbered (old -> new, -1 gone).
@@ -124,6 +128,14 @@ class RigidCoupling : public bf::SubstepListener {
     bf::Mat3 c = bf::Mat3::Zero();             // N s/m
     bf::Vec3 f0{0, 0, 0}, g{0, 0, 0};          // N, on the nodes
     bf::Vec3 vr0{0, 0, 0}, vbar0{0, 0, 0};     // m/s
+    // Look-ahead: a node not touching the rigid body at the start (gap >= 0), which its start
+    // velocities would carry in. Its spring may only push: it is in the system only while its
+    // end force along `normal` pushes and the node ends inside the rigid body.
+    bool lookAhead = false;
+    bool active = true;     // in the FEM's system (always, unless lookAhead)
+    bool wanted = true;     // rewriteAfterSolve's verdict at the last end state
+    int candidate = -1;     // node contacts: index into candidates_
+    bf::Vec3 normal{0, 0, 0};  // the rigid surface's outward normal at the start, world
   };
   bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
   // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
@@ -131,7 +143,7 @@ class RigidCoupling : public bf::SubstepListener {
   double implicitKappa(const FractureBody* body) const;
   // A node candidate at signed distance d (m) along n; false if it is not in contact, nor
   // carried into contact within the substep h (s) by the start velocities.
-  bool implicitNode(Candidate& c, Proxy& p, const bf::Vec3& n, double d, double h, double kinetic);
+  bool implicitNode(int candidate, Proxy& p, const bf::Vec3& n, double d, double h, double kinetic);
   void implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic);
   // Implicit: a contact spring's stiffness, N/m, for a node (or face) of mass mNode (kg)
   // against proxy `proxy` with inverse effective mass invMassRigid (1/kg) there.
@@ -140,6 +152,20 @@ class RigidCoupling : public bf::SubstepListener {
   // contacts (the FEM nodes moving on at their start velocities), then writes the FEM's
   // external forces and Jacobian blocks.
   void writeImplicit(double h);
+  // The same for body bi alone, from scratch (its forces, blocks and links), with the active
+  // contacts only.
+  void writeImplicitBody(std::size_t bi, double h);
+  // An eliminated rigid body's change of (linear, angular) velocity over the substep at the
+  // FEM's current (end) node velocities; zero if proxy pi is not eliminated.
+  Eigen::Matrix<double, 6, 1> linkVelocityChange(std::size_t pi) const;
+  // Whether look-ahead contact ic pushes at the FEM's end state (rigid body's end velocity
+  // change dv).
+  bool pushesAtEnd(const ImplicitContact& ic, const Eigen::Matrix<double, 6, 1>& dv, double h) const;
+  // Whether node candidate c at x (m) moving at vNode (m/s) comes inside proxy p within a
+  // substep of h (s), both moving freely (p at its velocities and under gravity), sampled
+  // along the substep.
+  bool reachesInFreeFlight(const Candidate& c, const Proxy& p, const bf::Vec3& x, const bf::Vec3& vNode,
+                           double h) const;
 
   using AnchorKey = std::tuple<const FractureBody*, std::int32_t, const btCollisionObject*>;
 

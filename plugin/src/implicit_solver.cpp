@@ -935,95 +935,95 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
   // An adapter's one-sided springs (ExternalEndCheck) may be dropped at the end state; the
   // substep is then solved again from its start without them.
   for (int round = 1;; ++round) {
-  std::fill(contact_.begin(), contact_.end(), 0);
-  double norm0 = 0.0;
-  for (int it = 0; it < settings.newtonIterations; ++it) {
-    // Iteration 0 linearises at the start (x0, v0), Baraff & Witkin's step: the right-hand
-    // side h (f(x0, v0) - h K v0) is the force extrapolated along x0 + h v0 to first order.
-    // Starting Newton from the explicit prediction x0 + h v0 instead leaves the second-order
-    // error of a strained prediction, which on a stiff material is a large spurious energy.
-    // Later iterations are Newton steps at x = x0 + h v.
-    if (it > 0) x = x0_ + h * v;
-    // Contacts only accumulate within a substep: Newton on a contact set that may also shrink
-    // cycles between "falls through" and "pushed out". The ground spring is linear on the
-    // contact set, so iteration 0 evaluates it at the prediction directly.
-    if (ground) {
+    std::fill(contact_.begin(), contact_.end(), 0);
+    double norm0 = 0.0;
+    for (int it = 0; it < settings.newtonIterations; ++it) {
+      // Iteration 0 linearises at the start (x0, v0), Baraff & Witkin's step: the right-hand
+      // side h (f(x0, v0) - h K v0) is the force extrapolated along x0 + h v0 to first order.
+      // Starting Newton from the explicit prediction x0 + h v0 instead leaves the second-order
+      // error of a strained prediction, which on a stiff material is a large spurious energy.
+      // Later iterations are Newton steps at x = x0 + h v.
+      if (it > 0) x = x0_ + h * v;
+      // Contacts only accumulate within a substep: Newton on a contact set that may also shrink
+      // cycles between "falls through" and "pushed out". The ground spring is linear on the
+      // contact set, so iteration 0 evaluates it at the prediction directly.
+      if (ground) {
+        if (it == 0) {
+          markContacts(*ctx.ground, x0_);
+          q_ = x0_ + h * v0_;
+          markContacts(*ctx.ground, q_);
+        } else {
+          markContacts(*ctx.ground, x);
+        }
+      }
+      internalForces(b, ctx, force_.data());
+      if (ctx.gravity != Vec3::Zero()) force_.noalias() += ctx.gravity * m.transpose();
+      if (b.externalActive_) force_.leftCols(b.external_.cols()) += b.external_;
+      if (b.contactActive_) force_.leftCols(b.contact_.cols()) += b.contact_;
+      // The implicit springs at this iterate (at iteration 0, x = x0 and v = v0: no change).
+      if (it > 0)
+        for (const ExternalJacobianBlock& blk : ext)
+          force_.col(blk.row) -= blk.stiffness * (x.col(blk.col) - x0_.col(blk.col)) +
+                                 blk.damping * (v.col(blk.col) - v0_.col(blk.col));
+      addRigidLinkForces(b, v, h, force_);
+      force_ += friction_;
+      if (ground) addGroundNormal(b, *ctx.ground, it == 0 ? q_ : x, force_.data());
       if (it == 0) {
-        markContacts(*ctx.ground, x0_);
-        q_ = x0_ + h * v0_;
-        markContacts(*ctx.ground, q_);
+        prepare(b, h, ctx, b.driven_, true);
+        elasticTimes(b, v0_.data(), r_.data());  // h^2 K v0
+        for (const ExternalJacobianBlock& blk : ext)  // and the implicit springs' h^2 K v0
+          r_.col(blk.row) += (h * h) * (blk.stiffness * v0_.col(blk.col));
+        rhs_ = h * force_ - r_;
       } else {
-        markContacts(*ctx.ground, x);
+        rhs_ = h * force_ - (v - v0_) * m.asDiagonal();  // -r = h f - M (v - v0)
       }
-    }
-    internalForces(b, ctx, force_.data());
-    if (ctx.gravity != Vec3::Zero()) force_.noalias() += ctx.gravity * m.transpose();
-    if (b.externalActive_) force_.leftCols(b.external_.cols()) += b.external_;
-    if (b.contactActive_) force_.leftCols(b.contact_.cols()) += b.contact_;
-    // The implicit springs at this iterate (at iteration 0, x = x0 and v = v0: no change).
-    if (it > 0)
-      for (const ExternalJacobianBlock& blk : ext)
-        force_.col(blk.row) -= blk.stiffness * (x.col(blk.col) - x0_.col(blk.col)) +
-                               blk.damping * (v.col(blk.col) - v0_.col(blk.col));
-    addRigidLinkForces(b, v, h, force_);
-    force_ += friction_;
-    if (ground) addGroundNormal(b, *ctx.ground, it == 0 ? q_ : x, force_.data());
-    if (it == 0) {
-      prepare(b, h, ctx, b.driven_, true);
-      elasticTimes(b, v0_.data(), r_.data());  // h^2 K v0
-      for (const ExternalJacobianBlock& blk : ext)  // and the implicit springs' h^2 K v0
-        r_.col(blk.row) += (h * h) * (blk.stiffness * v0_.col(blk.col));
-      rhs_ = h * force_ - r_;
-    } else {
-      rhs_ = h * force_ - (v - v0_) * m.asDiagonal();  // -r = h f - M (v - v0)
-    }
-    double norm = 0.0;
-    for (Eigen::Index i = 0; i < n; ++i) {
-      if (b.driven_[static_cast<std::size_t>(i)]) {
-        rhs_.col(i).setZero();  // prescribed velocity: no change
-      } else {
-        norm += rhs_.col(i).squaredNorm() / m[i];
+      double norm = 0.0;
+      for (Eigen::Index i = 0; i < n; ++i) {
+        if (b.driven_[static_cast<std::size_t>(i)]) {
+          rhs_.col(i).setZero();  // prescribed velocity: no change
+        } else {
+          norm += rhs_.col(i).squaredNorm() / m[i];
+        }
       }
+      norm = std::sqrt(norm);
+      if (it == 0) norm0 = norm;
+      if (!(norm > 0.0) || (it > 0 && norm <= settings.cgTolerance * norm0)) break;
+      if (it > 0) prepare(b, h, ctx, b.driven_, true);
+      bool converged = false;
+      double rel = 0.0;
+      // The first solve starts from the previous substep's velocity change (slowly varying
+      // under a steady load); later Newton corrections from zero.
+      const bool warm = it == 0 && havePrev_ && dvPrev_.cols() == n;
+      if (warm) dv_ = dvPrev_;
+      const int cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations,
+                           converged, rel, warm);
+      // The rigid translation is an exact eigenvector of a matrix without ground or
+      // constraint terms (element matrices annihilate it): put the CG's momentum error back,
+      // so momentum changes by exactly h times the external force sum. This also lowers the
+      // error in the matrix's own norm, so it never hurts convergence.
+      if (!anyFixedOrGround_) {
+        const Vec3 shift = (rhs_.rowwise().sum() - dv_ * m) / m.sum();
+        dv_.colwise() += shift;
+      }
+      if (it == 0) {
+        if (dvPrev_.cols() != n) dvPrev_.resize(3, n);
+        dvPrev_ = dv_;
+        havePrev_ = true;
+      }
+      v += dv_;
+      ++stats.newtonIterations;
+      stats.cgIterations += cg;
+      stats.lastCgIterations = cg;
+      stats.lastRelativeResidual = rel;
+      if (!converged) ++stats.cgUnconverged;
     }
-    norm = std::sqrt(norm);
-    if (it == 0) norm0 = norm;
-    if (!(norm > 0.0) || (it > 0 && norm <= settings.cgTolerance * norm0)) break;
-    if (it > 0) prepare(b, h, ctx, b.driven_, true);
-    bool converged = false;
-    double rel = 0.0;
-    // The first solve starts from the previous substep's velocity change (slowly varying
-    // under a steady load); later Newton corrections from zero.
-    const bool warm = it == 0 && havePrev_ && dvPrev_.cols() == n;
-    if (warm) dv_ = dvPrev_;
-    const int cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations,
-                         converged, rel, warm);
-    // The rigid translation is an exact eigenvector of a matrix without ground or
-    // constraint terms (element matrices annihilate it): put the CG's momentum error back,
-    // so momentum changes by exactly h times the external force sum. This also lowers the
-    // error in the matrix's own norm, so it never hurts convergence.
-    if (!anyFixedOrGround_) {
-      const Vec3 shift = (rhs_.rowwise().sum() - dv_ * m) / m.sum();
-      dv_.colwise() += shift;
-    }
-    if (it == 0) {
-      if (dvPrev_.cols() != n) dvPrev_.resize(3, n);
-      dvPrev_ = dv_;
-      havePrev_ = true;
-    }
-    v += dv_;
-    ++stats.newtonIterations;
-    stats.cgIterations += cg;
-    stats.lastCgIterations = cg;
-    stats.lastRelativeResidual = rel;
-    if (!converged) ++stats.cgUnconverged;
-  }
-  x = x0_ + h * v;
-  if (b.externalCheck_ == nullptr || round >= ExternalEndCheck::kMaxRounds ||
-      !b.externalCheck_->rewriteAfterSolve(b, round))
-    break;
-  checkExternal();
-  x = x0_;
-  v = v0_;
+    x = x0_ + h * v;
+    if (b.externalCheck_ == nullptr || round >= ExternalEndCheck::kMaxRounds ||
+        !b.externalCheck_->rewriteAfterSolve(b, round))
+      break;
+    checkExternal();
+    x = x0_;
+    v = v0_;
   }
   b.nodes_.forces = force_;  // the total force at the last Newton iterate
   // The fracture pass's candidate filter reads element bounds from the last force evaluation:

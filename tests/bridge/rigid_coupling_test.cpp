@@ -238,6 +238,142 @@ TEST(RigidCoupling, FastBallDoesNotPassThroughAThinSlab) { fastBall(false); }
 // springs taken implicitly with the ball eliminated still stop it on the slab.
 TEST(RigidCoupling, ImplicitFastBallDoesNotPassThroughAThinSlab) { fastBall(true); }
 
+// Implicit look-ahead contact, Bullet ticking once per 1/60 s frame (one FEM substep each):
+// a slab 0.4 x 0.05 x 0.4 (12 x 2 x 12 cells, nodes 3.3 cm apart) resting on the ground, and
+// a ball of radius 5 cm released `gap` above the node at its centre at `v0` downwards.
+struct LookAheadScene {
+  test::BulletScene s;
+  FractureSystemDef sd = systemDef(true);
+  std::unique_ptr<FractureSystem> system;
+  FractureBody* slab = nullptr;
+  btRigidBody* ball = nullptr;
+  double r = 0.05, mass = 1.0, top = 0.0;
+
+  LookAheadScene(bool lookAhead, double gap, const btVector3& v0) {
+    s.ground();
+    sd.contact.lookAhead = lookAhead;
+    system = std::make_unique<FractureSystem>(s.world, sd);
+    // Poisson's ratio 0: a push from above cannot lift any part of the slab's top (no bulge).
+    FractureBodyDef def = defaultFractureBodyDef();
+    def.body.material = materialFromYoung(1000, 2e6, 0.0, 0.0, 200.0);
+    def.body.position = Vec3(0, 0.025, 0);
+    slab = &system->addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {12, 2, 12}), def);
+    // The ball waits far above until the slab has settled on the ground.
+    ball = s.add(std::make_unique<btSphereShape>(btScalar(r)), mass, btVector3(0, 5, 0));
+    ball->setDamping(0, 0);
+    ball->setActivationState(DISABLE_DEACTIVATION);
+    for (int i = 0; i < 30; ++i) tick();
+    top = topAt(0.0, 0.0);
+    btTransform t = ball->getWorldTransform();
+    t.setOrigin(btVector3(0, btScalar(top + r + gap), 0));
+    ball->setWorldTransform(t);
+    s.world.updateSingleAabb(ball);  // the coupling finds rigid bodies by their broadphase box
+    ball->setLinearVelocity(v0);
+    ball->setAngularVelocity(btVector3(0, 0, 0));
+  }
+  void tick() {
+    s.world.stepSimulation(btScalar(kFrame), 1, btScalar(kFrame));
+    ball->setActivationState(DISABLE_DEACTIVATION);
+  }
+  const Points& x() const { return slab->fem().nodes().positions; }
+  // Height of the highest node within 1 cm of the vertical line through (px, pz).
+  double topAt(double px, double pz) const {
+    double y = -1e9;
+    for (Eigen::Index i = 0; i < x().cols(); ++i)
+      if (std::hypot(x()(0, i) - px, x()(2, i) - pz) < 0.01) y = std::max(y, x()(1, i));
+    return y;
+  }
+  // How deep the deepest slab node is inside the ball, metres (<= 0: none inside).
+  double penetration() const {
+    const Vec3 c = v3(ball->getCenterOfMassPosition());
+    double depth = -1e9;
+    for (Eigen::Index i = 0; i < x().cols(); ++i) depth = std::max(depth, r - (Vec3(x().col(i)) - c).norm());
+    return depth;
+  }
+};
+
+// A ball 2 cm above the slab at 3 m/s covers 5 cm in one 1/60 s tick: started beyond the
+// contact margin (5 mm), it used to sink about 3 cm into the slab in that tick. Look-ahead
+// contact has its springs in the system of every tick in which it touches, and the tolerance
+// is what a spring in the system allows. In the tick that stops it the ball's momentum changes
+// by at most M (v0 + g h) (backward Euler brings a stiff spring's mass to rest without
+// reversing it; v0 + g h bounds the approach speed), so the contact forces at that tick's end
+// sum to at most M (v0 + g h) / h, and a node's spring, each at least kmin = stiffness (2 /
+// h_e)^2 mEff, is compressed by at most that over kmin: its node is no deeper inside the ball.
+// (h_e is the slab's explicit substep, the longest seen being the first one here; mEff = m /
+// (1 + m share / M) with m the lightest node and share at most every node and surface face.)
+TEST(RigidCoupling, ImplicitLookAheadCatchesABallStartingBeyondTheMargin) {
+  for (bool lookAhead : {false, true}) {
+    const double gap = 0.02, v0 = 3.0;
+    LookAheadScene scene(lookAhead, gap, btVector3(0, btScalar(-v0), 0));
+    const FemBody& fem = scene.slab->fem();
+    const double hExplicit = scene.sd.integrator.safety * fem.stableTimeStep(nullptr);
+    const double share = static_cast<double>(fem.nodeCount() + static_cast<Eigen::Index>(fem.surface().size()));
+    const double mLight = fem.nodes().mass.minCoeff();
+    const double mEff = mLight / (1.0 + mLight * share / scene.mass);
+    const double kMin = scene.sd.contact.stiffness * 4.0 / (hExplicit * hExplicit) * mEff;
+    const double tolerance = scene.mass * (v0 + 9.81 * kFrame) / (kFrame * kMin);
+    double deepest = -1e9;
+    for (int i = 0; i < 10; ++i) {
+      scene.tick();
+      deepest = std::max(deepest, scene.penetration());
+    }
+    if (lookAhead) {
+      // The bound is well below what it guards against (the 3 cm of the old tick).
+      ASSERT_LT(tolerance, 0.5 * (v0 * kFrame - gap));
+      EXPECT_LT(deepest, tolerance);
+      EXPECT_GT(scene.ball->getCenterOfMassPosition().y(), scene.top) << "through the slab";
+    } else {
+      // Without look-ahead the first tick carries the ball most of its 5 cm into the slab
+      // (the check that the scene tests something).
+      EXPECT_GT(deepest, 0.5 * (v0 * kFrame - gap));
+    }
+  }
+}
+
+// Look-ahead springs may only push. (a) A ball passing 1 cm above the slab (beyond the
+// margin) at 3 m/s, descending at 0.3 m/s: the start velocities carry it into the nodes ahead
+// by the linearisation along the start normals, but it ends the tick 2.3 mm above the
+// surface (1 cm less 0.3 m/s h and gravity's g h^2) and never touches. No contact, so the
+// slab evolves exactly as with the ball far away (bit for bit: the step is deterministic),
+// and the ball only falls. (b) The landing ball of the test above: the node under it stops
+// it before it reaches the nodes around, whose predicted contacts overshoot; linear springs
+// there would pull them up to the ball. The ball pushes down on a slab lying on the ground
+// with Poisson's ratio 0: no top node may rise.
+TEST(RigidCoupling, ImplicitLookAheadContactsNeverPull) {
+  {
+    const btVector3 v0(3, btScalar(-0.3), 0);
+    LookAheadScene scene(true, 0.01, v0), control(true, 5.0, v0);
+    const btVector3 vBefore = scene.ball->getLinearVelocity();
+    scene.tick();
+    control.tick();
+    const btVector3 vAfter = scene.ball->getLinearVelocity();
+    EXPECT_EQ((scene.x() - control.x()).cwiseAbs().maxCoeff(), 0.0);
+    EXPECT_EQ((scene.slab->fem().nodes().velocities - control.slab->fem().nodes().velocities).cwiseAbs().maxCoeff(),
+              0.0);
+    // Free flight: only gravity changed the ball's velocity (to the float round-off of
+    // Bullet's velocities, 3 m/s times 2^-23, with a margin of ten).
+    const double ulp = 10.0 * 3.0 * std::ldexp(1.0, -23);
+    EXPECT_NEAR(vAfter.x(), vBefore.x(), ulp);
+    EXPECT_NEAR(vAfter.y(), vBefore.y() - 9.81 * kFrame, ulp);
+    EXPECT_NEAR(vAfter.z(), vBefore.z(), ulp);
+    EXPECT_LT(scene.penetration(), 0.0);
+  }
+  {
+    LookAheadScene scene(true, 0.02, btVector3(0, -3, 0));
+    const Points before = scene.x();
+    double rise = -1e9;
+    for (int i = 0; i < 2; ++i) {
+      scene.tick();
+      for (Eigen::Index n = 0; n < before.cols(); ++n)
+        if (before(1, n) > scene.top - 1e-3) rise = std::max(rise, scene.x()(1, n) - before(1, n));
+    }
+    // Physically no rise at all; 0.1 mm covers the slab's own residual settling and is a
+    // small fraction of the 2.8 cm gap a pulled node would close to the ball.
+    EXPECT_LT(rise, 1e-4);
+  }
+}
+
 TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
   test::BulletScene s;
   s.ground();
