@@ -128,9 +128,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Mat3 c = bf::Mat3::Zero();             // N s/m
     bf::Vec3 f0{0, 0, 0}, g{0, 0, 0};          // N, on the nodes
     bf::Vec3 vr0{0, 0, 0}, vbar0{0, 0, 0};     // m/s
-    // Look-ahead: a node not touching the rigid body at the start (gap >= 0), which its start
-    // velocities would carry in. Its spring may only push: it is in the system only while its
-    // end force along `normal` pushes and the node ends inside the rigid body.
+    // Look-ahead: a node farther than the margin from the rigid body at the start, which its
+    // start velocities would carry in. Its spring may only push: it is in the system only
+    // while its end force along `normal` pushes.
     bool lookAhead = false;
     bool active = true;     // in the FEM's system (always, unless lookAhead)
     bool wanted = true;     // rewriteAfterSolve's verdict at the last end state

@@ -56,12 +56,11 @@ struct ContactDef {
   double margin = 0.005;
   /// Implicit integrator only: a node farther than `margin` from a rigid body that the start
   /// velocities would carry into it within the substep gets a contact spring too (a rigid
-  /// body crossing the margin within one long tick tunnels in otherwise). Like the springs of
-  /// nodes within the margin that are not touching yet, such a look-ahead spring only ever
-  /// pushes: the substep is solved again without the ones that would pull at its end state
-  /// (at most bf::ExternalEndCheck::kMaxRounds solves). Off by default for now: the changed
-  /// impacts can leave new shards overlapping the body they came from, and the contact
-  /// pushing them out makes energy (README, "Still to come").
+  /// body crossing the margin within one long tick tunnels in otherwise). Such a look-ahead
+  /// spring only ever pushes: the substep is solved again without the ones that would pull
+  /// at its end state (at most bf::ExternalEndCheck::kMaxRounds solves). Off by default for
+  /// now: the changed impacts can leave new shards overlapping the body they came from, and
+  /// the contact pushing them out makes energy (README, "Still to come").
   bool lookAhead = false;
 };
 
