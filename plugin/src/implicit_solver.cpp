@@ -63,6 +63,16 @@ void ImplicitSolver::markContacts(const GroundDef& g, const Points& x) {
     if (g.height - groundNormal_.dot(x.col(i)) > 0.0) contact_[static_cast<std::size_t>(i)] = 1;
 }
 
+const OwnerPlan* ImplicitSolver::ownerPlan(const FemBody& b) const {
+  // The owner split (parallel.h) when the body has a current plan for this thread count
+  // (step() makes it); otherwise the loops fall back to elementsThenNodes.
+  const std::size_t ne = b.rest_.tets.size();
+  const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
+  if (!runParallel(threads_, ne) || !b.ownerPlan_ || !b.ownerPlan_->current(threads_, ne, n, b.topologyRevision_))
+    return nullptr;
+  return b.ownerPlan_.get();
+}
+
 void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx,
                              const std::vector<std::uint8_t>& driven, bool keepContacts) {
   const Material& mat = b.material_;
@@ -130,6 +140,30 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       const Tet& t = b.rest_.tets[e];
       for (int c = 0; c < 4; ++c) diag_[static_cast<std::size_t>(t[c])] += out[c];
     }
+  } else if (const OwnerPlan* plan = ownerPlan(b)) {
+    // The owner split: each thread adds its elements' blocks into the nodes it owns, as the
+    // loop above does, and defers the corners of nodes an earlier thread owns; after one
+    // barrier the owners add those in element order (parallel.h): bit-identical.
+    if (diagParts_.size() < 4 * ne) diagParts_.resize(4 * ne);
+    auto scatter = [&](std::size_t uk) {
+      for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
+        Mat3 out[4];
+        element(e, out);
+        const Tet& t = b.rest_.tets[e];
+        const unsigned mask = plan->deferMask[e];
+        for (int c = 0; c < 4; ++c) {
+          if (mask & (1u << c)) diagParts_[4 * e + static_cast<std::size_t>(c)] = out[c];
+          else diag_[static_cast<std::size_t>(t[c])] += out[c];
+        }
+      }
+      return 0;
+    };
+    auto gather = [&](std::size_t uk) {
+      for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q)
+        diag_[static_cast<std::size_t>(plan->deferNode[q])] += diagParts_[static_cast<std::size_t>(plan->deferSlot[q])];
+      return 0;
+    };
+    ownerRegion(plan->threads, scatter, gather);
   } else {
     // Blocks per element on threads, then each node adds its elements' in ascending order,
     // as the loop above does (parallel.h): bit-identical.
@@ -733,6 +767,40 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
     }
     return;
   }
+  if (const OwnerPlan* plan = ownerPlan(b)) {
+    // The owner split, as apply(): deferred corners in parts_ (corner 0: the sum column,
+    // 3 values; corners 1-3: 3 values each), added by their owners in element order.
+    reserveScratch(parts_, 12 * ne);
+    double* d = parts_.data();
+    auto scatter = [&](std::size_t uk) {
+      for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
+        Mat34 hm;
+        element(e, hm);
+        const Tet& t = b.rest_.tets[e];
+        const unsigned mask = plan->deferMask[e];
+        double* de = d + 12 * e;
+        for (int j = 0; j < 3; ++j) {
+          if (mask & (2u << j)) Eigen::Map<Vec3>(de + 3 + 3 * j) = hm.col(j);
+          else y.col(t[j + 1]) += hm.col(j);
+        }
+        if (mask & 1u) Eigen::Map<Vec3>(de + 0) = hm.col(3);
+        else y.col(t[0]) -= hm.col(3);
+      }
+      return 0;
+    };
+    auto gather = [&](std::size_t uk) {
+      for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {
+        const auto slot = static_cast<std::size_t>(plan->deferSlot[q]);
+        const std::size_t e = slot / 4, c = slot % 4;
+        const auto col = static_cast<Eigen::Index>(plan->deferNode[q]);
+        if (c == 0) y.col(col) -= Eigen::Map<const Vec3>(d + 12 * e);
+        else y.col(col) += Eigen::Map<const Vec3>(d + 12 * e + 3 * c);
+      }
+      return 0;
+    };
+    ownerRegion(plan->threads, scatter, gather);
+    return;
+  }
   if (elasticParts_.size() < ne) elasticParts_.resize(ne);
   auto elements = [&](std::size_t e0, std::size_t e1) {
     for (std::size_t e = e0; e < e1; ++e) element(e, elasticParts_[e]);
@@ -889,6 +957,23 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
   th.tets = &b.rest_.tets;
   th.scratch = &b.elementScratch_;
   th.nodes = static_cast<std::size_t>(b.nodes_.positions.cols());
+  if (runParallel(ctx.threads, in.count) && b.ownerPlan_ &&
+      b.ownerPlan_->current(ctx.threads, in.count, th.nodes, b.topologyRevision_)) {
+    // The owner split of the explicit force loop (force_loop.h), nothing per node after it.
+    reserveScratch(b.deferredScratch_, 16 * in.count);
+    in.deferMask = b.ownerPlan_->deferMask.data();
+    in.deferred = b.deferredScratch_.data();
+    const OwnerPlan& plan = *b.ownerPlan_;
+    const auto none = [](std::size_t, std::size_t) {};
+    if (b.fractureActive_)
+      b.guarded_ = b.damped_ ? accumulateForcesOwned<true, true, false>(in, f, plan, none)
+                             : accumulateForcesOwned<false, true, false>(in, f, plan, none);
+    else
+      b.guarded_ = b.damped_ ? accumulateForcesOwned<true, false, false>(in, f, plan, none)
+                             : accumulateForcesOwned<false, false, false>(in, f, plan, none);
+    ++b.forceEvaluations_;
+    return;
+  }
   if (b.fractureActive_)
     b.guarded_ = b.damped_ ? accumulateForces<true, true>(in, f, th)
                            : accumulateForces<false, true>(in, f, th);
