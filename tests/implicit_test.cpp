@@ -117,6 +117,26 @@ TEST(Implicit, ConjugateGradientsSolveTheDefiniteSystem) {
   }
 }
 
+// A stretched, damped 1,296-tet box on the ground with its left end clamped: every term of
+// the Newton matrix (elements, ground, constrained nodes), several aggregates, and enough
+// elements for the threaded loops.
+struct ClampedBox {
+  explicit ClampedBox(const Material& mat)
+      : body(test::irregularBox(Vec3(0.8, 0.1, 0.1), {24, 3, 3}, 0.3, 9), bodyWith(mat)) {
+    Mat3 A;
+    A << 1.05, 0.02, -0.01, -0.01, 0.97, 0.02, 0.015, -0.02, 1.03;
+    body.positions() = A * body.nodes().positions;
+    ground.enabled = true;
+    ground.height = body.nodes().positions.row(1).minCoeff() + 0.01;
+    driven.assign(static_cast<std::size_t>(body.nodeCount()), 0);
+    for (int i = 0; i < body.nodeCount(); ++i)
+      driven[static_cast<std::size_t>(i)] = body.nodes().positions(0, i) < -0.39 ? 1 : 0;
+  }
+  FemBody body;
+  GroundDef ground;
+  std::vector<std::uint8_t> driven;
+};
+
 TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
   // The assembled Z^T A Z equals Z^T (A Z) column by column through the matrix-free operator,
   // for a stretched, damped, partly clamped body on the ground (every term of A), with
@@ -124,21 +144,13 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
   for (bool corot : {false, true}) {
     Material mat = damped(1e6, 0.3, 5.0, 20.0);
     if (corot) mat.model = ElementModel::Corotational;
-    FemBody b(test::irregularBox(Vec3(0.8, 0.1, 0.1), {24, 3, 3}, 0.3, 9), bodyWith(mat));
-    Mat3 A;
-    A << 1.05, 0.02, -0.01, -0.01, 0.97, 0.02, 0.015, -0.02, 1.03;
-    b.positions() = A * b.nodes().positions;
-    GroundDef ground;
-    ground.enabled = true;
-    ground.height = b.nodes().positions.row(1).minCoeff() + 0.01;
+    ClampedBox box(mat);
+    FemBody& b = box.body;
     ForceContext ctx;
-    ctx.ground = &ground;
-    std::vector<std::uint8_t> driven(static_cast<std::size_t>(b.nodeCount()), 0);
-    for (int i = 0; i < b.nodeCount(); ++i)
-      driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.39 ? 1 : 0;
+    ctx.ground = &box.ground;
     detail::ImplicitSolver s;
     s.forceCoarse();
-    s.prepare(b, 1.0 / 60.0, ctx, driven);
+    s.prepare(b, 1.0 / 60.0, ctx, box.driven);
     ASSERT_TRUE(s.coarseActive());
     ASSERT_GT(s.aggregateCount(), 4);
     const Eigen::Index dim = s.coarseDimension();
@@ -164,29 +176,20 @@ TEST(Implicit, CoarseSpaceIsBitIdenticalOnTwoAndThreeThreads) {
   // The Galerkin matrix is assembled with each thread adding into its own aggregates' rows
   // (implicit_solver.cpp): the matrix, and so the preconditioner, must equal the one-thread
   // result bit for bit, with the ground and a clamp in the matrix too.
-  Material mat = damped(1e6, 0.3, 5.0, 20.0);
-  FemBody b(test::irregularBox(Vec3(0.8, 0.1, 0.1), {24, 3, 3}, 0.3, 9), bodyWith(mat));
+  ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
+  FemBody& b = box.body;
   ASSERT_TRUE(detail::runParallel(2, static_cast<std::size_t>(b.elementCount())));
-  Mat3 A;
-  A << 1.05, 0.02, -0.01, -0.01, 0.97, 0.02, 0.015, -0.02, 1.03;
-  b.positions() = A * b.nodes().positions;
-  GroundDef ground;
-  ground.enabled = true;
-  ground.height = b.nodes().positions.row(1).minCoeff() + 0.01;
-  std::vector<std::uint8_t> driven(static_cast<std::size_t>(b.nodeCount()), 0);
-  for (int i = 0; i < b.nodeCount(); ++i)
-    driven[static_cast<std::size_t>(i)] = b.nodes().positions(0, i) < -0.39 ? 1 : 0;
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   Points r(3, b.nodeCount());
   for (Eigen::Index i = 0; i < r.size(); ++i) r.data()[i] = u(rng);
   auto run = [&](int threads, Eigen::MatrixXd& coarse, Points& z) {
     ForceContext ctx;
-    ctx.ground = &ground;
+    ctx.ground = &box.ground;
     ctx.threads = threads;
     detail::ImplicitSolver s;
     s.forceCoarse();
-    s.prepare(b, 1.0 / 60.0, ctx, driven);
+    s.prepare(b, 1.0 / 60.0, ctx, box.driven);
     ASSERT_TRUE(s.coarseActive());
     ASSERT_GT(s.aggregateCount(), 4);
     coarse = s.coarseMatrix();
