@@ -63,12 +63,12 @@ void ImplicitSolver::markContacts(const GroundDef& g, const Points& x) {
     if (g.height - groundNormal_.dot(x.col(i)) > 0.0) contact_[static_cast<std::size_t>(i)] = 1;
 }
 
-const OwnerPlan* ImplicitSolver::ownerPlan(const FemBody& b) const {
+const OwnerPlan* ImplicitSolver::ownerPlan(const FemBody& b, int threads) {
   // The owner split (parallel.h) when the body has a current plan for this thread count
   // (step() makes it); otherwise the loops fall back to elementsThenNodes.
   const std::size_t ne = b.rest_.tets.size();
   const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
-  if (!runParallel(threads_, ne) || !b.ownerPlan_ || !b.ownerPlan_->current(threads_, ne, n, b.topologyRevision_))
+  if (!runParallel(threads, ne) || !b.ownerPlan_ || !b.ownerPlan_->current(threads, ne, n, b.topologyRevision_))
     return nullptr;
   return b.ownerPlan_.get();
 }
@@ -140,7 +140,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       const Tet& t = b.rest_.tets[e];
       for (int c = 0; c < 4; ++c) diag_[static_cast<std::size_t>(t[c])] += out[c];
     }
-  } else if (const OwnerPlan* plan = ownerPlan(b)) {
+  } else if (const OwnerPlan* plan = ownerPlan(b, threads_)) {
     // The owner split: each thread adds its elements' blocks into the nodes it owns, as the
     // loop above does, and defers the corners of nodes an earlier thread owns; after one
     // barrier the owners add those in element order (parallel.h): bit-identical.
@@ -545,8 +545,8 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   Eigen::Map<const Points> u(in, 3, n);
   Eigen::Map<Points> y(out, 3, n);
   const std::size_t ne = b.rest_.tets.size();
-  const bool owned = runParallel(threads_, ne) && b.ownerPlan_ &&
-                     b.ownerPlan_->current(threads_, ne, static_cast<std::size_t>(n), b.topologyRevision_);
+  const OwnerPlan* const ownerSplit = ownerPlan(b, threads_);
+  const bool owned = ownerSplit != nullptr;
   if (!owned)  // (the owner split starts each node on its own thread)
     for (Eigen::Index i = 0; i < n; ++i) y.col(i) = b.nodes_.mass[i] * u.col(i);
   // Written out on plain arrays (column-major 3x3, m[c * 3 + r]) like the force loop: the
@@ -630,7 +630,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
     // corners of nodes an earlier thread owns (corner 0: its three products, 9 values; corners
     // 1-3: 3 values each), and after one barrier adds them in element order: bit-identical.
     // The per-node tail below runs for each node on its owner.
-    const OwnerPlan& plan = *b.ownerPlan_;
+    const OwnerPlan& plan = *ownerSplit;
     reserveScratch(parts_, 18 * ne);
     double* d = parts_.data();
     const double* mass = b.nodes_.mass.data();
@@ -767,7 +767,7 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
     }
     return;
   }
-  if (const OwnerPlan* plan = ownerPlan(b)) {
+  if (const OwnerPlan* plan = ownerPlan(b, threads_)) {
     // The owner split, as apply(): deferred corners in parts_ (corner 0: the sum column,
     // 3 values; corners 1-3: 3 values each), added by their owners in element order.
     reserveScratch(parts_, 12 * ne);
@@ -957,13 +957,12 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
   th.tets = &b.rest_.tets;
   th.scratch = &b.elementScratch_;
   th.nodes = static_cast<std::size_t>(b.nodes_.positions.cols());
-  if (runParallel(ctx.threads, in.count) && b.ownerPlan_ &&
-      b.ownerPlan_->current(ctx.threads, in.count, th.nodes, b.topologyRevision_)) {
+  if (const OwnerPlan* split = ownerPlan(b, ctx.threads)) {
     // The owner split of the explicit force loop (force_loop.h), nothing per node after it.
     reserveScratch(b.deferredScratch_, 16 * in.count);
-    in.deferMask = b.ownerPlan_->deferMask.data();
+    in.deferMask = split->deferMask.data();
     in.deferred = b.deferredScratch_.data();
-    const OwnerPlan& plan = *b.ownerPlan_;
+    const OwnerPlan& plan = *split;
     const auto none = [](std::size_t, std::size_t) {};
     if (b.fractureActive_)
       b.guarded_ = b.damped_ ? accumulateForcesOwned<true, true, false>(in, f, plan, none)

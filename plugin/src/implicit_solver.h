@@ -90,8 +90,8 @@ class ImplicitSolver {
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
-  // The body's owner split for threads_ if it is current, else null (parallel.h).
-  const OwnerPlan* ownerPlan(const FemBody& b) const;
+  // The body's owner split for `threads` if it is current, else null (parallel.h).
+  static const OwnerPlan* ownerPlan(const FemBody& b, int threads);
   // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian).
   void applyExternal(const FemBody& b, const double* in, double* out) const;
   // f += U_i dV / h of the eliminated rigid bodies at node velocities v (FemBody::externalRigidLinks).
