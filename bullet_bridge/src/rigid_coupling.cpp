@@ -569,7 +569,9 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     for (const FaceCandidate& c : faces_) note(c.proxy, c.body);
     hImplicit_ = h;
     for (FractureBody* b : bodies_) {
-      b->fem().setExternalEndCheck(this);  // one-sided look-ahead contacts, see rewriteAfterSolve
+      // One-sided look-ahead contacts (rewriteAfterSolve); without them nothing is ever dropped,
+      // so the solver is not asked.
+      b->fem().setExternalEndCheck(def_.contact.lookAhead ? this : nullptr);
       b->fem().externalJacobian().clear();
       // Links are reused (their node lists keep their capacity): writeImplicit trims them.
       for (bf::ExternalRigidLink& l : b->fem().externalRigidLinks()) {
@@ -950,6 +952,10 @@ bool RigidCoupling::rewriteAfterSolve(bf::FemBody& body, int round) {
   std::size_t bi = 0;
   while (bi < bodies_.size() && &bodies_[bi]->fem() != &body) ++bi;
   if (bi == bodies_.size()) return false;
+  const bool any = std::any_of(implicit_.begin(), implicit_.end(), [&](const ImplicitContact& ic) {
+    return ic.body == static_cast<int>(bi) && ic.lookAhead;
+  });
+  if (!any) return false;  // nothing one-sided on this body
   const double h = hImplicit_;
   linkDv_.assign(proxies_.size(), Eigen::Matrix<double, 6, 1>::Zero());
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi)
