@@ -603,7 +603,6 @@ TEST(FemBody, ExtractPiecesRefusesBadListsAndTakesAnEmptyOne) {
   const int nodes = body.nodeCount(), tets = body.elementCount();
   EXPECT_THROW(body.extractPieces({0, 4}), Error);     // out of range
   EXPECT_THROW(body.extractPieces({1, 1}), Error);     // twice
-  EXPECT_THROW(body.extractPieces({0, 1, 2, 3}), Error);  // would empty the body
   EXPECT_EQ(body.nodeCount(), nodes);
   EXPECT_EQ(body.pieceCount(), 4);
   const ExtractedPieces none = body.extractPieces({});
@@ -612,6 +611,51 @@ TEST(FemBody, ExtractPiecesRefusesBadListsAndTakesAnEmptyOne) {
   EXPECT_EQ(body.elementCount(), tets);
   for (std::size_t i = 0; i < none.nodeMap.size(); ++i) EXPECT_EQ(none.nodeMap[i], static_cast<std::int32_t>(i));
   EXPECT_EQ(static_cast<int>(none.elementMap.size()), tets);
+}
+
+// Every piece at once (an adapter handing on a body's last piece): the pieces carry all the
+// mass, momentum and elements, and the empty body that is left steps as nothing, on either
+// integrator, without a NaN (the tests trap invalid operations).
+TEST(FemBody, ExtractingEveryPieceLeavesAnEmptyBodyThatSteps) {
+  FemBody body = fourPieceBody();
+  ASSERT_EQ(body.pieceCount(), 4);
+  const double m0 = body.totalMass();
+  const Vec3 p0 = body.linearMomentum();
+  const int tets0 = body.elementCount();
+  const ExtractedPieces all = body.extractPieces({3, 1, 0, 2});
+  ASSERT_EQ(all.pieces.size(), 4u);
+  double m = 0.0;
+  Vec3 p = Vec3::Zero();
+  int tets = 0;
+  for (const ExtractedPiece& piece : all.pieces) {
+    m += piece.mass.sum();
+    p += piece.velocities * piece.mass;
+    tets += static_cast<int>(piece.tets.size());
+  }
+  EXPECT_NEAR(m, m0, 1e-12 * m0);
+  EXPECT_LT((p - p0).norm(), 1e-12 * (p0.norm() + 1.0));
+  EXPECT_EQ(tets, tets0);
+  for (std::int32_t k : all.nodeMap) EXPECT_EQ(k, -1);
+  for (std::int32_t k : all.elementMap) EXPECT_EQ(k, -1);
+  EXPECT_EQ(body.nodeCount(), 0);
+  EXPECT_EQ(body.elementCount(), 0);
+  EXPECT_TRUE(body.surface().empty());
+  EXPECT_EQ(body.totalMass(), 0.0);
+  EXPECT_EQ(body.kineticEnergy(), 0.0);
+  EXPECT_EQ(body.elasticEnergy(), 0.0);
+  EXPECT_EQ(body.centerOfMass(), Vec3::Zero());
+  EXPECT_TRUE(std::isinf(body.stableTimeStep(nullptr)));
+  ForceContext ctx;
+  ctx.gravity = Vec3(0, -9.81, 0);
+  IntegratorDef implicit;
+  implicit.type = IntegratorType::Implicit;
+  for (int i = 0; i < 3; ++i) {
+    body.substep(0.01 * i, 0.01, ExplicitScheme::SymplecticEuler, ctx);
+    body.implicitStep(0.01 * i, 0.01, implicit, ctx);
+  }
+  EXPECT_EQ(body.nodeCount(), 0);
+  EXPECT_EQ(body.fracturePass(), 0);
+  EXPECT_TRUE(body.extractPieces({}).pieces.empty());
 }
 }  // namespace
 }  // namespace bf

@@ -174,7 +174,10 @@ void FractureSystem::markShards(double dt) {
   std::vector<Settling> settling;
   for (const auto& b : bodies_) {
     const bf::FemBody& fem = b->fem();
-    if (!b->def().rigidShards || fem.pieceCount() < 2) continue;
+    // A body in one piece is left alone until it has broken: then a remnant below maxTets
+    // goes too (its few elements, squeezed between shards, are no use as FEM).
+    if (!b->def().rigidShards || fem.elementCount() == 0 || (fem.pieceCount() < 2 && b->rigidShards_ == 0))
+      continue;
     const std::vector<std::int32_t>& pieceOf = fem.pieceOf();
     const int np = fem.pieceCount();
     std::vector<std::int32_t> first(static_cast<std::size_t>(np), -1), size(static_cast<std::size_t>(np), 0);
@@ -183,8 +186,12 @@ void FractureSystem::markShards(double dt) {
       if (first[p] < 0) first[p] = static_cast<std::int32_t>(e);
       ++size[p];
     }
-    // The largest piece stays the FEM body.
+    // The largest piece stays the FEM body unless it is below maxTets too.
     const auto largest = static_cast<std::size_t>(std::max_element(size.begin(), size.end()) - size.begin());
+    if (size[largest] < sd.maxTets) {
+      for (std::size_t p = 0; p < first.size(); ++p) marked_.push_back({b.get(), first[p]});
+      continue;
+    }
     std::vector<double> energy;
     std::vector<bf::PieceInfo> info;
     if (sd.settleEnergy > 0.0) {
@@ -232,14 +239,13 @@ void FractureSystem::handOffMarked() {
     };
     // The marked pieces by the labels they were marked with (marking ends the previous step,
     // so they still hold), all in one extraction: one pass over the body.
-    if (fem.pieceCount() < 2) continue;
+    if (fem.elementCount() == 0) continue;
     pieces.clear();
     listed.assign(static_cast<std::size_t>(fem.pieceCount()), 0);
     for (std::size_t j : mine) {
       if (!valid(j)) continue;
       const int piece = fem.pieceOf()[static_cast<std::size_t>(marked[j].firstElement)];
       if (listed[static_cast<std::size_t>(piece)]) continue;
-      if (static_cast<int>(pieces.size()) + 1 >= fem.pieceCount()) break;  // at least one piece stays
       listed[static_cast<std::size_t>(piece)] = 1;
       pieces.push_back(piece);
     }

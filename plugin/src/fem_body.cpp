@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <sstream>
 
 #include <Eigen/LU>
@@ -418,7 +419,9 @@ bool FemBody::substep(double t, double dt, ExplicitScheme scheme, const ForceCon
 }
 
 double FemBody::stableTimeStep(const GroundDef* ground) const {
-  double dt = dampedLimit(std::sqrt(omegaMaxSq_), dampingRatioAtMax_);
+  // An empty body (every piece handed on) sets no limit.
+  double dt = omegaMaxSq_ > 0.0 ? dampedLimit(std::sqrt(omegaMaxSq_), dampingRatioAtMax_)
+                                : std::numeric_limits<double>::infinity();
   if (ground != nullptr && ground->enabled)
     dt = std::min(dt, dampedLimit(std::sqrt(ground->stiffness), ground->dampingRatio));
   return dt;
@@ -426,7 +429,10 @@ double FemBody::stableTimeStep(const GroundDef* ground) const {
 
 double FemBody::totalMass() const { return nodes_.mass.sum(); }
 
-Vec3 FemBody::centerOfMass() const { return nodes_.positions * nodes_.mass / totalMass(); }
+Vec3 FemBody::centerOfMass() const {
+  const double m = totalMass();
+  return m > 0.0 ? Vec3(nodes_.positions * nodes_.mass / m) : Vec3::Zero();
+}
 
 Vec3 FemBody::linearMomentum() const { return nodes_.velocities * nodes_.mass; }
 

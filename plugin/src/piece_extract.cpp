@@ -71,8 +71,6 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
     }
     slot[static_cast<std::size_t>(p)] = static_cast<std::int32_t>(k);
   }
-  if (np >= static_cast<std::size_t>(pieceCount_))
-    throw Error(name_ + ": extractPieces: cannot remove every piece of a body");
 
   const std::size_t ne = rest_.tets.size();
   const Eigen::Index nn = nodes_.positions.cols();

@@ -223,6 +223,50 @@ TEST(ShardBuilder, SystemHandsSmallPiecesToBulletAndConservesMomentum) {
   s.world.stepSimulation(btScalar(1.0 / 240.0), 1, btScalar(1.0 / 240.0));
 }
 
+// A body whose largest piece is below maxTets too goes to Bullet whole: every piece becomes a
+// shard, the shards carry all its mass and momentum, and the empty body left behind steps as
+// nothing (on both integrators) while the shards fly on.
+TEST(ShardBuilder, ABodyWhoseLargestPieceIsSmallIsHandedOnWhole) {
+  for (const bool implicit : {false, true}) {
+    test::BulletScene s(btVector3(0, 0, 0));
+    FractureSystemDef sd = defaultFractureSystemDef();
+    sd.shards.maxTets = 64;  // above the block's 48
+    if (implicit) sd.integrator.type = IntegratorType::Implicit;
+    FractureSystem system(s.world, sd);
+    TetMesh m = joined(makeBoxMesh(Vec3(0.3, 0.3, 0.3), {2, 2, 2}),
+                       cells({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, Vec3(1.0, 0.0, 0.0)));
+    FractureBodyDef def = defaultFractureBodyDef();
+    def.body.material = materialFromYoung(2500, 1e7, 0.25);
+    def.body.velocity = Vec3(0.5, 0.0, 0.0);
+    def.body.angularVelocity = Vec3(0.0, 0.2, 0.0);
+    FractureBody& body = system.addBody(m, def);
+    const double m0 = body.fem().totalMass();
+    const Vec3 p0 = body.fem().linearMomentum();
+    for (int i = 0; i < 4; ++i) s.world.stepSimulation(btScalar(1.0 / 240.0), 1, btScalar(1.0 / 240.0));
+    ASSERT_EQ(system.shards().size(), 2u) << (implicit ? "implicit" : "explicit");
+    EXPECT_EQ(body.rigidShardCount(), 2);
+    EXPECT_EQ(body.fem().elementCount(), 0);
+    EXPECT_EQ(body.fem().nodeCount(), 0);
+    double mass = 0.0;
+    Vec3 p = Vec3::Zero();
+    for (const auto& shard : system.shards()) {
+      const btRigidBody* rb = shard->body();
+      EXPECT_TRUE(rb->isInWorld());
+      const double mr = 1.0 / rb->getInvMass();
+      const btVector3 v = rb->getLinearVelocity();
+      mass += mr;
+      p += mr * Vec3(v.x(), v.y(), v.z());
+    }
+    EXPECT_NEAR(mass, m0, kScalarTol * m0);
+    EXPECT_LT((p - p0).norm(), kScalarTol * p0.norm());
+    const btVector3 x0 = system.shards()[0]->body()->getCenterOfMassPosition();
+    for (int i = 0; i < 10; ++i) s.world.stepSimulation(btScalar(1.0 / 240.0), 1, btScalar(1.0 / 240.0));
+    EXPECT_TRUE(system.lastError().empty()) << system.lastError();
+    EXPECT_EQ(body.fem().elementCount(), 0);
+    EXPECT_GT((system.shards()[0]->body()->getCenterOfMassPosition() - x0).length(), btScalar(0.01));
+  }
+}
+
 TEST(ShardBuilder, ShardsTheSystemKeepsLeaveWithIt) {
   test::BulletScene s(btVector3(0, 0, 0));
   const int objects = s.world.getNumCollisionObjects();

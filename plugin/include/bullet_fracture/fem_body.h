@@ -364,13 +364,14 @@ class FemBody {
   /// pieces are relabelled, and everything derived is updated. Throws bf::Error for a piece
   /// out of range or the only piece (a body cannot be emptied).
   ExtractedPiece extractPiece(int piece);
-  /// Removes every listed piece (each 0 .. pieceCount()-1, none twice, not all of them) in
+  /// Removes every listed piece (each 0 .. pieceCount()-1, none twice) in
   /// one pass over the body, O(body) once instead of once per piece. Each listed piece leaves
   /// whole, as pieceOf() labels it; the pieces that stay are then numbered from scratch, as
   /// in a body made from the remaining mesh. For pieces that are each connected, the pieces and the remaining body
   /// are the same as extracting them one by one with extractPiece(). An empty list changes
-  /// nothing (identity maps). Throws bf::Error for a piece out of range, one listed twice,
-  /// or a list that would empty the body.
+  /// nothing (identity maps). Listing every piece leaves an empty body (no nodes, elements
+  /// or pieces), which steps as nothing: how an adapter hands a body's last piece on. Throws
+  /// bf::Error for a piece out of range or one listed twice.
   ExtractedPieces extractPieces(const std::vector<int>& pieces);
 
   /// Largest stable explicit substep without a safety factor, seconds: the smaller of the
@@ -378,12 +379,13 @@ class FemBody {
   /// on the rest stiffness and damping over the lumped masses) and the ground spring's limit.
   /// A plastic body's squared frequency bound is raised by the factor 1 + 2 maxPlastic: its
   /// stress-free state is stretched by up to 1 + sqrt(2/3) maxPlastic in F^T F, with residual
-  /// stresses of the same relative order.
+  /// stresses of the same relative order. An empty body's is the ground's alone (infinite
+  /// without one).
   double stableTimeStep(const GroundDef* ground) const;
 
   /// Total mass, kg.
   double totalMass() const;
-  /// Centre of mass, metres.
+  /// Centre of mass, metres (zero for an empty body).
   Vec3 centerOfMass() const;
   /// Linear momentum, kg m/s.
   Vec3 linearMomentum() const;

@@ -67,7 +67,9 @@ struct ContactDef {
 /// Which pieces become Bullet rigid bodies.
 struct ShardDef {
   bool enabled = true;  ///< false: every piece stays a FEM body
-  /// A piece with fewer elements than this becomes rigid as soon as it separates (>= 0).
+  /// A piece with fewer elements than this becomes rigid as soon as it separates (>= 0). So
+  /// does the largest piece once the body has broken: a body whose last piece is below this
+  /// is handed on whole and left empty (fem().elementCount() == 0; it steps as nothing).
   int maxTets = 16;
   /// A piece (of a body in several pieces) whose elastic energy per unit mass stays below this,
   /// J/kg, for settleTime seconds becomes rigid (>= 0; 0 disables the rule).
