@@ -519,13 +519,8 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   // columns of Z are zero, so they add nothing to the preconditioner.
   for (Eigen::Index j = 0; j < coarseA_.rows(); ++j)
     if (coarseA_(j, j) == 0.0) coarseA_(j, j) = 1.0;
-  // Eigen's blocked factorisation runs its products on OpenMP threads of its own: as many as
-  // the body was given, not every core.
-  const int eigenThreads = Eigen::nbThreads();
-  Eigen::setNbThreads(std::max(1, threads_));
-  coarseLlt_.compute(coarseA_);
-  Eigen::setNbThreads(eigenThreads);
-  coarseActive_ = coarseLlt_.info() == Eigen::Success;
+  // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
+  coarseActive_ = coarseChol_.compute(coarseA_);
 }
 
 void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
@@ -830,7 +825,7 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
       if (fixed_[s]) continue;
       coarseY_.segment<6>(6 * aggregate_[s]).noalias() += coarseZ_[s].transpose() * r.col(i);
     }
-    coarseLlt_.solveInPlace(coarseY_);
+    coarseChol_.solveInPlace(coarseY_);
     for (Eigen::Index i = 0; i < n; ++i) {
       const auto s = static_cast<std::size_t>(i);
       if (fixed_[s]) continue;

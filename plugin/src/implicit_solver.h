@@ -31,10 +31,11 @@
 #include <utility>
 #include <vector>
 
-#include <Eigen/Cholesky>
+#include <Eigen/Core>
 
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/world_def.h"
+#include "skyline_cholesky.h"
 
 namespace bf::detail {
 
@@ -135,7 +136,7 @@ class ImplicitSolver {
   // its six rigid motions about its free nodes' centroid (rotations scaled by its radius),
   // zero on constrained nodes. Node i's block of Z is coarseZ_[i] (3 x 6) in the columns of
   // aggregate aggregate_[i]. The Galerkin matrix Z^T A Z is assembled from the element
-  // blocks (dense, 6 per aggregate) and Cholesky-factorised.
+  // blocks (dense, 6 per aggregate) and Cholesky-factorised in its envelope (skyline_cholesky.h).
   using Mat36 = Eigen::Matrix<double, 3, 6>;
   using Mat66 = Eigen::Matrix<double, 6, 6>;
   std::vector<std::int32_t> aggregate_;
@@ -149,7 +150,7 @@ class ImplicitSolver {
   std::vector<double> aggScale_;
   std::vector<std::uint8_t> aggRotations_;
   Eigen::MatrixXd coarseA_;
-  Eigen::LLT<Eigen::MatrixXd> coarseLlt_;
+  SkylineCholesky coarseChol_;  // of coarseA_
   mutable Eigen::VectorXd coarseY_;
   bool coarseActive_ = false;
   // Whether prepare() makes the coarse space: set (for good) by the first solve that has not

@@ -1,0 +1,94 @@
+#pragma once
+// Cholesky factorisation of a symmetric positive definite matrix in envelope (skyline) storage:
+// row r of L keeps its entries from the first nonzero column of row r of A up to the diagonal,
+// and no entry outside that envelope ever fills in. The implicit solver's coarse matrix has one
+// 6x6 block row per aggregate and couples only neighbouring aggregates; numbered in the order
+// their nodes appear (about row by row over the body), its envelope is a quarter to a third of
+// the lower triangle on the shattered slab, so the factorisation and the two triangular
+// solves of every CG iteration do that much less work than the dense ones.
+//
+// Row-oriented (Jennings' envelope method): L(r, c) = (A(r, c) - L(r, k) . L(c, k)) / L(c, c)
+// over the columns k both rows hold, a dot product of two contiguous runs. Serial and in a
+// fixed order: the same input gives the same bits.
+
+#include <algorithm>
+#include <cmath>
+#include <cstddef>
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace bf::detail {
+
+class SkylineCholesky {
+ public:
+  /// Factorises the symmetric matrix `a` (only its lower triangle is read; dim x dim). Returns
+  /// false if a pivot is not positive (not positive definite) or not finite.
+  bool compute(const Eigen::MatrixXd& a) {
+    const Eigen::Index n = a.rows();
+    n_ = static_cast<std::size_t>(n);
+    first_.resize(n_);
+    offset_.resize(n_ + 1);
+    offset_[0] = 0;
+    for (Eigen::Index r = 0; r < n; ++r) {
+      Eigen::Index f = 0;
+      while (f < r && a(r, f) == 0.0) ++f;
+      first_[static_cast<std::size_t>(r)] = static_cast<std::size_t>(f);
+      offset_[static_cast<std::size_t>(r) + 1] = offset_[static_cast<std::size_t>(r)] + static_cast<std::size_t>(r - f + 1);
+    }
+    l_.resize(offset_[n_]);  // grows only when the envelope does (reused between factorisations)
+    for (std::size_t r = 0; r < n_; ++r) {
+      const std::size_t fr = first_[r];
+      double* lr = row(r);  // lr[k - fr] = L(r, k)
+      for (std::size_t c = fr; c < r; ++c) {
+        const std::size_t fc = first_[c], k0 = std::max(fr, fc);
+        const double* lc = row(c);
+        double s = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c));
+        for (std::size_t k = k0; k < c; ++k) s -= lr[k - fr] * lc[k - fc];
+        lr[c - fr] = s / lc[c - fc];
+      }
+      double d = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(r));
+      for (std::size_t k = fr; k < r; ++k) d -= lr[k - fr] * lr[k - fr];
+      if (!(d > 0.0) || !std::isfinite(d)) return ok_ = false;
+      lr[r - fr] = std::sqrt(d);
+    }
+    return ok_ = true;
+  }
+
+  /// Whether the last compute() succeeded.
+  bool ok() const { return ok_; }
+
+  /// x = A^-1 x in place (x has dim entries): L y = x, then L^T x = y.
+  void solveInPlace(Eigen::VectorXd& x) const {
+    double* v = x.data();
+    for (std::size_t r = 0; r < n_; ++r) {
+      const std::size_t fr = first_[r];
+      const double* lr = row(r);
+      double s = v[r];
+      for (std::size_t k = fr; k < r; ++k) s -= lr[k - fr] * v[k];
+      v[r] = s / lr[r - fr];
+    }
+    for (std::size_t r = n_; r-- > 0;) {
+      const std::size_t fr = first_[r];
+      const double* lr = row(r);
+      const double xr = v[r] / lr[r - fr];
+      v[r] = xr;
+      for (std::size_t k = fr; k < r; ++k) v[k] -= lr[k - fr] * xr;
+    }
+  }
+
+  /// Entries of L held (the envelope's size; dim (dim + 1) / 2 for a dense matrix).
+  std::size_t envelopeSize() const { return offset_.empty() ? 0 : offset_[n_]; }
+
+ private:
+  double* row(std::size_t r) { return l_.data() + offset_[r]; }
+  const double* row(std::size_t r) const { return l_.data() + offset_[r]; }
+
+  std::size_t n_ = 0;
+  std::vector<std::size_t> first_;   // per row: first column of its envelope
+  std::vector<std::size_t> offset_;  // per row: start of its run in l_ (n + 1)
+  std::vector<double> l_;            // the rows of L, each from first_[r] to r
+  bool ok_ = false;
+};
+
+}  // namespace bf::detail
