@@ -137,6 +137,44 @@ struct ClampedBox {
   std::vector<std::uint8_t> driven;
 };
 
+TEST(Implicit, AssembledMatrixIsTheMatrixFreeOperator) {
+  // The block matrix prepare() assembles times a vector equals the element-by-element product
+  // (to round-off), with every term: damping, ground, clamped nodes, elements under the
+  // inversion guard (one node pushed through its opposite face), undamped and damped, and the
+  // corotational element; on one thread and with its rows on two (the same bits).
+  for (int variant = 0; variant < 4; ++variant) {
+    const bool corot = variant >= 2, dampedBody = variant % 2 == 1;
+    Material mat = damped(1e6, 0.3, dampedBody ? 5.0 : 0.0, dampedBody ? 20.0 : 0.0);
+    if (corot) mat.model = ElementModel::Corotational;
+    ClampedBox box(mat);
+    FemBody& b = box.body;
+    const Tet t = b.rest().tets[b.elementCount() / 2];
+    const Vec3 face = (b.nodes().positions.col(t[1]) + b.nodes().positions.col(t[2]) + b.nodes().positions.col(t[3])) / 3.0;
+    b.positions().col(t[0]) += 1.5 * (face - Vec3(b.nodes().positions.col(t[0])));
+    ForceContext ctx;
+    ctx.ground = &box.ground;
+    if (!corot) {
+      b.computeForces(ctx);
+      EXPECT_GT(b.guardedLastEvaluation(), 0) << "no element under the guard";
+    }
+    detail::ImplicitSolver s;
+    s.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    EXPECT_GT(s.assembledBlocks(), static_cast<std::size_t>(b.nodeCount()));
+    const Points u = test::randomField(b.nodeCount(), 40 + static_cast<unsigned>(variant));
+    Points assembled(3, b.nodeCount()), matrixFree(3, b.nodeCount());
+    s.apply(b, u.data(), assembled.data());
+    s.applyMatrixFree(b, u.data(), matrixFree.data());
+    EXPECT_LT((assembled - matrixFree).norm(), 1e-12 * matrixFree.norm()) << "variant " << variant;
+    ctx.threads = 2;
+    detail::ImplicitSolver two;
+    two.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    Points rows(3, b.nodeCount());
+    two.apply(b, u.data(), rows.data());
+    EXPECT_EQ(std::memcmp(rows.data(), assembled.data(), sizeof(double) * static_cast<std::size_t>(rows.size())), 0)
+        << "variant " << variant;
+  }
+}
+
 TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
   // The assembled Z^T A Z equals Z^T (A Z) column by column through the matrix-free operator,
   // for a stretched, damped, partly clamped body on the ground (every term of A), with

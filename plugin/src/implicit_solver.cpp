@@ -92,18 +92,31 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   threads_ = ctx.threads;
   const bool damped = b.damped_;
   const bool corotational = mat.model == ElementModel::Corotational;
-  // Element e's cached F, S+ and its four diagonal-block contributions out[0..3].
-  auto element = [&](std::size_t e, Mat3* out) {
+  if (!pattern_.current(static_cast<std::size_t>(n), ne, b.topologyRevision_)) {
+    pattern_.build(b.rest_.tets, b.incident_, static_cast<std::size_t>(n), b.topologyRevision_);
+    blockValues_.resize(9 * pattern_.blocks());
+  }
+  const std::uint8_t* fixed = fixed_.data();
+  // Element e: caches its F, S+, and writes its 16 blocks of h^2 K + h C into blk (blk[4 a + c]:
+  // row corner a, column corner c; zero in a constrained node's column). For corners c, a with
+  // b the shape gradients, g = Fe b and gd = Fd b, the block of row c and column a is
+  //   (vol/2) [h^2 ((b_a.S+ b_c) I + 2 mu ((b_a.b_c) Fe Fe^T + g_a g_c^T) + 2 lambda g_c g_a^T)
+  //            + h (2 psi ((b_a.b_c) Fd Fd^T + gd_a gd_c^T) + 2 phi gd_c gd_a^T)]
+  // (the product apply() once made element by element, written per corner pair); where
+  // Fd = Fe the two parts share one set of outer products.
+  const double h2mu = 2.0 * h2 * mat.mu, h2lambda = 2.0 * h2 * mat.lambda;
+  const double hpsi = damped ? 2.0 * h * mat.psi : 0.0, hphi = damped ? 2.0 * h * mat.phi : 0.0;
+  auto element = [&](std::size_t e, Mat3* blk) {
     const Tet& t = b.rest_.tets[e];
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
     if (corotational) {
       // Stiffness R K_e R^T: the St. Venant–Kirchhoff form with Fe = R and no geometric term.
-      // Undamped, the combined path of apply() reads fd_ for the elastic part: R there too.
+      // Undamped, the combined form reads Fd = R too.
       const Mat3 R = kernels::polarRotation(F);
       fe_[e] = R;
       fd_[e] = damped ? F : R;
-      guarded_[e] = damped ? 1 : 0;  // damped: the separate elastic/damping path
+      guarded_[e] = damped ? 1 : 0;  // damped: separate elastic and damping parts
       sPlus_[e].setZero();
     } else {
       fd_[e] = F;
@@ -112,70 +125,102 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       sPlus_[e] = kernels::tensilePart(
           kernels::elasticStress(kernels::greenStrain(fe_[e]), mat.lambda, mat.mu));
     }
-    // Diagonal blocks, in closed form for a displacement u of corner k alone (dF = u b^T):
-    // K_kk = (vol/2) [(b.S+ b) I + 2 (lambda + mu) g g^T + 2 mu |b|^2 Fe Fe^T], g = Fe b,
-    // C_kk = (vol/2) [2 (phi + psi) gd gd^T + 2 psi |b|^2 Fd Fd^T], gd = Fd b.
     const Mat43 B = kernels::shapeGradients(dmInv);
-    const double halfVol = 0.5 * b.rest_.volume[e];
-    const Mat3 feFeT = fe_[e] * fe_[e].transpose();
-    const Mat3 fdFdT = damped ? Mat3(F * F.transpose()) : Mat3::Zero();
+    const double hv = 0.5 * b.rest_.volume[e];
+    const bool separate = guarded_[e] && damped;
+    const Mat3& fe = fe_[e];
+    // Combined (Fd = Fe): the damping coefficients join the elastic ones.
+    const double cMu = separate ? h2mu : h2mu + hpsi, cLambda = separate ? h2lambda : h2lambda + hphi;
+    const Mat3 feT = cMu * (fe * fe.transpose());
+    Mat3 fdT = Mat3::Zero();
+    Vec3 bc[4], ge[4], sb[4], gd[4];
     for (int c = 0; c < 4; ++c) {
-      const Vec3 bc = B.row(c).transpose();
-      const double bb = bc.squaredNorm();
-      const Vec3 ge = fe_[e] * bc, gd = F * bc;
-      const Mat3 kkk = bc.dot(sPlus_[e] * bc) * Mat3::Identity() +
-                       2.0 * (mat.lambda + mat.mu) * ge * ge.transpose() + 2.0 * mat.mu * bb * feFeT;
-      if (!damped) {  // phi = psi = 0: the damping block is zero and adds nothing
-        out[c] = halfVol * (h2 * kkk);
-        continue;
+      bc[c] = B.row(c).transpose();
+      ge[c] = fe * bc[c];
+      sb[c] = h2 * (sPlus_[e] * bc[c]);
+    }
+    if (separate) {
+      fdT = hpsi * (fd_[e] * fd_[e].transpose());
+      for (int c = 0; c < 4; ++c) gd[c] = fd_[e] * bc[c];
+    }
+    for (int c = 0; c < 4; ++c)
+      for (int a = c; a < 4; ++a) {
+        const double bb = bc[a].dot(bc[c]);
+        Mat3 k = bc[a].dot(sb[c]) * Mat3::Identity() + bb * feT + cMu * ge[a] * ge[c].transpose() +
+                 cLambda * ge[c] * ge[a].transpose();
+        if (separate) k += bb * fdT + hpsi * gd[a] * gd[c].transpose() + hphi * gd[c] * gd[a].transpose();
+        k *= hv;
+        if (fixed[t[a]]) blk[4 * c + a].setZero(); else blk[4 * c + a] = k;
+        if (a == c) continue;
+        if (fixed[t[c]]) blk[4 * a + c].setZero(); else blk[4 * a + c] = k.transpose();
       }
-      const Mat3 ckk = 2.0 * (mat.phi + mat.psi) * gd * gd.transpose() + 2.0 * mat.psi * bb * fdFdT;
-      out[c] = halfVol * (h2 * kkk + h * ckk);
+  };
+  double* values = blockValues_.data();
+  const std::int32_t* slot = pattern_.elementSlot.data();
+  // Adds element e's row-corner-a blocks (4 x 9 doubles at row) into the matrix.
+  static_assert(sizeof(Mat3) == 9 * sizeof(double), "a Mat3 array is 9 doubles per block");
+  const auto addRow = [&](std::size_t e, int a, const double* row) {
+    for (int c = 0; c < 4; ++c) {
+      double* v = values + 9 * static_cast<std::size_t>(slot[16 * e + 4 * static_cast<std::size_t>(a) + static_cast<std::size_t>(c)]);
+      const double* r = row + 9 * c;
+      for (int q = 0; q < 9; ++q) v[q] += r[q];
     }
   };
-  if (!runParallel(threads_, ne)) {
+  const OwnerPlan* plan = runParallel(threads_, ne) ? ownerPlan(b, threads_) : nullptr;
+  if (plan == nullptr) {
+    std::fill(blockValues_.begin(), blockValues_.end(), 0.0);
     for (std::size_t e = 0; e < ne; ++e) {
-      Mat3 out[4];
-      element(e, out);
-      const Tet& t = b.rest_.tets[e];
-      for (int c = 0; c < 4; ++c) diag_[static_cast<std::size_t>(t[c])] += out[c];
+      Mat3 blk[16];
+      element(e, blk);
+      for (int a = 0; a < 4; ++a) addRow(e, a, blk[4 * a].data());
     }
-  } else if (const OwnerPlan* plan = ownerPlan(b, threads_)) {
-    // The owner split: each thread adds its elements' blocks into the nodes it owns, as the
-    // loop above does, and defers the corners of nodes an earlier thread owns; after one
-    // barrier the owners add those in element order (parallel.h): bit-identical.
-    if (diagParts_.size() < 4 * ne) diagParts_.resize(4 * ne);
+  } else {
+    // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
+    // rows there, and defers the rows of nodes an earlier thread owns; after one barrier the
+    // owners add those in element order (parallel.h). Every block receives the same additions
+    // in the same order as on one thread: bit-identical.
+    if (deferIndexRevision_ != plan->revision || deferIndexThreads_ != plan->threads ||
+        deferIndex_.size() != 4 * ne) {
+      deferIndex_.assign(4 * ne, -1);
+      for (std::size_t q = 0; q < plan->deferSlot.size(); ++q)
+        deferIndex_[static_cast<std::size_t>(plan->deferSlot[q])] = static_cast<std::int32_t>(q);
+      deferIndexRevision_ = plan->revision;
+      deferIndexThreads_ = plan->threads;
+    }
+    reserveScratch(deferredRows_, 36 * plan->deferSlot.size());
+    const std::int32_t* rowBegin = pattern_.rowBegin.data();
     auto scatter = [&](std::size_t uk) {
+      for (std::size_t q = plan->ownedBegin[uk]; q < plan->ownedBegin[uk + 1]; ++q) {
+        const auto i = static_cast<std::size_t>(plan->ownedNodes[q]);
+        std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
+      }
       for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
-        Mat3 out[4];
-        element(e, out);
-        const Tet& t = b.rest_.tets[e];
+        Mat3 blk[16];
+        element(e, blk);
         const unsigned mask = plan->deferMask[e];
-        for (int c = 0; c < 4; ++c) {
-          if (mask & (1u << c)) diagParts_[4 * e + static_cast<std::size_t>(c)] = out[c];
-          else diag_[static_cast<std::size_t>(t[c])] += out[c];
+        for (int a = 0; a < 4; ++a) {
+          if (!(mask & (1u << a))) {
+            addRow(e, a, blk[4 * a].data());
+            continue;
+          }
+          double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(deferIndex_[4 * e + static_cast<std::size_t>(a)]);
+          for (int c = 0; c < 4; ++c) std::copy(blk[4 * a + c].data(), blk[4 * a + c].data() + 9, d + 9 * c);
         }
       }
       return 0;
     };
     auto gather = [&](std::size_t uk) {
-      for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q)
-        diag_[static_cast<std::size_t>(plan->deferNode[q])] += diagParts_[static_cast<std::size_t>(plan->deferSlot[q])];
+      for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {
+        const auto sl = static_cast<std::size_t>(plan->deferSlot[q]);
+        addRow(sl / 4, static_cast<int>(sl % 4), deferredRows_.data() + 36 * q);
+      }
       return 0;
     };
     ownerRegion(plan->threads, scatter, gather);
-  } else {
-    // Blocks per element on threads, then each node adds its elements' in ascending order,
-    // as the loop above does (parallel.h): bit-identical.
-    if (diagParts_.size() < 4 * ne) diagParts_.resize(4 * ne);
-    auto elements = [&](std::size_t e0, std::size_t e1) {
-      for (std::size_t e = e0; e < e1; ++e) element(e, &diagParts_[4 * e]);
-      return 0;
-    };
-    elementsThenNodes(threads_, ne, elements, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
-                      [&](std::size_t i, std::size_t e, int k) {
-                        diag_[i] += diagParts_[4 * e + static_cast<std::size_t>(k)];
-                      });
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    diag_[s] += Eigen::Map<const Mat3>(values + 9 * static_cast<std::size_t>(pattern_.diagSlot[s]));
   }
   // Ground spring on the nodes in contact: stiffness m k and damping m c along the normal.
   std::fill(groundCoef_.begin(), groundCoef_.end(), 0.0);
@@ -533,6 +578,56 @@ void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
 }
 
 void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) const {
+  const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
+  const double* mass = b.nodes_.mass.data();
+  const std::int32_t* rowBegin = pattern_.rowBegin.data();
+  const std::int32_t* col = pattern_.col.data();
+  const double* values = blockValues_.data();
+  const std::uint8_t* fixed = fixed_.data();
+  const double* gc = groundCoef_.data();
+  const Vec3 nrm = groundNormal_;
+  // Rows [r0, r1): y_i = m_i u_i + sum_j A_ij u_j (constrained columns are zero blocks), the
+  // ground spring; a constrained row is the identity. Each row is the same operations in the
+  // same order on any thread.
+  const auto rows = [&](std::size_t r0, std::size_t r1) {
+    for (std::size_t i = r0; i < r1; ++i) {
+      double* yi = out + 3 * i;
+      const double* ui = in + 3 * i;
+      if (fixed[i]) {
+        yi[0] = ui[0], yi[1] = ui[1], yi[2] = ui[2];
+        continue;
+      }
+      double y0 = mass[i] * ui[0], y1 = mass[i] * ui[1], y2 = mass[i] * ui[2];
+      for (std::int32_t k = rowBegin[i]; k < rowBegin[i + 1]; ++k) {
+        const double* m = values + 9 * static_cast<std::size_t>(k);  // column-major
+        const double* uj = in + 3 * static_cast<std::size_t>(col[k]);
+        y0 += m[0] * uj[0] + m[3] * uj[1] + m[6] * uj[2];
+        y1 += m[1] * uj[0] + m[4] * uj[1] + m[7] * uj[2];
+        y2 += m[2] * uj[0] + m[5] * uj[1] + m[8] * uj[2];
+      }
+      if (gc[i] != 0.0) {
+        const double d = gc[i] * (nrm[0] * ui[0] + nrm[1] * ui[1] + nrm[2] * ui[2]);
+        y0 += d * nrm[0], y1 += d * nrm[1], y2 += d * nrm[2];
+      }
+      yi[0] = y0, yi[1] = y1, yi[2] = y2;
+    }
+  };
+  if (!runParallel(threads_, b.rest_.tets.size())) {
+    rows(0, n);
+  } else {
+    const int parts = threads_;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts)
+#endif
+    forThreadParts(parts, [&](std::size_t k) {
+      const auto P = static_cast<std::size_t>(parts);
+      rows(k * n / P, (k + 1) * n / P);
+    });
+  }
+  applyExternal(b, in, out);
+}
+
+void ImplicitSolver::applyMatrixFree(const FemBody& b, const double* in, double* out) const {
   const Material& mat = b.material_;
   const Eigen::Index n = b.nodes_.positions.cols();
   const double h = h_, h2 = h * h;
@@ -540,10 +635,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   Eigen::Map<const Points> u(in, 3, n);
   Eigen::Map<Points> y(out, 3, n);
   const std::size_t ne = b.rest_.tets.size();
-  const OwnerPlan* const ownerSplit = ownerPlan(b, threads_);
-  const bool owned = ownerSplit != nullptr;
-  if (!owned)  // (the owner split starts each node on its own thread)
-    for (Eigen::Index i = 0; i < n; ++i) y.col(i) = b.nodes_.mass[i] * u.col(i);
+  for (Eigen::Index i = 0; i < n; ++i) y.col(i) = b.nodes_.mass[i] * u.col(i);
   // Written out on plain arrays (column-major 3x3, m[c * 3 + r]) like the force loop: the
   // Eigen expressions it replaced ran at about 19 M tets/s and very slowly at -O1.
   const std::uint8_t* fixed = fixed_.data();
@@ -605,96 +697,18 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
       y.col(i) += (groundCoef_[s] * groundNormal_.dot(u.col(i))) * groundNormal_;
     }
   };
-  if (!runParallel(threads_, ne)) {
-    for (std::size_t e = 0; e < ne; ++e) {
-      double hm[3][3];
-      element(e, hm);
-      const Tet& t = b.rest_.tets[e];
-      double* y0 = out + 3 * t[0];
-      for (int j = 0; j < 3; ++j) {
-        double* yj = out + 3 * t[j + 1];
-        for (int r = 0; r < 3; ++r) {
-          yj[r] += hm[r][j];
-          y0[r] -= hm[r][j];
-        }
+  for (std::size_t e = 0; e < ne; ++e) {
+    double hm[3][3];
+    element(e, hm);
+    const Tet& t = b.rest_.tets[e];
+    double* y0 = out + 3 * t[0];
+    for (int j = 0; j < 3; ++j) {
+      double* yj = out + 3 * t[j + 1];
+      for (int r = 0; r < 3; ++r) {
+        yj[r] += hm[r][j];
+        y0[r] -= hm[r][j];
       }
     }
-  } else if (owned) {
-    // The owner split (parallel.h, as the explicit force loop): each thread scatters its
-    // elements into the nodes it owns with the operations of the loop above, defers the
-    // corners of nodes an earlier thread owns (corner 0: its three products, 9 values; corners
-    // 1-3: 3 values each), and after one barrier adds them in element order: bit-identical.
-    // The per-node tail below runs for each node on its owner.
-    const OwnerPlan& plan = *ownerSplit;
-    reserveScratch(parts_, 18 * ne);
-    double* d = parts_.data();
-    const double* mass = b.nodes_.mass.data();
-    const auto scatter = [&](std::size_t uk) {
-      for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q) {
-        const auto i = static_cast<std::size_t>(plan.ownedNodes[q]);
-        for (int r = 0; r < 3; ++r) out[3 * i + r] = mass[i] * in[3 * i + r];
-      }
-      for (std::size_t e = plan.elementBegin[uk]; e < plan.elementBegin[uk + 1]; ++e) {
-        double hm[3][3];
-        element(e, hm);
-        const Tet& t = b.rest_.tets[e];
-        const unsigned mask = plan.deferMask[e];
-        double* de = d + 18 * e;
-        double* y0 = out + 3 * t[0];
-        for (int j = 0; j < 3; ++j) {
-          double* yj = out + 3 * t[j + 1];
-          const bool dj = (mask & (2u << j)) != 0;
-          for (int r = 0; r < 3; ++r) {
-            if (dj) de[9 + 3 * j + r] = hm[r][j]; else yj[r] += hm[r][j];
-            if (mask & 1u) de[r * 3 + j] = hm[r][j]; else y0[r] -= hm[r][j];
-          }
-        }
-      }
-      return 0;
-    };
-    const auto gather = [&](std::size_t uk) {
-      for (std::size_t q = plan.deferBegin[uk]; q < plan.deferBegin[uk + 1]; ++q) {
-        const auto slot = static_cast<std::size_t>(plan.deferSlot[q]);
-        const std::size_t e = slot / 4, c = slot % 4;
-        double* yi = out + 3 * static_cast<std::size_t>(plan.deferNode[q]);
-        const double* de = d + 18 * e;
-        if (c == 0) {
-          for (int j = 0; j < 3; ++j)
-            for (int r = 0; r < 3; ++r) yi[r] -= de[r * 3 + j];
-        } else {
-          for (int r = 0; r < 3; ++r) yi[r] += de[9 + 3 * (c - 1) + static_cast<std::size_t>(r)];
-        }
-      }
-      for (std::size_t q = plan.ownedBegin[uk]; q < plan.ownedBegin[uk + 1]; ++q)
-        nodeTail(static_cast<Eigen::Index>(plan.ownedNodes[q]));
-    };
-    ownerRegion(plan.threads, scatter, gather);
-    applyExternal(b, in, out);
-    return;
-  } else {
-    // Products per element on threads, then per node in ascending element order with corner
-    // 0's three subtractions in the order above (parallel.h): bit-identical.
-    reserveScratch(parts_, 9 * ne);
-    double* parts = parts_.data();
-    auto elements = [&](std::size_t e0, std::size_t e1) {
-      for (std::size_t e = e0; e < e1; ++e)
-        element(e, reinterpret_cast<double(*)[3]>(parts + 9 * e));
-      return 0;
-    };
-    elementsThenNodes(threads_, ne, elements, static_cast<std::size_t>(n), b.incident_, b.rest_.tets,
-                [&](std::size_t i, std::size_t e, int k) {
-                  const double* he = parts + 9 * e;  // he[r * 3 + j] = hm[r][j]
-                  double* yi = out + 3 * i;
-                  if (k == 0) {
-                    for (int r = 0; r < 3; ++r) {
-                      yi[r] -= he[r * 3 + 0];
-                      yi[r] -= he[r * 3 + 1];
-                      yi[r] -= he[r * 3 + 2];
-                    }
-                  } else {
-                    for (int r = 0; r < 3; ++r) yi[r] += he[r * 3 + k - 1];
-                  }
-                });
   }
   for (Eigen::Index i = 0; i < n; ++i) nodeTail(i);
   applyExternal(b, in, out);

@@ -35,6 +35,7 @@
 
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/world_def.h"
+#include "block_sparse.h"
 #include "skyline_cholesky.h"
 
 namespace bf::detail {
@@ -56,9 +57,15 @@ class ImplicitSolver {
   void prepare(const FemBody& b, double h, const ForceContext& ctx,
                const std::vector<std::uint8_t>& driven, bool keepContacts = false);
   /// out = A in for 3 x nNodes column-major arrays (A in kg: velocities in m/s give momenta
-  /// in kg m/s): the projected Newton matrix times `in`, matrix-free. Rows and columns of
-  /// constrained nodes act as the identity.
+  /// in kg m/s): the projected Newton matrix times `in`, through the element blocks prepare()
+  /// assembled (3x3 block CSR, rows on the body's threads). Rows and columns of constrained
+  /// nodes act as the identity.
   void apply(const FemBody& b, const double* in, double* out) const;
+  /// The same product matrix-free, element by element on one thread: the reference the
+  /// assembled blocks are tested against.
+  void applyMatrixFree(const FemBody& b, const double* in, double* out) const;
+  /// Blocks of the assembled matrix (nonzero 3x3 blocks of the node pattern).
+  std::size_t assembledBlocks() const { return pattern_.blocks(); }
   /// The cached 3x3 diagonal block of A at `node`, kg.
   Mat3 diagonalBlock(int node) const { return diag_[static_cast<std::size_t>(node)]; }
   /// out = P^-1 in: the block-Jacobi inverse plus the coarse correction on the piecewise
@@ -109,9 +116,18 @@ class ImplicitSolver {
 
   double h_ = 0.0;
   int threads_ = 1;  // ForceContext::threads of the last prepare()
-  // Per-element scratch of the threaded loops (parallel.h): diagonal-block parts (4 per
-  // element), products of apply() (9 per element), products of elasticTimes().
-  std::vector<Mat3> diagParts_;
+  // The element part h^2 K + h C of the Newton matrix, assembled by prepare(): the node
+  // pattern (rebuilt when the topology changes) and 9 doubles per block, column-major.
+  // Blocks in a constrained node's column are zero.
+  BlockPattern pattern_;
+  std::vector<double> blockValues_;
+  // The owner split's deferred rows of the assembly: index per (element, corner) slot 4 e + c
+  // of the plan's deferred list, -1 if not deferred, and 4 blocks (36 doubles) per entry.
+  std::vector<std::int32_t> deferIndex_;
+  std::uint64_t deferIndexRevision_ = ~std::uint64_t{0};
+  int deferIndexThreads_ = 0;
+  std::vector<double> deferredRows_;
+  // Per-element scratch of the threaded loops (parallel.h): products of elasticTimes().
   mutable std::vector<double> parts_;
   std::vector<Mat34, Eigen::aligned_allocator<Mat34>> elasticParts_;
   // Per element (Newton iterate): elastic F (clamped when guarded), damping F, S+.

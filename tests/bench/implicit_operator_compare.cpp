@@ -1,9 +1,9 @@
-// Matrix-free against assembled for the implicit solver's operator (not a test:
-// `build/tests/bf_operator_compare`). On box beams of 480, 3840 and 48,000 tets it times one
-// matrix-free product (ImplicitSolver::apply), one Eigen sparse product of the same matrix,
-// and assembling that sparse matrix: element by element, 12 element differentials per
-// element into triplets (the elastic kernel, a lower bound on the cost of the full matrix),
-// then setFromTriplets.
+// The implicit solver's operator three ways (not a test: `build/tests/bf_operator_compare`).
+// On box beams of 480, 3840 and 48,000 tets it times one product element by element
+// (ImplicitSolver::applyMatrixFree), one through the 3x3 block matrix prepare() assembles
+// (ImplicitSolver::apply, what CG uses), one Eigen sparse (CSR) product of the same matrix,
+// and prepare() itself (the per-element F and S+, the block assembly, the block-Jacobi
+// inverse), which the solver pays once per Newton iteration.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -36,10 +36,13 @@ void measure(int nx, int ny) {
   bf::Points x = bf::Points::Random(3, n), y(3, n);
   const int reps = std::max(20, 2'000'000 / b.elementCount());
   auto t0 = Clock::now();
+  for (int r = 0; r < reps; ++r) s.applyMatrixFree(b, x.data(), y.data());
+  const double matrixFree = seconds(t0) / reps;
+  t0 = Clock::now();
   for (int r = 0; r < reps; ++r) s.apply(b, x.data(), y.data());
-  const double apply = seconds(t0) / reps;
+  const double blocks = seconds(t0) / reps;
 
-  // The sparse matrix of the operator, by probing: a distance-2 colouring of the nodes, one
+  // The same matrix in Eigen's CSR, by probing: a distance-2 colouring of the nodes, one
   // product per colour and axis.
   std::vector<std::vector<int>> nb(static_cast<std::size_t>(n));
   for (const bf::Tet& t : b.rest().tets)
@@ -73,40 +76,22 @@ void measure(int nx, int ny) {
           for (int j : nb[i])
             for (int k = 0; k < 3; ++k) trip.emplace_back(3 * j + k, 3 * i + a, y(k, j));
     }
-  Eigen::SparseMatrix<double> A(3 * n, 3 * n);
+  Eigen::SparseMatrix<double, Eigen::RowMajor> A(3 * n, 3 * n);
   A.setFromTriplets(trip.begin(), trip.end());
   const Eigen::Map<const Eigen::VectorXd> xv(x.data(), 3 * n);
   Eigen::VectorXd ys(3 * n);
   t0 = Clock::now();
   for (int r = 0; r < reps; ++r) ys.noalias() = A * xv;
-  const double spmv = seconds(t0) / reps;
+  const double csr = seconds(t0) / reps;
 
-  // Element-by-element assembly.
-  const int reps2 = std::max(2, 200'000 / b.elementCount());
+  const int reps2 = std::max(5, 200'000 / b.elementCount());
   t0 = Clock::now();
-  for (int r = 0; r < reps2; ++r) {
-    std::vector<Eigen::Triplet<double>> tr;
-    tr.reserve(144 * static_cast<std::size_t>(b.elementCount()));
-    const bf::Points& p = b.nodes().positions;
-    for (int e = 0; e < b.elementCount(); ++e) {
-      const bf::Tet& t = b.rest().tets[e];
-      const bf::Mat3 F =
-          bf::kernels::edgeMatrix(p.col(t[0]), p.col(t[1]), p.col(t[2]), p.col(t[3])) * b.rest().dmInv[e];
-      for (int c = 0; c < 12; ++c) {
-        bf::Mat34 dx = bf::Mat34::Zero();
-        dx(c % 3, c / 3) = 1;
-        const bf::Mat34 df = bf::kernels::elasticForceDifferential(F, b.rest().dmInv[e], b.rest().volume[e],
-                                                                   def.material.lambda, def.material.mu, dx);
-        for (int k = 0; k < 12; ++k) tr.emplace_back(3 * t[k / 3] + k % 3, 3 * t[c / 3] + c % 3, -df(k % 3, k / 3));
-      }
-    }
-    Eigen::SparseMatrix<double> A2(3 * n, 3 * n);
-    A2.setFromTriplets(tr.begin(), tr.end());
-  }
-  const double assembly = seconds(t0) / reps2;
-  std::printf("%7d tets  matrix-free %9.1f us (%5.1f M tets/s)  sparse product %9.1f us  assembly %10.1f us = %5.0f products\n",
-              b.elementCount(), 1e6 * apply, 1e-6 * b.elementCount() / apply, 1e6 * spmv, 1e6 * assembly,
-              assembly / apply);
+  for (int r = 0; r < reps2; ++r) s.prepare(b, 1.0 / 60, bf::ForceContext{}, {});
+  const double prepare = seconds(t0) / reps2;
+  std::printf("%7d tets  matrix-free %8.1f us (%5.1f M tets/s)  blocks %8.1f us  Eigen CSR %8.1f us  "
+              "prepare %9.1f us = %4.1f block products\n",
+              b.elementCount(), 1e6 * matrixFree, 1e-6 * b.elementCount() / matrixFree, 1e6 * blocks, 1e6 * csr,
+              1e6 * prepare, prepare / blocks);
 }
 
 }  // namespace

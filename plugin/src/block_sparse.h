@@ -1,0 +1,70 @@
+#pragma once
+// The sparsity pattern of a tet mesh's node-by-node matrix in 3x3 blocks (block CSR): one row
+// per node, a block for every node sharing an element with it (itself included), columns
+// ascending. Built from the topology alone and reused until it changes; the values live with
+// whoever assembles them (ImplicitSolver: 9 doubles per block, column-major).
+
+#include <algorithm>
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "bullet_fracture/types.h"
+
+namespace bf::detail {
+
+struct BlockPattern {
+  std::vector<std::int32_t> rowBegin;  // nNodes + 1 offsets into col
+  std::vector<std::int32_t> col;       // column (node) of each block, ascending per row
+  std::vector<std::int32_t> diagSlot;  // per node: its diagonal block's index
+  // Per element, 16 block indices: slot[16 e + 4 a + c] is the block of row tets[e][a] and
+  // column tets[e][c].
+  std::vector<std::int32_t> elementSlot;
+  std::uint64_t revision = ~std::uint64_t{0};
+  std::size_t nodes = 0, elements = 0;
+
+  bool current(std::size_t nn, std::size_t ne, std::uint64_t rev) const {
+    return nodes == nn && elements == ne && revision == rev;
+  }
+
+  std::size_t blocks() const { return col.size(); }
+
+  /// Builds the pattern of `tets` over `nn` nodes; incident[v] lists node v's elements.
+  void build(const std::vector<Tet>& tets, const std::vector<std::vector<std::int32_t>>& incident,
+             std::size_t nn, std::uint64_t rev) {
+    nodes = nn;
+    elements = tets.size();
+    revision = rev;
+    rowBegin.assign(nn + 1, 0);
+    col.clear();
+    diagSlot.assign(nn, -1);
+    std::vector<std::int32_t> row;
+    for (std::size_t v = 0; v < nn; ++v) {
+      row.clear();
+      row.push_back(static_cast<std::int32_t>(v));  // a node without elements keeps its diagonal
+      for (std::int32_t e : incident[v])
+        for (std::int32_t w : tets[static_cast<std::size_t>(e)]) row.push_back(w);
+      std::sort(row.begin(), row.end());
+      row.erase(std::unique(row.begin(), row.end()), row.end());
+      diagSlot[v] = static_cast<std::int32_t>(col.size() +
+                                              static_cast<std::size_t>(std::lower_bound(row.begin(), row.end(),
+                                                                                        static_cast<std::int32_t>(v)) -
+                                                                       row.begin()));
+      col.insert(col.end(), row.begin(), row.end());
+      rowBegin[v + 1] = static_cast<std::int32_t>(col.size());
+    }
+    elementSlot.resize(16 * elements);
+    for (std::size_t e = 0; e < elements; ++e) {
+      const Tet& t = tets[e];
+      for (int a = 0; a < 4; ++a) {
+        const auto r = static_cast<std::size_t>(t[static_cast<std::size_t>(a)]);
+        const auto first = col.begin() + rowBegin[r], last = col.begin() + rowBegin[r + 1];
+        for (int c = 0; c < 4; ++c)
+          elementSlot[16 * e + 4 * static_cast<std::size_t>(a) + static_cast<std::size_t>(c)] =
+              static_cast<std::int32_t>(std::lower_bound(first, last, t[static_cast<std::size_t>(c)]) - col.begin());
+      }
+    }
+  }
+};
+
+}  // namespace bf::detail
