@@ -29,6 +29,14 @@ struct BlockPattern {
 
   std::size_t blocks() const { return col.size(); }
 
+  /// The block of row r and column c, or -1 if the pattern has none (the nodes share no element).
+  std::int32_t find(std::int32_t r, std::int32_t c) const {
+    const auto first = col.begin() + rowBegin[static_cast<std::size_t>(r)];
+    const auto last = col.begin() + rowBegin[static_cast<std::size_t>(r) + 1];
+    const auto it = std::lower_bound(first, last, c);
+    return it != last && *it == c ? static_cast<std::int32_t>(it - col.begin()) : -1;
+  }
+
   /// Builds the pattern of `tets` over `nn` nodes; incident[v] lists node v's elements.
   void build(const std::vector<Tet>& tets, const std::vector<std::vector<std::int32_t>>& incident,
              std::size_t nn, std::uint64_t rev) {

@@ -218,6 +218,28 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     };
     ownerRegion(plan->threads, scatter, gather);
   }
+  // The adapters' implicit springs (FemBody::externalJacobian): h^2 K + h C per block, zero
+  // where a constrained node is involved. A block between nodes that share an element (every
+  // block of a node or face contact) joins the assembled matrix; the others stay a list.
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  extJ_.resize(ext.size());
+  extLoose_.clear();
+  for (std::size_t k = 0; k < ext.size(); ++k) {
+    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
+    if (fixed_[r] || fixed_[c]) {
+      extJ_[k].setZero();
+      continue;
+    }
+    extJ_[k] = h2 * ext[k].stiffness + h * ext[k].damping;
+    anyFixedOrGround_ = true;  // the rigid translation is no longer an eigenvector
+    const std::int32_t at = pattern_.find(ext[k].row, ext[k].col);
+    if (at < 0) {
+      extLoose_.push_back(static_cast<std::int32_t>(k));
+      if (r == c) diag_[r] += extJ_[k];
+      continue;
+    }
+    Eigen::Map<Mat3>(values + 9 * static_cast<std::size_t>(at)) += extJ_[k];
+  }
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
     diag_[s] += Eigen::Map<const Mat3>(values + 9 * static_cast<std::size_t>(pattern_.diagSlot[s]));
@@ -238,20 +260,6 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       diag_[s] += groundCoef_[s] * groundNormal_ * groundNormal_.transpose();
       anyFixedOrGround_ = true;
     }
-  }
-  // The adapters' implicit springs (FemBody::externalJacobian): h^2 K + h C per block, zero
-  // where a constrained node is involved.
-  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
-  extJ_.resize(ext.size());
-  for (std::size_t k = 0; k < ext.size(); ++k) {
-    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
-    if (fixed_[r] || fixed_[c]) {
-      extJ_[k].setZero();
-      continue;
-    }
-    extJ_[k] = h2 * ext[k].stiffness + h * ext[k].damping;
-    if (r == c) diag_[r] += extJ_[k];
-    anyFixedOrGround_ = true;  // the rigid translation is no longer an eigenvector
   }
   // The eliminated rigid bodies' part of the diagonal blocks: -U_i S^-1 U_i^T (the blocks
   // stay definite: they are diagonal blocks of the definite matrix).
@@ -284,6 +292,9 @@ namespace {
 // about 4x the factorisation time; 96 is too coarse for a clamped beam's bending modes.
 constexpr int kNodesPerAggregate = 48;
 constexpr int kMaxAggregates = 110;
+// Distinct aggregates gathered at once along one node's row of blocks (prepareCoarse): a row
+// reaching more is added in several rounds, which changes nothing but the order of additions.
+constexpr int kMaxRowAggregates = 8;
 }  // namespace
 
 void ImplicitSolver::buildAggregates(const FemBody& b) {
@@ -415,10 +426,11 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     coarseA_.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
   }
   const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
-  for (std::size_t k = 0; k < ext.size() && k < extJ_.size(); ++k) {
-    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
-    if (fixed_[r] || fixed_[c]) continue;
-    coarseA_.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) += coarseZ_[r].transpose() * extJ_[k] * coarseZ_[c];
+  for (std::int32_t k : extLoose_) {  // the others are in the assembled blocks
+    const auto r = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].row);
+    const auto c = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].col);
+    coarseA_.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) +=
+        coarseZ_[r].transpose() * extJ_[static_cast<std::size_t>(k)] * coarseZ_[c];
   }
   for (const ExternalRigidLink& link : b.externalRigid_) {  // - (Z^T U) S^-1 (Z^T U)^T
     // Z^T U per aggregate the link touches (a handful), in order of first appearance.
@@ -436,128 +448,64 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
       for (const auto& [ca, zc] : linkAgg_) coarseA_.block<6, 6>(6 * ra, 6 * ca).noalias() -= zs * zc.transpose();
     }
   }
-  const Material& mat = b.material_;
-  const double h = h_, h2 = h * h;
-  const bool damped = b.damped_;
-  // Element blocks, row-owned: part k of P adds only into the block rows of its aggregates
-  // [k G / P, (k + 1) G / P), going through the elements in ascending order like one thread
-  // does. Every entry therefore receives the same additions in the same order whatever the
-  // thread count (bit-identical); an element with corners in two parts' aggregates is
-  // computed by both.
+  // The assembled blocks (elements and the external springs among them): for node i's row,
+  // W_g = sum over its blocks A_ij with j in aggregate g of A_ij Z_j = [A_ij | A_ij R_j], then
+  // Z_i^T W_g = [W_g; R_i^T W_g] into the aggregates' block (Z_i = [I | R_i], R_i zero without
+  // rotations or on a constrained node, whose row is skipped; a constrained column's blocks
+  // are zero). Row-owned: part k of P adds only into the block rows of its aggregates
+  // [k G / P, (k + 1) G / P), over its nodes in ascending order and each row's blocks in
+  // order, so every entry receives the same additions in the same order whatever the thread
+  // count (bit-identical).
   const int parts = runParallel(threads_, b.rest_.tets.size()) ? threads_ : 1;
-  const auto elementBlocks = [&](std::size_t part) {
+  const std::int32_t* rowBegin = pattern_.rowBegin.data();
+  const std::int32_t* col = pattern_.col.data();
+  const double* values = blockValues_.data();
+  const auto rowsOf = [&](std::size_t part) {
     const auto P = static_cast<std::size_t>(parts);
-    const auto rowBegin = static_cast<std::int32_t>(part * G / P), rowEnd = static_cast<std::int32_t>((part + 1) * G / P);
-    const auto mine = [&](std::size_t node) {
-      const std::int32_t g = aggregate_[node];
-      return g >= rowBegin && g < rowEnd;
-    };
-    for (std::size_t e = 0; e < b.rest_.tets.size(); ++e) {
-      const Tet& t = b.rest_.tets[e];
-      if (!mine(static_cast<std::size_t>(t[0])) && !mine(static_cast<std::size_t>(t[1])) &&
-          !mine(static_cast<std::size_t>(t[2])) && !mine(static_cast<std::size_t>(t[3])))
-        continue;
-      bool allFree = true, anyFree = false, oneAggregate = true;
-      const std::int32_t g0 = aggregate_[static_cast<std::size_t>(t[0])];
-      for (int c = 0; c < 4; ++c) {
-        const bool f = !fixed_[static_cast<std::size_t>(t[c])];
-        allFree = allFree && f;
-        anyFree = anyFree || f;
-        oneAggregate = oneAggregate && aggregate_[static_cast<std::size_t>(t[c])] == g0;
-      }
-      if (!anyFree) continue;
-      const double hv = 0.5 * b.rest_.volume[e];
-      const Mat3& fe = fe_[e];
-      const Mat3& fd = fd_[e];
-      if (allFree && oneAggregate) {
-        // The element matrix annihilates translations (its blocks sum to zero over either
-        // corner), so inside one aggregate only the rotation-rotation block is left. Rotation k
-        // moves corner a by e_k x s (x_a - centre), a deformation-gradient change
-        // dF_k = s [e_k]x F with F the current one, and the block is the element's bilinear form
-        // on those: (vol/2) [h^2 (dF_k S+ : dF_l + 2 mu (G_k : G_l + G_k : G_l^T)
-        //   + 2 lambda tr G_k tr G_l) + h (the same in Fd with psi, phi)], G_k = Fe^T dF_k.
-        const auto g = static_cast<std::size_t>(g0);
-        if (!aggRotations_[g] || !mine(static_cast<std::size_t>(t[0]))) continue;
-        const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * b.rest_.dmInv[e];
-        Mat3 dF[3], ge[3], gd[3], dFs[3];
-        for (int k = 0; k < 3; ++k) {
-          for (int j = 0; j < 3; ++j) dF[k].col(j) = scale[g] * Vec3::Unit(k).cross(F.col(j));
-          ge[k].noalias() = fe.transpose() * dF[k];
-          dFs[k].noalias() = dF[k] * sPlus_[e];
-          if (damped) gd[k].noalias() = fd.transpose() * dF[k];
+    const auto aggBegin = static_cast<std::int32_t>(part * G / P), aggEnd = static_cast<std::int32_t>((part + 1) * G / P);
+    // The aggregates one row reaches (a handful) and their W.
+    std::int32_t rowAgg[kMaxRowAggregates];
+    Mat36 w[kMaxRowAggregates];
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto si = static_cast<std::size_t>(i);
+      const std::int32_t gi = aggregate_[si];
+      if (fixed_[si] || gi < aggBegin || gi >= aggEnd) continue;
+      int used = 0;
+      const auto flush = [&]() {
+        const bool ri = aggRotations_[static_cast<std::size_t>(gi)] != 0;
+        for (int q = 0; q < used; ++q) {
+          auto blk = coarseA_.block<6, 6>(6 * gi, 6 * rowAgg[q]);
+          blk.topRows<3>() += w[q];
+          if (ri) blk.bottomRows<3>().noalias() += coarseZ_[si].rightCols<3>().transpose() * w[q];
         }
-        const Eigen::Index o = 6 * g0 + 3;
-        for (int k = 0; k < 3; ++k)
-          for (int l = k; l < 3; ++l) {
-            double v = h2 * (dFs[k].cwiseProduct(dF[l]).sum() +
-                             2.0 * mat.mu * (ge[k].cwiseProduct(ge[l]).sum() + ge[k].cwiseProduct(ge[l].transpose()).sum()) +
-                             2.0 * mat.lambda * ge[k].trace() * ge[l].trace());
-            if (damped)
-              v += h * (2.0 * mat.psi * (gd[k].cwiseProduct(gd[l]).sum() + gd[k].cwiseProduct(gd[l].transpose()).sum()) +
-                        2.0 * mat.phi * gd[k].trace() * gd[l].trace());
-            v *= hv;
-            coarseA_(o + k, o + l) += v;
-            if (l != k) coarseA_(o + l, o + k) += v;
-          }
-        continue;
-      }
-      const Mat43 B = kernels::shapeGradients(b.rest_.dmInv[e]);
-      const Mat3 feT = (2.0 * h2 * mat.mu) * (fe * fe.transpose());
-      const Mat3 fdT = damped ? Mat3((2.0 * h * mat.psi) * (fd * fd.transpose())) : Mat3::Zero();
-      Vec3 bc[4], ge[4], gd[4];
-      for (int c = 0; c < 4; ++c) {
-        bc[c] = B.row(c).transpose();
-        ge[c] = fe * bc[c];
-        gd[c] = fd * bc[c];
-      }
-      for (int c = 0; c < 4; ++c) {
-        const auto sc = static_cast<std::size_t>(t[c]);
-        if (fixed_[sc]) continue;
-        const Vec3 sb = sPlus_[e] * bc[c];
-        const bool rc = aggRotations_[static_cast<std::size_t>(aggregate_[sc])] != 0;
-        for (int a = c; a < 4; ++a) {
-          const auto sa = static_cast<std::size_t>(t[a]);
-          if (fixed_[sa]) continue;
-          const bool rowC = mine(sc), rowA = a != c && mine(sa);
-          if (!rowC && !rowA) continue;
-          const double bb = bc[a].dot(bc[c]);
-          Mat3 k = (h2 * bc[a].dot(sb)) * Mat3::Identity() + bb * feT +
-                   (2.0 * h2 * mat.mu) * ge[a] * ge[c].transpose() +
-                   (2.0 * h2 * mat.lambda) * ge[c] * ge[a].transpose();
-          if (damped)
-            k += bb * fdT + (2.0 * h * mat.psi) * gd[a] * gd[c].transpose() +
-                 (2.0 * h * mat.phi) * gd[c] * gd[a].transpose();
-          k *= hv;
-          // Z = [I | R] per node (R = 0 where the aggregate has no rotations):
-          // Z_c^T k Z_a = [k, k R_a; R_c^T k, R_c^T k R_a].
-          Mat66 blk;
-          blk.topLeftCorner<3, 3>() = k;
-          const bool ra = aggRotations_[static_cast<std::size_t>(aggregate_[sa])] != 0;
-          if (ra) {
-            blk.topRightCorner<3, 3>().noalias() = k * coarseZ_[sa].rightCols<3>();
-          } else {
-            blk.topRightCorner<3, 3>().setZero();
-          }
-          if (rc) {
-            blk.bottomLeftCorner<3, 3>().noalias() = coarseZ_[sc].rightCols<3>().transpose() * k;
-            blk.bottomRightCorner<3, 3>().noalias() = coarseZ_[sc].rightCols<3>().transpose() * blk.topRightCorner<3, 3>();
-          } else {
-            blk.bottomRows<3>().setZero();
-          }
-          const Eigen::Index oc = 6 * aggregate_[sc], oa = 6 * aggregate_[sa];
-          if (rowC) coarseA_.block<6, 6>(oc, oa) += blk;
-          if (rowA) coarseA_.block<6, 6>(oa, oc) += blk.transpose();
+        used = 0;
+      };
+      for (std::int32_t k = rowBegin[si]; k < rowBegin[si + 1]; ++k) {
+        const auto j = static_cast<std::size_t>(col[k]);
+        if (fixed_[j]) continue;
+        const std::int32_t gj = aggregate_[j];
+        int q = 0;
+        while (q < used && rowAgg[q] != gj) ++q;
+        if (q == used) {
+          if (used == kMaxRowAggregates) flush(), q = 0;
+          rowAgg[q] = gj;
+          w[q].setZero();
+          used = q + 1;
         }
+        const Eigen::Map<const Mat3> aij(values + 9 * static_cast<std::size_t>(k));
+        w[q].leftCols<3>() += aij;
+        if (aggRotations_[static_cast<std::size_t>(gj)]) w[q].rightCols<3>().noalias() += aij * coarseZ_[j].rightCols<3>();
       }
+      flush();
     }
   };
   if (parts == 1) {
-    elementBlocks(0);
+    rowsOf(0);
   } else {
 #ifdef _OPENMP
 #pragma omp parallel num_threads(parts)
 #endif
-    forThreadParts(parts, elementBlocks);
+    forThreadParts(parts, rowsOf);
   }
   // Motions that are not in the space (constrained or collinear aggregates) have zero rows
   // and columns: an identity diagonal entry keeps the factorisation definite, and their
@@ -624,7 +572,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
       rows(k * n / P, (k + 1) * n / P);
     });
   }
-  applyExternal(b, in, out);
+  applyExternal(b, in, out, false);
 }
 
 void ImplicitSolver::applyMatrixFree(const FemBody& b, const double* in, double* out) const {
@@ -711,15 +659,23 @@ void ImplicitSolver::applyMatrixFree(const FemBody& b, const double* in, double*
     }
   }
   for (Eigen::Index i = 0; i < n; ++i) nodeTail(i);
-  applyExternal(b, in, out);
+  applyExternal(b, in, out, true);
 }
 
-void ImplicitSolver::applyExternal(const FemBody& b, const double* in, double* out) const {
+void ImplicitSolver::applyExternal(const FemBody& b, const double* in, double* out, bool allBlocks) const {
   const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
-  for (std::size_t k = 0; k < ext.size() && k < extJ_.size(); ++k) {
-    const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
-    if (fixed_[r] || fixed_[c]) continue;
-    Eigen::Map<Vec3>(out + 3 * r) += extJ_[k] * Eigen::Map<const Vec3>(in + 3 * c);
+  if (allBlocks) {
+    for (std::size_t k = 0; k < ext.size() && k < extJ_.size(); ++k) {
+      const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
+      if (fixed_[r] || fixed_[c]) continue;
+      Eigen::Map<Vec3>(out + 3 * r) += extJ_[k] * Eigen::Map<const Vec3>(in + 3 * c);
+    }
+  } else {
+    for (std::int32_t k : extLoose_) {  // the rest are in the assembled blocks
+      const auto r = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].row);
+      const auto c = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].col);
+      Eigen::Map<Vec3>(out + 3 * r) += extJ_[static_cast<std::size_t>(k)] * Eigen::Map<const Vec3>(in + 3 * c);
+    }
   }
   // The eliminated rigid bodies: -U S^-1 U^T in (free nodes only).
   for (const ExternalRigidLink& link : b.externalRigid_) {

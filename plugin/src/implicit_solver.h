@@ -100,8 +100,9 @@ class ImplicitSolver {
   void resize(Eigen::Index nodes, std::size_t elements);
   // The body's owner split for `threads` if it is current, else null (parallel.h).
   static const OwnerPlan* ownerPlan(const FemBody& b, int threads);
-  // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian).
-  void applyExternal(const FemBody& b, const double* in, double* out) const;
+  // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian):
+  // every block, or only those not in the assembled blocks; and the eliminated rigid bodies.
+  void applyExternal(const FemBody& b, const double* in, double* out, bool allBlocks) const;
   // f += U_i dV / h of the eliminated rigid bodies at node velocities v (FemBody::externalRigidLinks).
   void addRigidLinkForces(const FemBody& b, const Points& v, double h, Points& f) const;
   using Vec6 = Eigen::Matrix<double, 6, 1>;
@@ -139,6 +140,9 @@ class ImplicitSolver {
               Eigen::aligned_allocator<std::pair<std::int32_t, Eigen::Matrix<double, 6, 6>>>>
       linkAgg_;  // prepareCoarse's scratch: Z^T U of one rigid link per aggregate
   std::vector<Mat3> extJ_;  // h^2 K + h C per FemBody::externalJacobian block (0: constrained), kg
+  // The external blocks outside the node pattern (nodes sharing no element), which apply()
+  // adds from the list; the others are in blockValues_.
+  std::vector<std::int32_t> extLoose_;
   std::vector<double> groundCoef_;  // m (h^2 k + h c) where the ground spring acts, else 0, kg
   std::vector<std::uint8_t> fixed_;  // 1: velocity prescribed, row and column projected out
   // 1: the ground spring acts on this node for the rest of the substep (it was below the
