@@ -125,34 +125,61 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       sPlus_[e] = kernels::tensilePart(
           kernels::elasticStress(kernels::greenStrain(fe_[e]), mat.lambda, mat.mu));
     }
+    // Written out on plain arrays (column-major 3x3, m[q * 3 + r]) like apply() once was: the
+    // Eigen expressions took about twice as long. Scaled by vol/2 up front.
     const Mat43 B = kernels::shapeGradients(dmInv);
     const double hv = 0.5 * b.rest_.volume[e];
     const bool separate = guarded_[e] && damped;
-    const Mat3& fe = fe_[e];
     // Combined (Fd = Fe): the damping coefficients join the elastic ones.
-    const double cMu = separate ? h2mu : h2mu + hpsi, cLambda = separate ? h2lambda : h2lambda + hphi;
-    const Mat3 feT = cMu * (fe * fe.transpose());
-    Mat3 fdT = Mat3::Zero();
-    Vec3 bc[4], ge[4], sb[4], gd[4];
-    for (int c = 0; c < 4; ++c) {
-      bc[c] = B.row(c).transpose();
-      ge[c] = fe * bc[c];
-      sb[c] = h2 * (sPlus_[e] * bc[c]);
-    }
+    const double cMu = hv * (separate ? h2mu : h2mu + hpsi), cLambda = hv * (separate ? h2lambda : h2lambda + hphi);
+    const double* fe = fe_[e].data();
+    const double* sp = sPlus_[e].data();
+    double bc[4][3], ge[4][3], sb[4][3], feT[3][3];
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 3; ++r) bc[c][r] = B(c, r);
+    for (int c = 0; c < 4; ++c)
+      for (int r = 0; r < 3; ++r) {
+        ge[c][r] = fe[r] * bc[c][0] + fe[3 + r] * bc[c][1] + fe[6 + r] * bc[c][2];
+        sb[c][r] = (hv * h2) * (sp[r] * bc[c][0] + sp[3 + r] * bc[c][1] + sp[6 + r] * bc[c][2]);
+      }
+    for (int r = 0; r < 3; ++r)
+      for (int q = 0; q < 3; ++q) feT[r][q] = cMu * (fe[r] * fe[q] + fe[3 + r] * fe[3 + q] + fe[6 + r] * fe[6 + q]);
+    double gd[4][3], fdT[3][3];
+    const double dPsi = hv * hpsi, dPhi = hv * hphi;
     if (separate) {
-      fdT = hpsi * (fd_[e] * fd_[e].transpose());
-      for (int c = 0; c < 4; ++c) gd[c] = fd_[e] * bc[c];
+      const double* fd = fd_[e].data();
+      for (int c = 0; c < 4; ++c)
+        for (int r = 0; r < 3; ++r) gd[c][r] = fd[r] * bc[c][0] + fd[3 + r] * bc[c][1] + fd[6 + r] * bc[c][2];
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) fdT[r][q] = dPsi * (fd[r] * fd[q] + fd[3 + r] * fd[3 + q] + fd[6 + r] * fd[6 + q]);
     }
     for (int c = 0; c < 4; ++c)
       for (int a = c; a < 4; ++a) {
-        const double bb = bc[a].dot(bc[c]);
-        Mat3 k = bc[a].dot(sb[c]) * Mat3::Identity() + bb * feT + cMu * ge[a] * ge[c].transpose() +
-                 cLambda * ge[c] * ge[a].transpose();
-        if (separate) k += bb * fdT + hpsi * gd[a] * gd[c].transpose() + hphi * gd[c] * gd[a].transpose();
-        k *= hv;
-        if (fixed[t[a]]) blk[4 * c + a].setZero(); else blk[4 * c + a] = k;
+        const double bb = bc[a][0] * bc[c][0] + bc[a][1] * bc[c][1] + bc[a][2] * bc[c][2];
+        const double geo = bc[a][0] * sb[c][0] + bc[a][1] * sb[c][1] + bc[a][2] * sb[c][2];
+        double k[3][3];  // k[r][q]: the block of row corner c, column corner a
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q)
+            k[r][q] = bb * feT[r][q] + cMu * ge[a][r] * ge[c][q] + cLambda * ge[c][r] * ge[a][q];
+        k[0][0] += geo, k[1][1] += geo, k[2][2] += geo;
+        if (separate)
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) k[r][q] += bb * fdT[r][q] + dPsi * gd[a][r] * gd[c][q] + dPhi * gd[c][r] * gd[a][q];
+        double* ca = blk[4 * c + a].data();
+        if (fixed[t[a]]) {
+          std::fill(ca, ca + 9, 0.0);
+        } else {
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) ca[3 * q + r] = k[r][q];
+        }
         if (a == c) continue;
-        if (fixed[t[c]]) blk[4 * a + c].setZero(); else blk[4 * a + c] = k.transpose();
+        double* ac = blk[4 * a + c].data();
+        if (fixed[t[c]]) {
+          std::fill(ac, ac + 9, 0.0);
+        } else {
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) ac[3 * r + q] = k[r][q];
+        }
       }
   };
   double* values = blockValues_.data();
