@@ -381,6 +381,7 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   aggFree_.resize(g);
   aggRotations_.resize(g);
   coarseZ_.resize(static_cast<std::size_t>(n));
+  coarseD_.resize(static_cast<std::size_t>(n));
   coarseA_.resize(6 * aggregates_, 6 * aggregates_);
   coarseY_.resize(6 * aggregates_);
 }
@@ -428,11 +429,13 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     const auto s = static_cast<std::size_t>(i);
     Mat36& z = coarseZ_[s];
     z.setZero();
+    coarseD_[s].setZero();
     if (fixed_[s]) continue;
     const auto a = static_cast<std::size_t>(aggregate_[s]);
     z.leftCols<3>().setIdentity();
     if (!aggRotations_[a]) continue;
     const Vec3 d = scale[a] * (x.col(i) - aggCentre_[a]);
+    coarseD_[s] = d;
     // Column 3 + k: e_k x d, i.e. the block -[d]x.
     z(0, 4) = d[2], z(0, 5) = -d[1];
     z(1, 3) = -d[2], z(1, 5) = d[0];
@@ -812,21 +815,39 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
 
 void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, double* out) const {
   const Eigen::Index n = b.nodes_.positions.cols();
-  Eigen::Map<const Points> r(in, 3, n);
-  Eigen::Map<Points> z(out, 3, n);
-  for (Eigen::Index i = 0; i < n; ++i) z.col(i) = diagInv_[static_cast<std::size_t>(i)] * r.col(i);
+  const auto N = static_cast<std::size_t>(n);
+  for (std::size_t i = 0; i < N; ++i) {
+    const double* d = diagInv_[i].data();
+    const double* ri = in + 3 * i;
+    double* zi = out + 3 * i;
+    zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
+    zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
+    zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+  }
   if (coarseActive_) {
+    // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
+    // Z_i y = y_t + y_r x d_i, written out.
     coarseY_.setZero();
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const auto s = static_cast<std::size_t>(i);
-      if (fixed_[s]) continue;
-      coarseY_.segment<6>(6 * aggregate_[s]).noalias() += coarseZ_[s].transpose() * r.col(i);
+    double* y = coarseY_.data();
+    for (std::size_t i = 0; i < N; ++i) {
+      if (fixed_[i]) continue;
+      const double* ri = in + 3 * i;
+      const Vec3& d = coarseD_[i];
+      double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+      yg[0] += ri[0], yg[1] += ri[1], yg[2] += ri[2];
+      yg[3] += d[1] * ri[2] - d[2] * ri[1];
+      yg[4] += d[2] * ri[0] - d[0] * ri[2];
+      yg[5] += d[0] * ri[1] - d[1] * ri[0];
     }
     coarseChol_.solveInPlace(coarseY_);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const auto s = static_cast<std::size_t>(i);
-      if (fixed_[s]) continue;
-      z.col(i).noalias() += coarseZ_[s] * coarseY_.segment<6>(6 * aggregate_[s]);
+    for (std::size_t i = 0; i < N; ++i) {
+      if (fixed_[i]) continue;
+      const Vec3& d = coarseD_[i];
+      const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+      double* zi = out + 3 * i;
+      zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
+      zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
+      zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
     }
   }
 }

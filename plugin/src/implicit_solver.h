@@ -164,6 +164,7 @@ class ImplicitSolver {
   int aggregates_ = 0;
   std::size_t aggNodes_ = 0, aggElements_ = 0;  // the counts the aggregates were built for
   std::vector<Mat36, Eigen::aligned_allocator<Mat36>> coarseZ_;
+  std::vector<Vec3> coarseD_;  // per node: its scaled offset d in Z = [I | -[d]x] (zero: no rotations)
   std::vector<Vec3> aggCentre_;
   std::vector<Mat3> aggMoment_;
   std::vector<int> aggFree_;
