@@ -63,6 +63,10 @@ void ImplicitSolver::markContacts(const GroundDef& g, const Points& x) {
     if (g.height - groundNormal_.dot(x.col(i)) > 0.0) contact_[static_cast<std::size_t>(i)] = 1;
 }
 
+int ImplicitSolver::rowParts(const FemBody& b) const {
+  return runParallel(threads_, b.rest_.tets.size()) ? threads_ : 1;
+}
+
 const OwnerPlan* ImplicitSolver::ownerPlan(const FemBody& b, int threads) {
   // The owner split (parallel.h) when the body has a current plan for this thread count
   // (step() makes it); otherwise the loops fall back to elementsThenNodes.
@@ -590,18 +594,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
       yi[0] = y0, yi[1] = y1, yi[2] = y2;
     }
   };
-  if (!runParallel(threads_, b.rest_.tets.size())) {
-    rows(0, n);
-  } else {
-    const int parts = threads_;
-#ifdef _OPENMP
-#pragma omp parallel num_threads(parts)
-#endif
-    forThreadParts(parts, [&](std::size_t k) {
-      const auto P = static_cast<std::size_t>(parts);
-      rows(k * n / P, (k + 1) * n / P);
-    });
-  }
+  rowRanges(rowParts(b), n, rows);
   applyExternal(b, in, out, false);
 }
 
@@ -816,14 +809,17 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
 void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, double* out) const {
   const Eigen::Index n = b.nodes_.positions.cols();
   const auto N = static_cast<std::size_t>(n);
-  for (std::size_t i = 0; i < N; ++i) {
-    const double* d = diagInv_[i].data();
-    const double* ri = in + 3 * i;
-    double* zi = out + 3 * i;
-    zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
-    zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
-    zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
-  }
+  const int parts = rowParts(b);
+  rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
+    for (std::size_t i = i0; i < i1; ++i) {
+      const double* d = diagInv_[i].data();
+      const double* ri = in + 3 * i;
+      double* zi = out + 3 * i;
+      zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
+      zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
+      zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+    }
+  });
   if (coarseActive_) {
     // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
     // Z_i y = y_t + y_r x d_i, written out.
@@ -840,15 +836,17 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
       yg[5] += d[0] * ri[1] - d[1] * ri[0];
     }
     coarseChol_.solveInPlace(coarseY_);
-    for (std::size_t i = 0; i < N; ++i) {
-      if (fixed_[i]) continue;
-      const Vec3& d = coarseD_[i];
-      const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
-      double* zi = out + 3 * i;
-      zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
-      zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
-      zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
-    }
+    rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) {
+        if (fixed_[i]) continue;
+        const Vec3& d = coarseD_[i];
+        const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+        double* zi = out + 3 * i;
+        zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
+        zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
+        zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
+      }
+    });
   }
 }
 
@@ -859,6 +857,8 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
   Eigen::Map<const Points> bvec(rhs, 3, n);
   Eigen::Map<Points> xv(x, 3, n);
   auto precondition = [&]() { applyPreconditioner(b, r_.data(), z_.data()); };
+  const int parts = rowParts(b);
+  const auto nn = static_cast<std::size_t>(n);
   auto startAtZero = [&]() {
     xv.setZero();
     r_ = bvec;
@@ -935,13 +935,21 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
       return it;
     }
     const double alpha = rz / pq;
-    xv += alpha * p_;
-    r_ -= alpha * q_;
+    // Entry-wise updates on the body's threads (each entry the same operations either way).
+    rowRanges(parts, nn, [&](std::size_t i0, std::size_t i1) {
+      const auto c0 = static_cast<Eigen::Index>(i0), c = static_cast<Eigen::Index>(i1 - i0);
+      xv.middleCols(c0, c) += alpha * p_.middleCols(c0, c);
+      r_.middleCols(c0, c) -= alpha * q_.middleCols(c0, c);
+    });
     precondition();
     const double rzNew = r_.cwiseProduct(z_).sum();
     relativeResidual = std::sqrt(std::max(rzNew, 0.0) * (tolerance * tolerance) / stop);
     if (rzNew <= stop) return it;
-    p_ = z_ + (rzNew / rz) * p_;
+    const double beta = rzNew / rz;
+    rowRanges(parts, nn, [&](std::size_t i0, std::size_t i1) {
+      const auto c0 = static_cast<Eigen::Index>(i0), c = static_cast<Eigen::Index>(i1 - i0);
+      p_.middleCols(c0, c) = z_.middleCols(c0, c) + beta * p_.middleCols(c0, c);
+    });
     rz = rzNew;
   }
   converged = false;

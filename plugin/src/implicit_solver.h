@@ -98,6 +98,9 @@ class ImplicitSolver {
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
+  // Threads for the per-node loops of the solve (apply, preconditioner, CG updates): the
+  // body's, where its element loops run on them too, else 1.
+  int rowParts(const FemBody& b) const;
   // The body's owner split for `threads` if it is current, else null (parallel.h).
   static const OwnerPlan* ownerPlan(const FemBody& b, int threads);
   // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian):

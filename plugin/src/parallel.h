@@ -165,6 +165,24 @@ void forThreadParts(int parts, F&& f) {
   for (int k = tid; k < parts; k += team) f(static_cast<std::size_t>(k));
 }
 
+/// rows(begin, end) over [0, n) cut into `parts` contiguous ranges [k n / parts, (k + 1) n /
+/// parts), on `parts` threads (parts > 1) or in one call: for work where each row is computed
+/// on its own (no sums across rows), so the result is the same bit for bit either way.
+template <class Rows>
+void rowRanges(int parts, std::size_t n, Rows&& rows) {
+  if (parts <= 1) {
+    rows(std::size_t{0}, n);
+    return;
+  }
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts)
+#endif
+  forThreadParts(parts, [&](std::size_t k) {
+    const auto P = static_cast<std::size_t>(parts);
+    rows(k * n / P, (k + 1) * n / P);
+  });
+}
+
 /// A barrier of the enclosing parallel region (nothing without OpenMP).
 inline void regionBarrier() {
 #ifdef _OPENMP
