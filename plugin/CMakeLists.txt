@@ -7,6 +7,7 @@ add_library(bullet_fracture STATIC
   src/world.cpp
   src/fem_contact.cpp
   src/implicit_solver.cpp
+  src/implicit_coarse.cpp
   src/fracture.cpp
   src/remesher.cpp
   src/piece_extract.cpp

@@ -1,0 +1,317 @@
+// The implicit solver's coarse space and preconditioner (implicit_solver.h): aggregates of
+// nodes, their piecewise rigid motions Z, the Galerkin matrix Z^T A Z from the assembled
+// blocks and its envelope Cholesky factor, and the two-level preconditioner
+// D^-1 + Z (Z^T A Z)^-1 Z^T.
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+
+#include "implicit_solver.h"
+#include "parallel.h"
+#include "union_find.h"
+
+#ifdef _OPENMP
+#include <omp.h>
+#endif
+
+namespace bf::detail {
+
+// Coarse space: piecewise rigid motions. For a stiff body the slowest modes of the
+// block-Jacobi preconditioned matrix are the rigid motions (their eigenvalue is the mass, the
+// others' h^2 times the stiffness, up to 1e15 times larger at E = 1e11 Pa, rho = 10 kg/m^3,
+// h = 1/30 s); for a clamped slender body they are its smooth bending modes, which the rigid
+// motions of slices of it represent (a beam made of rigid cross-sections). The aggregates'
+// rigid motions span both: the body's own rigid motions are in their span. The additive
+// two-level preconditioner D^-1 + Z (Z^T A Z)^-1 Z^T removes them.
+namespace {
+// Aggregates aimed at: one per kNodesPerAggregate nodes, at most kMaxAggregates (the coarse
+// matrix is dense, 6 kMaxAggregates square, factorised once per Newton iteration). Measured:
+// on the shattered 10k-tet slab 24 nodes per aggregate took as many CG iterations as 48 at
+// about 4x the factorisation time; 96 is too coarse for a clamped beam's bending modes.
+constexpr int kNodesPerAggregate = 48;
+constexpr int kMaxAggregates = 110;
+// Distinct aggregates gathered at once along one node's row of blocks (prepareCoarse): a row
+// reaching more is added in several rounds, which changes nothing but the order of additions.
+constexpr int kMaxRowAggregates = 8;
+}  // namespace
+
+void ImplicitSolver::buildAggregates(const FemBody& b) {
+  const Points& X = b.nodes_.restPositions;
+  const Eigen::Index n = X.cols();
+  aggregate_.assign(static_cast<std::size_t>(n), 0);
+  aggNodes_ = static_cast<std::size_t>(n);
+  aggElements_ = b.rest_.tets.size();
+  const int target = std::clamp(static_cast<int>(n / kNodesPerAggregate), 1, kMaxAggregates);
+  aggregates_ = 1;
+  std::vector<long> cellOf(static_cast<std::size_t>(n), 0);
+  if (target > 1 && n > 0) {
+    const Vec3 lo = X.rowwise().minCoeff(), hi = X.rowwise().maxCoeff();
+    const Vec3 ext = (hi - lo).cwiseMax(1e-12);
+    // A grid of about `target` cells over the bounding box; the cell edge grows until the
+    // grid has at most twice that many cells (thin or flat bodies).
+    double edge = std::cbrt(ext.prod() / target);
+    std::array<long, 3> cells{1, 1, 1};
+    for (int tries = 0; tries < 200; ++tries) {
+      for (int k = 0; k < 3; ++k) cells[static_cast<std::size_t>(k)] = std::max(1L, std::lround(ext[k] / edge));
+      if (cells[0] * cells[1] * cells[2] <= 2 * target) break;
+      edge *= 1.1;
+    }
+    for (Eigen::Index i = 0; i < n; ++i) {
+      long c[3];
+      for (int k = 0; k < 3; ++k) {
+        const long m = cells[static_cast<std::size_t>(k)];
+        c[k] = std::clamp(static_cast<long>(std::floor((X(k, i) - lo[k]) / ext[k] * static_cast<double>(m))), 0L, m - 1);
+      }
+      cellOf[static_cast<std::size_t>(i)] = (c[2] * cells[1] + c[1]) * cells[0] + c[0];
+    }
+  }
+  // An aggregate is a connected part of one cell: nodes joined through the cell's elements.
+  // It never spans a crack (nor two pieces): the rigid motion of a cell cut by a crack is not
+  // a slow motion of either side, while the sides' own rigid motions are the slow modes a
+  // crack adds. Union-find over the nodes, then ids in order of first appearance over the
+  // nodes (deterministic).
+  std::vector<std::int32_t>& root = aggRoot_;
+  root.resize(static_cast<std::size_t>(n));
+  for (Eigen::Index i = 0; i < n; ++i) root[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
+  for (const Tet& t : b.rest_.tets)
+    for (int a = 0; a < 4; ++a)
+      for (int c = a + 1; c < 4; ++c)
+        if (cellOf[static_cast<std::size_t>(t[a])] == cellOf[static_cast<std::size_t>(t[c])]) unite(root, t[a], t[c]);
+  std::vector<std::int32_t>& idOf = aggId_;
+  idOf.assign(static_cast<std::size_t>(n), -1);
+  int count = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto r = static_cast<std::size_t>(findRoot(root, static_cast<std::int32_t>(i)));
+    if (idOf[r] < 0) idOf[r] = count++;
+    aggregate_[static_cast<std::size_t>(i)] = idOf[r];
+  }
+  aggregates_ = std::max(1, count);
+  const auto g = static_cast<std::size_t>(aggregates_);
+  aggCentre_.resize(g);
+  aggMoment_.resize(g);
+  aggFree_.resize(g);
+  aggRotations_.resize(g);
+  coarseZ_.resize(static_cast<std::size_t>(n));
+  coarseD_.resize(static_cast<std::size_t>(n));
+  coarseA_.resize(6 * aggregates_, 6 * aggregates_);
+  coarseY_.resize(6 * aggregates_);
+}
+
+void ImplicitSolver::prepareCoarse(const FemBody& b) {
+  const Points& x = b.nodes_.positions;
+  const Eigen::Index n = x.cols();
+  if (aggNodes_ != static_cast<std::size_t>(n) || aggElements_ != b.rest_.tets.size())
+    buildAggregates(b);
+  const auto G = static_cast<std::size_t>(aggregates_);
+  // Centroid and second moment of each aggregate's free nodes.
+  std::fill(aggCentre_.begin(), aggCentre_.end(), Vec3::Zero());
+  std::fill(aggMoment_.begin(), aggMoment_.end(), Mat3::Zero());
+  std::fill(aggFree_.begin(), aggFree_.end(), 0);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) continue;
+    const auto a = static_cast<std::size_t>(aggregate_[s]);
+    aggCentre_[a] += x.col(i);
+    ++aggFree_[a];
+  }
+  for (std::size_t a = 0; a < G; ++a)
+    if (aggFree_[a] > 0) aggCentre_[a] /= aggFree_[a];
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) continue;
+    const auto a = static_cast<std::size_t>(aggregate_[s]);
+    const Vec3 d = x.col(i) - aggCentre_[a];
+    aggMoment_[a] += d * d.transpose();
+  }
+  // Rotations only where the free nodes are not collinear (then the mass alone makes the
+  // aggregate's block definite); scaled by the aggregate's radius.
+  std::vector<double>& scale = aggScale_;
+  scale.assign(G, 0.0);
+  for (std::size_t a = 0; a < G; ++a) {
+    aggRotations_[a] = 0;
+    if (aggFree_[a] < 3) continue;
+    const Eigen::SelfAdjointEigenSolver<Mat3> es(aggMoment_[a], Eigen::EigenvaluesOnly);
+    const Vec3 ev = es.eigenvalues();  // ascending
+    if (!(ev[1] > 1e-8 * ev[2])) continue;
+    aggRotations_[a] = 1;
+    scale[a] = 1.0 / std::sqrt(aggMoment_[a].trace() / aggFree_[a]);
+  }
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    Mat36& z = coarseZ_[s];
+    z.setZero();
+    coarseD_[s].setZero();
+    if (fixed_[s]) continue;
+    const auto a = static_cast<std::size_t>(aggregate_[s]);
+    z.leftCols<3>().setIdentity();
+    if (!aggRotations_[a]) continue;
+    const Vec3 d = scale[a] * (x.col(i) - aggCentre_[a]);
+    coarseD_[s] = d;
+    // Column 3 + k: e_k x d, i.e. the block -[d]x.
+    z(0, 4) = d[2], z(0, 5) = -d[1];
+    z(1, 3) = -d[2], z(1, 5) = d[0];
+    z(2, 3) = d[1], z(2, 4) = -d[0];
+  }
+  // Galerkin matrix: lumped mass and ground per node, then the element blocks
+  // A_ca = (vol/2) [h^2 ((b_a.S+ b_c) I + 2 mu ((b_a.b_c) Fe Fe^T + ge_a ge_c^T)
+  //                      + 2 lambda ge_c ge_a^T)
+  //               + h (2 psi ((b_a.b_c) Fd Fd^T + gd_a gd_c^T) + 2 phi gd_c gd_a^T)],
+  // g = F b (the matrix apply() multiplies by, written per corner pair).
+  coarseA_.setZero();
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const auto s = static_cast<std::size_t>(i);
+    if (fixed_[s]) continue;
+    Mat3 m = b.nodes_.mass[i] * Mat3::Identity();
+    if (groundCoef_[s] != 0.0) m += groundCoef_[s] * groundNormal_ * groundNormal_.transpose();
+    const Eigen::Index o = 6 * aggregate_[s];
+    coarseA_.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
+  }
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  for (std::int32_t k : extLoose_) {  // the others are in the assembled blocks
+    const auto r = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].row);
+    const auto c = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].col);
+    coarseA_.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) +=
+        coarseZ_[r].transpose() * extJ_[static_cast<std::size_t>(k)] * coarseZ_[c];
+  }
+  for (const ExternalRigidLink& link : b.externalRigid_) {  // - (Z^T U) S^-1 (Z^T U)^T
+    // Z^T U per aggregate the link touches (a handful), in order of first appearance.
+    linkAgg_.clear();
+    for (std::size_t j = 0; j < link.nodes.size(); ++j) {
+      const auto i = static_cast<std::size_t>(link.nodes[j]);
+      if (fixed_[i]) continue;
+      std::size_t a = 0;
+      while (a < linkAgg_.size() && linkAgg_[a].first != aggregate_[i]) ++a;
+      if (a == linkAgg_.size()) linkAgg_.emplace_back(aggregate_[i], Mat66::Zero());
+      linkAgg_[a].second.noalias() += coarseZ_[i].transpose() * link.u[j];
+    }
+    for (const auto& [ra, zr] : linkAgg_) {
+      const Mat66 zs = zr * link.sInverse;
+      for (const auto& [ca, zc] : linkAgg_) coarseA_.block<6, 6>(6 * ra, 6 * ca).noalias() -= zs * zc.transpose();
+    }
+  }
+  // The assembled blocks (elements and the external springs among them): for node i's row,
+  // W_g = sum over its blocks A_ij with j in aggregate g of A_ij Z_j = [A_ij | A_ij R_j], then
+  // Z_i^T W_g = [W_g; R_i^T W_g] into the aggregates' block (Z_i = [I | R_i], R_i zero without
+  // rotations or on a constrained node, whose row is skipped; a constrained column's blocks
+  // are zero). Row-owned: part k of P adds only into the block rows of its aggregates
+  // [k G / P, (k + 1) G / P), over its nodes in ascending order and each row's blocks in
+  // order, so every entry receives the same additions in the same order whatever the thread
+  // count (bit-identical).
+  const int parts = runParallel(threads_, b.rest_.tets.size()) ? threads_ : 1;
+  const std::int32_t* rowBegin = pattern_.rowBegin.data();
+  const std::int32_t* col = pattern_.col.data();
+  const double* values = blockValues_.data();
+  const auto rowsOf = [&](std::size_t part) {
+    const auto P = static_cast<std::size_t>(parts);
+    const auto aggBegin = static_cast<std::int32_t>(part * G / P), aggEnd = static_cast<std::int32_t>((part + 1) * G / P);
+    // The aggregates one row reaches (a handful) and their W.
+    std::int32_t rowAgg[kMaxRowAggregates];
+    Mat36 w[kMaxRowAggregates];
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto si = static_cast<std::size_t>(i);
+      const std::int32_t gi = aggregate_[si];
+      if (fixed_[si] || gi < aggBegin || gi >= aggEnd) continue;
+      int used = 0;
+      const auto flush = [&]() {
+        const bool ri = aggRotations_[static_cast<std::size_t>(gi)] != 0;
+        for (int q = 0; q < used; ++q) {
+          auto blk = coarseA_.block<6, 6>(6 * gi, 6 * rowAgg[q]);
+          blk.topRows<3>() += w[q];
+          if (ri) blk.bottomRows<3>().noalias() += coarseZ_[si].rightCols<3>().transpose() * w[q];
+        }
+        used = 0;
+      };
+      for (std::int32_t k = rowBegin[si]; k < rowBegin[si + 1]; ++k) {
+        const auto j = static_cast<std::size_t>(col[k]);
+        if (fixed_[j]) continue;
+        const std::int32_t gj = aggregate_[j];
+        int q = 0;
+        while (q < used && rowAgg[q] != gj) ++q;
+        if (q == used) {
+          if (used == kMaxRowAggregates) flush(), q = 0;
+          rowAgg[q] = gj;
+          w[q].setZero();
+          used = q + 1;
+        }
+        const Eigen::Map<const Mat3> aij(values + 9 * static_cast<std::size_t>(k));
+        w[q].leftCols<3>() += aij;
+        if (aggRotations_[static_cast<std::size_t>(gj)]) w[q].rightCols<3>().noalias() += aij * coarseZ_[j].rightCols<3>();
+      }
+      flush();
+    }
+  };
+  if (parts == 1) {
+    rowsOf(0);
+  } else {
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts)
+#endif
+    forThreadParts(parts, rowsOf);
+  }
+  // Motions that are not in the space (constrained or collinear aggregates) have zero rows
+  // and columns: an identity diagonal entry keeps the factorisation definite, and their
+  // columns of Z are zero, so they add nothing to the preconditioner.
+  for (Eigen::Index j = 0; j < coarseA_.rows(); ++j)
+    if (coarseA_(j, j) == 0.0) coarseA_(j, j) = 1.0;
+  // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
+  coarseActive_ = coarseChol_.compute(coarseA_);
+}
+
+void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
+  const Eigen::Index n = static_cast<Eigen::Index>(coarseZ_.size());
+  const Eigen::Index agg = j / 6, k = j % 6;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const bool mine = aggregate_[static_cast<std::size_t>(i)] == agg;
+    for (int r = 0; r < 3; ++r) out[3 * i + r] = mine ? coarseZ_[static_cast<std::size_t>(i)](r, k) : 0.0;
+  }
+}
+
+void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, double* out) const {
+  const Eigen::Index n = b.nodes_.positions.cols();
+  const auto N = static_cast<std::size_t>(n);
+  const int parts = rowParts(b);
+  rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
+    for (std::size_t i = i0; i < i1; ++i) {
+      const double* d = diagInv_[i].data();
+      const double* ri = in + 3 * i;
+      double* zi = out + 3 * i;
+      zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
+      zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
+      zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+    }
+  });
+  if (coarseActive_) {
+    // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
+    // Z_i y = y_t + y_r x d_i, written out.
+    coarseY_.setZero();
+    double* y = coarseY_.data();
+    for (std::size_t i = 0; i < N; ++i) {
+      if (fixed_[i]) continue;
+      const double* ri = in + 3 * i;
+      const Vec3& d = coarseD_[i];
+      double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+      yg[0] += ri[0], yg[1] += ri[1], yg[2] += ri[2];
+      yg[3] += d[1] * ri[2] - d[2] * ri[1];
+      yg[4] += d[2] * ri[0] - d[0] * ri[2];
+      yg[5] += d[0] * ri[1] - d[1] * ri[0];
+    }
+    coarseChol_.solveInPlace(coarseY_);
+    rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) {
+        if (fixed_[i]) continue;
+        const Vec3& d = coarseD_[i];
+        const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+        double* zi = out + 3 * i;
+        zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
+        zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
+        zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
+      }
+    });
+  }
+}
+
+}  // namespace bf::detail
