@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstring>
 #include <random>
+#include <utility>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -137,6 +138,26 @@ struct ClampedBox {
   std::vector<std::uint8_t> driven;
 };
 
+// Adapter springs of every kind on a ClampedBox: on one node, between the corners of one
+// element (both go into the assembled blocks) and between nodes that share no element (a list
+// apply() adds on its own); symmetric pairs, so the matrix stays symmetric.
+void addExternalSprings(FemBody& b) {
+  const Tet t = b.rest().tets[b.elementCount() / 3];
+  const int far = b.nodeCount() - 1;
+  ASSERT_GT((b.nodes().positions.col(far) - b.nodes().positions.col(t[0])).norm(), 0.3);
+  Mat3 k;
+  k << 40.0, 3.0, -2.0, 3.0, 25.0, 1.0, -2.0, 1.0, 30.0;
+  const Mat3 c = 0.1 * k;
+  std::vector<ExternalJacobianBlock>& ext = b.externalJacobian();
+  ext.push_back({t[1], t[1], k, c});
+  for (const auto& [i, j] : {std::pair<int, int>{t[0], t[2]}, std::pair<int, int>{t[0], far}}) {
+    ext.push_back({i, i, k, c});
+    ext.push_back({i, j, -k, -c});
+    ext.push_back({j, i, -k, -c});
+    ext.push_back({j, j, k, c});
+  }
+}
+
 TEST(Implicit, AssembledMatrixIsTheMatrixFreeOperator) {
   // The block matrix prepare() assembles times a vector equals the element-by-element product
   // (to round-off), with every term: damping, ground, clamped nodes, elements under the
@@ -157,6 +178,7 @@ TEST(Implicit, AssembledMatrixIsTheMatrixFreeOperator) {
       b.computeForces(ctx);
       EXPECT_GT(b.guardedLastEvaluation(), 0) << "no element under the guard";
     }
+    addExternalSprings(b);
     detail::ImplicitSolver s;
     s.prepare(b, 1.0 / 60.0, ctx, box.driven);
     EXPECT_GT(s.assembledBlocks(), static_cast<std::size_t>(b.nodeCount()));
@@ -176,14 +198,15 @@ TEST(Implicit, AssembledMatrixIsTheMatrixFreeOperator) {
 }
 
 TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
-  // The assembled Z^T A Z equals Z^T (A Z) column by column through the matrix-free operator,
-  // for a stretched, damped, partly clamped body on the ground (every term of A), with
-  // several aggregates, and for the corotational element.
+  // The assembled Z^T A Z equals Z^T (A Z) column by column through the operator, for a
+  // stretched, damped, partly clamped body on the ground with adapter springs (every term of
+  // A), with several aggregates, and for the corotational element.
   for (bool corot : {false, true}) {
     Material mat = damped(1e6, 0.3, 5.0, 20.0);
     if (corot) mat.model = ElementModel::Corotational;
     ClampedBox box(mat);
     FemBody& b = box.body;
+    addExternalSprings(b);
     ForceContext ctx;
     ctx.ground = &box.ground;
     detail::ImplicitSolver s;
