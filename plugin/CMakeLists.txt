@@ -8,6 +8,7 @@ add_library(bullet_fracture STATIC
   src/fem_contact.cpp
   src/implicit_solver.cpp
   src/implicit_coarse.cpp
+  src/block_sparse.cpp
   src/fracture.cpp
   src/remesher.cpp
   src/piece_extract.cpp

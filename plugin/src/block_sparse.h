@@ -75,4 +75,27 @@ struct BlockPattern {
   }
 };
 
+/// Inputs of blockRows(): y = M u + A u (+ the ground spring) over rows [r0, r1) of a block
+/// matrix with `pattern`'s structure. values: 9 doubles per block, column-major, followed by at
+/// least kBlockPadding zeros (the vector kernel reads one double past a block).
+struct BlockProduct {
+  const std::int32_t* rowBegin = nullptr;
+  const std::int32_t* col = nullptr;
+  const double* values = nullptr;
+  const double* mass = nullptr;          // per node, kg
+  const std::uint8_t* fixed = nullptr;   // per node: 1 = the row is the identity
+  const double* groundCoef = nullptr;    // per node: m (h^2 k + h c), 0 where no ground spring
+  double normal[3] = {0.0, 1.0, 0.0};    // the ground's unit normal
+};
+inline constexpr std::size_t kBlockPadding = 4;
+
+/// Rows [r0, r1) of y = M u + A u, ground spring added, a constrained row copied from u. The
+/// AVX2 kernel (where the CPU has it) does the same additions in the same order, without fused
+/// multiply-adds, so both give the same bits.
+void blockRows(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1);
+/// The same with the plain kernel, and with the AVX2 one (false if the CPU lacks AVX2): for the
+/// test that they agree.
+void blockRowsPlain(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1);
+bool blockRowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1);
+
 }  // namespace bf::detail

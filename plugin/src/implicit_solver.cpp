@@ -95,7 +95,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const bool corotational = mat.model == ElementModel::Corotational;
   if (!pattern_.current(static_cast<std::size_t>(n), ne, b.topologyRevision_)) {
     pattern_.build(b.rest_.tets, b.incident_, static_cast<std::size_t>(n), b.topologyRevision_);
-    blockValues_.resize(9 * pattern_.blocks());
+    blockValues_.assign(9 * pattern_.blocks() + kBlockPadding, 0.0);
   }
   const std::uint8_t* fixed = fixed_.data();
   // Element e: caches its F, S+, and writes its 16 blocks of h^2 K + h C into blk (blk[4 a + c]:
@@ -307,41 +307,19 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
 }
 
 void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) const {
-  const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
-  const double* mass = b.nodes_.mass.data();
-  const std::int32_t* rowBegin = pattern_.rowBegin.data();
-  const std::int32_t* col = pattern_.col.data();
-  const double* values = blockValues_.data();
-  const std::uint8_t* fixed = fixed_.data();
-  const double* gc = groundCoef_.data();
-  const Vec3 nrm = groundNormal_;
-  // Rows [r0, r1): y_i = m_i u_i + sum_j A_ij u_j (constrained columns are zero blocks), the
-  // ground spring; a constrained row is the identity. Each row is the same operations in the
-  // same order on any thread.
-  const auto rows = [&](std::size_t r0, std::size_t r1) {
-    for (std::size_t i = r0; i < r1; ++i) {
-      double* yi = out + 3 * i;
-      const double* ui = in + 3 * i;
-      if (fixed[i]) {
-        yi[0] = ui[0], yi[1] = ui[1], yi[2] = ui[2];
-        continue;
-      }
-      double y0 = mass[i] * ui[0], y1 = mass[i] * ui[1], y2 = mass[i] * ui[2];
-      for (std::int32_t k = rowBegin[i]; k < rowBegin[i + 1]; ++k) {
-        const double* m = values + 9 * static_cast<std::size_t>(k);  // column-major
-        const double* uj = in + 3 * static_cast<std::size_t>(col[k]);
-        y0 += m[0] * uj[0] + m[3] * uj[1] + m[6] * uj[2];
-        y1 += m[1] * uj[0] + m[4] * uj[1] + m[7] * uj[2];
-        y2 += m[2] * uj[0] + m[5] * uj[1] + m[8] * uj[2];
-      }
-      if (gc[i] != 0.0) {
-        const double d = gc[i] * (nrm[0] * ui[0] + nrm[1] * ui[1] + nrm[2] * ui[2]);
-        y0 += d * nrm[0], y1 += d * nrm[1], y2 += d * nrm[2];
-      }
-      yi[0] = y0, yi[1] = y1, yi[2] = y2;
-    }
-  };
-  rowRanges(rowParts(b), n, rows);
+  // Rows: y_i = m_i u_i + sum_j A_ij u_j (constrained columns are zero blocks), the ground
+  // spring; a constrained row is the identity (block_sparse.cpp). Each row is the same
+  // operations in the same order on any thread.
+  BlockProduct p;
+  p.rowBegin = pattern_.rowBegin.data();
+  p.col = pattern_.col.data();
+  p.values = blockValues_.data();
+  p.mass = b.nodes_.mass.data();
+  p.fixed = fixed_.data();
+  p.groundCoef = groundCoef_.data();
+  for (int k = 0; k < 3; ++k) p.normal[k] = groundNormal_[k];
+  rowRanges(rowParts(b), static_cast<std::size_t>(b.nodes_.positions.cols()),
+            [&](std::size_t r0, std::size_t r1) { blockRows(p, in, out, r0, r1); });
   applyExternal(b, in, out, false);
 }
 
