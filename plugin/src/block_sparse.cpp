@@ -14,6 +14,13 @@ namespace bf::detail {
 
 namespace {
 
+// A constrained row is the identity.
+inline bool copyIfFixed(const BlockProduct& p, std::size_t i, const double* ui, double* yi) {
+  if (!p.fixed[i]) return false;
+  yi[0] = ui[0], yi[1] = ui[1], yi[2] = ui[2];
+  return true;
+}
+
 inline void groundAndStore(const BlockProduct& p, std::size_t i, const double* ui, double y0, double y1,
                            double y2, double* yi) {
   if (p.groundCoef[i] != 0.0) {
@@ -30,10 +37,7 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
   for (std::size_t i = r0; i < r1; ++i) {
     double* yi = y + 3 * i;
     const double* ui = u + 3 * i;
-    if (p.fixed[i]) {
-      yi[0] = ui[0], yi[1] = ui[1], yi[2] = ui[2];
-      continue;
-    }
+    if (copyIfFixed(p, i, ui, yi)) continue;
     // Lanes 0-2 are the row's three sums; lane 3 carries a neighbouring value and is dropped.
     const __m256d m = _mm256_set1_pd(p.mass[i]);
     __m256d acc = _mm256_mul_pd(m, _mm256_set_pd(0.0, ui[2], ui[1], ui[0]));
@@ -58,10 +62,7 @@ void blockRowsPlain(const BlockProduct& p, const double* u, double* y, std::size
   for (std::size_t i = r0; i < r1; ++i) {
     double* yi = y + 3 * i;
     const double* ui = u + 3 * i;
-    if (p.fixed[i]) {
-      yi[0] = ui[0], yi[1] = ui[1], yi[2] = ui[2];
-      continue;
-    }
+    if (copyIfFixed(p, i, ui, yi)) continue;
     double y0 = p.mass[i] * ui[0], y1 = p.mass[i] * ui[1], y2 = p.mass[i] * ui[2];
     for (std::int32_t k = p.rowBegin[i]; k < p.rowBegin[i + 1]; ++k) {
       const double* m = p.values + 9 * static_cast<std::size_t>(k);  // column-major

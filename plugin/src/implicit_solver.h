@@ -2,9 +2,9 @@
 // Backward Euler for one FemBody (method.md section 8): Newton iterations on the velocities
 // at the end of the substep, each solved by conjugate gradients preconditioned with the 3x3
 // diagonal blocks of the Newton matrix plus a coarse correction on the rigid motions of
-// aggregates of nodes (piecewise rigid motions), matrix-free through the element force
-// differentials. The first solve of a substep starts from the previous substep's velocity
-// change.
+// aggregates of nodes (piecewise rigid motions), on the Newton matrix assembled in 3x3 blocks
+// once per Newton iteration (block_sparse.h). The first solve of a substep starts from the
+// previous substep's velocity change.
 //
 // Unknown: v1, with x1 = x0 + h v1. Residual r(v) = M (v - v0) - h f(x0 + h v, v). Newton:
 //   (M + h C + h^2 K) dv = -r,

@@ -187,19 +187,24 @@ TEST(ShardBuilder, AFlattenedPieceStillBecomesABodyOfItsRestShape) {
   EXPECT_LT((st.inertia - Mat3::Identity() * (1.0 * 0.01 / 2.0)).norm(), 1e-9);
 }
 
+// A body in two pieces from the start, moving and spinning: a block of 48 tets and an L of
+// three cells (18 tets).
+FractureBody& addBlockAndL(FractureSystem& system) {
+  TetMesh m = joined(makeBoxMesh(Vec3(0.3, 0.3, 0.3), {2, 2, 2}),
+                     cells({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, Vec3(1.0, 0.0, 0.0)));
+  FractureBodyDef def = defaultFractureBodyDef();
+  def.body.material = materialFromYoung(2500, 1e7, 0.25);
+  def.body.velocity = Vec3(0.5, 0.0, 0.0);
+  def.body.angularVelocity = Vec3(0.0, 0.2, 0.0);
+  return system.addBody(m, def);
+}
+
 TEST(ShardBuilder, SystemHandsSmallPiecesToBulletAndConservesMomentum) {
   test::BulletScene s(btVector3(0, 0, 0));
   FractureSystemDef sd = defaultFractureSystemDef();
   sd.shards.maxTets = 32;  // the L (18 tets) goes to Bullet, the block (48) stays FEM
   FractureSystem system(s.world, sd);
-  TetMesh big = makeBoxMesh(Vec3(0.3, 0.3, 0.3), {2, 2, 2});
-  TetMesh small = cells({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, Vec3(1.0, 0.0, 0.0));
-  TetMesh m = joined(big, small);
-  FractureBodyDef def = defaultFractureBodyDef();
-  def.body.material = materialFromYoung(2500, 1e7, 0.25);
-  def.body.velocity = Vec3(0.5, 0.0, 0.0);
-  def.body.angularVelocity = Vec3(0.0, 0.2, 0.0);
-  FractureBody& body = system.addBody(m, def);
+  FractureBody& body = addBlockAndL(system);
   const double m0 = body.fem().totalMass();
   const Vec3 p0 = body.fem().linearMomentum();
   std::vector<std::unique_ptr<RigidShard>> mine;
@@ -233,13 +238,7 @@ TEST(ShardBuilder, ABodyWhoseLargestPieceIsSmallIsHandedOnWhole) {
     sd.shards.maxTets = 64;  // above the block's 48
     if (implicit) sd.integrator.type = IntegratorType::Implicit;
     FractureSystem system(s.world, sd);
-    TetMesh m = joined(makeBoxMesh(Vec3(0.3, 0.3, 0.3), {2, 2, 2}),
-                       cells({{0, 0, 0}, {1, 0, 0}, {0, 1, 0}}, Vec3(1.0, 0.0, 0.0)));
-    FractureBodyDef def = defaultFractureBodyDef();
-    def.body.material = materialFromYoung(2500, 1e7, 0.25);
-    def.body.velocity = Vec3(0.5, 0.0, 0.0);
-    def.body.angularVelocity = Vec3(0.0, 0.2, 0.0);
-    FractureBody& body = system.addBody(m, def);
+    FractureBody& body = addBlockAndL(system);
     const double m0 = body.fem().totalMass();
     const Vec3 p0 = body.fem().linearMomentum();
     for (int i = 0; i < 4; ++i) s.world.stepSimulation(btScalar(1.0 / 240.0), 1, btScalar(1.0 / 240.0));
