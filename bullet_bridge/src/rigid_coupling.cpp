@@ -908,13 +908,9 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
 }
 
 Eigen::Matrix<double, 6, 1> RigidCoupling::linkVelocityChange(std::size_t pi) const {
-  Eigen::Matrix<double, 6, 1> dv = Eigen::Matrix<double, 6, 1>::Zero();
-  if (linkOf_[pi] < 0) return dv;
+  if (linkOf_[pi] < 0) return Eigen::Matrix<double, 6, 1>::Zero();
   const bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
-  const bf::ExternalRigidLink& link = fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])];
-  for (std::size_t j = 0; j < link.nodes.size(); ++j)
-    dv.noalias() += link.u[j].transpose() * fem.nodes().velocities.col(link.nodes[j]);
-  return link.sInverse * dv + link.dv0;
+  return fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])].velocityChange(fem.nodes().velocities);
 }
 
 bool RigidCoupling::pushesAtEnd(const ImplicitContact& ic, const Eigen::Matrix<double, 6, 1>& dv, double h) const {

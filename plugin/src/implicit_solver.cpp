@@ -443,9 +443,7 @@ void ImplicitSolver::applyExternal(const FemBody& b, const double* in, double* o
 void ImplicitSolver::addRigidLinkForces(const FemBody& b, const Points& v, double h, Points& f) const {
   for (const ExternalRigidLink& link : b.externalRigid_) {
     if (link.nodes.empty()) continue;  // an inert entry an adapter keeps for reuse
-    Vec6 t = Vec6::Zero();
-    for (std::size_t j = 0; j < link.nodes.size(); ++j) t.noalias() += link.u[j].transpose() * v.col(link.nodes[j]);
-    const Vec6 dV = link.sInverse * t + link.dv0;
+    const Vec6 dV = link.velocityChange(v);
     for (std::size_t j = 0; j < link.nodes.size(); ++j) f.col(link.nodes[j]) += (link.u[j] * dV) / h;
   }
 }

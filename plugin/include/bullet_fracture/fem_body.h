@@ -120,6 +120,14 @@ struct ExternalRigidLink {
   Eigen::Matrix<double, 6, 1> dv0 = Eigen::Matrix<double, 6, 1>::Zero();        ///< m/s, rad/s
   std::vector<std::int32_t> nodes;                                              ///< rows of U
   std::vector<Eigen::Matrix<double, 3, 6>> u;  ///< U's block per listed node, kg (linear), kg m (angular)
+
+  /// The rigid body's velocity change over the substep for node velocities v (m/s, 3 x
+  /// nNodes): dV = S^-1 U^T v + dv0 (m/s, rad/s).
+  Eigen::Matrix<double, 6, 1> velocityChange(const Points& v) const {
+    Eigen::Matrix<double, 6, 1> t = Eigen::Matrix<double, 6, 1>::Zero();
+    for (std::size_t j = 0; j < nodes.size(); ++j) t.noalias() += u[j].transpose() * v.col(nodes[j]);
+    return sInverse * t + dv0;
+  }
 };
 
 class FemBody;
