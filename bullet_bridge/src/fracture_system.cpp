@@ -186,9 +186,10 @@ void FractureSystem::markShards(double dt) {
       if (first[p] < 0) first[p] = static_cast<std::int32_t>(e);
       ++size[p];
     }
-    // The largest piece stays the FEM body unless it is below maxTets too.
+    // The largest piece stays the FEM body unless it is below maxTets too and the body has
+    // broken (cracked, or shed a shard already).
     const auto largest = static_cast<std::size_t>(std::max_element(size.begin(), size.end()) - size.begin());
-    if (size[largest] < sd.maxTets) {
+    if (size[largest] < sd.maxTets && (fem.fractureStats().events > 0 || b->rigidShards_ > 0)) {
       for (std::size_t p = 0; p < first.size(); ++p) marked_.push_back({b.get(), first[p]});
       continue;
     }

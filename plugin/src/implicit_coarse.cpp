@@ -29,7 +29,7 @@ namespace bf::detail {
 // two-level preconditioner D^-1 + Z (Z^T A Z)^-1 Z^T removes them.
 namespace {
 // Aggregates aimed at: one per kNodesPerAggregate nodes, at most kMaxAggregates (the coarse
-// matrix is dense, 6 kMaxAggregates square, factorised once per Newton iteration). Measured:
+// matrix, 6 kMaxAggregates square, is factorised in its envelope once per Newton iteration). Measured:
 // on the shattered 10k-tet slab 24 nodes per aggregate took as many CG iterations as 48 at
 // about 4x the factorisation time; 96 is too coarse for a clamped beam's bending modes.
 constexpr int kNodesPerAggregate = 48;

@@ -300,7 +300,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   }
   for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
     diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
-  // The coarse space costs an assembly and a dense factorisation per Newton iteration; it is
+  // The coarse space costs an assembly and a factorisation per Newton iteration; it is
   // made only for a body whose solves have needed it (see solve()).
   if (coarseWanted_) prepareCoarse(b);
   else coarseActive_ = false;

@@ -158,8 +158,8 @@ class ImplicitSolver {
   // changes, so a crack splits the cells it crosses); each aggregate contributes
   // its six rigid motions about its free nodes' centroid (rotations scaled by its radius),
   // zero on constrained nodes. Node i's block of Z is coarseZ_[i] (3 x 6) in the columns of
-  // aggregate aggregate_[i]. The Galerkin matrix Z^T A Z is assembled from the element
-  // blocks (dense, 6 per aggregate) and Cholesky-factorised in its envelope (skyline_cholesky.h).
+  // aggregate aggregate_[i]. The Galerkin matrix Z^T A Z is formed from the assembled blocks
+  // (stored dense, 6 per aggregate) and Cholesky-factorised in its envelope (skyline_cholesky.h).
   using Mat36 = Eigen::Matrix<double, 3, 6>;
   using Mat66 = Eigen::Matrix<double, 6, 6>;
   std::vector<std::int32_t> aggregate_;
