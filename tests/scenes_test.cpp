@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -193,6 +194,30 @@ TEST(PaperScenes, GlassSlabBreaksRadiallyWithSmallerPiecesNearTheImpact) {
   double reach = 0.0;
   for (const Vec3& c : cracks) reach = std::max(reach, std::hypot(c.x() - weightAt.x(), c.z() - weightAt.z()));
   EXPECT_GT(reach, 0.5 * (0.25 - std::abs(impactX)));
+}
+
+// A slab so small and weak that every piece the ball breaks off is below shards.maxTets: the
+// whole body goes to Bullet, the FEM body is left empty, and the run ends without NaN, the
+// shards carrying all of the slab's mass.
+TEST(ShippedScenes, ASlabShatteredIntoSmallPiecesGoesToBulletWhole) {
+  SceneDef scene = loadScene(kScenes + "/ball_on_slab.json");
+  ASSERT_EQ(scene.bodies.size(), 1u);
+  scene.bodies[0].mesh.boxCells = {2, 1, 2};  // 24 tets
+  scene.bodies[0].def.material.toughness = 0.5;
+  scene.duration = 0.1;
+  const test::ScratchDir scratch("bf_scene");
+  RunOptions o = quietOptions();
+  o.writeFiles = false;
+  const RunSummary s = runScene(scene, scratch.path().string(), o);
+  ASSERT_FALSE(s.nanDetected);
+  ASSERT_EQ(s.bodies.size(), 1u);
+  EXPECT_EQ(s.bodies[0].tets, 0);
+  EXPECT_EQ(s.bodies[0].nodes, 0);
+  EXPECT_GE(s.rigidShards, 2);
+  double shardMass = 0.0;
+  for (const ShardSummary& p : s.shards) shardMass += p.mass;
+  EXPECT_NEAR(shardMass, s.massInitial, 1e-6 * s.massInitial);
+  EXPECT_TRUE(std::isfinite(s.kineticEnergyFinal));
 }
 
 // The papers' four bowls: identical but for the toughness, dropped alike; a lower toughness

@@ -151,8 +151,9 @@ void finalState(const World& w, bool healthy, RunSummary& s) {
     s.massFinal += bs.mass;
     if (healthy) {
       const Vec3 p = b.linearMomentum();
+      // A body handed to Bullet whole is left empty: no mass, nothing to average.
       bs.centroid = b.centerOfMass();
-      bs.velocity = p / bs.mass;
+      bs.velocity = bs.mass > 0.0 ? Vec3(p / bs.mass) : Vec3::Zero();
       bs.minQuality = b.minQuality();
       bs.inverted = b.invertedCount();
       s.linearMomentumFinal += p;
@@ -160,7 +161,7 @@ void finalState(const World& w, bool healthy, RunSummary& s) {
       s.elasticEnergyFinal += b.elasticEnergy();
       s.minQualityFinal = std::min(s.minQualityFinal, bs.minQuality);
       s.invertedTetsFinal += bs.inverted;
-      s.lowestPointFinal = std::min(s.lowestPointFinal, b.nodes().positions.row(1).minCoeff());
+      if (b.nodeCount() > 0) s.lowestPointFinal = std::min(s.lowestPointFinal, b.nodes().positions.row(1).minCoeff());
     } else {
       bs.centroid = bs.velocity = Vec3::Constant(kNaN);
       bs.minQuality = kNaN;
