@@ -166,21 +166,14 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         if (separate)
           for (int r = 0; r < 3; ++r)
             for (int q = 0; q < 3; ++q) k[r][q] += bb * fdT[r][q] + dPsi * gd[a][r] * gd[c][q] + dPhi * gd[c][r] * gd[a][q];
-        double* ca = blk[4 * c + a].data();
-        if (fixed[t[a]]) {
-          std::fill(ca, ca + 9, 0.0);
-        } else {
+        // Block (row c, column a) is k, block (a, c) its transpose; zero in a constrained column.
+        const auto store = [&](Mat3& dst, std::int32_t column, bool transposed) {
+          double* m = dst.data();  // column-major
           for (int r = 0; r < 3; ++r)
-            for (int q = 0; q < 3; ++q) ca[3 * q + r] = k[r][q];
-        }
-        if (a == c) continue;
-        double* ac = blk[4 * a + c].data();
-        if (fixed[t[c]]) {
-          std::fill(ac, ac + 9, 0.0);
-        } else {
-          for (int r = 0; r < 3; ++r)
-            for (int q = 0; q < 3; ++q) ac[3 * r + q] = k[r][q];
-        }
+            for (int q = 0; q < 3; ++q) m[transposed ? 3 * r + q : 3 * q + r] = fixed[column] ? 0.0 : k[r][q];
+        };
+        store(blk[4 * c + a], t[a], false);
+        if (a != c) store(blk[4 * a + c], t[c], true);
       }
   };
   double* values = blockValues_.data();
@@ -194,7 +187,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       for (int q = 0; q < 9; ++q) v[q] += r[q];
     }
   };
-  const OwnerPlan* plan = runParallel(threads_, ne) ? ownerPlan(b, threads_) : nullptr;
+  const OwnerPlan* plan = ownerPlan(b, threads_);
   if (plan == nullptr) {
     std::fill(blockValues_.begin(), blockValues_.end(), 0.0);
     for (std::size_t e = 0; e < ne; ++e) {
@@ -207,14 +200,6 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     // rows there, and defers the rows of nodes an earlier thread owns; after one barrier the
     // owners add those in element order (parallel.h). Every block receives the same additions
     // in the same order as on one thread: bit-identical.
-    if (deferIndexRevision_ != plan->revision || deferIndexThreads_ != plan->threads ||
-        deferIndex_.size() != 4 * ne) {
-      deferIndex_.assign(4 * ne, -1);
-      for (std::size_t q = 0; q < plan->deferSlot.size(); ++q)
-        deferIndex_[static_cast<std::size_t>(plan->deferSlot[q])] = static_cast<std::int32_t>(q);
-      deferIndexRevision_ = plan->revision;
-      deferIndexThreads_ = plan->threads;
-    }
     reserveScratch(deferredRows_, 36 * plan->deferSlot.size());
     const std::int32_t* rowBegin = pattern_.rowBegin.data();
     auto scatter = [&](std::size_t uk) {
@@ -231,7 +216,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
             addRow(e, a, blk[4 * a].data());
             continue;
           }
-          double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(deferIndex_[4 * e + static_cast<std::size_t>(a)]);
+          double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(plan->deferIndex[4 * e + static_cast<std::size_t>(a)]);
           for (int c = 0; c < 4; ++c) std::copy(blk[4 * a + c].data(), blk[4 * a + c].data() + 9, d + 9 * c);
         }
       }
@@ -260,10 +245,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     }
     extJ_[k] = h2 * ext[k].stiffness + h * ext[k].damping;
     anyFixedOrGround_ = true;  // the rigid translation is no longer an eigenvector
+    // (A node's own block is always in the pattern, so a loose block is off the diagonal.)
     const std::int32_t at = pattern_.find(ext[k].row, ext[k].col);
     if (at < 0) {
       extLoose_.push_back(static_cast<std::int32_t>(k));
-      if (r == c) diag_[r] += extJ_[k];
       continue;
     }
     Eigen::Map<Mat3>(values + 9 * static_cast<std::size_t>(at)) += extJ_[k];

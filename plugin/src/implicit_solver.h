@@ -125,11 +125,8 @@ class ImplicitSolver {
   // Blocks in a constrained node's column are zero.
   BlockPattern pattern_;
   std::vector<double> blockValues_;
-  // The owner split's deferred rows of the assembly: index per (element, corner) slot 4 e + c
-  // of the plan's deferred list, -1 if not deferred, and 4 blocks (36 doubles) per entry.
-  std::vector<std::int32_t> deferIndex_;
-  std::uint64_t deferIndexRevision_ = ~std::uint64_t{0};
-  int deferIndexThreads_ = 0;
+  // The owner split's deferred rows of the assembly: 4 blocks (36 doubles) per entry of the
+  // plan's deferred list (OwnerPlan::deferIndex).
   std::vector<double> deferredRows_;
   // Per-element scratch of the threaded loops (parallel.h): products of elasticTimes().
   mutable std::vector<double> parts_;

@@ -95,6 +95,7 @@ struct OwnerPlan {
   std::vector<std::size_t> deferBegin;    // threads + 1 offsets into deferNode / deferSlot
   std::vector<std::int32_t> deferNode;    // per owner: (node, slot 4 e + c), ascending e
   std::vector<std::int32_t> deferSlot;
+  std::vector<std::int32_t> deferIndex;   // per slot 4 e + c: its index in deferSlot, -1 if not deferred
 
   bool current(int t, std::size_t ne, std::size_t nn, std::uint64_t rev) const {
     return threads == t && elements == ne && nodes == nn && revision == rev;
@@ -135,6 +136,7 @@ struct OwnerPlan {
     for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] = deferBegin[k] + deferCount[k];
     deferNode.resize(deferBegin[T]);
     deferSlot.resize(deferBegin[T]);
+    deferIndex.assign(4 * ne, -1);
     fill.assign(deferBegin.begin(), deferBegin.end() - 1);
     for (std::size_t e = 0; e < ne; ++e)  // ascending e: each owner's list in element order
       for (int c = 0; c < 4; ++c) {
@@ -143,6 +145,7 @@ struct OwnerPlan {
         const std::size_t at = fill[static_cast<std::size_t>(owner[static_cast<std::size_t>(v)])]++;
         deferNode[at] = v;
         deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
+        deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
       }
   }
 };
