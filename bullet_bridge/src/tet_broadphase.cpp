@@ -1,6 +1,7 @@
 #include "tet_broadphase.h"
 
 #include <algorithm>
+#include <limits>
 
 #include <fcl/broadphase/broadphase_dynamic_AABB_tree.h>
 #include <fcl/geometry/shape/box.h>
@@ -18,6 +19,7 @@ struct TetBroadphase::Impl {
   std::vector<std::int32_t> faceStart;   // leaf -> range in faceList (its surface triangles)
   std::vector<std::int32_t> faceList;
   std::vector<std::int32_t> hits;        // leaves found by the last query
+  std::vector<std::uint8_t> mark;        // gatherRanges' scratch, all zero between queries
   int elementCount = -1;
   int nodeCount = -1;
 
@@ -53,6 +55,7 @@ struct TetBroadphase::Impl {
     }
     nodeStart.push_back(static_cast<std::int32_t>(nodeList.size()));
     faceStart.push_back(static_cast<std::int32_t>(faceList.size()));
+    mark.assign(std::max(static_cast<std::size_t>(body.nodeCount()), surface.size()), 0);
     std::vector<fcl::CollisionObjectd*> raw;
     for (std::size_t l = 0; l < element.size(); ++l) {
       boxes.push_back(std::make_shared<fcl::Boxd>(1.0, 1.0, 1.0));
@@ -122,25 +125,38 @@ void TetBroadphase::Impl::query(const bf::Vec3& lo, const bf::Vec3& hi) {
 }
 
 namespace {
+// Appends the ids of the hit leaves' ranges of `list`, ascending and once each: marked, then
+// collected over the span of ids marked (linear in the hits and that span, where sorting the
+// ranges cost n log n; the ball's query over the crater gathers a few thousand faces).
 void gatherRanges(const std::vector<std::int32_t>& hits, const std::vector<std::int32_t>& start,
-                  const std::vector<std::int32_t>& list, std::vector<std::int32_t>& out) {
-  const std::size_t first = out.size();
-  for (std::int32_t l : hits) out.insert(out.end(), list.begin() + start[l], list.begin() + start[l + 1]);
-  std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
-  out.erase(std::unique(out.begin() + static_cast<std::ptrdiff_t>(first), out.end()), out.end());
+                  const std::vector<std::int32_t>& list, std::vector<std::uint8_t>& mark,
+                  std::vector<std::int32_t>& out) {
+  std::int32_t lo = std::numeric_limits<std::int32_t>::max(), hi = -1;
+  for (std::int32_t l : hits)
+    for (std::int32_t k = start[static_cast<std::size_t>(l)]; k < start[static_cast<std::size_t>(l) + 1]; ++k) {
+      const std::int32_t id = list[static_cast<std::size_t>(k)];
+      mark[static_cast<std::size_t>(id)] = 1;
+      lo = std::min(lo, id);
+      hi = std::max(hi, id);
+    }
+  for (std::int32_t id = lo; id <= hi; ++id)
+    if (mark[static_cast<std::size_t>(id)]) {
+      mark[static_cast<std::size_t>(id)] = 0;
+      out.push_back(id);
+    }
 }
 }  // namespace
 
 void TetBroadphase::queryNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& nodes) {
   if (impl_->element.empty()) return;
   impl_->query(lo, hi);
-  gatherRanges(impl_->hits, impl_->nodeStart, impl_->nodeList, nodes);
+  gatherRanges(impl_->hits, impl_->nodeStart, impl_->nodeList, impl_->mark, nodes);
 }
 
 void TetBroadphase::queryFaces(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces) {
   if (impl_->element.empty()) return;
   impl_->query(lo, hi);
-  gatherRanges(impl_->hits, impl_->faceStart, impl_->faceList, faces);
+  gatherRanges(impl_->hits, impl_->faceStart, impl_->faceList, impl_->mark, faces);
 }
 
 BF_BULLET_END
