@@ -8,8 +8,8 @@
 // solves of every CG iteration do that much less work than the dense ones.
 //
 // Row-oriented (Jennings' envelope method): L(r, c) = (A(r, c) - L(r, k) . L(c, k)) / L(c, c)
-// over the columns k both rows hold, a dot product of two contiguous runs. Serial and in a
-// fixed order: the same input gives the same bits.
+// over the columns k both rows hold, a dot product of two contiguous runs (envelopeDot).
+// Serial and in a fixed order: the same input gives the same bits.
 
 #include <algorithm>
 #include <cmath>
@@ -19,6 +19,23 @@
 #include <Eigen/Core>
 
 namespace bf::detail {
+
+// sum_k a[k] b[k] over k < n in four interleaved partial sums, added pairwise at the end: the
+// dot products of the factorisation and the forward solve are a chain of dependent additions
+// otherwise (no reassociation without -ffast-math), four times the latency of the adds. A
+// fixed order, so the same inputs give the same bits.
+inline double envelopeDot(const double* a, const double* b, std::size_t n) {
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  std::size_t k = 0;
+  for (; k + 4 <= n; k += 4) {
+    s0 += a[k] * b[k];
+    s1 += a[k + 1] * b[k + 1];
+    s2 += a[k + 2] * b[k + 2];
+    s3 += a[k + 3] * b[k + 3];
+  }
+  for (; k < n; ++k) s0 += a[k] * b[k];
+  return (s0 + s1) + (s2 + s3);
+}
 
 class SkylineCholesky {
  public:
@@ -43,12 +60,11 @@ class SkylineCholesky {
       for (std::size_t c = fr; c < r; ++c) {
         const std::size_t fc = first_[c], k0 = std::max(fr, fc);
         const double* lc = row(c);
-        double s = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c));
-        for (std::size_t k = k0; k < c; ++k) s -= lr[k - fr] * lc[k - fc];
+        const double s = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) -
+                         envelopeDot(lr + (k0 - fr), lc + (k0 - fc), c - k0);
         lr[c - fr] = s / lc[c - fc];
       }
-      double d = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(r));
-      for (std::size_t k = fr; k < r; ++k) d -= lr[k - fr] * lr[k - fr];
+      const double d = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(r)) - envelopeDot(lr, lr, r - fr);
       if (!(d > 0.0) || !std::isfinite(d)) return ok_ = false;
       lr[r - fr] = std::sqrt(d);
     }
@@ -64,9 +80,7 @@ class SkylineCholesky {
     for (std::size_t r = 0; r < n_; ++r) {
       const std::size_t fr = first_[r];
       const double* lr = row(r);
-      double s = v[r];
-      for (std::size_t k = fr; k < r; ++k) s -= lr[k - fr] * v[k];
-      v[r] = s / lr[r - fr];
+      v[r] = (v[r] - envelopeDot(lr, v + fr, r - fr)) / lr[r - fr];
     }
     for (std::size_t r = n_; r-- > 0;) {
       const std::size_t fr = first_[r];
