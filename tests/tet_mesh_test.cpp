@@ -1,7 +1,10 @@
 // Mesh checking, orientation, statistics, boundary extraction and the box mesher.
 #include "bullet_fracture/tet_mesh.h"
 
+#include <algorithm>
+#include <array>
 #include <map>
+#include <random>
 
 #include <gtest/gtest.h>
 
@@ -57,6 +60,49 @@ TEST(TetMesh, BoundaryIsClosedOutwardAndConforming) {
   for (const auto& [e, count] : directed) {
     EXPECT_EQ(count, 1);
     EXPECT_EQ(directed.count({e.second, e.first}), 1u);
+  }
+}
+
+// The contract boundaryFacesOwned() documents, against a counting reference (a map from each
+// face's sorted nodes to the tets holding it): exactly the faces held once, each with its tet
+// and the corner it is opposite, in ascending order of sorted nodes. On shuffled node ids and
+// elements, with part of the mesh removed (cavities) and a tet repeated (its faces held twice,
+// so none of them is boundary).
+TEST(TetMesh, BoundaryFacesAreTheFacesHeldOnceInOrderOfTheirNodes) {
+  static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  std::mt19937 rng(7);
+  for (int trial = 0; trial < 6; ++trial) {
+    const TetMesh box = makeBoxMesh(Vec3(1, 1, 1), {2 + trial, 3, 2});
+    std::vector<std::int32_t> perm(static_cast<std::size_t>(box.nodeCount()));
+    for (std::size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<std::int32_t>(i);
+    std::shuffle(perm.begin(), perm.end(), rng);
+    std::vector<Tet> tets = box.tets;
+    for (Tet& t : tets)
+      for (auto& v : t) v = perm[static_cast<std::size_t>(v)];
+    std::shuffle(tets.begin(), tets.end(), rng);
+    tets.erase(tets.begin(), tets.begin() + static_cast<std::ptrdiff_t>(tets.size() / 4));
+    tets.push_back(tets[static_cast<std::size_t>(trial)]);
+    std::map<std::array<std::int32_t, 3>, std::vector<std::pair<int, int>>> holders;
+    for (std::size_t e = 0; e < tets.size(); ++e)
+      for (int k = 0; k < 4; ++k) {
+        std::array<std::int32_t, 3> key = {tets[e][kFace[k][0]], tets[e][kFace[k][1]], tets[e][kFace[k][2]]};
+        std::sort(key.begin(), key.end());
+        holders[key].push_back({static_cast<int>(e), k});
+      }
+    std::vector<BoundaryFace> expected;
+    for (const auto& [key, held] : holders) {
+      if (held.size() != 1) continue;
+      const auto [e, k] = held[0];
+      const Tet& t = tets[static_cast<std::size_t>(e)];
+      expected.push_back({{t[kFace[k][0]], t[kFace[k][1]], t[kFace[k][2]]}, e, k});
+    }
+    const std::vector<BoundaryFace> got = boundaryFacesOwned(tets);
+    ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
+    for (std::size_t i = 0; i < got.size(); ++i) {
+      EXPECT_EQ(got[i].tri, expected[i].tri) << "trial " << trial << ", face " << i;
+      EXPECT_EQ(got[i].element, expected[i].element) << "trial " << trial << ", face " << i;
+      EXPECT_EQ(got[i].slot, expected[i].slot) << "trial " << trial << ", face " << i;
+    }
   }
 }
 

@@ -64,12 +64,28 @@ MeshCheck prepareMesh(TetMesh& mesh, const std::string& source, double degenerat
 std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
   // Faces opposite corners 0..3, wound so the normal points out of a positive tet.
   static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
+  // A face is on the boundary when no other tet has the same three nodes. The faces are
+  // bucketed by their smallest node (a counting sort) and each bucket, a dozen or so faces,
+  // sorted by the other two and the element: the order of one sort of every face by (sorted
+  // nodes, element), at a fraction of its cost (a fracture pass rebuilds the surface).
   struct Entry {
-    std::array<std::int32_t, 3> key;
+    std::int32_t mid, max;  // the face's second and third smallest nodes
     BoundaryFace face;
   };
-  std::vector<Entry> all;
-  all.reserve(tets.size() * 4);
+  std::int32_t nodes = 0;
+  for (const Tet& t : tets)
+    for (std::int32_t v : t) nodes = std::max(nodes, v + 1);
+  std::vector<std::int32_t> start(static_cast<std::size_t>(nodes) + 1, 0);
+  const auto sorted = [](const Tri& tri) {
+    std::array<std::int32_t, 3> key = tri;
+    std::sort(key.begin(), key.end());
+    return key;
+  };
+  for (const Tet& t : tets)
+    for (const auto& f : kFace) ++start[static_cast<std::size_t>(std::min({t[f[0]], t[f[1]], t[f[2]]})) + 1];
+  for (std::size_t v = 0; v < static_cast<std::size_t>(nodes); ++v) start[v + 1] += start[v];
+  std::vector<Entry> all(tets.size() * 4);
+  std::vector<std::int32_t> fill(start.begin(), start.end() - 1);
   for (std::size_t e = 0; e < tets.size(); ++e) {
     const Tet& t = tets[e];
     for (int k = 0; k < 4; ++k) {
@@ -77,20 +93,26 @@ std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
       en.face.tri = {t[kFace[k][0]], t[kFace[k][1]], t[kFace[k][2]]};
       en.face.element = static_cast<std::int32_t>(e);
       en.face.slot = k;
-      en.key = en.face.tri;
-      std::sort(en.key.begin(), en.key.end());
-      all.push_back(en);
+      const std::array<std::int32_t, 3> key = sorted(en.face.tri);
+      en.mid = key[1];
+      en.max = key[2];
+      all[static_cast<std::size_t>(fill[static_cast<std::size_t>(key[0])]++)] = en;
     }
   }
-  std::sort(all.begin(), all.end(), [](const Entry& a, const Entry& b) {
-    return a.key != b.key ? a.key < b.key : a.face.element < b.face.element;
-  });
   std::vector<BoundaryFace> out;
-  for (std::size_t i = 0; i < all.size();) {
-    std::size_t j = i + 1;
-    while (j < all.size() && all[j].key == all[i].key) ++j;
-    if (j - i == 1) out.push_back(all[i].face);
-    i = j;
+  for (std::size_t v = 0; v < static_cast<std::size_t>(nodes); ++v) {
+    const auto b = all.begin() + start[v], end = all.begin() + start[v + 1];
+    std::sort(b, end, [](const Entry& x, const Entry& y) {
+      if (x.mid != y.mid) return x.mid < y.mid;
+      if (x.max != y.max) return x.max < y.max;
+      return x.face.element < y.face.element;
+    });
+    for (auto i = b; i != end;) {
+      auto j = i + 1;
+      while (j != end && j->mid == i->mid && j->max == i->max) ++j;
+      if (j - i == 1) out.push_back(i->face);
+      i = j;
+    }
   }
   return out;
 }
