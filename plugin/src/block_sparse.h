@@ -47,13 +47,21 @@ struct BlockPattern {
     col.clear();
     diagSlot.assign(nn, -1);
     std::vector<std::int32_t> row;
+    // stamp[w] == v: w is already in row v (each neighbour is reached through every element
+    // the two share; only the distinct ones, a dozen or so, are sorted).
+    std::vector<std::int32_t> stamp(nn, -1);
     for (std::size_t v = 0; v < nn; ++v) {
+      const auto self = static_cast<std::int32_t>(v);
       row.clear();
-      row.push_back(static_cast<std::int32_t>(v));  // a node without elements keeps its diagonal
+      row.push_back(self);  // a node without elements keeps its diagonal
+      stamp[v] = self;
       for (std::int32_t e : incident[v])
-        for (std::int32_t w : tets[static_cast<std::size_t>(e)]) row.push_back(w);
+        for (std::int32_t w : tets[static_cast<std::size_t>(e)])
+          if (stamp[static_cast<std::size_t>(w)] != self) {
+            stamp[static_cast<std::size_t>(w)] = self;
+            row.push_back(w);
+          }
       std::sort(row.begin(), row.end());
-      row.erase(std::unique(row.begin(), row.end()), row.end());
       diagSlot[v] = static_cast<std::int32_t>(col.size() +
                                               static_cast<std::size_t>(std::lower_bound(row.begin(), row.end(),
                                                                                         static_cast<std::int32_t>(v)) -
