@@ -295,11 +295,24 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   // a crack, not the size of the body.
   const std::size_t ne = rest_.tets.size();
   if (bfsLabel_.size() < ne) bfsLabel_.resize(ne, -1);
-  // Seeds: every element around a touched node.
-  std::vector<std::int32_t> seeds;
+  // Seeds: every element around a touched node, ascending and once each (marked, then
+  // collected over the span marked: after a large pass the incident lists run to tens of
+  // thousands of entries, which sorting took milliseconds over).
+  if (seedMark_.size() < ne) seedMark_.resize(ne, 0);
+  auto lo = static_cast<std::int32_t>(ne), hi = std::int32_t{-1};
   for (std::int32_t e : seedElements)
-    for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
-  sortUnique(seeds);
+    for (std::int32_t v : rest_.tets[e])
+      for (std::int32_t f : incident_[v]) {
+        seedMark_[static_cast<std::size_t>(f)] = 1;
+        lo = std::min(lo, f);
+        hi = std::max(hi, f);
+      }
+  std::vector<std::int32_t> seeds;
+  for (std::int32_t f = lo; f <= hi; ++f)
+    if (seedMark_[static_cast<std::size_t>(f)]) {
+      seedMark_[static_cast<std::size_t>(f)] = 0;
+      seeds.push_back(f);
+    }
   std::vector<std::int32_t> pieces;
   for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
   sortUnique(pieces);
