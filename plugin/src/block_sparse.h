@@ -48,8 +48,10 @@ struct BlockPattern {
     diagSlot.assign(nn, -1);
     std::vector<std::int32_t> row;
     // stamp[w] == v: w is already in row v (each neighbour is reached through every element
-    // the two share; only the distinct ones, a dozen or so, are sorted).
-    std::vector<std::int32_t> stamp(nn, -1);
+    // the two share; only the distinct ones, a dozen or so, are sorted). Then at[w] is w's
+    // slot in row v, from which the row's element slots are read.
+    std::vector<std::int32_t> stamp(nn, -1), at(nn, 0);
+    elementSlot.resize(16 * elements);
     for (std::size_t v = 0; v < nn; ++v) {
       const auto self = static_cast<std::int32_t>(v);
       row.clear();
@@ -62,22 +64,19 @@ struct BlockPattern {
             row.push_back(w);
           }
       std::sort(row.begin(), row.end());
-      diagSlot[v] = static_cast<std::int32_t>(col.size() +
-                                              static_cast<std::size_t>(std::lower_bound(row.begin(), row.end(),
-                                                                                        static_cast<std::int32_t>(v)) -
-                                                                       row.begin()));
+      const auto first = static_cast<std::int32_t>(col.size());
+      for (std::size_t k = 0; k < row.size(); ++k)
+        at[static_cast<std::size_t>(row[k])] = first + static_cast<std::int32_t>(k);
+      diagSlot[v] = at[v];
       col.insert(col.end(), row.begin(), row.end());
       rowBegin[v + 1] = static_cast<std::int32_t>(col.size());
-    }
-    elementSlot.resize(16 * elements);
-    for (std::size_t e = 0; e < elements; ++e) {
-      const Tet& t = tets[e];
-      for (int a = 0; a < 4; ++a) {
-        const auto r = static_cast<std::size_t>(t[static_cast<std::size_t>(a)]);
-        const auto first = col.begin() + rowBegin[r], last = col.begin() + rowBegin[r + 1];
-        for (int c = 0; c < 4; ++c)
-          elementSlot[16 * e + 4 * static_cast<std::size_t>(a) + static_cast<std::size_t>(c)] =
-              static_cast<std::int32_t>(std::lower_bound(first, last, t[static_cast<std::size_t>(c)]) - col.begin());
+      for (std::int32_t e : incident[v]) {
+        const Tet& t = tets[static_cast<std::size_t>(e)];
+        for (std::size_t a = 0; a < 4; ++a) {
+          if (t[a] != self) continue;
+          for (std::size_t c = 0; c < 4; ++c)
+            elementSlot[16 * static_cast<std::size_t>(e) + 4 * a + c] = at[static_cast<std::size_t>(t[c])];
+        }
       }
     }
   }
