@@ -11,7 +11,7 @@ BF_BULLET_BEGIN
 
 struct TetBroadphase::Impl {
   fcl::DynamicAABBTreeCollisionManagerd manager;
-  std::vector<std::unique_ptr<fcl::CollisionObjectd>> leaves;
+  std::vector<std::unique_ptr<fcl::CollisionObjectd>> leaves;  // at least element.size()
   std::vector<std::shared_ptr<fcl::Boxd>> boxes;
   std::vector<std::int32_t> element;     // boundary tet of each leaf
   std::vector<std::int32_t> nodeStart;   // leaf -> range in nodeList (its surface nodes)
@@ -25,8 +25,6 @@ struct TetBroadphase::Impl {
 
   void rebuild(const bf::FemBody& body) {
     manager.clear();
-    leaves.clear();
-    boxes.clear();
     element.clear();
     nodeStart.clear();
     nodeList.clear();
@@ -56,12 +54,16 @@ struct TetBroadphase::Impl {
     nodeStart.push_back(static_cast<std::int32_t>(nodeList.size()));
     faceStart.push_back(static_cast<std::int32_t>(faceList.size()));
     mark.assign(std::max(static_cast<std::size_t>(body.nodeCount()), surface.size()), 0);
+    // Leaves are kept between rebuilds (a fracture pass rebuilds the tree with a few more
+    // boundary tets each time); only the first element.size() are in the tree.
     std::vector<fcl::CollisionObjectd*> raw;
     for (std::size_t l = 0; l < element.size(); ++l) {
-      boxes.push_back(std::make_shared<fcl::Boxd>(1.0, 1.0, 1.0));
-      leaves.push_back(std::make_unique<fcl::CollisionObjectd>(boxes.back()));
-      leaves.back()->setUserData(reinterpret_cast<void*>(static_cast<std::intptr_t>(l + 1)));
-      raw.push_back(leaves.back().get());
+      if (l == leaves.size()) {
+        boxes.push_back(std::make_shared<fcl::Boxd>(1.0, 1.0, 1.0));
+        leaves.push_back(std::make_unique<fcl::CollisionObjectd>(boxes.back()));
+        leaves.back()->setUserData(reinterpret_cast<void*>(static_cast<std::intptr_t>(l + 1)));
+      }
+      raw.push_back(leaves[l].get());
     }
     refit(body, 0.0);
     manager.registerObjects(raw);
