@@ -21,6 +21,26 @@ void sortUnique(std::vector<std::int32_t>& v) {
   v.erase(std::unique(v.begin(), v.end()), v.end());
 }
 
+// sortUnique() for long lists of repeated ids (every node or element around the touched
+// nodes: tens of thousands of entries after a large pass, which sorting took milliseconds
+// over): the ids are marked in `mark` (zero, long enough for every id; zero again after) and
+// collected in ascending order over the span marked.
+void sortUniqueMarked(std::vector<std::int32_t>& v, std::vector<std::uint8_t>& mark) {
+  if (v.empty()) return;
+  std::int32_t lo = v[0], hi = v[0];
+  for (std::int32_t id : v) {
+    mark[static_cast<std::size_t>(id)] = 1;
+    lo = std::min(lo, id);
+    hi = std::max(hi, id);
+  }
+  v.clear();
+  for (std::int32_t id = lo; id <= hi; ++id)
+    if (mark[static_cast<std::size_t>(id)]) {
+      mark[static_cast<std::size_t>(id)] = 0;
+      v.push_back(id);
+    }
+}
+
 }  // namespace
 
 void FemBody::elementForceParts(std::int32_t e, Mat3& hTotal, Mat3& hTensile) const {
@@ -268,7 +288,8 @@ void FemBody::finishChange() {
     for (std::int32_t v : *list)
       for (std::int32_t e : incident_[v])
         for (std::int32_t w : rest_.tets[e]) rows.push_back(w);
-  sortUnique(rows);
+  idMark_.resize(std::max(static_cast<std::size_t>(nodeCount()), rest_.tets.size()), 0);
+  sortUniqueMarked(rows, idMark_);
   for (std::int32_t v : rows) gershgorin_[v] = gershgorinRow(v);
   refreshStabilityBound();
   // Seeds: the changed and new elements, and the elements still around every node that lost
@@ -295,24 +316,12 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   // a crack, not the size of the body.
   const std::size_t ne = rest_.tets.size();
   if (bfsLabel_.size() < ne) bfsLabel_.resize(ne, -1);
-  // Seeds: every element around a touched node, ascending and once each (marked, then
-  // collected over the span marked: after a large pass the incident lists run to tens of
-  // thousands of entries, which sorting took milliseconds over).
-  if (seedMark_.size() < ne) seedMark_.resize(ne, 0);
-  auto lo = static_cast<std::int32_t>(ne), hi = std::int32_t{-1};
-  for (std::int32_t e : seedElements)
-    for (std::int32_t v : rest_.tets[e])
-      for (std::int32_t f : incident_[v]) {
-        seedMark_[static_cast<std::size_t>(f)] = 1;
-        lo = std::min(lo, f);
-        hi = std::max(hi, f);
-      }
+  // Seeds: every element around a touched node.
   std::vector<std::int32_t> seeds;
-  for (std::int32_t f = lo; f <= hi; ++f)
-    if (seedMark_[static_cast<std::size_t>(f)]) {
-      seedMark_[static_cast<std::size_t>(f)] = 0;
-      seeds.push_back(f);
-    }
+  for (std::int32_t e : seedElements)
+    for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
+  if (idMark_.size() < ne) idMark_.resize(ne, 0);
+  sortUniqueMarked(seeds, idMark_);
   std::vector<std::int32_t> pieces;
   for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
   sortUnique(pieces);
