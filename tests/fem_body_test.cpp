@@ -582,19 +582,24 @@ TEST(FemBody, ExtractPiecesAtOnceGivesWhatExtractingThemOneByOneGives) {
   EXPECT_LT(once.nodes().forces.norm(), 1e-9);
 }
 
-// The pieces that stay are numbered as in a body made from the remaining mesh.
+// The pieces that stay are numbered as in a body made from the remaining mesh (the
+// extraction renumbers the pieces left instead of finding them again), one or two taken.
 TEST(FemBody, ExtractPiecesNumbersTheRemainingPiecesAsAFreshBodyWould) {
-  for (double x : {0.0, 0.3, 0.6, 0.9}) {
+  const std::vector<std::vector<double>> taken = {{0.0}, {0.3}, {0.6}, {0.9}, {0.0, 0.6}, {0.9, 0.3}, {0.6, 0.3}};
+  for (const std::vector<double>& xs : taken) {
     FemBody body = fourPieceBody();
-    body.extractPieces({pieceOfElementNear(body, x)});
-    ASSERT_EQ(body.pieceCount(), 3);
+    std::vector<int> pieces;
+    for (double x : xs) pieces.push_back(pieceOfElementNear(body, x));
+    body.extractPieces(pieces);
+    const int left = 4 - static_cast<int>(xs.size());
+    ASSERT_EQ(body.pieceCount(), left);
     TetMesh rest;
     rest.nodes = body.nodes().restPositions;
     rest.tets = body.rest().tets;
     const FemBody fresh(rest, defaultBodyDef());
-    EXPECT_EQ(body.pieceOf(), fresh.pieceOf()) << "without the piece at x = " << x;
+    EXPECT_EQ(body.pieceOf(), fresh.pieceOf()) << "without the pieces at x = " << xs.front() << ", ...";
     const std::vector<PieceInfo> a = body.pieces(), b = fresh.pieces();
-    for (int p = 0; p < 3; ++p) EXPECT_EQ(a[p].tets, b[p].tets);
+    for (int p = 0; p < left; ++p) EXPECT_EQ(a[p].tets, b[p].tets);
   }
 }
 
