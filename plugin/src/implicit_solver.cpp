@@ -84,13 +84,14 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   h_ = h;
   const double g = ctx.guardSingularValue, guardDet = g * g * g;
   const double h2 = h * h;
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const auto k = static_cast<std::size_t>(i);
-    fixed_[k] = driven.empty() ? 0 : driven[k];
-    diag_[k] = b.nodes_.mass[i] * Mat3::Identity();
-  }
-  anyFixedOrGround_ = std::find(fixed_.begin(), fixed_.end(), 1) != fixed_.end();
   threads_ = ctx.threads;
+  rowRanges(rowParts(b), static_cast<std::size_t>(n), [&](std::size_t i0, std::size_t i1) {
+    for (std::size_t k = i0; k < i1; ++k) {
+      fixed_[k] = driven.empty() ? 0 : driven[k];
+      diag_[k] = b.nodes_.mass[static_cast<Eigen::Index>(k)] * Mat3::Identity();
+    }
+  });
+  anyFixedOrGround_ = std::find(fixed_.begin(), fixed_.end(), 1) != fixed_.end();
   const bool damped = b.damped_;
   const bool corotational = mat.model == ElementModel::Corotational;
   if (!pattern_.current(static_cast<std::size_t>(n), ne, b.topologyRevision_)) {
@@ -253,27 +254,27 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     }
     Eigen::Map<Mat3>(values + 9 * static_cast<std::size_t>(at)) += extJ_[k];
   }
-  for (Eigen::Index i = 0; i < n; ++i) {
-    const auto s = static_cast<std::size_t>(i);
-    diag_[s] += Eigen::Map<const Mat3>(values + 9 * static_cast<std::size_t>(pattern_.diagSlot[s]));
+  // Per node, on the body's threads (each node's block the same operations either way): the
+  // assembled diagonal block, then the ground spring on the nodes in contact, stiffness m k
+  // and damping m c along the normal.
+  const bool ground = ctx.ground != nullptr && ctx.ground->enabled;
+  if (ground && !keepContacts) {
+    std::fill(contact_.begin(), contact_.end(), 0);
+    markContacts(*ctx.ground, b.nodes_.positions);
   }
-  // Ground spring on the nodes in contact: stiffness m k and damping m c along the normal.
-  std::fill(groundCoef_.begin(), groundCoef_.end(), 0.0);
-  if (ctx.ground != nullptr && ctx.ground->enabled) {
-    const GroundDef& gr = *ctx.ground;
-    if (!keepContacts) {
-      std::fill(contact_.begin(), contact_.end(), 0);
-      markContacts(gr, b.nodes_.positions);
-    }
-    const double k = gr.stiffness, c = 2.0 * gr.dampingRatio * std::sqrt(k);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const auto s = static_cast<std::size_t>(i);
-      if (!contact_[s]) continue;
-      groundCoef_[s] = b.nodes_.mass[i] * (h2 * k + h * c);
+  const double gk = ground ? ctx.ground->stiffness : 0.0;
+  const double gc = ground ? 2.0 * ctx.ground->dampingRatio * std::sqrt(gk) : 0.0;
+  const int parts = rowParts(b);
+  rowRanges(parts, static_cast<std::size_t>(n), [&](std::size_t i0, std::size_t i1) {
+    for (std::size_t s = i0; s < i1; ++s) {
+      diag_[s] += Eigen::Map<const Mat3>(values + 9 * static_cast<std::size_t>(pattern_.diagSlot[s]));
+      groundCoef_[s] = 0.0;
+      if (!ground || !contact_[s]) continue;
+      groundCoef_[s] = b.nodes_.mass[static_cast<Eigen::Index>(s)] * (h2 * gk + h * gc);
       diag_[s] += groundCoef_[s] * groundNormal_ * groundNormal_.transpose();
-      anyFixedOrGround_ = true;
     }
-  }
+  });
+  if (ground && std::find(contact_.begin(), contact_.end(), 1) != contact_.end()) anyFixedOrGround_ = true;
   // The eliminated rigid bodies' part of the diagonal blocks: -U_i S^-1 U_i^T (the blocks
   // stay definite: they are diagonal blocks of the definite matrix).
   for (const ExternalRigidLink& link : b.externalRigid_) {
@@ -283,8 +284,9 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       if (!fixed_[i]) diag_[i] -= link.u[j] * link.sInverse * link.u[j].transpose();
     }
   }
-  for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
-    diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
+  rowRanges(parts, static_cast<std::size_t>(n), [&](std::size_t i0, std::size_t i1) {
+    for (std::size_t i = i0; i < i1; ++i) diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
+  });
   // The coarse space costs an assembly and a factorisation per Newton iteration; it is
   // made only for a body whose solves have needed it (see solve()).
   if (coarseWanted_) prepareCoarse(b);
