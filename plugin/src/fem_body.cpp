@@ -152,7 +152,7 @@ FemBody::~FemBody() = default;
 
 bool FemBody::implicitStep(double t, double h, const IntegratorDef& settings, const ForceContext& ctx) {
   if (!implicit_) implicit_ = std::make_unique<detail::ImplicitSolver>();
-  nodeBoundFresh_ = false;  // the solver's force loops write elementBound_ only
+  nodeBoundFresh_ = false;  // the solver's last force loop sums the node filter (or not)
   implicit_->step(*this, t, h, settings, ctx);
   forcesValid_ = false;
   return fractureActive_ && fracturePass() > 0;

@@ -622,7 +622,7 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
   return maxIterations;
 }
 
-void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double* f) {
+void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds) {
   ForceLoopInput in;
   in.tets = b.rest_.tets.data();
   in.dmInv = b.rest_.dmInv.data();
@@ -644,7 +644,18 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
   th.tets = &b.rest_.tets;
   th.scratch = &b.elementScratch_;
   th.nodes = static_cast<std::size_t>(b.nodes_.positions.cols());
-  if (const OwnerPlan* split = ownerPlan(b, ctx.threads)) {
+  const OwnerPlan* split = ownerPlan(b, ctx.threads);
+  // The node filter in the same loop, as the explicit step sums it (same order, same bits),
+  // where that loop is the serial or the owner-split one; the fracture pass sums it otherwise.
+  const bool sumBounds = nodeBounds && b.fractureActive_ && (split != nullptr || !runParallel(ctx.threads, in.count));
+  if (sumBounds) {
+    b.nodeBound_.resize(th.nodes);
+    if (split == nullptr) std::fill(b.nodeBound_.begin(), b.nodeBound_.end(), 0.0);
+    in.nodeBound = b.nodeBound_.data();
+    in.gradNorm = b.rest_.gradNorm.data();
+  }
+  b.nodeBoundFresh_ = sumBounds;
+  if (split != nullptr) {
     // The owner split of the explicit force loop (force_loop.h), nothing per node after it.
     reserveScratch(b.deferredScratch_, 16 * in.count);
     in.deferMask = split->deferMask.data();
@@ -826,7 +837,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
   b.nodes_.forces = force_;  // the total force at the last Newton iterate
   // The fracture pass's candidate filter reads element bounds from the last force evaluation:
   // refresh them at the new state (one force evaluation, small beside the solve).
-  if (b.fractureActive_) internalForces(b, ctx, rhs_.data());
+  if (b.fractureActive_) internalForces(b, ctx, rhs_.data(), true);
 }
 
 }  // namespace bf::detail

@@ -109,7 +109,10 @@ class ImplicitSolver {
   // f += U_i dV / h of the eliminated rigid bodies at node velocities v (FemBody::externalRigidLinks).
   void addRigidLinkForces(const FemBody& b, const Points& v, double h, Points& f) const;
   using Vec6 = Eigen::Matrix<double, 6, 1>;
-  void internalForces(FemBody& b, const ForceContext& ctx, double* f);
+  // f = the internal forces at the body's state (3 x nNodes), refreshing its element bounds
+  // where it breaks; with `nodeBounds` also the fracture pass's node filter (FemBody::nodeBound_,
+  // summed in the force loop's scatter where it is the serial or the owner-split loop).
+  void internalForces(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds = false);
   void addGroundNormal(const FemBody& b, const GroundDef& g, const Points& x, double* f);
   void prepareCoarse(const FemBody& b);
   void buildAggregates(const FemBody& b);
