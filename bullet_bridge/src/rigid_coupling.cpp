@@ -333,6 +333,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     const double reach = nodeSpeed * dt + margin + fall;
     const Vec3 lo = x.rowwise().minCoeff().transpose().array() - reach;
     const Vec3 hi = x.rowwise().maxCoeff().transpose().array() + reach;
+    ++geometryStamp_;  // this body's face geometry is computed afresh
     auto& tree = broadphase_[&body];
     if (!tree) tree = std::make_unique<TetBroadphase>();
     tree->update(fem, reach);
@@ -456,21 +457,29 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         return hasSupport(pr) && !pr.probes.empty();
       });
       if (anyProbes) {
-        faceGeometry_.resize(scratchFaces_.size());
+        if (faceGeometry_.size() < surface.size()) {
+          faceGeometry_.resize(surface.size());
+          faceStamp_.resize(surface.size(), 0);
+        }
+        faceMidLocal_.resize(scratchFaces_.size());
         for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
-          const bf::Tri& t = surface[static_cast<std::size_t>(scratchFaces_[i])];
-          FaceGeometry& g = faceGeometry_[i];
-          g.a = x.col(t[0]);
-          const Vec3 b = x.col(t[1]), d = x.col(t[2]);
-          const Vec3 cross = (b - g.a).cross(d - g.a);
-          const double len = cross.norm();
-          g.n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
-          g.mid = (g.a + b + d) / 3.0;
-          g.midLocal = q.r.transpose() * (g.mid - q.x);
-          g.radius = std::sqrt(std::max((g.a - g.mid).squaredNorm(),
-                                        std::max((b - g.mid).squaredNorm(), (d - g.mid).squaredNorm())));
-          g.speed = std::max(v.col(t[0]).norm(), std::max(v.col(t[1]).norm(), v.col(t[2]).norm()));
-          g.depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(owner[static_cast<std::size_t>(scratchFaces_[i])])];
+          const auto f = static_cast<std::size_t>(scratchFaces_[i]);
+          FaceGeometry& g = faceGeometry_[f];
+          if (faceStamp_[f] != geometryStamp_) {
+            faceStamp_[f] = geometryStamp_;
+            const bf::Tri& t = surface[f];
+            g.a = x.col(t[0]);
+            const Vec3 b = x.col(t[1]), d = x.col(t[2]);
+            const Vec3 cross = (b - g.a).cross(d - g.a);
+            const double len = cross.norm();
+            g.n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
+            g.mid = (g.a + b + d) / 3.0;
+            g.radius = std::sqrt(std::max((g.a - g.mid).squaredNorm(),
+                                          std::max((b - g.mid).squaredNorm(), (d - g.mid).squaredNorm())));
+            g.speed = std::max(v.col(t[0]).norm(), std::max(v.col(t[1]).norm(), v.col(t[2]).norm()));
+            g.depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(owner[f])];
+          }
+          faceMidLocal_[i] = q.r.transpose() * (g.mid - q.x);
         }
       }
       for (std::size_t k = 0; k < q.prims.size(); ++k) {
@@ -514,14 +523,15 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
             // Keep the probes that can come within the owning tet's depth of the face in this
             // Bullet substep: a lower bound on the probe's distance to the triangle (to its
             // plane, and to its bounding sphere) against twice the relative reach.
-            const FaceGeometry& g = faceGeometry_[i];
+            const FaceGeometry& g = faceGeometry_[static_cast<std::size_t>(f)];
+            const Vec3& midLocal = faceMidLocal_[i];
             const double base = g.speed + q.v.norm();
             // The whole face first: no probe is nearer its centre than the probes' bounds
             // (the margin covers rounding; the test per probe decides the rest).
             const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
             const double gap =
                 std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
-                         (localLo - g.midLocal).cwiseMax(g.midLocal - localHi).cwiseMax(0.0).norm()) -
+                         (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).norm()) -
                 g.radius;
             if (gap > reachMax + kCullSlack) continue;
             fc.probeBegin = static_cast<int>(faceProbes_.size());

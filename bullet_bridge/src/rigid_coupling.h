@@ -199,16 +199,20 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<FaceCandidate> faces_;
   std::vector<std::int32_t> faceProbes_;  // probe indices of the face candidates (see there)
   std::vector<std::int32_t> scratchFaces_;
-  // gather's reused buffers for the face probes: per face of the current query what the
-  // probe test needs, per probe of the current primitive its world point and spin term.
+  // gather's reused buffers for the face probes: per surface face of the current body what
+  // the probe test needs (computed once per gather, for the faces some query finds: several
+  // rigid bodies' queries find the same faces), per face of the current query its centroid in
+  // that rigid body's frame, and per probe of the current primitive its world point and spin.
   struct FaceGeometry {
     bf::Vec3 a{0, 0, 0}, n{0, 0, 0}, mid{0, 0, 0};  // first corner, unit normal, centroid (m)
-    bf::Vec3 midLocal{0, 0, 0};                      // centroid in the rigid body's frame, m
     double radius = 0.0;      // centroid to the farthest corner, m
     double speed = 0.0;       // fastest corner, m/s
     double depthLimit = 0.0;  // owning tet's smallest altitude, m
   };
-  std::vector<FaceGeometry> faceGeometry_;
+  std::vector<FaceGeometry> faceGeometry_;     // per surface face
+  std::vector<std::uint64_t> faceStamp_;       // per surface face: geometryStamp_ when computed
+  std::uint64_t geometryStamp_ = 0;            // one per body per gather
+  std::vector<bf::Vec3> faceMidLocal_;         // per face of the current query, m
   std::vector<bf::Vec3> probeWorld_;  // m
   std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
   std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
