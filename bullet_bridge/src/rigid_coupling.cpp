@@ -369,28 +369,12 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       }
       const Vec3 sweptLo = toEigen(slo).array() - margin, sweptHi = toEigen(shi).array() + margin;
       if ((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any()) continue;
-      // One query: the nodes of the boundary tets found are the corners of their surface
-      // triangles (what queryNodes would return for the same box, sorted and unique; marked
-      // and collected in node order instead of sorted).
+      // One query: the faces of the boundary tets found and their corners.
       scratchFaces_.clear();
-      tree->queryFaces(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_);
+      scratchNodes_.clear();
+      tree->queryFacesAndNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_, scratchNodes_);
       if (scratchFaces_.empty()) continue;
       const std::vector<bf::Tri>& surface = fem.surface();
-      if (nodeMark_.size() < static_cast<std::size_t>(fem.nodeCount()))
-        nodeMark_.resize(static_cast<std::size_t>(fem.nodeCount()), 0);
-      std::int32_t first = fem.nodeCount(), last = -1;
-      for (std::int32_t f : scratchFaces_)
-        for (std::int32_t n : surface[static_cast<std::size_t>(f)]) {
-          nodeMark_[static_cast<std::size_t>(n)] = 1;
-          first = std::min(first, n);
-          last = std::max(last, n);
-        }
-      scratchNodes_.clear();
-      for (std::int32_t n = first; n <= last; ++n)
-        if (nodeMark_[static_cast<std::size_t>(n)]) {
-          nodeMark_[static_cast<std::size_t>(n)] = 0;
-          scratchNodes_.push_back(n);
-        }
       if (rb != nullptr && !object->isActive() && !object->isStaticOrKinematicObject() &&
           nodeSpeed > rb->getLinearSleepingThreshold())
         const_cast<btRigidBody*>(rb)->activate();  // the FEM moves against it: wake it up

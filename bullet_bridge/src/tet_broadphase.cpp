@@ -161,4 +161,12 @@ void TetBroadphase::queryFaces(const bf::Vec3& lo, const bf::Vec3& hi, std::vect
   gatherRanges(impl_->hits, impl_->faceStart, impl_->faceList, impl_->mark, faces);
 }
 
+void TetBroadphase::queryFacesAndNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces,
+                                       std::vector<std::int32_t>& nodes) {
+  if (impl_->element.empty()) return;
+  impl_->query(lo, hi);
+  gatherRanges(impl_->hits, impl_->faceStart, impl_->faceList, impl_->mark, faces);
+  gatherRanges(impl_->hits, impl_->nodeStart, impl_->nodeList, impl_->mark, nodes);
+}
+
 BF_BULLET_END

@@ -27,6 +27,10 @@ class TetBroadphase {
   // Appends the surface triangles (indices into body.surface()) of every boundary tet whose
   // box meets [lo, hi]; sorted, unique.
   void queryFaces(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces);
+  // Both from one query: the triangles queryFaces appends and the nodes queryNodes appends
+  // for the same box (the corners of those triangles).
+  void queryFacesAndNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces,
+                          std::vector<std::int32_t>& nodes);
   // Boundary tets in the tree.
   int leafCount() const;
 
