@@ -410,21 +410,26 @@ void FemBody::labelPiecesFromScratch() {
           }
     }
   }
-  // Components by their last element; the last of them keeps 0.
-  std::vector<std::int32_t> order(last.size()), label(last.size());
-  for (std::size_t c = 0; c < order.size(); ++c) order[c] = static_cast<std::int32_t>(c);
-  std::sort(order.begin(), order.end(), [&](std::int32_t x, std::int32_t y) {
-    return last[static_cast<std::size_t>(x)] < last[static_cast<std::size_t>(y)];
-  });
-  for (std::size_t i = 0; i < order.size(); ++i)
-    label[static_cast<std::size_t>(order[i])] = i + 1 == order.size() ? 0 : static_cast<std::int32_t>(i + 1);
-  pieceCount_ = static_cast<int>(order.size());
-  pieceSize_.assign(order.size(), 0);
+  const std::vector<std::int32_t> label = numberByLastElement(last);
+  pieceCount_ = static_cast<int>(last.size());
+  pieceSize_.assign(last.size(), 0);
   pieceOf_.resize(ne);
   for (std::size_t e = 0; e < ne; ++e) {
     pieceOf_[e] = label[static_cast<std::size_t>(component[e])];
     ++pieceSize_[static_cast<std::size_t>(pieceOf_[e])];
   }
+}
+
+std::vector<std::int32_t> FemBody::numberByLastElement(const std::vector<std::int32_t>& last) {
+  std::vector<std::int32_t> order, label(last.size(), -1);
+  for (std::size_t c = 0; c < last.size(); ++c)
+    if (last[c] >= 0) order.push_back(static_cast<std::int32_t>(c));
+  std::sort(order.begin(), order.end(), [&](std::int32_t x, std::int32_t y) {
+    return last[static_cast<std::size_t>(x)] < last[static_cast<std::size_t>(y)];
+  });
+  for (std::size_t i = 0; i < order.size(); ++i)
+    label[static_cast<std::size_t>(order[i])] = i + 1 == order.size() ? 0 : static_cast<std::int32_t>(i + 1);
+  return label;
 }
 
 std::vector<PieceInfo> FemBody::pieces() const {

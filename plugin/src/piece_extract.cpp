@@ -213,28 +213,19 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
   partsTensile_.assign(ke, Mat3::Zero());
   bfsLabel_.assign(ke, -1);
 
-  // The pieces that stay, numbered as in a body made from the remaining mesh.
-  // The pieces left are the old ones not taken, their element sets unchanged: numbered as
-  // labelPiecesFromScratch() numbers components (by their last element, the last of them
-  // keeping 0), without its flood fill over the whole body.
+  // The pieces that stay, numbered as in a body made from the remaining mesh. They are the
+  // old pieces not taken, their element sets unchanged: numbered from their last elements as
+  // labelPiecesFromScratch() numbers components, without its flood fill over the whole body.
   if (ke == 0) {
     labelPiecesFromScratch();
   } else {
     std::vector<std::int32_t> lastOf(static_cast<std::size_t>(pieceCount_), -1);
     for (std::size_t e = 0; e < ne; ++e)
       if (out.elementMap[e] >= 0) lastOf[static_cast<std::size_t>(pieceOf_[e])] = out.elementMap[e];
-    std::vector<std::int32_t> left;
-    for (std::int32_t p = 0; p < pieceCount_; ++p)
-      if (lastOf[static_cast<std::size_t>(p)] >= 0) left.push_back(p);
-    std::sort(left.begin(), left.end(), [&](std::int32_t x, std::int32_t y) {
-      return lastOf[static_cast<std::size_t>(x)] < lastOf[static_cast<std::size_t>(y)];
-    });
-    std::vector<std::int32_t> label(static_cast<std::size_t>(pieceCount_), -1);
-    for (std::size_t i = 0; i < left.size(); ++i)
-      label[static_cast<std::size_t>(left[i])] = i + 1 == left.size() ? 0 : static_cast<std::int32_t>(i + 1);
+    const std::vector<std::int32_t> label = numberByLastElement(lastOf);
     std::vector<std::int32_t> pieceOf(ke);
-    pieceCount_ = static_cast<int>(left.size());
-    pieceSize_.assign(left.size(), 0);
+    pieceCount_ = static_cast<int>(std::count_if(lastOf.begin(), lastOf.end(), [](std::int32_t l) { return l >= 0; }));
+    pieceSize_.assign(static_cast<std::size_t>(pieceCount_), 0);
     for (std::size_t e = 0; e < ne; ++e) {
       const std::int32_t to = out.elementMap[e];
       if (to < 0) continue;

@@ -444,6 +444,9 @@ class FemBody {
   void rebuildSurface() const;
   void relabelPieces(const std::vector<std::int32_t>& seeds);
   void labelPiecesFromScratch();
+  // Piece numbers of components given each one's last element (-1: no component): in order of
+  // last element from 1, the one with the very last element 0, as relabelPieces() numbers.
+  static std::vector<std::int32_t> numberByLastElement(const std::vector<std::int32_t>& last);
   void finishChange();
   bool evaluateNode(std::int32_t node, Vec3& normal, double& excess) const;
   Mat3 separationAt(std::int32_t node, bool cached) const;
