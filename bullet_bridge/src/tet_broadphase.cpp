@@ -149,18 +149,6 @@ void gatherRanges(const std::vector<std::int32_t>& hits, const std::vector<std::
 }
 }  // namespace
 
-void TetBroadphase::queryNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& nodes) {
-  if (impl_->element.empty()) return;
-  impl_->query(lo, hi);
-  gatherRanges(impl_->hits, impl_->nodeStart, impl_->nodeList, impl_->mark, nodes);
-}
-
-void TetBroadphase::queryFaces(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces) {
-  if (impl_->element.empty()) return;
-  impl_->query(lo, hi);
-  gatherRanges(impl_->hits, impl_->faceStart, impl_->faceList, impl_->mark, faces);
-}
-
 void TetBroadphase::queryFacesAndNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces,
                                        std::vector<std::int32_t>& nodes) {
   if (impl_->element.empty()) return;

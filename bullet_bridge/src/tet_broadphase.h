@@ -22,13 +22,8 @@ class TetBroadphase {
   // Brings the tree up to date with `body`: rebuilt when its surface changed, otherwise every
   // leaf box refitted to its tet's nodes, grown by `inflate` metres.
   void update(const bf::FemBody& body, double inflate);
-  // Appends the surface nodes of every boundary tet whose box meets [lo, hi]; sorted, unique.
-  void queryNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& nodes);
-  // Appends the surface triangles (indices into body.surface()) of every boundary tet whose
-  // box meets [lo, hi]; sorted, unique.
-  void queryFaces(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces);
-  // Both from one query: the triangles queryFaces appends and the nodes queryNodes appends
-  // for the same box (the corners of those triangles).
+  // Appends to `faces` the surface triangles (indices into body.surface()) of every boundary
+  // tet whose box meets [lo, hi], and to `nodes` their corners; each sorted, unique.
   void queryFacesAndNodes(const bf::Vec3& lo, const bf::Vec3& hi, std::vector<std::int32_t>& faces,
                           std::vector<std::int32_t>& nodes);
   // Boundary tets in the tree.

@@ -20,10 +20,11 @@
 
 namespace bf::detail {
 
-// sum_k a[k] b[k] over k < n in four interleaved partial sums, added pairwise at the end: the
-// dot products of the factorisation and the forward solve are a chain of dependent additions
-// otherwise (no reassociation without -ffast-math), four times the latency of the adds. A
-// fixed order, so the same inputs give the same bits.
+// sum_k a[k] b[k] over k < n in four interleaved partial sums, added pairwise at the end: one
+// sum is a chain of dependent additions (no reassociation without -ffast-math). Measured on an
+// envelope like the shattered slab's (dimension 510, bandwidth 75): the factorisation 610 ->
+// 490 us; the forward solve unchanged (20 us). A fixed order, so the same inputs give the same
+// bits.
 inline double envelopeDot(const double* a, const double* b, std::size_t n) {
   double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
   std::size_t k = 0;

@@ -28,7 +28,7 @@ void elementBox(const FemBody& b, std::int32_t e, double inflate, Vec3& lo, Vec3
   hi.array() += inflate;
 }
 
-// Random query boxes over the body's bounds; for each, the faces (and corners) every query
+// Random query boxes over the body's bounds; for each, the faces (and corners) the query
 // returns are those of the boundary tets whose grown box meets the query box. Faces whose box
 // is within 1e-9 m of touching it are not judged (the tree's boxes are stored as centre and
 // extent, which rounds differently).
@@ -45,12 +45,8 @@ void expectQueriesMatchBruteForce(TetBroadphase& tree, const FemBody& b, double 
       a[k] = std::min(x, y) - 0.02;
       c[k] = std::max(x, y) + 0.02;
     }
-    std::vector<std::int32_t> faces, nodes, both, bothNodes;
-    tree.queryFaces(a, c, faces);
-    tree.queryNodes(a, c, nodes);
-    tree.queryFacesAndNodes(a, c, both, bothNodes);
-    EXPECT_EQ(both, faces) << "query " << q;
-    EXPECT_EQ(bothNodes, nodes) << "query " << q;
+    std::vector<std::int32_t> faces, nodes;
+    tree.queryFacesAndNodes(a, c, faces, nodes);
     EXPECT_TRUE(std::is_sorted(faces.begin(), faces.end()));
     EXPECT_EQ(std::adjacent_find(faces.begin(), faces.end()), faces.end()) << "a face twice, query " << q;
     // The nodes are the corners of the faces found, sorted, once each.
