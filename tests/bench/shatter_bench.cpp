@@ -14,7 +14,8 @@
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
 // ball's height and speed, CG iterations per solve and the slab's energies. For ablations,
 // BF_NO_FEMCONTACT=1 turns off contact between pieces, BF_NO_SHARDS=1 the rigid hand-off, and
-// BF_CG_TOLERANCE=x sets integrator.cg_tolerance (default 1e-4).
+// BF_CG_TOLERANCE=x sets integrator.cg_tolerance (default 1e-4). Each line ends with the
+// frame's minor page faults (fresh memory touched): on this machine's VM each costs about 9 us.
 #include <benchmark/benchmark.h>
 
 #include <chrono>
@@ -23,12 +24,22 @@
 #include <cstdlib>
 #include <memory>
 
+#include <sys/resource.h>
+
 #include "bullet_fracture/bullet/fracture_system.h"
 #include "bullet_fracture/material.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "support/bullet_scene.h"
 
 namespace {
+
+// Minor page faults of the process so far: a frame that touches fresh memory pays for each (a
+// few microseconds apiece on a virtual machine).
+long minorFaults() {
+  rusage u{};
+  getrusage(RUSAGE_SELF, &u);
+  return u.ru_minflt;
+}
 
 constexpr double kToughness = 5.0;  // newtons: the 10k-tet slab shatters (100 N only cracks it)
 
@@ -41,7 +52,7 @@ void BM_ShatterFrame(benchmark::State& state) {
   // Bullet ticks per second: 240 (the scene's 1/240 s, one FEM coupling step each), or 60 for
   // the implicit integrator at one substep per frame.
   const int ticks = state.range(3) > 0 ? static_cast<int>(state.range(3)) : 240;
-  double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0;
+  double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0, faults = 0.0;
   for (auto _ : state) {
     bf::test::BulletScene scene;
     scene.ground(0.0);
@@ -80,17 +91,19 @@ void BM_ShatterFrame(benchmark::State& state) {
     for (int i = 0; i < 240 && ball->getCenterOfMassPosition().y() > reach; ++i)
       scene.world.stepSimulation(sub, 1, sub);
     const std::int64_t subBefore = system.femWorld().substepCount();
+    const long faultsBefore = minorFaults();
     const auto t0 = std::chrono::steady_clock::now();
     for (int f = 0; f < kFrames; ++f) {
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
       const bf::ImplicitStats is0 = slab.fem().implicitStats();
+      const long faults0 = minorFaults();
       scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / ticks));
       // Progress on stderr: a frame can take seconds.
       const bf::ImplicitStats& is = slab.fem().implicitStats();
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "
-                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J, elastic %.3g J\n",
+                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J, elastic %.3g J, page faults %ld\n",
                    f + 1, 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
                    system.rigidShardCount(), static_cast<double>(ball->getCenterOfMassPosition().y()),
@@ -100,11 +113,12 @@ void BM_ShatterFrame(benchmark::State& state) {
                              static_cast<double>(is.newtonIterations - is0.newtonIterations)
                        : 0.0,
                    is.cgUnconverged - is0.cgUnconverged, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
-                   slab.fem().elasticEnergy());
+                   slab.fem().elasticEnergy(), minorFaults() - faults0);
     }
     const auto t1 = std::chrono::steady_clock::now();
     state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count() / kFrames);
     femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;
+    faults = static_cast<double>(minorFaults() - faultsBefore) / kFrames;
     pieces = slab.fem().pieceCount();
     shards = system.rigidShardCount();
     tets = slab.fem().elementCount();
@@ -114,6 +128,7 @@ void BM_ShatterFrame(benchmark::State& state) {
   state.counters["pieces"] = pieces;
   state.counters["shards"] = shards;
   state.counters["tets_end"] = tets;
+  state.counters["page_faults_per_frame"] = faults;
 }
 
 BENCHMARK(BM_ShatterFrame)
