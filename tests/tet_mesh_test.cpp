@@ -10,6 +10,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "boundary_faces.h"
 #include "support/helpers.h"
 
 namespace bf {
@@ -67,11 +68,14 @@ TEST(TetMesh, BoundaryIsClosedOutwardAndConforming) {
 // face's sorted nodes to the tets holding it): exactly the faces held once, each with its tet
 // and the corner it is opposite, in ascending order of sorted nodes. On shuffled node ids and
 // elements, with part of the mesh removed (cavities) and a tet repeated (its faces held twice,
-// so none of them is boundary).
+// so none of them is boundary). The variant a body uses, whose working arrays and output are
+// reused from call to call, must give the same on meshes taken larger and smaller in turn.
 TEST(TetMesh, BoundaryFacesAreTheFacesHeldOnceInOrderOfTheirNodes) {
   static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
   std::mt19937 rng(7);
-  for (int trial = 0; trial < 6; ++trial) {
+  detail::BoundaryFaceScratch scratch;
+  std::vector<BoundaryFace> reused;
+  for (int trial : {5, 0, 3, 1, 4, 2}) {
     const TetMesh box = makeBoxMesh(Vec3(1, 1, 1), {2 + trial, 3, 2});
     std::vector<std::int32_t> perm(static_cast<std::size_t>(box.nodeCount()));
     for (std::size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<std::int32_t>(i);
@@ -96,12 +100,14 @@ TEST(TetMesh, BoundaryFacesAreTheFacesHeldOnceInOrderOfTheirNodes) {
       const Tet& t = tets[static_cast<std::size_t>(e)];
       expected.push_back({{t[kFace[k][0]], t[kFace[k][1]], t[kFace[k][2]]}, e, k});
     }
-    const std::vector<BoundaryFace> got = boundaryFacesOwned(tets);
-    ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
-    for (std::size_t i = 0; i < got.size(); ++i) {
-      EXPECT_EQ(got[i].tri, expected[i].tri) << "trial " << trial << ", face " << i;
-      EXPECT_EQ(got[i].element, expected[i].element) << "trial " << trial << ", face " << i;
-      EXPECT_EQ(got[i].slot, expected[i].slot) << "trial " << trial << ", face " << i;
+    detail::boundaryFacesOwned(tets, scratch, reused);
+    for (const std::vector<BoundaryFace>& got : {boundaryFacesOwned(tets), reused}) {
+      ASSERT_EQ(got.size(), expected.size()) << "trial " << trial;
+      for (std::size_t i = 0; i < got.size(); ++i) {
+        EXPECT_EQ(got[i].tri, expected[i].tri) << "trial " << trial << ", face " << i;
+        EXPECT_EQ(got[i].element, expected[i].element) << "trial " << trial << ", face " << i;
+        EXPECT_EQ(got[i].slot, expected[i].slot) << "trial " << trial << ", face " << i;
+      }
     }
   }
 }

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "bullet_fracture/types.h"
+#include "grow.h"
 
 namespace bf::detail {
 
@@ -51,7 +52,7 @@ struct BlockPattern {
     // the two share; only the distinct ones, a dozen or so, are sorted). Then at[w] is w's
     // slot in row v, from which the row's element slots are read.
     std::vector<std::int32_t> stamp(nn, -1), at(nn, 0);
-    elementSlot.resize(16 * elements);
+    growResize(elementSlot, 16 * elements);
     for (std::size_t v = 0; v < nn; ++v) {
       const auto self = static_cast<std::int32_t>(v);
       row.clear();

@@ -9,6 +9,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "boundary_faces.h"
 #include "force_loop.h"
 #include "implicit_solver.h"
 
@@ -144,6 +145,26 @@ FemBody::FemBody(TetMesh mesh, const BodyDef& def, const std::string& source) {
                    (ne > 0 ? *std::min_element(rest_.minAltitude.begin(), rest_.minAltitude.end()) : 0.0);
   elementBound_.assign(ne, std::numeric_limits<double>::infinity());
   labelPiecesFromScratch();  // an input mesh may already be in several pieces
+  if (fractureActive_) reserveForFracture(2 * ne);
+}
+
+void FemBody::reserveForFracture(std::size_t elements) {
+  // Room for the elements fracture appends, taken at creation: the first split would double
+  // these arrays anyway, and copying them into fresh memory in the middle of a step faults in
+  // every page of the copy (microseconds a page on a virtual machine). Reserved pages that are
+  // never written cost address space only.
+  rest_.tets.reserve(elements);
+  rest_.dmInv.reserve(elements);
+  rest_.volume.reserve(elements);
+  rest_.minAltitude.reserve(elements);
+  rest_.gradNorm.reserve(elements);
+  rest_.originalFaces.reserve(elements);
+  elementBound_.reserve(elements);
+  pieceOf_.reserve(elements);
+  if (plastic_) plasticStrain_.reserve(elements);
+  partsStamp_.reserve(elements);
+  partsTotal_.reserve(elements);
+  partsTensile_.reserve(elements);
 }
 
 FemBody::FemBody(FemBody&&) noexcept = default;

@@ -8,6 +8,7 @@
 
 #include "bullet_fracture/geometry/overlap.h"
 #include "bullet_fracture/world.h"
+#include "grow.h"
 
 namespace bf::detail {
 namespace {
@@ -115,10 +116,10 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
     c.tets.push_back(static_cast<std::int32_t>(e));
     c.nearCrack.push_back(cracked ? 1 : 0);
   }
-  c.crackBoxes.resize(c.crackLeaves.size());
+  growResize(c.crackBoxes, c.crackLeaves.size());
   c.crackBuilt = false;
-  c.boxes.resize(c.tets.size());
-  c.planes.resize(c.tets.size());
+  growResize(c.boxes, c.tets.size());
+  growResize(c.planes, c.tets.size());
   // The candidate lists' margin: a quarter of the mean smallest altitude of the contact tets,
   // so a list lasts while nodes move a fraction of an element (rest data: deterministic).
   double sum = 0.0;

@@ -9,6 +9,7 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/separation.h"
+#include "boundary_faces.h"
 #include "remesher.h"
 #include "union_find.h"
 
@@ -459,7 +460,9 @@ void FemBody::rebuildSurface() const {
   surface_.clear();
   surfaceCrack_.clear();
   surfaceElement_.clear();
-  for (const BoundaryFace& f : boundaryFacesOwned(rest_.tets)) {
+  if (!faceScratch_) faceScratch_ = std::make_unique<detail::BoundaryFaceScratch>();
+  detail::boundaryFacesOwned(rest_.tets, *faceScratch_, faceList_);
+  for (const BoundaryFace& f : faceList_) {
     surface_.push_back(f.tri);
     surfaceElement_.push_back(f.element);
     surfaceCrack_.push_back((rest_.originalFaces[f.element] >> f.slot) & 1u ? 0 : 1);

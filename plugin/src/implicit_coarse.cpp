@@ -10,6 +10,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "grow.h"
 #include "implicit_solver.h"
 #include "parallel.h"
 #include "union_find.h"
@@ -97,7 +98,8 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   aggRotations_.resize(g);
   coarseZ_.resize(static_cast<std::size_t>(n));
   coarseD_.resize(static_cast<std::size_t>(n));
-  coarseA_.resize(6 * aggregates_, 6 * aggregates_);
+  coarseDim_ = 6 * aggregates_;
+  growAssign(coarseStore_, static_cast<std::size_t>(coarseDim_ * coarseDim_), 0.0);
   coarseY_.resize(6 * aggregates_);
 }
 
@@ -161,20 +163,21 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   //                      + 2 lambda ge_c ge_a^T)
   //               + h (2 psi ((b_a.b_c) Fd Fd^T + gd_a gd_c^T) + 2 phi gd_c gd_a^T)],
   // g = F b (the matrix apply() multiplies by, written per corner pair).
-  coarseA_.setZero();
+  Eigen::Map<Eigen::MatrixXd> coarse = coarseA();
+  coarse.setZero();
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
     if (fixed_[s]) continue;
     Mat3 m = b.nodes_.mass[i] * Mat3::Identity();
     if (groundCoef_[s] != 0.0) m += groundCoef_[s] * groundNormal_ * groundNormal_.transpose();
     const Eigen::Index o = 6 * aggregate_[s];
-    coarseA_.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
+    coarse.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
   }
   const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
   for (std::int32_t k : extLoose_) {  // the others are in the assembled blocks
     const auto r = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].row);
     const auto c = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].col);
-    coarseA_.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) +=
+    coarse.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) +=
         coarseZ_[r].transpose() * extJ_[static_cast<std::size_t>(k)] * coarseZ_[c];
   }
   for (const ExternalRigidLink& link : b.externalRigid_) {  // - (Z^T U) S^-1 (Z^T U)^T
@@ -190,7 +193,7 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     }
     for (const auto& [ra, zr] : linkAgg_) {
       const Mat66 zs = zr * link.sInverse;
-      for (const auto& [ca, zc] : linkAgg_) coarseA_.block<6, 6>(6 * ra, 6 * ca).noalias() -= zs * zc.transpose();
+      for (const auto& [ca, zc] : linkAgg_) coarse.block<6, 6>(6 * ra, 6 * ca).noalias() -= zs * zc.transpose();
     }
   }
   // The assembled blocks (elements and the external springs among them): for node i's row,
@@ -219,7 +222,7 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
       const auto flush = [&]() {
         const bool ri = aggRotations_[static_cast<std::size_t>(gi)] != 0;
         for (int q = 0; q < used; ++q) {
-          auto blk = coarseA_.block<6, 6>(6 * gi, 6 * rowAgg[q]);
+          auto blk = coarse.block<6, 6>(6 * gi, 6 * rowAgg[q]);
           blk.topRows<3>() += w[q];
           if (ri) blk.bottomRows<3>().noalias() += coarseZ_[si].rightCols<3>().transpose() * w[q];
         }
@@ -255,10 +258,10 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   // Motions that are not in the space (constrained or collinear aggregates) have zero rows
   // and columns: an identity diagonal entry keeps the factorisation definite, and their
   // columns of Z are zero, so they add nothing to the preconditioner.
-  for (Eigen::Index j = 0; j < coarseA_.rows(); ++j)
-    if (coarseA_(j, j) == 0.0) coarseA_(j, j) = 1.0;
+  for (Eigen::Index j = 0; j < coarse.rows(); ++j)
+    if (coarse(j, j) == 0.0) coarse(j, j) = 1.0;
   // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
-  coarseActive_ = coarseChol_.compute(coarseA_);
+  coarseActive_ = coarseChol_.compute(coarse);
 }
 
 void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {

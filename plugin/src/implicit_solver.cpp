@@ -11,6 +11,7 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
 #include "force_loop.h"
+#include "grow.h"
 #include "parallel.h"
 
 #ifdef _OPENMP
@@ -40,16 +41,16 @@ Mat3 clampedDeformation(const Mat3& F, double g) {
 }  // namespace
 
 void ImplicitSolver::resize(Eigen::Index nodes, std::size_t elements) {
-  fe_.resize(elements);
-  fd_.resize(elements);
-  sPlus_.resize(elements);
-  guarded_.resize(elements);
+  growResize(fe_, elements);
+  growResize(fd_, elements);
+  growResize(sPlus_, elements);
+  growResize(guarded_, elements);
   const auto n = static_cast<std::size_t>(nodes);
-  diag_.resize(n);
-  diagInv_.resize(n);
-  groundCoef_.resize(n);
-  contact_.resize(n, 0);
-  fixed_.resize(n);
+  growResize(diag_, n);
+  growResize(diagInv_, n);
+  growResize(groundCoef_, n);
+  growResize(contact_, n);
+  growResize(fixed_, n);
   for (Points* p : {&x0_, &v0_, &friction_, &force_, &rhs_, &dv_, &r_, &z_, &p_, &q_})
     if (p->cols() != nodes) p->resize(3, nodes);
 }
@@ -96,7 +97,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const bool corotational = mat.model == ElementModel::Corotational;
   if (!pattern_.current(static_cast<std::size_t>(n), ne, b.topologyRevision_)) {
     pattern_.build(b.rest_.tets, b.incident_, static_cast<std::size_t>(n), b.topologyRevision_);
-    blockValues_.assign(9 * pattern_.blocks() + kBlockPadding, 0.0);
+    growAssign(blockValues_, 9 * pattern_.blocks() + kBlockPadding, 0.0);
   }
   const std::uint8_t* fixed = fixed_.data();
   // Element e: caches its F, S+, and writes its 16 blocks of h^2 K + h C into blk (blk[4 a + c]:

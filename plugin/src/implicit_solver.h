@@ -89,12 +89,12 @@ class ImplicitSolver {
   /// Number of node aggregates of the coarse space (each carries up to 6 rigid motions).
   int aggregateCount() const { return aggregates_; }
   /// Dimension of the coarse space (6 per aggregate; columns of inactive motions are zero).
-  Eigen::Index coarseDimension() const { return coarseA_.rows(); }
+  Eigen::Index coarseDimension() const { return coarseDim_; }
   /// Column j of the coarse basis Z (3 x nNodes column-major into out, m/s per unit).
   void coarseColumn(Eigen::Index j, double* out) const;
   /// The assembled Galerkin matrix Z^T A Z of the last prepare(), kg (inactive motions carry
   /// an identity diagonal entry).
-  const Eigen::MatrixXd& coarseMatrix() const { return coarseA_; }
+  Eigen::Map<const Eigen::MatrixXd> coarseMatrix() const { return {coarseStore_.data(), coarseDim_, coarseDim_}; }
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
@@ -173,8 +173,13 @@ class ImplicitSolver {
   std::vector<int> aggFree_;
   std::vector<double> aggScale_;
   std::vector<std::uint8_t> aggRotations_;
-  Eigen::MatrixXd coarseA_;
-  SkylineCholesky coarseChol_;  // of coarseA_
+  // The Galerkin matrix (coarseDim_ x coarseDim_, column-major), in a buffer that grows only
+  // by half again (grow.h): a dense matrix of a few MB, reallocated at every fracture pass
+  // that changes the aggregates, would fault in afresh each time.
+  std::vector<double> coarseStore_;
+  Eigen::Index coarseDim_ = 0;
+  Eigen::Map<Eigen::MatrixXd> coarseA() { return {coarseStore_.data(), coarseDim_, coarseDim_}; }
+  SkylineCholesky coarseChol_;  // of coarseA()
   mutable Eigen::VectorXd coarseY_;
   bool coarseActive_ = false;
   // Whether prepare() makes the coarse space: set (for good) by the first solve that has not

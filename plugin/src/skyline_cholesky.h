@@ -42,7 +42,7 @@ class SkylineCholesky {
  public:
   /// Factorises the symmetric matrix `a` (only its lower triangle is read; dim x dim). Returns
   /// false if a pivot is not positive (not positive definite) or not finite.
-  bool compute(const Eigen::MatrixXd& a) {
+  bool compute(const Eigen::Ref<const Eigen::MatrixXd>& a) {
     const Eigen::Index n = a.rows();
     n_ = static_cast<std::size_t>(n);
     first_.resize(n_);

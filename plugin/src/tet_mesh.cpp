@@ -1,11 +1,14 @@
 #include "bullet_fracture/tet_mesh.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <sstream>
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "boundary_faces.h"
+#include "grow.h"
 
 namespace bf {
 
@@ -61,21 +64,22 @@ MeshCheck prepareMesh(TetMesh& mesh, const std::string& source, double degenerat
   return check;
 }
 
-std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
+namespace detail {
+
+void boundaryFacesOwned(const std::vector<Tet>& tets, BoundaryFaceScratch& scratch,
+                        std::vector<BoundaryFace>& out) {
   // Faces opposite corners 0..3, wound so the normal points out of a positive tet.
   static constexpr int kFace[4][3] = {{1, 2, 3}, {0, 3, 2}, {0, 1, 3}, {0, 2, 1}};
   // A face is on the boundary when no other tet has the same three nodes. The faces are
   // bucketed by their smallest node (a counting sort) and each bucket, a dozen or so faces,
   // sorted by the other two and the element: the order of one sort of every face by (sorted
   // nodes, element), at a fraction of its cost (a fracture pass rebuilds the surface).
-  struct Entry {
-    std::int32_t mid, max;  // the face's second and third smallest nodes
-    BoundaryFace face;
-  };
+  using Entry = BoundaryFaceScratch::Entry;
   std::int32_t nodes = 0;
   for (const Tet& t : tets)
     for (std::int32_t v : t) nodes = std::max(nodes, v + 1);
-  std::vector<std::int32_t> start(static_cast<std::size_t>(nodes) + 1, 0);
+  std::vector<std::int32_t>& start = scratch.start;
+  start.assign(static_cast<std::size_t>(nodes) + 1, 0);
   const auto sorted = [](const Tri& tri) {
     std::array<std::int32_t, 3> key = tri;
     std::sort(key.begin(), key.end());
@@ -84,8 +88,10 @@ std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
   for (const Tet& t : tets)
     for (const auto& f : kFace) ++start[static_cast<std::size_t>(std::min({t[f[0]], t[f[1]], t[f[2]]})) + 1];
   for (std::size_t v = 0; v < static_cast<std::size_t>(nodes); ++v) start[v + 1] += start[v];
-  std::vector<Entry> all(tets.size() * 4);
-  std::vector<std::int32_t> fill(start.begin(), start.end() - 1);
+  std::vector<Entry>& all = scratch.all;
+  growAssign(all, tets.size() * 4, Entry{});  // every entry is written below
+  std::vector<std::int32_t>& fill = scratch.fill;
+  fill.assign(start.begin(), start.end() - 1);
   for (std::size_t e = 0; e < tets.size(); ++e) {
     const Tet& t = tets[e];
     for (int k = 0; k < 4; ++k) {
@@ -99,7 +105,7 @@ std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
       all[static_cast<std::size_t>(fill[static_cast<std::size_t>(key[0])]++)] = en;
     }
   }
-  std::vector<BoundaryFace> out;
+  out.clear();
   for (std::size_t v = 0; v < static_cast<std::size_t>(nodes); ++v) {
     const auto b = all.begin() + start[v], end = all.begin() + start[v + 1];
     std::sort(b, end, [](const Entry& x, const Entry& y) {
@@ -114,6 +120,14 @@ std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
       i = j;
     }
   }
+}
+
+}  // namespace detail
+
+std::vector<BoundaryFace> boundaryFacesOwned(const std::vector<Tet>& tets) {
+  detail::BoundaryFaceScratch scratch;
+  std::vector<BoundaryFace> out;
+  detail::boundaryFacesOwned(tets, scratch, out);
   return out;
 }
 

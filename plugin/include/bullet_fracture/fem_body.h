@@ -163,6 +163,7 @@ struct ForceLoopThreads;
 struct OwnerPlan;
 class ImplicitSolver;
 class FemContact;
+struct BoundaryFaceScratch;
 }
 
 /// Per-node state. Rest positions and masses are rest data; the rest changes every substep.
@@ -443,6 +444,7 @@ class FemBody {
   void applyConstraints(double t);
   void rebuildSurface() const;
   void relabelPieces(const std::vector<std::int32_t>& seeds);
+  void reserveForFracture(std::size_t elements);
   void labelPiecesFromScratch();
   // Piece numbers of components given each one's last element (-1: no component): in order of
   // last element from 1, the one with the very last element 0, as relabelPieces() numbers.
@@ -532,6 +534,8 @@ class FemBody {
   MeshChange change_;
   FractureStats stats_;
   mutable bool surfaceDirty_ = true;
+  mutable std::unique_ptr<detail::BoundaryFaceScratch> faceScratch_;  // rebuildSurface's arrays
+  mutable std::vector<BoundaryFace> faceList_;                         // and its result
   mutable std::vector<Tri> surface_;
   mutable std::vector<std::uint8_t> surfaceCrack_;
   mutable std::vector<std::int32_t> surfaceElement_;
