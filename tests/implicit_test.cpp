@@ -216,6 +216,7 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
     ASSERT_GT(s.aggregateCount(), 4);
     const Eigen::Index dim = s.coarseDimension();
     ASSERT_EQ(dim, 6 * s.aggregateCount());
+    const Eigen::MatrixXd coarse = s.coarseMatrix();
     Points zj(3, b.nodeCount()), zk(3, b.nodeCount()), az(3, b.nodeCount());
     double worst = 0.0;
     for (Eigen::Index j = 0; j < dim; j += 5) {
@@ -225,8 +226,8 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
       for (Eigen::Index k = 0; k < dim; ++k) {
         s.coarseColumn(k, zk.data());
         const double exact = zk.cwiseProduct(az).sum();
-        worst = std::max(worst, std::abs(exact - s.coarseMatrix()(k, j)) /
-                                    std::sqrt(s.coarseMatrix()(j, j) * std::max(s.coarseMatrix()(k, k), 1e-300)));
+        worst = std::max(worst, std::abs(exact - coarse(k, j)) /
+                                    std::sqrt(coarse(j, j) * std::max(coarse(k, k), 1e-300)));
       }
     }
     EXPECT_LT(worst, 1e-10) << (corot ? "corotational" : "stvk");

@@ -326,18 +326,23 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   std::vector<std::int32_t> pieces;
   for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
   sortUnique(pieces);
-  std::vector<std::int32_t> visitedAll;
+  // Per search, every element it visited (bfsQueue_: kept between calls with their capacity,
+  // as bfsVisited_, so a big pass does not grow them afresh each time).
+  std::vector<std::vector<std::int32_t>>& queue = bfsQueue_;
+  std::vector<std::int32_t>& visitedAll = bfsVisited_;
+  visitedAll.clear();
   for (std::int32_t piece : pieces) {
-    std::vector<std::vector<std::int32_t>> queue;  // per search: every element it visited
     std::vector<std::size_t> head;
+    int n = 0;
     for (std::int32_t e : seeds) {
       if (pieceOf_[e] != piece || bfsLabel_[e] >= 0) continue;
-      bfsLabel_[e] = static_cast<int>(queue.size());
-      queue.push_back({e});
+      bfsLabel_[e] = n;
+      if (queue.size() <= static_cast<std::size_t>(n)) queue.emplace_back();
+      queue[static_cast<std::size_t>(n)].assign(1, e);
+      ++n;
       head.push_back(0);
       visitedAll.push_back(e);
     }
-    const int n = static_cast<int>(queue.size());
     std::vector<int> parent(n), active(n, 1);  // union-find; searches not yet dry per set
     for (int k = 0; k < n; ++k) parent[k] = k;
     auto find = [&](int k) { return detail::findRoot(parent, k); };

@@ -10,7 +10,6 @@
 
 #include <Eigen/Eigenvalues>
 
-#include "grow.h"
 #include "implicit_solver.h"
 #include "parallel.h"
 #include "union_find.h"
@@ -99,7 +98,6 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   coarseZ_.resize(static_cast<std::size_t>(n));
   coarseD_.resize(static_cast<std::size_t>(n));
   coarseDim_ = 6 * aggregates_;
-  growAssign(coarseStore_, static_cast<std::size_t>(coarseDim_ * coarseDim_), 0.0);
   coarseY_.resize(6 * aggregates_);
 }
 
@@ -163,22 +161,58 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   //                      + 2 lambda ge_c ge_a^T)
   //               + h (2 psi ((b_a.b_c) Fd Fd^T + gd_a gd_c^T) + 2 phi gd_c gd_a^T)],
   // g = F b (the matrix apply() multiplies by, written per corner pair).
-  Eigen::Map<Eigen::MatrixXd> coarse = coarseA();
-  coarse.setZero();
+  // The structure: the aggregates each aggregate's rows couple with, in their lower triangle
+  // (the element blocks' pattern, the springs outside it, the rigid links' aggregates).
+  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
+  const std::int32_t* rowBegin = pattern_.rowBegin.data();
+  const std::int32_t* col = pattern_.col.data();
+  aggLow_.resize(G);
+  for (std::size_t a = 0; a < G; ++a) aggLow_[a] = static_cast<std::int32_t>(a);
+  for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i) {
+    std::int32_t& low = aggLow_[static_cast<std::size_t>(aggregate_[i])];
+    for (std::int32_t k = rowBegin[i]; k < rowBegin[i + 1]; ++k)
+      low = std::min(low, aggregate_[static_cast<std::size_t>(col[k])]);
+  }
+  for (std::int32_t k : extLoose_) {
+    const std::int32_t ra = aggregate_[static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].row)];
+    const std::int32_t ca = aggregate_[static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].col)];
+    aggLow_[static_cast<std::size_t>(ra)] = std::min(aggLow_[static_cast<std::size_t>(ra)], ca);
+  }
+  for (const ExternalRigidLink& link : b.externalRigid_) {
+    std::int32_t low = aggregates_;
+    for (std::int32_t i : link.nodes) low = std::min(low, aggregate_[static_cast<std::size_t>(i)]);
+    for (std::int32_t i : link.nodes) {
+      std::int32_t& l = aggLow_[static_cast<std::size_t>(aggregate_[static_cast<std::size_t>(i)])];
+      l = std::min(l, low);
+    }
+  }
+  coarseFirst_.resize(static_cast<std::size_t>(coarseDim_));
+  for (std::size_t j = 0; j < coarseFirst_.size(); ++j) coarseFirst_[j] = 6 * static_cast<std::size_t>(aggLow_[j / 6]);
+  SkylineCholesky& coarse = coarseChol_;
+  coarse.shape(coarseFirst_);
+  // Adds the block of aggregates (ra, ca) where it lies in the lower triangle (the
+  // factorisation reads no other part of the symmetric matrix).
+  const auto addBlock = [&coarse](std::int32_t ra, std::int32_t ca, const Mat66& m) {
+    if (ca > ra) return;
+    for (int r = 0; r < 6; ++r) {
+      double* a = &coarse.at(6 * static_cast<std::size_t>(ra) + static_cast<std::size_t>(r), 6 * static_cast<std::size_t>(ca));
+      const int cols = ca == ra ? r + 1 : 6;
+      for (int c = 0; c < cols; ++c) a[c] += m(r, c);
+    }
+  };
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
     if (fixed_[s]) continue;
     Mat3 m = b.nodes_.mass[i] * Mat3::Identity();
     if (groundCoef_[s] != 0.0) m += groundCoef_[s] * groundNormal_ * groundNormal_.transpose();
-    const Eigen::Index o = 6 * aggregate_[s];
-    coarse.block<6, 6>(o, o) += coarseZ_[s].transpose() * m * coarseZ_[s];
+    const Mat66 zmz = coarseZ_[s].transpose() * m * coarseZ_[s];
+    addBlock(aggregate_[s], aggregate_[s], zmz);
   }
-  const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
   for (std::int32_t k : extLoose_) {  // the others are in the assembled blocks
     const auto r = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].row);
     const auto c = static_cast<std::size_t>(ext[static_cast<std::size_t>(k)].col);
-    coarse.block<6, 6>(6 * aggregate_[r], 6 * aggregate_[c]) +=
-        coarseZ_[r].transpose() * extJ_[static_cast<std::size_t>(k)] * coarseZ_[c];
+    const Mat66 zjz = coarseZ_[r].transpose() * extJ_[static_cast<std::size_t>(k)] * coarseZ_[c];
+    addBlock(aggregate_[r], aggregate_[c], zjz);
   }
   for (const ExternalRigidLink& link : b.externalRigid_) {  // - (Z^T U) S^-1 (Z^T U)^T
     // Z^T U per aggregate the link touches (a handful), in order of first appearance.
@@ -193,7 +227,10 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     }
     for (const auto& [ra, zr] : linkAgg_) {
       const Mat66 zs = zr * link.sInverse;
-      for (const auto& [ca, zc] : linkAgg_) coarse.block<6, 6>(6 * ra, 6 * ca).noalias() -= zs * zc.transpose();
+      for (const auto& [ca, zc] : linkAgg_) {
+        const Mat66 minus = -(zs * zc.transpose());
+        addBlock(ra, ca, minus);
+      }
     }
   }
   // The assembled blocks (elements and the external springs among them): for node i's row,
@@ -205,8 +242,6 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   // order, so every entry receives the same additions in the same order whatever the thread
   // count (bit-identical).
   const int parts = runParallel(threads_, b.rest_.tets.size()) ? threads_ : 1;
-  const std::int32_t* rowBegin = pattern_.rowBegin.data();
-  const std::int32_t* col = pattern_.col.data();
   const double* values = blockValues_.data();
   const auto rowsOf = [&](std::size_t part) {
     const auto P = static_cast<std::size_t>(parts);
@@ -222,9 +257,16 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
       const auto flush = [&]() {
         const bool ri = aggRotations_[static_cast<std::size_t>(gi)] != 0;
         for (int q = 0; q < used; ++q) {
-          auto blk = coarse.block<6, 6>(6 * gi, 6 * rowAgg[q]);
-          blk.topRows<3>() += w[q];
-          if (ri) blk.bottomRows<3>().noalias() += coarseZ_[si].rightCols<3>().transpose() * w[q];
+          const std::int32_t gq = rowAgg[q];
+          if (gq > gi) continue;  // the upper triangle (see addBlock)
+          Mat36 rot;
+          if (ri) rot.noalias() = coarseZ_[si].rightCols<3>().transpose() * w[q];
+          for (int r = 0; r < 6; ++r) {
+            if (r >= 3 && !ri) break;
+            double* a = &coarse.at(6 * static_cast<std::size_t>(gi) + static_cast<std::size_t>(r), 6 * static_cast<std::size_t>(gq));
+            const int cols = gq == gi ? r + 1 : 6;
+            for (int c = 0; c < cols; ++c) a[c] += r < 3 ? w[q](r, c) : rot(r - 3, c);
+          }
         }
         used = 0;
       };
@@ -258,10 +300,18 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   // Motions that are not in the space (constrained or collinear aggregates) have zero rows
   // and columns: an identity diagonal entry keeps the factorisation definite, and their
   // columns of Z are zero, so they add nothing to the preconditioner.
-  for (Eigen::Index j = 0; j < coarse.rows(); ++j)
-    if (coarse(j, j) == 0.0) coarse(j, j) = 1.0;
+  for (std::size_t j = 0; j < static_cast<std::size_t>(coarseDim_); ++j)
+    if (coarse.at(j, j) == 0.0) coarse.at(j, j) = 1.0;
   // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
-  coarseActive_ = coarseChol_.compute(coarse);
+  coarseActive_ = coarse.factor();
+}
+
+Eigen::MatrixXd ImplicitSolver::coarseMatrix() const {
+  Eigen::MatrixXd a(coarseDim_, coarseDim_);
+  for (Eigen::Index r = 0; r < coarseDim_; ++r)
+    for (Eigen::Index c = 0; c < coarseDim_; ++c)
+      a(r, c) = coarseChol_.entry(static_cast<std::size_t>(r), static_cast<std::size_t>(c));
+  return a;
 }
 
 void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {

@@ -94,7 +94,7 @@ class ImplicitSolver {
   void coarseColumn(Eigen::Index j, double* out) const;
   /// The assembled Galerkin matrix Z^T A Z of the last prepare(), kg (inactive motions carry
   /// an identity diagonal entry).
-  Eigen::Map<const Eigen::MatrixXd> coarseMatrix() const { return {coarseStore_.data(), coarseDim_, coarseDim_}; }
+  Eigen::MatrixXd coarseMatrix() const;
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
@@ -173,13 +173,13 @@ class ImplicitSolver {
   std::vector<int> aggFree_;
   std::vector<double> aggScale_;
   std::vector<std::uint8_t> aggRotations_;
-  // The Galerkin matrix (coarseDim_ x coarseDim_, column-major), in a buffer that grows only
-  // by half again (grow.h): a dense matrix of a few MB, reallocated at every fracture pass
-  // that changes the aggregates, would fault in afresh each time.
-  std::vector<double> coarseStore_;
-  Eigen::Index coarseDim_ = 0;
-  Eigen::Map<Eigen::MatrixXd> coarseA() { return {coarseStore_.data(), coarseDim_, coarseDim_}; }
-  SkylineCholesky coarseChol_;  // of coarseA()
+  Eigen::Index coarseDim_ = 0;  // 6 per aggregate
+  // The Galerkin matrix is assembled in the factorisation's own rows (its lower triangle, each
+  // aggregate's rows from the lowest aggregate it couples with: aggLow_), not in a dense
+  // matrix of a few MB that every prepare() would clear and scan.
+  std::vector<std::int32_t> aggLow_;
+  std::vector<std::size_t> coarseFirst_;  // per coarse row: 6 aggLow_ of its aggregate
+  SkylineCholesky coarseChol_;
   mutable Eigen::VectorXd coarseY_;
   bool coarseActive_ = false;
   // Whether prepare() makes the coarse space: set (for good) by the first solve that has not

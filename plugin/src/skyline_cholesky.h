@@ -44,28 +44,68 @@ class SkylineCholesky {
   /// false if a pivot is not positive (not positive definite) or not finite.
   bool compute(const Eigen::Ref<const Eigen::MatrixXd>& a) {
     const Eigen::Index n = a.rows();
-    n_ = static_cast<std::size_t>(n);
-    first_.resize(n_);
-    offset_.resize(n_ + 1);
-    offset_[0] = 0;
+    std::vector<std::size_t> first(static_cast<std::size_t>(n));
     for (Eigen::Index r = 0; r < n; ++r) {
       Eigen::Index f = 0;
       while (f < r && a(r, f) == 0.0) ++f;
-      first_[static_cast<std::size_t>(r)] = static_cast<std::size_t>(f);
-      offset_[static_cast<std::size_t>(r) + 1] = offset_[static_cast<std::size_t>(r)] + static_cast<std::size_t>(r - f + 1);
+      first[static_cast<std::size_t>(r)] = static_cast<std::size_t>(f);
+    }
+    shape(first);
+    for (std::size_t r = 0; r < n_; ++r)
+      for (std::size_t c = first[r]; c <= r; ++c)
+        at(r, c) = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c));
+    return factor();
+  }
+
+  /// Assembly in place of a dense matrix: row r of the matrix to factorise may hold columns
+  /// structFirst[r]..r of its lower triangle (dim = structFirst.size(); structFirst[r] <= r).
+  /// Every entry is set to zero, to be added into through at().
+  void shape(const std::vector<std::size_t>& structFirst) {
+    n_ = structFirst.size();
+    structFirst_ = structFirst;
+    structOffset_.resize(n_ + 1);
+    structOffset_[0] = 0;
+    for (std::size_t r = 0; r < n_; ++r) structOffset_[r + 1] = structOffset_[r] + (r - structFirst_[r] + 1);
+    a_.assign(structOffset_[n_], 0.0);  // grows only when the structure does
+  }
+
+  /// Entry (r, c) of the matrix being assembled, structFirst[r] <= c <= r.
+  double& at(std::size_t r, std::size_t c) { return a_[structOffset_[r] + (c - structFirst_[r])]; }
+  /// The same, read-only; zero outside the structure's lower triangle (c > r: entry (c, r)).
+  double entry(std::size_t r, std::size_t c) const {
+    if (c > r) std::swap(r, c);
+    return c < structFirst_[r] ? 0.0 : a_[structOffset_[r] + (c - structFirst_[r])];
+  }
+
+  /// Factorises the matrix assembled since shape(). Each row's envelope starts at its first
+  /// nonzero entry (not at its structure's first column), as compute() of the dense matrix: the
+  /// same input gives the same bits either way. Returns false as compute() does.
+  bool factor() {
+    first_.resize(n_);
+    offset_.resize(n_ + 1);
+    offset_[0] = 0;
+    for (std::size_t r = 0; r < n_; ++r) {
+      std::size_t f = structFirst_[r];
+      while (f < r && at(r, f) == 0.0) ++f;
+      first_[r] = f;
+      offset_[r + 1] = offset_[r] + (r - f + 1);
     }
     l_.resize(offset_[n_]);  // grows only when the envelope does (reused between factorisations)
+    for (std::size_t r = 0; r < n_; ++r) {
+      const double* ar = &at(r, first_[r]);
+      std::copy(ar, ar + (r - first_[r] + 1), row(r));
+    }
+    // In place over the copy: lr[c - fr] holds A(r, c) until L(r, c) overwrites it.
     for (std::size_t r = 0; r < n_; ++r) {
       const std::size_t fr = first_[r];
       double* lr = row(r);  // lr[k - fr] = L(r, k)
       for (std::size_t c = fr; c < r; ++c) {
         const std::size_t fc = first_[c], k0 = std::max(fr, fc);
         const double* lc = row(c);
-        const double s = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(c)) -
-                         envelopeDot(lr + (k0 - fr), lc + (k0 - fc), c - k0);
+        const double s = lr[c - fr] - envelopeDot(lr + (k0 - fr), lc + (k0 - fc), c - k0);
         lr[c - fr] = s / lc[c - fc];
       }
-      const double d = a(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(r)) - envelopeDot(lr, lr, r - fr);
+      const double d = lr[r - fr] - envelopeDot(lr, lr, r - fr);
       if (!(d > 0.0) || !std::isfinite(d)) return ok_ = false;
       lr[r - fr] = std::sqrt(d);
     }
@@ -100,6 +140,8 @@ class SkylineCholesky {
   const double* row(std::size_t r) const { return l_.data() + offset_[r]; }
 
   std::size_t n_ = 0;
+  std::vector<std::size_t> structFirst_, structOffset_;  // the assembly's rows (shape())
+  std::vector<double> a_;            // the matrix assembled, row r from structFirst_[r] to r
   std::vector<std::size_t> first_;   // per row: first column of its envelope
   std::vector<std::size_t> offset_;  // per row: start of its run in l_ (n + 1)
   std::vector<double> l_;            // the rows of L, each from first_[r] to r
