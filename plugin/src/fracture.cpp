@@ -284,7 +284,10 @@ void FemBody::finishChange() {
       change_.changedElements.end());
   // Stability rows depend on the elements around a node and the masses of their corners:
   // recompute them for every node sharing an element with a touched node.
-  std::vector<std::int32_t> rows;
+  // (This list and the seeds below hold every repeat until sorted: after a big pass, hundreds
+  // of thousands of entries, so they are kept between calls.)
+  std::vector<std::int32_t>& rows = finishRows_;
+  rows.clear();
   for (const auto* list : {&change_.newNodes, &change_.changedNodes})
     for (std::int32_t v : *list)
       for (std::int32_t e : incident_[v])
@@ -296,7 +299,8 @@ void FemBody::finishChange() {
   // Seeds: the changed and new elements, and the elements still around every node that lost
   // some (an element that took copies of all its corners has left the others no element in
   // common with it: they are reached through the nodes it left).
-  std::vector<std::int32_t> seeds = change_.changedElements;
+  std::vector<std::int32_t>& seeds = finishSeeds_;
+  seeds.assign(change_.changedElements.begin(), change_.changedElements.end());
   seeds.insert(seeds.end(), change_.newElements.begin(), change_.newElements.end());
   for (std::int32_t v : change_.changedNodes) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
   relabelPieces(seeds);
@@ -317,8 +321,10 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   // a crack, not the size of the body.
   const std::size_t ne = rest_.tets.size();
   if (bfsLabel_.size() < ne) bfsLabel_.resize(ne, -1);
-  // Seeds: every element around a touched node.
-  std::vector<std::int32_t> seeds;
+  // Seeds: every element around a touched node (with repeats until sorted: after a big pass,
+  // hundreds of thousands of entries, so the list is kept between calls).
+  std::vector<std::int32_t>& seeds = bfsSeeds_;
+  seeds.clear();
   for (std::int32_t e : seedElements)
     for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
   if (idMark_.size() < ne) idMark_.resize(ne, 0);

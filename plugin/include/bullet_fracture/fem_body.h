@@ -530,7 +530,8 @@ class FemBody {
   std::vector<std::int32_t> pieceSize_;  // elements per piece
   std::vector<int> bfsLabel_;            // scratch of relabelPieces, -1 between calls
   std::vector<std::vector<std::int32_t>> bfsQueue_;  // scratch of relabelPieces: per search
-  std::vector<std::int32_t> bfsVisited_;             // scratch of relabelPieces
+  std::vector<std::int32_t> bfsVisited_, bfsSeeds_;  // scratch of relabelPieces
+  std::vector<std::int32_t> finishRows_, finishSeeds_;  // scratch of finishChange
   std::vector<std::uint8_t> idMark_;     // scratch of finishChange and relabelPieces, 0 between calls
   int pieceCount_ = 1;
   MeshChange change_;
