@@ -9,6 +9,7 @@ add_library(bullet_fracture STATIC
   src/implicit_solver.cpp
   src/implicit_coarse.cpp
   src/block_sparse.cpp
+  src/skyline_cholesky.cpp
   src/fracture.cpp
   src/remesher.cpp
   src/piece_extract.cpp

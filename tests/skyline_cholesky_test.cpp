@@ -3,6 +3,7 @@
 // more than the envelope, and refuses a matrix that is not positive definite.
 #include "skyline_cholesky.h"
 
+#include <cstring>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -58,6 +59,30 @@ TEST(SkylineCholesky, SolvesBandedRaggedAndFullEnvelopes) {
   expectSolves(envelopeMatrix(ragged, 2), "ragged");
   expectSolves(envelopeMatrix(full, 3), "full");
   expectSolves(envelopeMatrix(late, 4), "late rows");
+}
+
+// The AVX2 loops, where the CPU has them, must give the plain loops' bits: the factor's and
+// the solution's, on envelopes whose runs end at every remainder modulo the vector width.
+TEST(SkylineCholesky, VectorAndPlainLoopsGiveTheSameBits) {
+  const int n = 97;
+  std::vector<int> ragged(n);
+  std::mt19937 rng(17);
+  for (int r = 0; r < n; ++r) ragged[static_cast<std::size_t>(r)] = std::max(0, r - static_cast<int>(rng() % 41));
+  const Eigen::MatrixXd a = envelopeMatrix(ragged, 6);
+  detail::SkylineCholesky vec, plain;
+  plain.usePlainKernels(true);
+  ASSERT_FALSE(plain.vectorKernels());
+  if (!vec.vectorKernels()) GTEST_SKIP() << "this CPU has no AVX2: only the plain loops run";
+  ASSERT_TRUE(vec.compute(a));
+  ASSERT_TRUE(plain.compute(a));
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Eigen::VectorXd x(n);
+  for (Eigen::Index i = 0; i < n; ++i) x[i] = u(rng);
+  Eigen::VectorXd xv = x, xp = x;
+  vec.solveInPlace(xv);
+  plain.solveInPlace(xp);
+  EXPECT_EQ(std::memcmp(xv.data(), xp.data(), sizeof(double) * static_cast<std::size_t>(n)), 0);
+  EXPECT_GT((xv - x).norm(), 0.0);  // a solve happened
 }
 
 TEST(SkylineCholesky, StoresOnlyTheEnvelope) {

@@ -8,8 +8,9 @@
 // solves of every CG iteration do that much less work than the dense ones.
 //
 // Row-oriented (Jennings' envelope method): L(r, c) = (A(r, c) - L(r, k) . L(c, k)) / L(c, c)
-// over the columns k both rows hold, a dot product of two contiguous runs (envelopeDot).
-// Serial and in a fixed order: the same input gives the same bits.
+// over the columns k both rows hold, a dot product of two contiguous runs
+// (skyline_kernels.inc, with an AVX2 version of the same bits). Serial and in a fixed order:
+// the same input gives the same bits.
 
 #include <algorithm>
 #include <cmath>
@@ -19,24 +20,6 @@
 #include <Eigen/Core>
 
 namespace bf::detail {
-
-// sum_k a[k] b[k] over k < n in four interleaved partial sums, added pairwise at the end: one
-// sum is a chain of dependent additions (no reassociation without -ffast-math). Measured on an
-// envelope like the shattered slab's (dimension 510, bandwidth 75): the factorisation 610 ->
-// 490 us; the forward solve unchanged (20 us). A fixed order, so the same inputs give the same
-// bits.
-inline double envelopeDot(const double* a, const double* b, std::size_t n) {
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  std::size_t k = 0;
-  for (; k + 4 <= n; k += 4) {
-    s0 += a[k] * b[k];
-    s1 += a[k + 1] * b[k + 1];
-    s2 += a[k + 2] * b[k + 2];
-    s3 += a[k + 3] * b[k + 3];
-  }
-  for (; k < n; ++k) s0 += a[k] * b[k];
-  return (s0 + s1) + (s2 + s3);
-}
 
 class SkylineCholesky {
  public:
@@ -95,49 +78,27 @@ class SkylineCholesky {
       const double* ar = &at(r, first_[r]);
       std::copy(ar, ar + (r - first_[r] + 1), row(r));
     }
-    // In place over the copy: lr[c - fr] holds A(r, c) until L(r, c) overwrites it.
-    for (std::size_t r = 0; r < n_; ++r) {
-      const std::size_t fr = first_[r];
-      double* lr = row(r);  // lr[k - fr] = L(r, k)
-      for (std::size_t c = fr; c < r; ++c) {
-        const std::size_t fc = first_[c], k0 = std::max(fr, fc);
-        const double* lc = row(c);
-        const double s = lr[c - fr] - envelopeDot(lr + (k0 - fr), lc + (k0 - fc), c - k0);
-        lr[c - fr] = s / lc[c - fc];
-      }
-      const double d = lr[r - fr] - envelopeDot(lr, lr, r - fr);
-      if (!(d > 0.0) || !std::isfinite(d)) return ok_ = false;
-      lr[r - fr] = std::sqrt(d);
-    }
-    return ok_ = true;
+    // In place over the copy: row r holds A(r, c) until L(r, c) overwrites it.
+    return ok_ = factorRows();
   }
 
   /// Whether the last compute() succeeded.
   bool ok() const { return ok_; }
 
   /// x = A^-1 x in place (x has dim entries): L y = x, then L^T x = y.
-  void solveInPlace(Eigen::VectorXd& x) const {
-    double* v = x.data();
-    for (std::size_t r = 0; r < n_; ++r) {
-      const std::size_t fr = first_[r];
-      const double* lr = row(r);
-      v[r] = (v[r] - envelopeDot(lr, v + fr, r - fr)) / lr[r - fr];
-    }
-    for (std::size_t r = n_; r-- > 0;) {
-      const std::size_t fr = first_[r];
-      const double* lr = row(r);
-      const double xr = v[r] / lr[r - fr];
-      v[r] = xr;
-      for (std::size_t k = fr; k < r; ++k) v[k] -= lr[k - fr] * xr;
-    }
-  }
+  void solveInPlace(Eigen::VectorXd& x) const;
+
+  /// Uses the plain loops even where the CPU has AVX2 (for the test that both agree).
+  void usePlainKernels(bool plain) { plain_ = plain; }
+  /// Whether factor() and solveInPlace() run the AVX2 loops.
+  bool vectorKernels() const;
 
   /// Entries of L held (the envelope's size; dim (dim + 1) / 2 for a dense matrix).
   std::size_t envelopeSize() const { return offset_.empty() ? 0 : offset_[n_]; }
 
  private:
   double* row(std::size_t r) { return l_.data() + offset_[r]; }
-  const double* row(std::size_t r) const { return l_.data() + offset_[r]; }
+  bool factorRows();  // the loops over l_ (skyline_kernels.inc)
 
   std::size_t n_ = 0;
   std::vector<std::size_t> structFirst_, structOffset_;  // the assembly's rows (shape())
@@ -146,6 +107,7 @@ class SkylineCholesky {
   std::vector<std::size_t> offset_;  // per row: start of its run in l_ (n + 1)
   std::vector<double> l_;            // the rows of L, each from first_[r] to r
   bool ok_ = false;
+  bool plain_ = false;
 };
 
 }  // namespace bf::detail

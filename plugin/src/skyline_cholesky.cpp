@@ -1,0 +1,57 @@
+// The envelope Cholesky's factorisation and solve (skyline_cholesky.h): a plain version and an
+// AVX2 one chosen once from the CPU, the same bits either way (skyline_kernels.inc).
+#include "skyline_cholesky.h"
+
+#include <algorithm>
+#include <cmath>
+
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#define BF_SKYLINE_HAVE_AVX2 1
+#endif
+
+namespace bf::detail {
+
+namespace plain {
+#include "skyline_kernels.inc"
+}  // namespace plain
+
+#ifdef BF_SKYLINE_HAVE_AVX2
+#pragma GCC push_options
+#pragma GCC target("avx2")
+namespace avx2 {
+#define BF_SKYLINE_AVX2 1
+#include "skyline_kernels.inc"
+#undef BF_SKYLINE_AVX2
+}  // namespace avx2
+#pragma GCC pop_options
+#endif
+
+namespace {
+bool cpuHasAvx2() {
+#ifdef BF_SKYLINE_HAVE_AVX2
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
+#else
+  return false;
+#endif
+}
+}  // namespace
+
+bool SkylineCholesky::vectorKernels() const { return !plain_ && cpuHasAvx2(); }
+
+bool SkylineCholesky::factorRows() {
+#ifdef BF_SKYLINE_HAVE_AVX2
+  if (!plain_ && cpuHasAvx2()) return avx2::factorRows(l_.data(), first_.data(), offset_.data(), n_);
+#endif
+  return plain::factorRows(l_.data(), first_.data(), offset_.data(), n_);
+}
+
+void SkylineCholesky::solveInPlace(Eigen::VectorXd& x) const {
+#ifdef BF_SKYLINE_HAVE_AVX2
+  if (!plain_ && cpuHasAvx2()) return avx2::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
+#endif
+  plain::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
+}
+
+}  // namespace bf::detail
