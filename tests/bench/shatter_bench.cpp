@@ -6,7 +6,8 @@
 // Bullet sphere, with a toughness low enough that it shatters. The scene is built and stepped up
 // to the first contact untimed (one Bullet substep of 1/240 s at a time); then 15 frames of
 // stepSimulation(1/60, 10, 1/240) (0.25 s after impact) are timed, wall clock, and the time per
-// frame is reported (UseManualTime). Counters: pieces and rigid shards at the end, FEM substeps
+// frame is reported (UseManualTime): the time inside stepSimulation, not the progress line's
+// energy sums over the slab. Counters: pieces and rigid shards at the end, FEM substeps
 // per frame; each frame's time is also printed on stderr as it ends, because an explicit
 // frame takes tens of seconds (its substep is set by the slivers fracture makes).
 // `--benchmark_filter=frames:1` times the impact frame only.
@@ -92,19 +93,21 @@ void BM_ShatterFrame(benchmark::State& state) {
       scene.world.stepSimulation(sub, 1, sub);
     const std::int64_t subBefore = system.femWorld().substepCount();
     const long faultsBefore = minorFaults();
-    const auto t0 = std::chrono::steady_clock::now();
+    double stepSeconds = 0.0;  // in stepSimulation only, not in the progress line's sums
     for (int f = 0; f < kFrames; ++f) {
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
       const bf::ImplicitStats is0 = slab.fem().implicitStats();
       const long faults0 = minorFaults();
       scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / ticks));
+      const double frameSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
+      stepSeconds += frameSeconds;
       // Progress on stderr: a frame can take seconds.
       const bf::ImplicitStats& is = slab.fem().implicitStats();
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "
                    "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J, elastic %.3g J, page faults %ld\n",
-                   f + 1, 1e3 * std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count(),
+                   f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
                    system.rigidShardCount(), static_cast<double>(ball->getCenterOfMassPosition().y()),
                    static_cast<double>(ball->getLinearVelocity().y()),
@@ -115,8 +118,7 @@ void BM_ShatterFrame(benchmark::State& state) {
                    is.cgUnconverged - is0.cgUnconverged, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
                    slab.fem().elasticEnergy(), minorFaults() - faults0);
     }
-    const auto t1 = std::chrono::steady_clock::now();
-    state.SetIterationTime(std::chrono::duration<double>(t1 - t0).count() / kFrames);
+    state.SetIterationTime(stepSeconds / kFrames);
     femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;
     faults = static_cast<double>(minorFaults() - faultsBefore) / kFrames;
     pieces = slab.fem().pieceCount();
