@@ -109,7 +109,9 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   // Fd = Fe the two parts share one set of outer products.
   const double h2mu = 2.0 * h2 * mat.mu, h2lambda = 2.0 * h2 * mat.lambda;
   const double hpsi = damped ? 2.0 * h * mat.psi : 0.0, hphi = damped ? 2.0 * h * mat.phi : 0.0;
-  auto element = [&](std::size_t e, Mat3* blk) {
+  // put(row corner, column corner, k, transposed, column node) takes each block: into a block
+  // array (the owner split) or straight into the matrix (one thread).
+  auto element = [&](std::size_t e, auto&& put) {
     const Tet& t = b.rest_.tets[e];
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
@@ -169,14 +171,17 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
           for (int r = 0; r < 3; ++r)
             for (int q = 0; q < 3; ++q) k[r][q] += bb * fdT[r][q] + dPsi * gd[a][r] * gd[c][q] + dPhi * gd[c][r] * gd[a][q];
         // Block (row c, column a) is k, block (a, c) its transpose; zero in a constrained column.
-        const auto store = [&](Mat3& dst, std::int32_t column, bool transposed) {
-          double* m = dst.data();  // column-major
-          for (int r = 0; r < 3; ++r)
-            for (int q = 0; q < 3; ++q) m[transposed ? 3 * r + q : 3 * q + r] = fixed[column] ? 0.0 : k[r][q];
-        };
-        store(blk[4 * c + a], t[a], false);
-        if (a != c) store(blk[4 * a + c], t[c], true);
+        put(c, a, k, false, t[a]);
+        if (a != c) put(a, c, k, true, t[c]);
       }
+  };
+  // Element e's blocks into blk[4 row + column] (column-major 3x3 each).
+  const auto intoBlocks = [&](std::size_t e, Mat3* blk) {
+    element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+      double* m = blk[4 * row + column].data();
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) m[transposed ? 3 * r + q : 3 * q + r] = fixed[node] ? 0.0 : k[r][q];
+    });
   };
   double* values = blockValues_.data();
   const std::int32_t* slot = pattern_.elementSlot.data();
@@ -191,12 +196,15 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   };
   const OwnerPlan* plan = ownerPlan(b, threads_);
   if (plan == nullptr) {
+    // Each block of element e is added straight into its slot: every slot takes one addition
+    // per element, in element order, as through a block array.
     std::fill(blockValues_.begin(), blockValues_.end(), 0.0);
-    for (std::size_t e = 0; e < ne; ++e) {
-      Mat3 blk[16];
-      element(e, blk);
-      for (int a = 0; a < 4; ++a) addRow(e, a, blk[4 * a].data());
-    }
+    for (std::size_t e = 0; e < ne; ++e)
+      element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+        double* m = values + 9 * static_cast<std::size_t>(slot[16 * e + 4 * static_cast<std::size_t>(row) + static_cast<std::size_t>(column)]);
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q) m[transposed ? 3 * r + q : 3 * q + r] += fixed[node] ? 0.0 : k[r][q];
+      });
   } else {
     // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
     // rows there, and defers the rows of nodes an earlier thread owns; after one barrier the
@@ -211,7 +219,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
       for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
         Mat3 blk[16];
-        element(e, blk);
+        intoBlocks(e, blk);
         const unsigned mask = plan->deferMask[e];
         for (int a = 0; a < 4; ++a) {
           if (!(mask & (1u << a))) {
