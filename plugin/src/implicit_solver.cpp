@@ -646,7 +646,6 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
   in.guardSingularValue = ctx.guardSingularValue;
   in.bound = b.fractureActive_ ? b.elementBound_.data() : nullptr;
   in.corotational = b.material_.model == ElementModel::Corotational;
-  Eigen::Map<Points>(f, 3, b.nodes_.positions.cols()).setZero();
   ForceLoopThreads th;
   th.threads = ctx.threads;
   th.incident = &b.incident_;
@@ -664,6 +663,7 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
     in.gradNorm = b.rest_.gradNorm.data();
   }
   b.nodeBoundFresh_ = sumBounds;
+  if (split == nullptr) Eigen::Map<Points>(f, 3, b.nodes_.positions.cols()).setZero();  // the split zeroes its own
   if (split != nullptr) {
     // The owner split of the explicit force loop (force_loop.h), nothing per node after it.
     reserveScratch(b.deferredScratch_, 16 * in.count);

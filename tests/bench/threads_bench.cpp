@@ -30,12 +30,16 @@ void threadsStep(benchmark::State& state, bf::IntegratorType type) {
   bf::FemBody& body = world.addBody(bf::makeBoxMesh(bf::Vec3(1, 1, 1), {cells, cells, cells}), def);
   const double h = type == bf::IntegratorType::Implicit ? 1e-3 : world.substep();
   world.step(h);  // buffers sized
+  const long cg0 = body.implicitStats().cgIterations;
   for (auto _ : state) {
     world.step(h);
     benchmark::ClobberMemory();
   }
   state.SetItemsProcessed(state.iterations() * body.elementCount());
   state.counters["tets"] = body.elementCount();
+  if (type == bf::IntegratorType::Implicit)
+    state.counters["cg_per_step"] =
+        static_cast<double>(body.implicitStats().cgIterations - cg0) / static_cast<double>(state.iterations());
 }
 
 void BM_ThreadsExplicitStep(benchmark::State& state) { threadsStep(state, bf::IntegratorType::Explicit); }
