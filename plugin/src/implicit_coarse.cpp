@@ -327,44 +327,48 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
   const Eigen::Index n = b.nodes_.positions.cols();
   const auto N = static_cast<std::size_t>(n);
   const int parts = rowParts(b);
+  // Block Jacobi, z_i = D_i^-1 r_i.
+  const auto jacobi = [&](std::size_t i, double* zi) {
+    const double* d = diagInv_[i].data();
+    const double* ri = in + 3 * i;
+    zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
+    zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
+    zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+  };
+  if (!coarseActive_) {
+    rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) jacobi(i, out + 3 * i);
+    });
+    return;
+  }
+  // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
+  // Z_i y = y_t + y_r x d_i, written out. The Jacobi term and the coarse correction are added
+  // in one pass over the nodes, z_i = D_i^-1 r_i + Z_i y.
+  coarseY_.setZero();
+  double* y = coarseY_.data();
+  for (std::size_t i = 0; i < N; ++i) {
+    if (fixed_[i]) continue;
+    const double* ri = in + 3 * i;
+    const Vec3& d = coarseD_[i];
+    double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+    yg[0] += ri[0], yg[1] += ri[1], yg[2] += ri[2];
+    yg[3] += d[1] * ri[2] - d[2] * ri[1];
+    yg[4] += d[2] * ri[0] - d[0] * ri[2];
+    yg[5] += d[0] * ri[1] - d[1] * ri[0];
+  }
+  coarseChol_.solveInPlace(coarseY_);
   rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
     for (std::size_t i = i0; i < i1; ++i) {
-      const double* d = diagInv_[i].data();
-      const double* ri = in + 3 * i;
       double* zi = out + 3 * i;
-      zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
-      zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
-      zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+      jacobi(i, zi);
+      if (fixed_[i]) continue;
+      const Vec3& d = coarseD_[i];
+      const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
+      zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
+      zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
+      zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
     }
   });
-  if (coarseActive_) {
-    // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
-    // Z_i y = y_t + y_r x d_i, written out.
-    coarseY_.setZero();
-    double* y = coarseY_.data();
-    for (std::size_t i = 0; i < N; ++i) {
-      if (fixed_[i]) continue;
-      const double* ri = in + 3 * i;
-      const Vec3& d = coarseD_[i];
-      double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
-      yg[0] += ri[0], yg[1] += ri[1], yg[2] += ri[2];
-      yg[3] += d[1] * ri[2] - d[2] * ri[1];
-      yg[4] += d[2] * ri[0] - d[0] * ri[2];
-      yg[5] += d[0] * ri[1] - d[1] * ri[0];
-    }
-    coarseChol_.solveInPlace(coarseY_);
-    rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
-      for (std::size_t i = i0; i < i1; ++i) {
-        if (fixed_[i]) continue;
-        const Vec3& d = coarseD_[i];
-        const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
-        double* zi = out + 3 * i;
-        zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
-        zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
-        zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
-      }
-    });
-  }
 }
 
 }  // namespace bf::detail
