@@ -442,6 +442,9 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       });
       if (anyProbes) {
         if (faceGeometry_.size() < surface.size()) {
+          // Half again of room: a fracture pass grows the surface a little at a time, and
+          // half a megabyte reallocated each time faults in afresh.
+          if (surface.size() > faceGeometry_.capacity()) faceGeometry_.reserve(surface.size() + surface.size() / 2);
           faceGeometry_.resize(surface.size());
           faceStamp_.resize(surface.size(), 0);
         }

@@ -10,6 +10,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "grow.h"
 #include "implicit_solver.h"
 #include "parallel.h"
 #include "union_find.h"
@@ -95,8 +96,8 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   aggMoment_.resize(g);
   aggFree_.resize(g);
   aggRotations_.resize(g);
-  coarseZ_.resize(static_cast<std::size_t>(n));
-  coarseD_.resize(static_cast<std::size_t>(n));
+  growResize(coarseZ_, static_cast<std::size_t>(n));
+  growResize(coarseD_, static_cast<std::size_t>(n));
   coarseDim_ = 6 * aggregates_;
   coarseY_.resize(6 * aggregates_);
 }
