@@ -191,15 +191,18 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   for (std::size_t j = 0; j < coarseFirst_.size(); ++j) coarseFirst_[j] = 6 * static_cast<std::size_t>(aggLow_[j / 6]);
   SkylineCholesky& coarse = coarseChol_;
   coarse.shape(coarseFirst_);
-  // Adds the block of aggregates (ra, ca) where it lies in the lower triangle (the
-  // factorisation reads no other part of the symmetric matrix).
-  const auto addBlock = [&coarse](std::int32_t ra, std::int32_t ca, const Mat66& m) {
+  // Adds entry(r, c) for r < rows, c < 6 into the block of aggregates (ra, ca), where it lies
+  // in the lower triangle (the factorisation reads no other part of the symmetric matrix).
+  const auto addLower = [&coarse](std::int32_t ra, std::int32_t ca, int rows, auto&& entry) {
     if (ca > ra) return;
-    for (int r = 0; r < 6; ++r) {
+    for (int r = 0; r < rows; ++r) {
       double* a = &coarse.at(6 * static_cast<std::size_t>(ra) + static_cast<std::size_t>(r), 6 * static_cast<std::size_t>(ca));
       const int cols = ca == ra ? r + 1 : 6;
-      for (int c = 0; c < cols; ++c) a[c] += m(r, c);
+      for (int c = 0; c < cols; ++c) a[c] += entry(r, c);
     }
+  };
+  const auto addBlock = [&addLower](std::int32_t ra, std::int32_t ca, const Mat66& m) {
+    addLower(ra, ca, 6, [&m](int r, int c) { return m(r, c); });
   };
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
@@ -259,15 +262,11 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
         const bool ri = aggRotations_[static_cast<std::size_t>(gi)] != 0;
         for (int q = 0; q < used; ++q) {
           const std::int32_t gq = rowAgg[q];
-          if (gq > gi) continue;  // the upper triangle (see addBlock)
-          Mat36 rot;
+          if (gq > gi) continue;  // the upper triangle (see addLower)
+          Mat36 rot;  // the rotation rows, R_i^T W_g
           if (ri) rot.noalias() = coarseZ_[si].rightCols<3>().transpose() * w[q];
-          for (int r = 0; r < 6; ++r) {
-            if (r >= 3 && !ri) break;
-            double* a = &coarse.at(6 * static_cast<std::size_t>(gi) + static_cast<std::size_t>(r), 6 * static_cast<std::size_t>(gq));
-            const int cols = gq == gi ? r + 1 : 6;
-            for (int c = 0; c < cols; ++c) a[c] += r < 3 ? w[q](r, c) : rot(r - 3, c);
-          }
+          const Mat36& wq = w[q];
+          addLower(gi, gq, ri ? 6 : 3, [&](int r, int c) { return r < 3 ? wq(r, c) : rot(r - 3, c); });
         }
         used = 0;
       };

@@ -663,7 +663,6 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
     in.gradNorm = b.rest_.gradNorm.data();
   }
   b.nodeBoundFresh_ = sumBounds;
-  if (split == nullptr) Eigen::Map<Points>(f, 3, b.nodes_.positions.cols()).setZero();  // the split zeroes its own
   if (split != nullptr) {
     // The owner split of the explicit force loop (force_loop.h), nothing per node after it.
     reserveScratch(b.deferredScratch_, 16 * in.count);
@@ -680,6 +679,7 @@ void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double*
     ++b.forceEvaluations_;
     return;
   }
+  Eigen::Map<Points>(f, 3, b.nodes_.positions.cols()).setZero();  // (the owner split zeroes its own)
   if (b.fractureActive_)
     b.guarded_ = b.damped_ ? accumulateForces<true, true>(in, f, th)
                            : accumulateForces<false, true>(in, f, th);

@@ -93,7 +93,8 @@ class ImplicitSolver {
   /// Column j of the coarse basis Z (3 x nNodes column-major into out, m/s per unit).
   void coarseColumn(Eigen::Index j, double* out) const;
   /// The assembled Galerkin matrix Z^T A Z of the last prepare(), kg (inactive motions carry
-  /// an identity diagonal entry).
+  /// an identity diagonal entry): dense (coarseDimension() square), its upper triangle the
+  /// mirror of the lower one that is assembled and factorised. For tests.
   Eigen::MatrixXd coarseMatrix() const;
 
  private:
