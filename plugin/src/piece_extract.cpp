@@ -228,16 +228,17 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
     for (std::size_t e = 0; e < ne; ++e)
       if (out.elementMap[e] >= 0) lastOf[static_cast<std::size_t>(pieceOf_[e])] = out.elementMap[e];
     const std::vector<std::int32_t> label = numberByLastElement(lastOf);
-    std::vector<std::int32_t> pieceOf(ke);
     pieceCount_ = static_cast<int>(std::count_if(lastOf.begin(), lastOf.end(), [](std::int32_t l) { return l >= 0; }));
     pieceSize_.assign(static_cast<std::size_t>(pieceCount_), 0);
+    // In place, as compactVector(): element e moves to elementMap[e] <= e, read before written.
     for (std::size_t e = 0; e < ne; ++e) {
       const std::int32_t to = out.elementMap[e];
       if (to < 0) continue;
-      pieceOf[static_cast<std::size_t>(to)] = label[static_cast<std::size_t>(pieceOf_[e])];
-      ++pieceSize_[static_cast<std::size_t>(pieceOf[static_cast<std::size_t>(to)])];
+      const std::int32_t piece = label[static_cast<std::size_t>(pieceOf_[e])];
+      pieceOf_[static_cast<std::size_t>(to)] = piece;
+      ++pieceSize_[static_cast<std::size_t>(piece)];
     }
-    pieceOf_ = std::move(pieceOf);
+    pieceOf_.resize(ke);
   }
   refreshStabilityBound();
   ++topologyRevision_;

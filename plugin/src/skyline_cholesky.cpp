@@ -42,14 +42,14 @@ bool SkylineCholesky::vectorKernels() const { return !plain_ && cpuHasAvx2(); }
 
 bool SkylineCholesky::factorRows() {
 #ifdef BF_SKYLINE_HAVE_AVX2
-  if (!plain_ && cpuHasAvx2()) return avx2::factorRows(l_.data(), first_.data(), offset_.data(), n_);
+  if (vectorKernels()) return avx2::factorRows(l_.data(), first_.data(), offset_.data(), n_);
 #endif
   return plain::factorRows(l_.data(), first_.data(), offset_.data(), n_);
 }
 
 void SkylineCholesky::solveInPlace(Eigen::VectorXd& x) const {
 #ifdef BF_SKYLINE_HAVE_AVX2
-  if (!plain_ && cpuHasAvx2()) return avx2::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
+  if (vectorKernels()) return avx2::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
 #endif
   plain::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
 }
