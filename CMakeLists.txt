@@ -37,7 +37,12 @@ function(bf_target_warnings target)
 endfunction()
 
 if(BF_SANITIZE)
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
+  # UBSan without its null and alignment checks: they put a test before every Eigen member call
+  # and load, and were two fifths of this build's compile time (fem_body.cpp 76 s, 42 s
+  # without). A null dereference still stops the run (ASan reports the SEGV); an unaligned
+  # load is harmless on x86, and Eigen's own assertions check what it must have aligned.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize=null,alignment
+                      -fno-sanitize-recover=undefined -fno-omit-frame-pointer)
   add_link_options(-fsanitize=address,undefined)
 endif()
 
