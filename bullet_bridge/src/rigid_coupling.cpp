@@ -329,7 +329,13 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     if (fem.nodeCount() == 0) continue;
     const bf::Points& x = fem.nodes().positions;
     const bf::Points& v = fem.nodes().velocities;
-    const double nodeSpeed = v.colwise().norm().maxCoeff();
+    // Each node's speed, once per body: every rigid body's culls below read it.
+    speed_.resize(static_cast<std::size_t>(v.cols()));
+    double nodeSpeed = 0.0;
+    for (Eigen::Index i = 0; i < v.cols(); ++i) {
+      speed_[static_cast<std::size_t>(i)] = v.col(i).norm();
+      nodeSpeed = std::max(nodeSpeed, speed_[static_cast<std::size_t>(i)]);
+    }
     const double reach = nodeSpeed * dt + margin + fall;
     const Vec3 lo = x.rowwise().minCoeff().transpose().array() - reach;
     const Vec3 hi = x.rowwise().maxCoeff().transpose().array() + reach;
@@ -380,6 +386,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         const_cast<btRigidBody*>(rb)->activate();  // the FEM moves against it: wake it up
       const int pi = proxyFor(object, dt);
       const Proxy& q = proxies_[static_cast<std::size_t>(pi)];
+      const double qSpeed = q.v.norm(), qSpin = q.w.norm();  // (the loops below change proxies_)
       const bool hasMesh = std::any_of(q.prims.begin(), q.prims.end(), [](const Primitive& pr) {
         return pr.kind == Primitive::Kind::TriangleMesh;
       });
@@ -394,7 +401,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       for (std::int32_t node : scratchNodes_) {
         const Vec3 xn = x.col(node);
         // How far node and rigid surface can approach within the substep.
-        const double rel = v.col(node).norm() + q.v.norm() + q.w.norm() * (xn - q.x).norm();
+        const double rel = speed_[static_cast<std::size_t>(node)] + qSpeed + qSpin * (xn - q.x).norm();
         const double nodeReach = rel * dt + margin + fall;
         if (boxed) {
           const Vec3 local = q.r.transpose() * (xn - q.x);
@@ -463,7 +470,8 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
             g.mid = (g.a + b + d) / 3.0;
             g.radius = std::sqrt(std::max((g.a - g.mid).squaredNorm(),
                                           std::max((b - g.mid).squaredNorm(), (d - g.mid).squaredNorm())));
-            g.speed = std::max(v.col(t[0]).norm(), std::max(v.col(t[1]).norm(), v.col(t[2]).norm()));
+            g.speed = std::max(speed_[static_cast<std::size_t>(t[0])],
+                               std::max(speed_[static_cast<std::size_t>(t[1])], speed_[static_cast<std::size_t>(t[2])]));
             g.depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(owner[f])];
           }
           faceMidLocal_[i] = q.r.transpose() * (g.mid - q.x);
@@ -485,7 +493,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         double spinMax = 0.0;
         for (std::size_t pr = 0; pr < np; ++pr) {
           probeWorld_[pr] = centre + toWorld * prim.probes[pr];
-          probeSpin_[pr] = q.w.norm() * (probeWorld_[pr] - q.x).norm();
+          probeSpin_[pr] = qSpin * (probeWorld_[pr] - q.x).norm();
           probeLo = probeLo.cwiseMin(probeWorld_[pr]);
           probeHi = probeHi.cwiseMax(probeWorld_[pr]);
           const Vec3 local = prim.toBody * prim.probes[pr];
@@ -512,7 +520,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
             // plane, and to its bounding sphere) against twice the relative reach.
             const FaceGeometry& g = faceGeometry_[static_cast<std::size_t>(f)];
             const Vec3& midLocal = faceMidLocal_[i];
-            const double base = g.speed + q.v.norm();
+            const double base = g.speed + qSpeed;
             // The whole face first: no probe is nearer its centre than the probes' bounds
             // (the margin covers rounding; the test per probe decides the rest).
             const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;

@@ -217,6 +217,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
   std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
   std::vector<std::int32_t> scratchNodes_;
+  std::vector<double> speed_;  // per node of the current body: |v|, m/s
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
   std::vector<ImplicitContact> implicit_;
