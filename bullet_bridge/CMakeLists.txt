@@ -18,6 +18,7 @@ set(BF_BRIDGE_SOURCES
   src/tick_hook.cpp
   src/shape_geometry.cpp
   src/rigid_coupling.cpp
+  src/rigid_coupling_gather.cpp
   src/tet_broadphase.cpp
   src/shard_builder.cpp
 )

@@ -1,0 +1,349 @@
+// RigidCoupling::gather: the candidate pairs of one Bullet substep (rigid_coupling.h), the
+// broad phase and the conservative culls before the exact distances. Split from
+// rigid_coupling.cpp, which has the forces, the implicit contacts and the reactions.
+#include "rigid_coupling.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include <BulletCollision/BroadphaseCollision/btBroadphaseInterface.h>
+#include <BulletCollision/CollisionShapes/btConcaveShape.h>
+#include <BulletCollision/CollisionShapes/btTriangleCallback.h>
+#include <BulletDynamics/Dynamics/btDiscreteDynamicsWorld.h>
+#include <BulletDynamics/Dynamics/btRigidBody.h>
+#include <LinearMath/btTransformUtil.h>
+
+#include "bullet_math.h"
+#include "surface_shape.h"
+
+BF_BULLET_BEGIN
+
+using bf::Vec3;
+
+namespace {
+
+// Damping ratio of a contact spring whose bounce keeps the fraction e of the approach speed.
+double dampingRatio(double e) {
+  if (!(e > 0.0)) return 1.0;
+  if (e >= 1.0) return 0.0;
+  const double l = std::log(e);
+  return -l / std::sqrt(kPi * kPi + l * l);
+}
+
+struct ObjectCollector : btBroadphaseAabbCallback {
+  std::vector<const btCollisionObject*>* out = nullptr;
+  bool process(const btBroadphaseProxy* proxy) override {
+    out->push_back(static_cast<const btCollisionObject*>(proxy->m_clientObject));
+    return true;
+  }
+};
+
+struct TriangleCollector : btTriangleCallback {
+  std::vector<std::array<Vec3, 3>>* out = nullptr;
+  void processTriangle(btVector3* t, int, int) override {
+    out->push_back({toEigen(t[0]), toEigen(t[1]), toEigen(t[2])});
+  }
+};
+
+void aabbUnion(btVector3& lo, btVector3& hi, const btVector3& lo2, const btVector3& hi2) {
+  lo.setMin(lo2);
+  hi.setMax(hi2);
+}
+
+// Slack of the conservative culls in gather(), metres: they drop only what the exact tests
+// after them would drop, and this covers their different rounding.
+constexpr double kCullSlack = 1e-9;
+
+// The box of a rigid body's primitives in its own frame, from their exact support points,
+// when every one has an exact signed distance (spheres, boxes, polytopes with face loops):
+// then no point farther than r from the box is within r of the shape. False otherwise.
+bool exactBodyBox(const std::vector<Primitive>& prims, Vec3& lo, Vec3& hi) {
+  if (prims.empty()) return false;
+  lo = Vec3::Constant(std::numeric_limits<double>::infinity());
+  hi = -lo;
+  for (const Primitive& prim : prims) {
+    const bool exact = prim.kind == Primitive::Kind::Sphere || prim.kind == Primitive::Kind::Box ||
+                       (prim.kind == Primitive::Kind::Polytope && prim.polytope != nullptr &&
+                        !prim.polytope->faceStart.empty());
+    if (!exact) return false;
+    const bf::Mat3 axes = prim.toBody.linear().transpose();  // body axes in the primitive frame
+    for (int i = 0; i < 3; ++i) {
+      hi[i] = std::max(hi[i], (prim.toBody * support(prim, axes.col(i)))[i]);
+      lo[i] = std::min(lo[i], (prim.toBody * support(prim, Vec3(-axes.col(i))))[i]);
+    }
+  }
+  lo.array() -= kCullSlack;
+  hi.array() += kCullSlack;
+  return true;
+}
+
+}  // namespace
+
+void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bodies, double dt,
+                           const Vec3& gravity) {
+  proxies_.clear();
+  proxyIndex_.clear();
+  candidates_.clear();
+  faces_.clear();
+  faceProbes_.clear();
+  tris_.clear();
+  implicit_.clear();
+  bodies_.clear();
+  for (const auto& b : bodies) {
+    bodies_.push_back(b.get());
+    if (implicitMode()) {
+      // The longest explicit substep the body has needed: fracture only shortens it, and a
+      // spring stiffened under an existing depth would make energy (see beforeSubstep).
+      double& step = explicitStep_[b.get()];
+      step = std::max(step, def_.integrator.safety * b->fem().stableTimeStep(nullptr));
+    }
+  }
+  hadForces_.assign(bodies_.size(), 0);
+  const double margin = def_.contact.margin;
+  const double fall = gravity.norm() * dt * dt;
+
+  // The fastest rigid body bounds how far anything can come in one substep.
+  double rigidReach = 0.0;
+  const btCollisionObjectArray& objects = world_.getCollisionObjectArray();
+  for (int i = 0; i < objects.size(); ++i) {
+    const btRigidBody* rb = btRigidBody::upcast(objects[i]);
+    if (rb == nullptr || rb->isStaticObject()) continue;
+    btVector3 c;
+    btScalar radius;
+    rb->getCollisionShape()->getBoundingSphere(c, radius);
+    const double s = rb->getLinearVelocity().length() + rb->getAngularVelocity().length() * radius;
+    rigidReach = std::max(rigidReach, s * dt);
+  }
+
+  ObjectCollector collect;
+  collect.out = &scratchObjects_;
+  TriangleCollector triangles;
+  std::vector<std::array<Vec3, 3>> found;
+  triangles.out = &found;
+  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
+    FractureBody& body = *bodies_[bi];
+    const bf::FemBody& fem = body.fem();
+    if (fem.nodeCount() == 0) continue;
+    const bf::Points& x = fem.nodes().positions;
+    const bf::Points& v = fem.nodes().velocities;
+    // Each node's speed, once per body: every rigid body's culls below read it.
+    speed_.resize(static_cast<std::size_t>(v.cols()));
+    double nodeSpeed = 0.0;
+    for (Eigen::Index i = 0; i < v.cols(); ++i) {
+      speed_[static_cast<std::size_t>(i)] = v.col(i).norm();
+      nodeSpeed = std::max(nodeSpeed, speed_[static_cast<std::size_t>(i)]);
+    }
+    const double reach = nodeSpeed * dt + margin + fall;
+    const Vec3 lo = x.rowwise().minCoeff().transpose().array() - reach;
+    const Vec3 hi = x.rowwise().maxCoeff().transpose().array() + reach;
+    ++geometryStamp_;  // this body's face geometry is computed afresh
+    auto& tree = broadphase_[&body];
+    if (!tree) tree = std::make_unique<TetBroadphase>();
+    tree->update(fem, reach);
+
+    scratchObjects_.clear();
+    world_.getBroadphase()->aabbTest(toBullet(Vec3(lo.array() - rigidReach)),
+                                     toBullet(Vec3(hi.array() + rigidReach)), collect);
+    // Deterministic order: the world's own object order.
+    std::sort(scratchObjects_.begin(), scratchObjects_.end(),
+              [](const btCollisionObject* a, const btCollisionObject* b) {
+                return a->getWorldArrayIndex() < b->getWorldArrayIndex();
+              });
+    const btBroadphaseProxy* own = body.collisionObject()->getBroadphaseHandle();
+    for (const btCollisionObject* object : scratchObjects_) {
+      if (dynamic_cast<const FractureCollisionObject*>(object) != nullptr) continue;
+      if (object->getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) continue;
+      const btBroadphaseProxy* other = object->getBroadphaseHandle();
+      if (own == nullptr || other == nullptr ||
+          !(own->m_collisionFilterGroup & other->m_collisionFilterMask) ||
+          !(other->m_collisionFilterGroup & own->m_collisionFilterMask))
+        continue;
+      const btRigidBody* rb = btRigidBody::upcast(object);
+      // Swept bounds of the rigid body over the substep.
+      const btTransform& t0 = object->getWorldTransform();
+      btVector3 slo, shi, elo, ehi;
+      object->getCollisionShape()->getAabb(t0, slo, shi);
+      if (rb != nullptr && !rb->isStaticObject()) {
+        btTransform t1;
+        btTransformUtil::integrateTransform(t0, rb->getLinearVelocity() + rb->getGravity() * btScalar(dt),
+                                            rb->getAngularVelocity(), btScalar(dt), t1);
+        object->getCollisionShape()->getAabb(t1, elo, ehi);
+        aabbUnion(slo, shi, elo, ehi);
+      }
+      const Vec3 sweptLo = toEigen(slo).array() - margin, sweptHi = toEigen(shi).array() + margin;
+      if ((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any()) continue;
+      // One query: the faces of the boundary tets found and their corners.
+      scratchFaces_.clear();
+      scratchNodes_.clear();
+      tree->queryFacesAndNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_, scratchNodes_);
+      if (scratchFaces_.empty()) continue;
+      const std::vector<bf::Tri>& surface = fem.surface();
+      if (rb != nullptr && !object->isActive() && !object->isStaticOrKinematicObject() &&
+          nodeSpeed > rb->getLinearSleepingThreshold())
+        const_cast<btRigidBody*>(rb)->activate();  // the FEM moves against it: wake it up
+      const int pi = proxyFor(object, dt);
+      const Proxy& q = proxies_[static_cast<std::size_t>(pi)];
+      const double qSpeed = q.v.norm(), qSpin = q.w.norm();  // (the loops below change proxies_)
+      const bool hasMesh = std::any_of(q.prims.begin(), q.prims.end(), [](const Primitive& pr) {
+        return pr.kind == Primitive::Kind::TriangleMesh;
+      });
+      const double mu = body.def().friction * q.friction;
+      const double zeta = dampingRatio(body.def().restitution * q.restitution);
+      // The rigid body's box in its own frame, for shapes whose signed distance is exact: a
+      // node farther than its reach from the box is farther from the shape, and is dropped
+      // before the exact distance (which would drop it too). A shard's box in its principal
+      // axes is much tighter than its world bounds, which take in most of the slab around it.
+      Vec3 boxLo, boxHi;
+      const bool boxed = exactBodyBox(q.prims, boxLo, boxHi);
+      for (std::int32_t node : scratchNodes_) {
+        const Vec3 xn = x.col(node);
+        // How far node and rigid surface can approach within the substep.
+        const double rel = speed_[static_cast<std::size_t>(node)] + qSpeed + qSpin * (xn - q.x).norm();
+        const double nodeReach = rel * dt + margin + fall;
+        if (boxed) {
+          const Vec3 local = q.r.transpose() * (xn - q.x);
+          if ((boxLo - local).cwiseMax(local - boxHi).cwiseMax(0.0).norm() > nodeReach + kCullSlack) continue;
+        }
+        Candidate c;
+        c.body = static_cast<int>(bi);
+        c.node = node;
+        c.proxy = pi;
+        c.mu = mu;
+        c.zeta = zeta;
+        c.triBegin = c.triEnd = static_cast<int>(tris_.size());
+        if (hasMesh) {
+          const Vec3 local = q.r.transpose() * (xn - q.x);
+          for (std::size_t k = 0; k < q.prims.size(); ++k) {
+            const Primitive& prim = q.prims[k];
+            if (prim.kind != Primitive::Kind::TriangleMesh) continue;
+            const Vec3 l = prim.fromBody * local;
+            found.clear();
+            prim.mesh->processAllTriangles(&triangles, toBullet(Vec3(l.array() - nodeReach)),
+                                           toBullet(Vec3(l.array() + nodeReach)));
+            for (const auto& t : found) tris_.push_back({static_cast<int>(k), t});
+          }
+          c.triEnd = static_cast<int>(tris_.size());
+        }
+        double d;
+        Vec3 n;
+        if (!distance(c, q, xn, d, n) || d > nodeReach) {
+          tris_.resize(static_cast<std::size_t>(c.triBegin));
+          continue;
+        }
+        const auto a = anchors_.find(AnchorKey{&body, node, object});
+        if (a != anchors_.end()) {
+          c.anchored = true;
+          c.anchor = a->second;
+        }
+        candidates_.push_back(c);
+        ++proxies_[static_cast<std::size_t>(c.proxy)].share;
+      }
+      // Faces against the bounded convex primitives.
+      const std::vector<std::int32_t>& owner = fem.surfaceElement();
+      // What the probe test needs of each face, computed once for all primitives.
+      const bool anyProbes = std::any_of(q.prims.begin(), q.prims.end(), [](const Primitive& pr) {
+        return hasSupport(pr) && !pr.probes.empty();
+      });
+      if (anyProbes) {
+        if (faceGeometry_.size() < surface.size()) {
+          // Half again of room: a fracture pass grows the surface a little at a time, and
+          // half a megabyte reallocated each time faults in afresh.
+          if (surface.size() > faceGeometry_.capacity()) faceGeometry_.reserve(surface.size() + surface.size() / 2);
+          faceGeometry_.resize(surface.size());
+          faceStamp_.resize(surface.size(), 0);
+        }
+        faceMidLocal_.resize(scratchFaces_.size());
+        for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
+          const auto f = static_cast<std::size_t>(scratchFaces_[i]);
+          FaceGeometry& g = faceGeometry_[f];
+          if (faceStamp_[f] != geometryStamp_) {
+            faceStamp_[f] = geometryStamp_;
+            const bf::Tri& t = surface[f];
+            g.a = x.col(t[0]);
+            const Vec3 b = x.col(t[1]), d = x.col(t[2]);
+            const Vec3 cross = (b - g.a).cross(d - g.a);
+            const double len = cross.norm();
+            g.n = len > 0.0 ? Vec3(cross / len) : Vec3::Zero();
+            g.mid = (g.a + b + d) / 3.0;
+            g.radius = std::sqrt(std::max((g.a - g.mid).squaredNorm(),
+                                          std::max((b - g.mid).squaredNorm(), (d - g.mid).squaredNorm())));
+            g.speed = std::max(speed_[static_cast<std::size_t>(t[0])],
+                               std::max(speed_[static_cast<std::size_t>(t[1])], speed_[static_cast<std::size_t>(t[2])]));
+            g.depthLimit = fem.rest().minAltitude[static_cast<std::size_t>(owner[f])];
+          }
+          faceMidLocal_[i] = q.r.transpose() * (g.mid - q.x);
+        }
+      }
+      for (std::size_t k = 0; k < q.prims.size(); ++k) {
+        const Primitive& prim = q.prims[k];
+        if (!hasSupport(prim)) continue;
+        const bf::Mat3 toWorld = q.r * prim.toBody.linear();
+        const Vec3 centre = q.x + q.r * prim.toBody.translation();
+        // The probes in the world, their spin term of the reach, and their bounds, in the
+        // world and in the rigid body's frame (each is the tighter one for some shards): a
+        // face farther from either than the largest reach has no probe that can reach it.
+        const std::size_t np = prim.probes.size();
+        probeWorld_.resize(np);
+        probeSpin_.resize(np);
+        Vec3 probeLo = Vec3::Constant(std::numeric_limits<double>::infinity()), probeHi = -probeLo;
+        Vec3 localLo = probeLo, localHi = probeHi;
+        double spinMax = 0.0;
+        for (std::size_t pr = 0; pr < np; ++pr) {
+          probeWorld_[pr] = centre + toWorld * prim.probes[pr];
+          probeSpin_[pr] = qSpin * (probeWorld_[pr] - q.x).norm();
+          probeLo = probeLo.cwiseMin(probeWorld_[pr]);
+          probeHi = probeHi.cwiseMax(probeWorld_[pr]);
+          const Vec3 local = prim.toBody * prim.probes[pr];
+          localLo = localLo.cwiseMin(local);
+          localHi = localHi.cwiseMax(local);
+          spinMax = std::max(spinMax, probeSpin_[pr]);
+        }
+        for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
+          const std::int32_t f = scratchFaces_[i];
+          FaceCandidate fc;
+          fc.body = static_cast<int>(bi);
+          fc.nodes = surface[static_cast<std::size_t>(f)];
+          fc.element = owner[static_cast<std::size_t>(f)];
+          fc.proxy = pi;
+          fc.prim = static_cast<int>(k);
+          fc.mu = mu;
+          fc.zeta = zeta;
+          // Every face in the swept bounds shares the rigid mass, reachable or not, as before
+          // the probe culling below, which only drops tests that cannot succeed.
+          ++proxies_[static_cast<std::size_t>(fc.proxy)].share;
+          if (np > 0) {
+            // Keep the probes that can come within the owning tet's depth of the face in this
+            // Bullet substep: a lower bound on the probe's distance to the triangle (to its
+            // plane, and to its bounding sphere) against twice the relative reach.
+            const FaceGeometry& g = faceGeometry_[static_cast<std::size_t>(f)];
+            const Vec3& midLocal = faceMidLocal_[i];
+            const double base = g.speed + qSpeed;
+            // The whole face first: no probe is nearer its centre than the probes' bounds
+            // (the margin covers rounding; the test per probe decides the rest).
+            const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
+            const double gap =
+                std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
+                         (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).norm()) -
+                g.radius;
+            if (gap > reachMax + kCullSlack) continue;
+            fc.probeBegin = static_cast<int>(faceProbes_.size());
+            for (std::size_t pr = 0; pr < np; ++pr) {
+              const Vec3& point = probeWorld_[pr];
+              const double rel = base + probeSpin_[pr];
+              const double probeReach = 2.0 * rel * dt + margin + fall + g.depthLimit;
+              const double lower = std::max(std::abs(g.n.dot(point - g.a)), (point - g.mid).norm() - g.radius);
+              if (lower <= probeReach) faceProbes_.push_back(static_cast<std::int32_t>(pr));
+            }
+            fc.probeEnd = static_cast<int>(faceProbes_.size());
+            if (fc.probeEnd == fc.probeBegin) continue;  // nothing can reach this face
+          }
+          faces_.push_back(fc);
+        }
+      }
+    }
+  }
+  anchors_.clear();
+}
+
+BF_BULLET_END
