@@ -13,12 +13,14 @@
 // `--benchmark_filter=frames:1` times the impact frame only.
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
-// ball's height and speed, CG iterations per solve and the slab's energies. For ablations,
-// BF_NO_FEMCONTACT=1 turns off contact between pieces, BF_NO_SHARDS=1 the rigid hand-off, and
+// ball's height and speed, CG iterations per solve, the slab's energies and the rigid shards'
+// kinetic energy and fastest spin. For ablations, BF_NO_FEMCONTACT=1 turns off contact between
+// pieces, BF_NO_SHARDS=1 the rigid hand-off, and
 // BF_CG_TOLERANCE=x sets integrator.cg_tolerance (default 1e-4). Each line ends with the
 // frame's minor page faults (fresh memory touched): on this machine's VM each costs about 9 us.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdint>
 #include <cstdio>
@@ -104,9 +106,22 @@ void BM_ShatterFrame(benchmark::State& state) {
       stepSeconds += frameSeconds;
       // Progress on stderr: a frame can take seconds.
       const bf::ImplicitStats& is = slab.fem().implicitStats();
+      // The rigid shards' kinetic energy (translation and rotation) and fastest spin: a shard
+      // left in the crater should come to rest, not spin up (README, "Still to come").
+      double shardEnergy = 0.0, shardSpin = 0.0;
+      const btCollisionObjectArray& objects = scene.world.getCollisionObjectArray();
+      for (int i = 0; i < objects.size(); ++i) {
+        const btRigidBody* rb = btRigidBody::upcast(objects[i]);
+        if (rb == nullptr || rb == ball || rb->getInvMass() == 0) continue;
+        const btVector3 w = rb->getAngularVelocity();
+        const btVector3 l = rb->getInvInertiaTensorWorld().inverse() * w;
+        shardEnergy += 0.5 * static_cast<double>(rb->getLinearVelocity().length2() / rb->getInvMass() + w.dot(l));
+        shardSpin = std::max(shardSpin, static_cast<double>(w.length()));
+      }
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "
-                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J, elastic %.3g J, page faults %ld\n",
+                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
+                   "elastic %.3g J, page faults %ld\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
                    system.rigidShardCount(), static_cast<double>(ball->getCenterOfMassPosition().y()),
@@ -116,7 +131,7 @@ void BM_ShatterFrame(benchmark::State& state) {
                              static_cast<double>(is.newtonIterations - is0.newtonIterations)
                        : 0.0,
                    is.cgUnconverged - is0.cgUnconverged, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
-                   slab.fem().elasticEnergy(), minorFaults() - faults0);
+                   shardEnergy, shardSpin, slab.fem().elasticEnergy(), minorFaults() - faults0);
     }
     state.SetIterationTime(stepSeconds / kFrames);
     femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;
