@@ -109,14 +109,9 @@ void BM_ShatterFrame(benchmark::State& state) {
       // The rigid shards' kinetic energy (translation and rotation) and fastest spin: a shard
       // left in the crater should come to rest, not spin up (README, "Still to come").
       double shardEnergy = 0.0, shardSpin = 0.0;
-      const btCollisionObjectArray& objects = scene.world.getCollisionObjectArray();
-      for (int i = 0; i < objects.size(); ++i) {
-        const btRigidBody* rb = btRigidBody::upcast(objects[i]);
-        if (rb == nullptr || rb == ball || rb->getInvMass() == 0) continue;
-        const btVector3 w = rb->getAngularVelocity();
-        const btVector3 l = rb->getInvInertiaTensorWorld().inverse() * w;
-        shardEnergy += 0.5 * static_cast<double>(rb->getLinearVelocity().length2() / rb->getInvMass() + w.dot(l));
-        shardSpin = std::max(shardSpin, static_cast<double>(w.length()));
+      for (const auto& shard : system.shards()) {
+        shardEnergy += bf::test::rigidKineticEnergy(*shard->body());
+        shardSpin = std::max(shardSpin, static_cast<double>(shard->body()->getAngularVelocity().length()));
       }
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "

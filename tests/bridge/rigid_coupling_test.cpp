@@ -182,9 +182,7 @@ void shatterInZeroGravity(bool implicit) {
       const btRigidBody* rb = shard->body();
       const double m = 1.0 / rb->getInvMass();
       p += m * v3(rb->getLinearVelocity());
-      const btVector3 w = rb->getAngularVelocity();
-      const btVector3 iw = rb->getInvInertiaTensorWorld().inverse() * w;
-      ke += 0.5 * m * rb->getLinearVelocity().length2() + 0.5 * double(w.dot(iw));
+      ke += test::rigidKineticEnergy(*rb);
     }
   };
   Vec3 p0, p1;

@@ -46,4 +46,11 @@ struct BulletScene {
   }
 };
 
+/// Kinetic energy of a dynamic rigid body, translation and rotation, joules.
+inline double rigidKineticEnergy(const btRigidBody& rb) {
+  const btVector3 w = rb.getAngularVelocity();
+  const btVector3 iw = rb.getInvInertiaTensorWorld().inverse() * w;  // the angular momentum
+  return 0.5 * double(rb.getLinearVelocity().length2()) / double(rb.getInvMass()) + 0.5 * double(w.dot(iw));
+}
+
 }  // namespace bf::test
