@@ -52,6 +52,8 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
           "contact.kinetic_ratio", "must lie in (0, 1]", c.kineticRatio);
   require(std::isfinite(c.margin) && c.margin >= 0.0, "contact.margin", "must be a distance >= 0, metres",
           c.margin);
+  require(std::isfinite(c.maxPushVelocity) && c.maxPushVelocity > 0.0, "contact.max_push_velocity",
+          "must be a speed > 0, m/s", c.maxPushVelocity);
   const ShardDef& s = def.shards;
   require(s.maxTets >= 0, "shards.max_tets", "must be >= 0", s.maxTets);
   require(std::isfinite(s.settleEnergy) && s.settleEnergy >= 0.0, "shards.settle_energy",

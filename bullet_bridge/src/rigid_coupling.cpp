@@ -26,6 +26,15 @@ Mat36 pointMap(const Vec3& arm) {
   return j;
 }
 
+// Kinetic friction within a long (implicit) substep, as a damper on the end velocity whose start
+// force is the kinetic force: viscous below the limit, limit / speed above it. It slows the
+// sliding and cannot reverse it, as a constant force of that size can within one long step
+// (which then spins a light shard up), N s/m.
+double slidingDamper(const Vec3& vt, double limit, double damp) {
+  const double speed = vt.norm();
+  return speed > 0.0 ? std::min(damp, limit / speed) : damp;
+}
+
 }  // namespace
 
 RigidCoupling::RigidCoupling(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
@@ -390,7 +399,9 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& n, double 
   const Vec3 vr0 = p.v + p.w.cross(arm);
   const Vec3 vRel = vNode - vr0;
   const double vn = vRel.dot(n);
-  const double push = -k * d - damp * vn;
+  // Inside a dynamic rigid body, the depth the spring sees is capped (contact.maxPushVelocity).
+  const double depth = d < 0.0 && p.dynamic ? std::max(d, -def_.contact.maxPushVelocity * h) : d;
+  const double push = -k * depth - damp * vn;
   const bf::Mat3 nn = n * n.transpose();
   ImplicitContact ic;
   ic.body = c.body;
@@ -431,12 +442,20 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& n, double 
   }
   Vec3 f = fn * n;
   if (c.mu > 0.0) {
-    // The stick spring of the explicit coupling; while it sticks it is implicit too.
+    // The stick spring of the explicit coupling, implicit while it sticks; sliding, a damper.
     Vec3 ft;
+    const bf::Mat3 tangent = bf::Mat3::Identity() - nn;
     if (stickFriction(c, p, x, arm, n, vRel, fn, k, damp, kinetic, ft)) {
-      const bf::Mat3 tangent = bf::Mat3::Identity() - nn;
       ic.k += k * tangent;
       ic.c += damp * tangent;
+    } else {
+      const Vec3 vt = vRel - vn * n;
+      if (vt.norm() > 0.0) {  // (not sliding yet, a spring stretched past the limit: as explicit)
+        const double cf = slidingDamper(vt, kinetic * c.mu * fn, damp);
+        ic.c += cf * tangent;
+        ft = -cf * vt;
+        c.anchor = p.r.transpose() * arm;  // the stick spring starts again from here, unstretched
+      }
     }
     f += ft;
   }
@@ -460,7 +479,9 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   const Vec3 vr0 = p.v + p.w.cross(arm);
   const Vec3 vRel = vr0 - vFace;  // rigid point relative to the face
   const double vn = vRel.dot(hit.normal);
-  const double push = k * hit.depth - damp * vn;
+  // Inside a dynamic rigid body, the depth the spring sees is capped (contact.maxPushVelocity).
+  const double depth = p.dynamic ? std::min(hit.depth, def_.contact.maxPushVelocity * hImplicit_) : hit.depth;
+  const double push = k * depth - damp * vn;
   if (!(push > 0.0)) return;
   const double fn = hit.fade * push;
   const bf::Mat3 nn = hit.normal * hit.normal.transpose();
@@ -476,10 +497,9 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   Vec3 f = fn * hit.normal;  // on the rigid body
   if (c.mu > 0.0) {
     const Vec3 vt = vRel - vn * hit.normal;
-    const double speed = vt.norm();
-    const double limit = kinetic * c.mu * fn;
-    if (speed > 0.0) f -= std::min(limit, damp * speed) / speed * vt;
-    if (damp * speed < limit) ic.c += damp * (bf::Mat3::Identity() - nn);  // viscous, not saturated
+    const double cf = slidingDamper(vt, kinetic * c.mu * fn, damp);
+    f -= cf * vt;
+    ic.c += cf * (bf::Mat3::Identity() - nn);
   }
   ic.f0 = -f;
   ic.vr0 = vr0;

@@ -10,14 +10,16 @@
 // energy sums over the slab. Counters: pieces and rigid shards at the end, FEM substeps
 // per frame; each frame's time is also printed on stderr as it ends, because an explicit
 // frame takes tens of seconds (its substep is set by the slivers fracture makes).
-// `--benchmark_filter=frames:1` times the impact frame only.
+// `--benchmark_filter=frames:1` times the impact frame only; `frames:120` runs on for 2 s, to see
+// whether the shards left in the crater come to rest (their kinetic energy in the progress lines).
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
 // ball's height and speed, CG iterations per solve, the slab's energies and the rigid shards'
 // kinetic energy and fastest spin. For ablations, BF_NO_FEMCONTACT=1 turns off contact between
-// pieces, BF_NO_SHARDS=1 the rigid hand-off, and
-// BF_CG_TOLERANCE=x sets integrator.cg_tolerance (default 1e-4). Each line ends with the
-// frame's minor page faults (fresh memory touched): on this machine's VM each costs about 9 us.
+// pieces, BF_NO_SHARDS=1 the rigid hand-off, BF_CG_TOLERANCE=x sets integrator.cg_tolerance
+// (default 1e-4), and BF_IMPLICIT_DT=x integrator.implicit_dt (default 1/60 s; 0.0041667 gives
+// four FEM substeps in each 1/60 s tick). Each line ends with the frame's minor page faults
+// (fresh memory touched): on this machine's VM each costs about 9 us.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -66,6 +68,7 @@ void BM_ShatterFrame(benchmark::State& state) {
     if (std::getenv("BF_NO_FEMCONTACT")) sd.femContact.enabled = false;
     if (std::getenv("BF_NO_SHARDS")) sd.shards.enabled = false;
     if (const char* tol = std::getenv("BF_CG_TOLERANCE")) sd.integrator.cgTolerance = std::atof(tol);
+    if (const char* dt = std::getenv("BF_IMPLICIT_DT")) sd.integrator.implicitDt = std::atof(dt);
     bf::bullet::FractureSystem system(scene.world, sd);
     bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
     bf::Material m = bf::materialPreset("glass_soft");
@@ -148,6 +151,8 @@ BENCHMARK(BM_ShatterFrame)
     ->Args({1, 1, 1, 60})
     ->Args({1, 1, 15, 60})
     ->Args({1, 2, 15, 60})
+    ->Args({1, 1, 120, 60})
+    ->Args({1, 1, 120, 240})
     ->ArgNames({"implicit", "threads", "frames", "tick"})
     ->UseManualTime()
     ->Iterations(1)

@@ -2,6 +2,7 @@
 // ownership of bodies and shards.
 #include "bullet_fracture/bullet/fracture_system.h"
 
+#include <cmath>
 #include <limits>
 
 #include <gtest/gtest.h>
@@ -173,6 +174,14 @@ TEST(FractureSystem, BadSettingsAreNamed) {
     FAIL() << "accepted contact.stiffness = 0.5";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("contact.stiffness"), std::string::npos);
+  }
+  def = defaultFractureSystemDef();
+  def.contact.maxPushVelocity = std::nan("");
+  try {
+    FractureSystem system(s.world, def);
+    FAIL() << "accepted contact.max_push_velocity = NaN";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("contact.max_push_velocity"), std::string::npos);
   }
   FractureSystem system(s.world);
   FractureBodyDef body = softBox(0.0);

@@ -397,5 +397,79 @@ TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
   EXPECT_GT(box->getCenterOfMassPosition().x(), x0 + 0.2);
 }
 
+// One 1/60 s tick per frame, the implicit integrator's frame-size step (one FEM substep).
+void stepFrames(test::BulletScene& s, int frames) {
+  for (int i = 0; i < frames; ++i) s.world.stepSimulation(btScalar(kFrame), 1, btScalar(kFrame));
+}
+
+// A box sliding slower than the speed kinetic friction takes off in one long tick (mu_k g h =
+// 5 cm/s at 1/60 s) stops without sliding back. A constant kinetic force over the tick
+// reversed it and drove it back faster than it started (4.9 cm/s from 3): one cause of small
+// shards spinning up. The box and slab of SlidingBoxDeceleratesAtKineticFriction, implicit at
+// 1/60 s ticks.
+TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
+  test::BulletScene s;
+  s.ground();
+  const FractureSystemDef sd = systemDef(true);
+  FractureSystem system(s.world, sd);
+  FractureBodyDef def = slabDef(5e6, 0.025, 200.0);
+  def.friction = 1.0;
+  system.addBody(makeBoxMesh(Vec3(1.2, 0.05, 0.4), {12, 1, 4}), def);
+  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.02), btScalar(0.05))),
+                           0.5, btVector3(btScalar(-0.4), btScalar(0.05 + 0.02), 0));
+  box->setFriction(btScalar(0.4));
+  box->setDamping(0, 0);
+  stepFrames(s, 20);  // settle
+  const double v0 = 0.6 * sd.contact.kineticRatio * 0.4 * 9.81 * kFrame;  // 3 cm/s
+  box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
+  box->activate();
+  double lowest = v0, fastest = 0.0;
+  for (int f = 0; f < 30; ++f) {
+    stepFrames(s, 1);
+    const Vec3 v = v3(box->getLinearVelocity());
+    lowest = std::min(lowest, v.x());
+    fastest = std::max(fastest, std::hypot(v.x(), v.z()));
+  }
+  // Back-sliding: below a tenth of v0; no sliding speed beyond the start one; at rest after
+  // half a second (within a tenth of v0), and no spin.
+  EXPECT_GT(lowest, -0.1 * v0) << "slid back";
+  EXPECT_LE(fastest, v0 * 1.001);
+  EXPECT_LT(std::abs(double(box->getLinearVelocity().x())), 0.1 * v0);
+  EXPECT_LT(double(box->getAngularVelocity().length()), 0.1);
+}
+
+// A small rigid box born 4 mm inside a slab (a shard's hull overlapping the crater it came
+// from) is pushed out at contact.maxPushVelocity at most, at one 1/60 s tick per frame, and
+// ends at rest on the surface. A spring removing the depth in one tick threw it out at 0.23 m/s.
+TEST(RigidCoupling, ImplicitOverlapIsPushedOutNoFasterThanTheCap) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystemDef sd = systemDef(true);
+  FractureSystem system(s.world, sd);
+  FractureBody& slab =
+      system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));
+  stepFrames(s, 30);  // the slab settles on the ground first
+  const double half = 0.01, overlap = 0.004;
+  const double top = slab.fem().nodes().positions.row(1).maxCoeff();
+  // Off the slab's centre lines, over a node (2 cm from the centre, under a third of a cell).
+  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))),
+                           0.02, btVector3(btScalar(0.03), btScalar(top + half - overlap), btScalar(0.02)));
+  box->setDamping(0, 0);
+  double fastest = 0.0, spin = 0.0;
+  for (int f = 0; f < 30; ++f) {
+    stepFrames(s, 1);
+    fastest = std::max(fastest, double(box->getLinearVelocity().length()));
+    spin = std::max(spin, double(box->getAngularVelocity().length()));
+  }
+  // The cap, and a twentieth of it for the slab's own give.
+  EXPECT_LT(fastest, 1.05 * sd.contact.maxPushVelocity);
+  // Pushed straight out: the face is flat, so no spin (a tenth of the cap over the half-size).
+  EXPECT_LT(spin, 0.1 * sd.contact.maxPushVelocity / half);
+  // Out and at rest after half a second (the 4 mm take 0.08 s at the cap): the bottom within
+  // half a millimetre of the top, which 0.2 N hardly moves; under 1 mm/s.
+  EXPECT_NEAR(box->getCenterOfMassPosition().y() - half, slab.fem().nodes().positions.row(1).maxCoeff(), 5e-4);
+  EXPECT_LT(double(box->getLinearVelocity().length()), 1e-3);
+}
+
 }  // namespace
 }  // namespace bf::bullet

@@ -62,6 +62,14 @@ struct ContactDef {
   /// now: the changed impacts can leave new shards overlapping the body they came from, and
   /// the contact pushing them out makes energy (README, "Still to come").
   bool lookAhead = false;
+  /// Implicit integrator only: the fastest a node or face is pushed out of a dynamic rigid
+  /// body it overlaps, m/s (> 0). A long substep's stiff spring would remove the whole depth in
+  /// one step, and the rigid body's rotation is linearised over that step: the push, off its
+  /// centre, spins it, the linearisation's error makes new depth, and a small shard born
+  /// overlapping the crater it came from spins up (PhysX's maxDepenetrationVelocity is the
+  /// same bound). The approach velocity is still stopped in one step; only the depth already
+  /// there is removed at this speed. Static and kinematic bodies are not limited.
+  double maxPushVelocity = 0.05;
 };
 
 /// Which pieces become Bullet rigid bodies.
