@@ -372,11 +372,9 @@ TEST(RigidCoupling, ImplicitLookAheadContactsNeverPull) {
   }
 }
 
-TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
-  test::BulletScene s;
+// A 0.5 kg box (friction 0.4) at rest on a 1.2 m slab (friction 1.0) on the ground.
+btRigidBody* boxOnLongSlab(test::BulletScene& s, FractureSystem& system) {
   s.ground();
-  FractureSystemDef sd = defaultFractureSystemDef();
-  FractureSystem system(s.world, sd);
   FractureBodyDef def = slabDef(5e6, 0.025, 200.0);
   def.friction = 1.0;
   system.addBody(makeBoxMesh(Vec3(1.2, 0.05, 0.4), {12, 1, 4}), def);
@@ -384,6 +382,14 @@ TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
                            0.5, btVector3(btScalar(-0.4), btScalar(0.05 + 0.02), 0));
   box->setFriction(btScalar(0.4));
   box->setDamping(0, 0);
+  return box;
+}
+
+TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
+  test::BulletScene s;
+  FractureSystemDef sd = defaultFractureSystemDef();
+  FractureSystem system(s.world, sd);
+  btRigidBody* box = boxOnLongSlab(s, system);
   step(s, 20);  // settle
   box->setLinearVelocity(btVector3(2, box->getLinearVelocity().y(), 0));
   box->activate();
@@ -409,16 +415,9 @@ void stepFrames(test::BulletScene& s, int frames) {
 // 1/60 s ticks.
 TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
   test::BulletScene s;
-  s.ground();
   const FractureSystemDef sd = systemDef(true);
   FractureSystem system(s.world, sd);
-  FractureBodyDef def = slabDef(5e6, 0.025, 200.0);
-  def.friction = 1.0;
-  system.addBody(makeBoxMesh(Vec3(1.2, 0.05, 0.4), {12, 1, 4}), def);
-  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.02), btScalar(0.05))),
-                           0.5, btVector3(btScalar(-0.4), btScalar(0.05 + 0.02), 0));
-  box->setFriction(btScalar(0.4));
-  box->setDamping(0, 0);
+  btRigidBody* box = boxOnLongSlab(s, system);
   stepFrames(s, 20);  // settle
   const double v0 = 0.6 * sd.contact.kineticRatio * 0.4 * 9.81 * kFrame;  // 3 cm/s
   box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
