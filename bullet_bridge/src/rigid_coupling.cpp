@@ -230,6 +230,15 @@ void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& h
   ++active_;
 }
 
+bool RigidCoupling::keepsAwake(bf::FemBody& fem, const Proxy& p) {
+  // A body fallen asleep within this tick (gather leaves sleeping bodies out, see there):
+  // nothing that cannot move it keeps it awake; a rigid body that can wakes it.
+  if (!fem.isSleeping()) return true;
+  if (!p.dynamic && p.v.isZero(0.0) && p.w.isZero(0.0)) return false;
+  fem.wake();
+  return true;
+}
+
 void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi)
     if (hadForces_[bi]) {
@@ -273,6 +282,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     Candidate& c = candidates_[ci];
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
     bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
+    if (!keepsAwake(fem, p)) continue;
     const Vec3 x = fem.nodes().positions.col(c.node);
     double d;
     Vec3 n;
@@ -314,6 +324,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
   }
   for (const FaceCandidate& c : faces_) {
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
+    if (!keepsAwake(bodies_[static_cast<std::size_t>(c.body)]->fem(), p)) continue;
     const Primitive& prim = p.prims[static_cast<std::size_t>(c.prim)];
     const bf::Points& x = bodies_[static_cast<std::size_t>(c.body)]->fem().nodes().positions;
     const Vec3 a = x.col(c.nodes[0]);
@@ -734,7 +745,8 @@ void RigidCoupling::finish(double dt) {
     if (angle > 0.0) q = (Eigen::Quaterniond(Eigen::AngleAxisd(-angle, w.normalized())) * q).normalized();
     btTransform t(toBullet(bf::Mat3(q.toRotationMatrix())), toBullet(Vec3(p.x - dt * v)));
     p.body->setCenterOfMassTransform(t);
-    p.body->activate();
+    // Not activate(): that restarts Bullet's deactivation timer, so a body resting on a
+    // fracture body would never sleep. Bullet's own velocity test decides (the impulse is in).
   }
   for (const Candidate& c : candidates_)
     if (c.anchored)

@@ -138,6 +138,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Vec3 normal{0, 0, 0};  // the rigid surface's outward normal at the start, world
   };
   bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
+  // False for a sleeping `fem` against a rigid body that cannot move it (static, kinematic at
+  // rest, asleep): that contact is left out. Otherwise true, and a sleeping `fem` is woken.
+  static bool keepsAwake(bf::FemBody& fem, const Proxy& p);
   // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
   // coupling's at the explicit substep the body would need (its longest seen).
   double implicitKappa(const FractureBody* body) const;

@@ -139,8 +139,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     const Vec3 hi = x.rowwise().maxCoeff().transpose().array() + reach;
     ++geometryStamp_;  // this body's face geometry is computed afresh
     auto& tree = broadphase_[&body];
-    if (!tree) tree = std::make_unique<TetBroadphase>();
-    tree->update(fem, reach);
+    const bool asleep = fem.isSleeping();
+    const bool fresh = !tree;
+    if (fresh) tree = std::make_unique<TetBroadphase>();
+    if (fresh || !asleep) tree->update(fem, reach);  // asleep, it has not moved since the last
 
     scratchObjects_.clear();
     world_.getBroadphase()->aabbTest(toBullet(Vec3(lo.array() - rigidReach)),
@@ -151,16 +153,17 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
                 return a->getWorldArrayIndex() < b->getWorldArrayIndex();
               });
     const btBroadphaseProxy* own = body.collisionObject()->getBroadphaseHandle();
-    for (const btCollisionObject* object : scratchObjects_) {
-      if (dynamic_cast<const FractureCollisionObject*>(object) != nullptr) continue;
-      if (object->getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) continue;
+    // The rigid body's bounds over the substep, grown by the margin; false if it cannot touch
+    // this body (filtered, or its bounds miss the body's).
+    auto sweptBounds = [&](const btCollisionObject* object, Vec3& sweptLo, Vec3& sweptHi) {
+      if (dynamic_cast<const FractureCollisionObject*>(object) != nullptr) return false;
+      if (object->getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) return false;
       const btBroadphaseProxy* other = object->getBroadphaseHandle();
       if (own == nullptr || other == nullptr ||
           !(own->m_collisionFilterGroup & other->m_collisionFilterMask) ||
           !(other->m_collisionFilterGroup & own->m_collisionFilterMask))
-        continue;
+        return false;
       const btRigidBody* rb = btRigidBody::upcast(object);
-      // Swept bounds of the rigid body over the substep.
       const btTransform& t0 = object->getWorldTransform();
       btVector3 slo, shi, elo, ehi;
       object->getCollisionShape()->getAabb(t0, slo, shi);
@@ -171,17 +174,46 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         object->getCollisionShape()->getAabb(t1, elo, ehi);
         aabbUnion(slo, shi, elo, ehi);
       }
-      const Vec3 sweptLo = toEigen(slo).array() - margin, sweptHi = toEigen(shi).array() + margin;
-      if ((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any()) continue;
+      sweptLo = toEigen(slo).array() - margin;
+      sweptHi = toEigen(shi).array() + margin;
+      return !((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any());
+    };
+    if (asleep) {
+      // A sleeping body against static bodies, kinematic ones at rest and sleeping ones: nothing
+      // can change, so it is left out (no forces written, so it stays asleep; Bullet's islands
+      // do the same). One that something moving reaches wakes up and is coupled as usual.
+      bool reached = false;
+      for (const btCollisionObject* object : scratchObjects_) {
+        const btRigidBody* rb = btRigidBody::upcast(object);
+        const bool moving = rb != nullptr && !rb->isStaticObject() &&
+                            (rb->isKinematicObject() ? !rb->getLinearVelocity().isZero() ||
+                                                           !rb->getAngularVelocity().isZero()
+                                                     : rb->isActive());
+        Vec3 sweptLo, sweptHi;
+        if (!moving || !sweptBounds(object, sweptLo, sweptHi)) continue;
+        scratchFaces_.clear();
+        scratchNodes_.clear();
+        tree->queryFacesAndNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_, scratchNodes_);
+        if ((reached = !scratchFaces_.empty())) break;
+      }
+      if (!reached) continue;
+      body.fem().wake();
+    }
+    for (const btCollisionObject* object : scratchObjects_) {
+      Vec3 sweptLo, sweptHi;
+      if (!sweptBounds(object, sweptLo, sweptHi)) continue;
+      const btRigidBody* rb = btRigidBody::upcast(object);
       // One query: the faces of the boundary tets found and their corners.
       scratchFaces_.clear();
       scratchNodes_.clear();
       tree->queryFacesAndNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_, scratchNodes_);
       if (scratchFaces_.empty()) continue;
       const std::vector<bf::Tri>& surface = fem.surface();
+      // The FEM moving against a sleeping rigid body (faster than the FEM's own sleep speed)
+      // wakes it; at rest, it lets it sleep on.
       if (rb != nullptr && !object->isActive() && !object->isStaticOrKinematicObject() &&
-          nodeSpeed > rb->getLinearSleepingThreshold())
-        const_cast<btRigidBody*>(rb)->activate();  // the FEM moves against it: wake it up
+          nodeSpeed > fem.sleepDef().speed)
+        const_cast<btRigidBody*>(rb)->activate();
       const int pi = proxyFor(object, dt);
       const Proxy& q = proxies_[static_cast<std::size_t>(pi)];
       const double qSpeed = q.v.norm(), qSpin = q.w.norm();  // (the loops below change proxies_)

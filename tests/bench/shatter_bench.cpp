@@ -11,7 +11,8 @@
 // per frame; each frame's time is also printed on stderr as it ends, because an explicit
 // frame takes tens of seconds (its substep is set by the slivers fracture makes).
 // `--benchmark_filter=frames:1` times the impact frame only; `frames:120` runs on for 2 s, to see
-// whether the shards left in the crater come to rest (their kinetic energy in the progress lines).
+// whether the shards left in the crater come to rest (their kinetic energy in the progress lines,
+// and how many Bullet has put to sleep).
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
 // ball's height and speed, CG iterations per solve, the slab's energies and the rigid shards'
@@ -112,17 +113,19 @@ void BM_ShatterFrame(benchmark::State& state) {
       // The rigid shards' kinetic energy (translation and rotation) and fastest spin: a shard
       // left in the crater should come to rest, not spin up (README, "Still to come").
       double shardEnergy = 0.0, shardSpin = 0.0;
+      int asleep = 0;
       for (const auto& shard : system.shards()) {
+        asleep += shard->body()->isActive() ? 0 : 1;
         shardEnergy += bf::test::rigidKineticEnergy(*shard->body());
         shardSpin = std::max(shardSpin, static_cast<double>(shard->body()->getAngularVelocity().length()));
       }
       std::fprintf(stderr,
-                   "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards, ball y %.4f m vy %.3f m/s, "
+                   "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
                    "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
                    "elastic %.3g J, page faults %ld\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
-                   system.rigidShardCount(), static_cast<double>(ball->getCenterOfMassPosition().y()),
+                   system.rigidShardCount(), asleep, static_cast<double>(ball->getCenterOfMassPosition().y()),
                    static_cast<double>(ball->getLinearVelocity().y()),
                    is.newtonIterations > is0.newtonIterations
                        ? static_cast<double>(is.cgIterations - is0.cgIterations) /

@@ -470,5 +470,56 @@ TEST(RigidCoupling, ImplicitOverlapIsPushedOutNoFasterThanTheCap) {
   EXPECT_LT(double(box->getLinearVelocity().length()), 1e-3);
 }
 
+// Sleeping in a Bullet world. A fracture body resting on Bullet's static ground falls asleep
+// (the ground's contact forces no longer wake it: against static bodies and sleeping ones
+// nothing can change, so the coupling leaves it out) and costs no force evaluation while it
+// sleeps; a ball thrown at it wakes it and moves it.
+void sleepsOnTheGround(bool implicit) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystem system(s.world, systemDef(implicit));
+  FractureBody& box = system.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), slabDef(1e6, 0.06, 200.0));
+  step(s, 180);  // 3 s: dropped 1 cm, it settles (SleepDef: 0.5 s below 1 cm/s)
+  ASSERT_TRUE(box.fem().isSleeping());
+  const long evaluations = box.fem().forceEvaluations();
+  const Vec3 centre = box.fem().nodes().positions.rowwise().mean();
+  step(s, 30);
+  EXPECT_TRUE(box.fem().isSleeping());
+  EXPECT_EQ(box.fem().forceEvaluations(), evaluations) << "stepped while asleep";
+  EXPECT_EQ(Vec3(box.fem().nodes().positions.rowwise().mean()), centre) << "moved while asleep";
+  s.add(std::make_unique<btSphereShape>(btScalar(0.02)), 0.5, btVector3(-0.2, btScalar(0.06), 0), btVector3(4, 0, 0));
+  step(s, 15);
+  EXPECT_FALSE(box.fem().isSleeping());
+  EXPECT_GT(box.fem().nodes().positions.rowwise().mean().x() - centre.x(), 1e-3) << "not pushed";
+}
+
+TEST(RigidCoupling, FemBodyOnTheBulletGroundSleepsAndAHitWakesIt) { sleepsOnTheGround(false); }
+TEST(RigidCoupling, ImplicitFemBodyOnTheBulletGroundSleepsAndAHitWakesIt) { sleepsOnTheGround(true); }
+
+// A rigid box resting on a fracture slab falls asleep by Bullet's rule (slower than its
+// sleeping thresholds for its deactivation time: the coupling's impulses no longer restart the
+// timer), and then the slab, whose only company is the ground and a sleeping box, sleeps too.
+// A ball dropped on the slab wakes the slab, and the slab moving under the box wakes the box.
+TEST(RigidCoupling, ImplicitRigidBoxOnASlabSleepsWithItAndWakesWhenTheSlabIsHit) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystem system(s.world, systemDef(true));
+  FractureBody& slab =
+      system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));
+  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.03), btScalar(0.03), btScalar(0.03))),
+                           0.5, btVector3(btScalar(0.1), btScalar(0.05 + 0.03 + 0.002), 0));
+  step(s, 300);  // 5 s: Bullet's deactivation time is 2 s, the slab's sleep time 0.5 s
+  EXPECT_FALSE(box->isActive()) << "the box never sleeps";
+  EXPECT_TRUE(slab.fem().isSleeping()) << "the slab never sleeps";
+  const double y = box->getCenterOfMassPosition().y();
+  s.add(std::make_unique<btSphereShape>(btScalar(0.03)), 2.0, btVector3(btScalar(-0.05), btScalar(0.2), 0),
+        btVector3(0, -3, 0));
+  step(s, 10);
+  EXPECT_FALSE(slab.fem().isSleeping());
+  EXPECT_TRUE(box->isActive()) << "the box slept through the hit";
+  // And it still rests on the slab (it was not left hanging where it slept).
+  EXPECT_NEAR(box->getCenterOfMassPosition().y(), y, 5e-3);
+}
+
 }  // namespace
 }  // namespace bf::bullet
