@@ -142,7 +142,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     const bool asleep = fem.isSleeping();
     const bool fresh = !tree;
     if (fresh) tree = std::make_unique<TetBroadphase>();
-    if (fresh || !asleep) tree->update(fem, reach);  // asleep, it has not moved since the last
+    if (fresh || !asleep) tree->update(fem, reach);  // asleep, it has not moved since its last refit
 
     scratchObjects_.clear();
     world_.getBroadphase()->aabbTest(toBullet(Vec3(lo.array() - rigidReach)),
