@@ -58,6 +58,7 @@ test-sanitize: deps
 bench: build
 	@cmake --build $(BUILD) -j $(JOBS) --target benchmarks
 	$(BUILD)/tests/bf_bench
+	$(BUILD)/tests/bf_bullet_bench
 
 # The full speed/accuracy study and its figures (about 15 minutes here; never part of `make test`):
 # out/study/trade.csv, trade.png, bullet_settings.json, figures.json.

@@ -114,8 +114,12 @@ if(BF_BUILD_BENCHMARKS)
   add_executable(bf_shatter_bench bench/shatter_bench.cpp)
   target_include_directories(bf_shatter_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(bf_shatter_bench PRIVATE bullet_fracture_bullet benchmark::benchmark bf_warnings)
+  # What sleeping saves in a Bullet world (bf_bench's sleep scene on a Bullet ground).
+  add_executable(bf_bullet_bench bench/bullet_sleep_bench.cpp)
+  target_include_directories(bf_bullet_bench PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+  target_link_libraries(bf_bullet_bench PRIVATE bullet_fracture_bullet benchmark::benchmark bf_warnings)
   # Not part of `all` (so `make test` does not compile them): `make bench` builds this target.
-  set(BF_BENCH_TARGETS bf_bench bf_cantilever bf_operator_compare bf_shatter_bench)
+  set(BF_BENCH_TARGETS bf_bench bf_cantilever bf_operator_compare bf_shatter_bench bf_bullet_bench)
   set_target_properties(${BF_BENCH_TARGETS} PROPERTIES EXCLUDE_FROM_ALL TRUE)
   add_custom_target(benchmarks DEPENDS ${BF_BENCH_TARGETS})
 endif()
