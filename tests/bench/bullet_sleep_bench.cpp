@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "bullet_fracture/bullet/fracture_system.h"
 #include "bullet_fracture/tet_mesh.h"
