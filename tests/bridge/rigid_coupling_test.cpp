@@ -410,7 +410,7 @@ void stepFrames(test::BulletScene& s, int frames) {
 
 // A box sliding slower than the speed kinetic friction takes off in one long tick (mu_k g h =
 // 5 cm/s at 1/60 s) stops without sliding back. A constant kinetic force over the tick
-// reversed it and drove it back faster than it started (4.9 cm/s from 3): one cause of small
+// reversed it and sped it up past its start speed (to 4.9 cm/s from 3): one cause of small
 // shards spinning up. The box and slab of SlidingBoxDeceleratesAtKineticFriction, implicit at
 // 1/60 s ticks.
 TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
