@@ -78,6 +78,7 @@ int RigidCoupling::proxyFor(const btCollisionObject* object, double dt) {
   p.x = toEigen(t.getOrigin());
   p.r = toEigen(t.getBasis());
   p.q = Eigen::Quaterniond(p.r).normalized();
+  p.moves = canMove(*object);
   p.friction = object->getFriction();
   p.restitution = object->getRestitution();
   if (p.body != nullptr) {
@@ -230,11 +231,18 @@ void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& h
   ++active_;
 }
 
+bool RigidCoupling::canMove(const btCollisionObject& object) {
+  const btRigidBody* rb = btRigidBody::upcast(&object);
+  if (rb == nullptr || rb->isStaticObject()) return false;
+  if (rb->isKinematicObject()) return !rb->getLinearVelocity().isZero() || !rb->getAngularVelocity().isZero();
+  return rb->isActive();
+}
+
 bool RigidCoupling::keepsAwake(bf::FemBody& fem, const Proxy& p) {
   // A body fallen asleep within this tick (gather leaves sleeping bodies out, see there):
   // nothing that cannot move it keeps it awake; a rigid body that can wakes it.
   if (!fem.isSleeping()) return true;
-  if (!p.dynamic && p.v.isZero(0.0) && p.w.isZero(0.0)) return false;
+  if (!p.moves) return false;
   fem.wake();
   return true;
 }

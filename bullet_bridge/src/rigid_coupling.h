@@ -54,6 +54,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     const btCollisionObject* object = nullptr;
     btRigidBody* body = nullptr;  // null for a static collision object
     bool dynamic = false;         // sub-cycled under the contact forces
+    bool moves = false;           // canMove(): can push a sleeping fracture body
     double invMass = 0.0;
     bf::Vec3 invInertiaLocal{0, 0, 0};
     bf::Vec3 linearFactor{1, 1, 1}, angularFactor{1, 1, 1};
@@ -138,8 +139,11 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Vec3 normal{0, 0, 0};  // the rigid surface's outward normal at the start, world
   };
   bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
-  // False for a sleeping `fem` against a rigid body that cannot move it (static, kinematic at
-  // rest, asleep): that contact is left out. Otherwise true, and a sleeping `fem` is woken.
+  // Whether `object` can move a fracture body it touches: an awake dynamic rigid body or a
+  // moving kinematic one (not a static body, a kinematic one at rest or a sleeping one).
+  static bool canMove(const btCollisionObject& object);
+  // False for a sleeping `fem` against a rigid body that cannot move it (canMove): that contact
+  // is left out. Otherwise true, and a sleeping `fem` is woken.
   static bool keepsAwake(bf::FemBody& fem, const Proxy& p);
   // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
   // coupling's at the explicit substep the body would need (its longest seen).

@@ -184,13 +184,8 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       // do the same). One that something moving reaches wakes up and is coupled as usual.
       bool reached = false;
       for (const btCollisionObject* object : scratchObjects_) {
-        const btRigidBody* rb = btRigidBody::upcast(object);
-        const bool moving = rb != nullptr && !rb->isStaticObject() &&
-                            (rb->isKinematicObject() ? !rb->getLinearVelocity().isZero() ||
-                                                           !rb->getAngularVelocity().isZero()
-                                                     : rb->isActive());
         Vec3 sweptLo, sweptHi;
-        if (!moving || !sweptBounds(object, sweptLo, sweptHi)) continue;
+        if (!canMove(*object) || !sweptBounds(object, sweptLo, sweptHi)) continue;
         scratchFaces_.clear();
         scratchNodes_.clear();
         tree->queryFacesAndNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_, scratchNodes_);
