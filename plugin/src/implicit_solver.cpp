@@ -179,8 +179,15 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const auto intoBlocks = [&](std::size_t e, Mat3* blk) {
     element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
       double* m = blk[4 * row + column].data();
-      for (int r = 0; r < 3; ++r)
-        for (int q = 0; q < 3; ++q) m[transposed ? 3 * r + q : 3 * q + r] = fixed[node] ? 0.0 : k[r][q];
+      if (fixed[node]) {
+        std::fill(m, m + 9, 0.0);
+      } else if (transposed) {
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q) m[3 * r + q] = k[r][q];
+      } else {
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q) m[3 * q + r] = k[r][q];
+      }
     });
   };
   double* values = blockValues_.data();
@@ -201,9 +208,18 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     std::fill(blockValues_.begin(), blockValues_.end(), 0.0);
     for (std::size_t e = 0; e < ne; ++e)
       element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+        // A constrained column's block stays zero: adding 0.0 to a sum that starts at +0.0
+        // changes no bit, so the block is skipped. (Tested once here, not per entry: the
+        // stores through m may alias the byte array, so the compiler reloads it each time.)
+        if (fixed[node]) return;
         double* m = values + 9 * static_cast<std::size_t>(slot[16 * e + 4 * static_cast<std::size_t>(row) + static_cast<std::size_t>(column)]);
-        for (int r = 0; r < 3; ++r)
-          for (int q = 0; q < 3; ++q) m[transposed ? 3 * r + q : 3 * q + r] += fixed[node] ? 0.0 : k[r][q];
+        if (transposed) {
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) m[3 * r + q] += k[r][q];
+        } else {
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) m[3 * q + r] += k[r][q];
+        }
       });
   } else {
     // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
