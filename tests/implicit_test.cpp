@@ -3,6 +3,7 @@
 // momentum, constraints, stiff materials at frame-size steps, determinism.
 #include "implicit_solver.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <random>
@@ -269,6 +270,112 @@ TEST(Implicit, CoarseSpaceIsBitIdenticalOnTwoAndThreeThreads) {
     EXPECT_EQ(std::memcmp(zMany.data(), zOne.data(), sizeof(double) * static_cast<std::size_t>(zOne.size())), 0)
         << threads << " threads: preconditioner";
   }
+}
+
+TEST(Implicit, KeptCoarseSpaceIsRebuiltWhenItNoLongerFits) {
+  // coarse_reuse 3 on the clamped box: the Galerkin matrix of the first prepare() serves the
+  // next two unchanged, bit for bit, even as the body deforms; the fourth use rebuilds it, and
+  // so, at once, does a change of the constrained nodes, a rigid body linked to the body, or
+  // a solve that takes half as many iterations again as the first one with the space.
+  ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
+  FemBody& b = box.body;
+  ForceContext ctx;
+  ctx.ground = &box.ground;
+  const double h = 1.0 / 60.0;
+  detail::ImplicitSolver s;
+  s.forceCoarse();
+  s.setCoarseReuse(3);
+  const Points x0 = b.nodes().positions;
+  auto deform = [&](double strain) {
+    b.positions() = Mat3(Vec3(1.0 + strain, 1.0 - 0.3 * strain, 1.0).asDiagonal()) * x0;
+  };
+  s.prepare(b, h, ctx, box.driven);
+  ASSERT_TRUE(s.coarseActive());
+  EXPECT_EQ(s.coarseBuilds(), 1);
+  const Eigen::MatrixXd built = s.coarseMatrix();
+  auto same = [&built](const Eigen::MatrixXd& m) {
+    return m.size() == built.size() &&
+           std::memcmp(m.data(), built.data(), sizeof(double) * static_cast<std::size_t>(m.size())) == 0;
+  };
+  for (int use = 2; use <= 3; ++use) {
+    deform(0.01 * use);
+    s.prepare(b, h, ctx, box.driven);
+    EXPECT_EQ(s.coarseBuilds(), 1) << "use " << use;
+    EXPECT_TRUE(same(s.coarseMatrix())) << "use " << use;
+  }
+  s.prepare(b, h, ctx, box.driven);
+  EXPECT_EQ(s.coarseBuilds(), 2) << "a fourth use";
+  EXPECT_FALSE(same(s.coarseMatrix()));
+  // Constraints: one more constrained node.
+  std::vector<std::uint8_t> driven = box.driven;
+  const auto freeNode = static_cast<std::size_t>(std::find(driven.begin(), driven.end(), 0) - driven.begin());
+  driven[freeNode] = 1;
+  s.prepare(b, h, ctx, driven);
+  EXPECT_EQ(s.coarseBuilds(), 3) << "a new constraint";
+  // The iteration check: 40 iterations with the new space, then 65 with it kept (not above
+  // 40 + 40 / 2 + 5) keep it to its third use; the fourth rebuilds it. Then 40 with the new
+  // one and 66 with it kept: rebuilt before its use limit.
+  s.noteSolveIterations(40);
+  s.prepare(b, h, ctx, driven);
+  s.noteSolveIterations(65);
+  s.prepare(b, h, ctx, driven);
+  EXPECT_EQ(s.coarseBuilds(), 3) << "third use after 40 then 65 iterations";
+  s.noteSolveIterations(40);
+  s.prepare(b, h, ctx, driven);
+  EXPECT_EQ(s.coarseBuilds(), 4) << "use limit";
+  s.noteSolveIterations(40);
+  s.prepare(b, h, ctx, driven);
+  EXPECT_EQ(s.coarseBuilds(), 4);
+  s.noteSolveIterations(66);
+  s.prepare(b, h, ctx, driven);
+  EXPECT_EQ(s.coarseBuilds(), 5) << "66 iterations against 40 first";
+  // A rigid body linked to the body.
+  ExternalRigidLink link;
+  link.sInverse.setIdentity();
+  link.nodes = {static_cast<std::int32_t>(b.nodeCount() - 1)};
+  link.u.push_back(Eigen::Matrix<double, 3, 6>::Zero());
+  b.externalRigidLinks().push_back(link);
+  s.prepare(b, h, ctx, driven);
+  EXPECT_EQ(s.coarseBuilds(), 6) << "a rigid body linked";
+  b.externalRigidLinks().clear();
+}
+
+TEST(Implicit, KeptCoarseSpaceGivesTheSameMotionToTheTolerance) {
+  // The clamped slender beam of the test below, 30 frames at 1/60 s, with the coarse space
+  // rebuilt every Newton iteration and kept for up to 4. The preconditioner only steers CG:
+  // both runs solve every step to cg_tolerance 1e-8, so they may differ by the solves'
+  // errors only (the residual bound times the preconditioned condition number, at most a
+  // few thousand for the tens of iterations these solves take: 1e-5 of the motion here),
+  // and the clamped nodes do not move at all.
+  auto run = [](int reuse, ImplicitStats& stats) {
+    WorldDef wd = implicitWorld(1.0 / 60.0);
+    wd.integrator.cgTolerance = 1e-8;
+    wd.integrator.coarseReuse = reuse;
+    World world(wd);
+    BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 0.0));
+    NodeConstraintDef clamp;
+    clamp.regionMin = Vec3(-1, -1, -1);
+    clamp.regionMax = Vec3(-0.25 + 1e-9, 1, 1);
+    def.constraints.push_back(clamp);
+    FemBody& b = world.addBody(makeBoxMesh(Vec3(0.5, 0.05, 0.05), {20, 2, 2}), def);
+    const Points x0 = b.nodes().positions;
+    for (int f = 0; f < 30; ++f) world.step(1.0 / 60.0);
+    stats = b.implicitStats();
+    for (int i = 0; i < b.nodeCount(); ++i)
+      if (x0(0, i) < -0.25 + 1e-9) {
+        EXPECT_EQ(b.nodes().positions.col(i), x0.col(i)) << "clamped node " << i << ", reuse " << reuse;
+      }
+    return Points(b.nodes().positions - x0);
+  };
+  ImplicitStats every, kept;
+  const Points uEvery = run(1, every), uKept = run(4, kept);
+  EXPECT_EQ(every.cgUnconverged, 0);
+  EXPECT_EQ(kept.cgUnconverged, 0);
+  EXPECT_EQ(every.coarseBuilds, every.newtonIterations);
+  EXPECT_LT(kept.coarseBuilds, every.newtonIterations / 2);  // kept for most iterations
+  const double motion = uEvery.cwiseAbs().maxCoeff();
+  ASSERT_GT(motion, 1e-4);  // the beam sags
+  EXPECT_LT((uKept - uEvery).cwiseAbs().maxCoeff(), 1e-5 * motion);
 }
 
 TEST(Implicit, AggregatesDoNotSpanACrack) {
@@ -743,6 +850,9 @@ TEST(Implicit, SettingsValidationNamesTheField) {
   d = implicitWorld(1.0 / 60.0);
   d.integrator.cgMaxIterations = 0;
   EXPECT_EQ(errorOf(d).rfind("integrator.cg_max_iterations", 0), 0u);
+  d = implicitWorld(1.0 / 60.0);
+  d.integrator.coarseReuse = 0;
+  EXPECT_EQ(errorOf(d).rfind("integrator.coarse_reuse: must be at least 1", 0), 0u) << errorOf(d);
 }
 
 TEST(Implicit, ExplicitRefusesAFixedStepAboveTheLimit) {

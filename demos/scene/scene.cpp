@@ -622,7 +622,7 @@ IntegratorDef parseIntegrator(const json& j) {
   requireObject(j, path);
   checkKeys(j, path,
             {"type", "dt", "safety", "scheme", "max_substeps", "allow_unstable_dt", "implicit_dt",
-             "newton_iterations", "cg_tolerance", "cg_max_iterations"});
+             "newton_iterations", "cg_tolerance", "cg_max_iterations", "coarse_reuse"});
   IntegratorDef in;
   if (j.contains("type")) {
     const std::string t = text(j["type"], "integrator.type");
@@ -671,6 +671,8 @@ IntegratorDef parseIntegrator(const json& j) {
   if (j.contains("cg_max_iterations"))
     in.cgMaxIterations = static_cast<int>(
         integer(j["cg_max_iterations"], "integrator.cg_max_iterations", 1, 100'000'000));
+  if (j.contains("coarse_reuse"))
+    in.coarseReuse = static_cast<int>(integer(j["coarse_reuse"], "integrator.coarse_reuse", 1, 1'000'000));
   return in;
 }
 

@@ -312,10 +312,54 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   rowRanges(parts, static_cast<std::size_t>(n), [&](std::size_t i0, std::size_t i1) {
     for (std::size_t i = i0; i < i1; ++i) diagInv_[i] = fixed_[i] ? Mat3::Zero() : Mat3(diag_[i].inverse());
   });
-  // The coarse space costs an assembly and a factorisation per Newton iteration; it is
-  // made only for a body whose solves have needed it (see solve()).
-  if (coarseWanted_) prepareCoarse(b);
-  else coarseActive_ = false;
+  // The coarse space costs an assembly and a factorisation; it is made only for a body whose
+  // solves have needed it (see solve()), and kept for up to coarseReuse_ Newton iterations
+  // while what it was built on, besides the matrix values, stays the same. A kept space is
+  // still a symmetric definite preconditioner (Z and Z^T A Z of an earlier iterate): CG
+  // meets the same tolerance, in a few more iterations.
+  if (coarseWanted_) {
+    const std::uint64_t sig = coarseSignature(b);
+    const bool keep = coarseActive_ && !coarseStale_ && coarseUses_ < coarseReuse_ && sig == coarseSig_;
+    if (keep) {
+      ++coarseUses_;
+    } else {
+      prepareCoarse(b);
+      coarseSig_ = sig;
+    }
+  } else {
+    coarseActive_ = false;
+  }
+}
+
+std::uint64_t ImplicitSolver::coarseSignature(const FemBody& b) const {
+  std::uint64_t hsh = 1469598103934665603ull;  // FNV-1a, 64 bits
+  const auto mix = [&hsh](std::uint64_t v) {
+    for (int k = 0; k < 8; ++k) {
+      hsh ^= (v >> (8 * k)) & 0xffu;
+      hsh *= 1099511628211ull;
+    }
+  };
+  const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
+  mix(n);
+  mix(b.rest_.tets.size());
+  mix(b.topologyRevision_);
+  for (std::size_t i = 0; i < n; ++i) mix(fixed_[i]);
+  // Contact springs and ground contacts come and go every substep on a shattered body, so
+  // they are left to the iteration check (noteSolveIterations); a rigid body starting or
+  // ending contact (an impact) rebuilds at once.
+  std::size_t links = 0;
+  for (const ExternalRigidLink& link : b.externalRigid_) links += link.nodes.empty() ? 0 : 1;
+  mix(links);
+  return hsh;
+}
+
+void ImplicitSolver::noteSolveIterations(int iterations) {
+  if (!coarseActive_) return;
+  if (coarseUses_ <= 1) {
+    coarseFirstIterations_ = iterations;
+  } else if (iterations > coarseFirstIterations_ + coarseFirstIterations_ / 2 + 5) {
+    coarseStale_ = true;  // rebuilt at the next prepare()
+  }
 }
 
 void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) const {
@@ -601,6 +645,7 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
       // the right-hand side's norm under the new preconditioner.
       coarseWanted_ = true;
       prepareCoarse(b);
+      coarseSig_ = coarseSignature(b);
       if (coarseActive_) {
         r_ = bvec;
         for (Eigen::Index i = 0; i < n; ++i)
@@ -721,6 +766,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
                           const ForceContext& ctx) {
   b.applyConstraints(t);
   if (runParallel(ctx.threads, b.rest_.tets.size())) b.ownerPlanFor(ctx.threads);  // apply()'s split
+  setCoarseReuse(settings.coarseReuse);
   Points& x = b.nodes_.positions;
   Points& v = b.nodes_.velocities;
   const Eigen::Index n = x.cols();
@@ -766,6 +812,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
 
   ImplicitStats& stats = b.implicitStats_;
   ++stats.substeps;
+  const long builds0 = coarseBuilds_;
   // An adapter's one-sided springs (ExternalEndCheck) may be dropped at the end state; the
   // substep is then solved again from its start without them.
   for (int round = 1;; ++round) {
@@ -831,6 +878,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
       if (warm) dv_ = dvPrev_;
       const int cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations,
                            converged, rel, warm);
+      noteSolveIterations(cg);
       // The rigid translation is an exact eigenvector of a matrix without ground or
       // constraint terms (element matrices annihilate it): put the CG's momentum error back,
       // so momentum changes by exactly h times the external force sum. This also lowers the
@@ -859,6 +907,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     x = x0_;
     v = v0_;
   }
+  stats.coarseBuilds += coarseBuilds_ - builds0;
   b.nodes_.forces = force_;  // the total force at the last Newton iterate
   // The fracture pass's candidate filter reads element bounds from the last force evaluation:
   // refresh them at the new state (one force evaluation, small beside the solve).

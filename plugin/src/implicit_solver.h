@@ -84,6 +84,14 @@ class ImplicitSolver {
   /// Makes every following prepare() build the coarse space from the start (otherwise only
   /// once a solve has needed it).
   void forceCoarse() { coarseWanted_ = true; }
+  /// Newton iterations one coarse space serves (IntegratorDef::coarseReuse; 1, the default
+  /// here: prepare() rebuilds it every time).
+  void setCoarseReuse(int uses) { coarseReuse_ = uses < 1 ? 1 : uses; }
+  /// Coarse spaces built (assembled and factorised) so far.
+  long coarseBuilds() const { return coarseBuilds_; }
+  /// Tells the solver how many CG iterations the last solve took, so that a kept coarse space
+  /// that has grown much worse than when it was built is rebuilt at the next prepare().
+  void noteSolveIterations(int iterations);
   /// Whether the coarse correction is in use for the current Newton iteration.
   bool coarseActive() const { return coarseActive_; }
   /// Number of node aggregates of the coarse space (each carries up to 6 rigid motions).
@@ -116,6 +124,10 @@ class ImplicitSolver {
   void internalForces(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds = false);
   void addGroundNormal(const FemBody& b, const GroundDef& g, const Points& x, double* f);
   void prepareCoarse(const FemBody& b);
+  // A hash of what a kept coarse space must match: node and element counts, topology
+  // revision, constrained nodes (Z is zero on them), and the number of rigid bodies linked.
+  // (A collision could only keep a poorer preconditioner, never change the tolerance met.)
+  std::uint64_t coarseSignature(const FemBody& b) const;
   void buildAggregates(const FemBody& b);
   void markContacts(const GroundDef& g, const Points& x);
   // out = h^2 K in, the elastic part of the cached matrix alone (no projection of
@@ -186,6 +198,13 @@ class ImplicitSolver {
   // Whether prepare() makes the coarse space: set (for good) by the first solve that has not
   // converged after kCoarseAfter block-Jacobi iterations, or by forceCoarse().
   bool coarseWanted_ = false;
+  // Reuse of the coarse space (IntegratorDef::coarseReuse): uses so far of the current one,
+  // the most allowed, the signature it was built for, the iterations of its first solve, and
+  // whether a later solve took so many more that it is to be rebuilt.
+  int coarseUses_ = 0, coarseReuse_ = 1, coarseFirstIterations_ = -1;
+  std::uint64_t coarseSig_ = 0;
+  bool coarseStale_ = false;
+  long coarseBuilds_ = 0;
   // The velocity change of the previous substep's first solve: the next one starts there.
   Points dvPrev_;
   bool havePrev_ = false;

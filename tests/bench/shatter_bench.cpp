@@ -18,9 +18,11 @@
 // ball's height and speed, CG iterations per solve, the slab's energies and the rigid shards'
 // kinetic energy and fastest spin. For ablations, BF_NO_FEMCONTACT=1 turns off contact between
 // pieces, BF_NO_SHARDS=1 the rigid hand-off, BF_CG_TOLERANCE=x sets integrator.cg_tolerance
-// (default 1e-4), and BF_IMPLICIT_DT=x integrator.implicit_dt (default 1/60 s; 0.0041667 gives
-// four FEM substeps in each 1/60 s tick). Each line ends with the frame's minor page faults
-// (fresh memory touched): on this machine's VM each costs about 9 us.
+// (default 1e-4), BF_IMPLICIT_DT=x integrator.implicit_dt (default 1/60 s; 0.0041667 gives
+// four FEM substeps in each 1/60 s tick), and BF_COARSE_REUSE=n integrator.coarse_reuse
+// (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration). Each line
+// ends with the frame's minor page faults (fresh memory touched): on this machine's VM each
+// costs about 9 us.
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
@@ -70,6 +72,7 @@ void BM_ShatterFrame(benchmark::State& state) {
     if (std::getenv("BF_NO_SHARDS")) sd.shards.enabled = false;
     if (const char* tol = std::getenv("BF_CG_TOLERANCE")) sd.integrator.cgTolerance = std::atof(tol);
     if (const char* dt = std::getenv("BF_IMPLICIT_DT")) sd.integrator.implicitDt = std::atof(dt);
+    if (const char* k = std::getenv("BF_COARSE_REUSE")) sd.integrator.coarseReuse = std::atoi(k);
     bf::bullet::FractureSystem system(scene.world, sd);
     bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
     bf::Material m = bf::materialPreset("glass_soft");
@@ -121,7 +124,7 @@ void BM_ShatterFrame(benchmark::State& state) {
       }
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
-                   "CG/solve %.1f (%ld unconverged), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
+                   "CG/solve %.1f (%ld unconverged, %ld coarse builds), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
                    "elastic %.3g J, page faults %ld\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
@@ -131,7 +134,7 @@ void BM_ShatterFrame(benchmark::State& state) {
                        ? static_cast<double>(is.cgIterations - is0.cgIterations) /
                              static_cast<double>(is.newtonIterations - is0.newtonIterations)
                        : 0.0,
-                   is.cgUnconverged - is0.cgUnconverged, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
+                   is.cgUnconverged - is0.cgUnconverged, is.coarseBuilds - is0.coarseBuilds, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
                    shardEnergy, shardSpin, slab.fem().elasticEnergy(), minorFaults() - faults0);
     }
     state.SetIterationTime(stepSeconds / kFrames);

@@ -152,6 +152,7 @@ struct ImplicitStats {
   long newtonIterations = 0;   ///< Newton iterations (one linear solve each)
   long cgIterations = 0;       ///< conjugate-gradient iterations over all solves
   long cgUnconverged = 0;      ///< solves that stopped at cg_max_iterations before the tolerance
+  long coarseBuilds = 0;       ///< coarse spaces of the preconditioner assembled and factorised
   int lastCgIterations = 0;    ///< CG iterations of the last solve
   double lastRelativeResidual = 0.0;  ///< preconditioned relative residual the last solve reached
 };

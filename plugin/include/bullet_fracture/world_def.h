@@ -61,6 +61,14 @@ struct IntegratorDef {
   /// Implicit only. Most CG iterations per Newton iteration (>= 1); the iterate reached is used
   /// if the tolerance was not met (counted in ImplicitStats::cgUnconverged).
   int cgMaxIterations = 1000;
+  /// Implicit only. Newton iterations (>= 1) one coarse space of CG's preconditioner serves:
+  /// its Galerkin matrix, assembled and factorised, is kept while the body's mesh, its
+  /// constraints and the number of rigid bodies touching it stay the same, and rebuilt after
+  /// this many uses (1: every iteration), or sooner when a solve takes half as many
+  /// iterations again as the first one with it. A kept space is still a definite
+  /// preconditioner, so CG meets cgTolerance as before, in a few more iterations; each use
+  /// saves a rebuild (about 1.8 ms at 10k tets).
+  int coarseReuse = 4;
 };
 
 /// Contact between FEM bodies and between the pieces of one body (method.md section 6): where
