@@ -89,9 +89,12 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
   c.body = &body;
   c.revision = body.topologyRevision();
   c.built = false;
-  c.boundaryFaces.assign(ne, 0);
-  std::vector<std::uint8_t> onBoundary(static_cast<std::size_t>(body.nodeCount()), 0);
-  std::vector<std::uint8_t> ownsCrack(ne, 0);
+  // Grown by half again when short (grow.h): refreshed after every remesh of a growing body.
+  growAssign(c.boundaryFaces, ne, std::uint8_t{0});
+  std::vector<std::uint8_t>& onBoundary = onBoundary_;
+  std::vector<std::uint8_t>& ownsCrack = ownsCrack_;
+  growAssign(onBoundary, static_cast<std::size_t>(body.nodeCount()), std::uint8_t{0});
+  growAssign(ownsCrack, ne, std::uint8_t{0});
   const auto& surface = body.surface();
   const auto& owner = body.surfaceElement();
   const auto& crack = body.surfaceIsCrack();

@@ -19,6 +19,8 @@
 
 #include <Eigen/Core>
 
+#include "grow.h"
+
 namespace bf::detail {
 
 class SkylineCholesky {
@@ -49,7 +51,9 @@ class SkylineCholesky {
     structOffset_.resize(n_ + 1);
     structOffset_[0] = 0;
     for (std::size_t r = 0; r < n_; ++r) structOffset_[r + 1] = structOffset_[r] + (r - structFirst_[r] + 1);
-    a_.assign(structOffset_[n_], 0.0);  // grows only when the structure does
+    // Grows only when the structure does, then by half again: the coarse structure changes
+    // with every remesh, and a buffer regrown to the exact size faults in afresh each time.
+    growAssign(a_, structOffset_[n_], 0.0);
   }
 
   /// Entry (r, c) of the matrix being assembled, structFirst[r] <= c <= r.
@@ -73,7 +77,7 @@ class SkylineCholesky {
       first_[r] = f;
       offset_[r + 1] = offset_[r] + (r - f + 1);
     }
-    l_.resize(offset_[n_]);  // grows only when the envelope does (reused between factorisations)
+    growResize(l_, offset_[n_]);  // grows only when the envelope does (reused between factorisations)
     for (std::size_t r = 0; r < n_; ++r) {
       const double* ar = &at(r, first_[r]);
       std::copy(ar, ar + (r - first_[r] + 1), row(r));
