@@ -33,8 +33,11 @@ std::unique_ptr<btConvexHullShape> hullShape(const std::vector<bf::Vec3>& points
   const bf::geometry::ConvexPolytope h = bf::geometry::convexHull(points);
   auto shape = std::make_unique<btConvexHullShape>();
   for (const bf::Vec3& p : h.vertices) shape->addPoint(toBullet(p), false);
-  shape->recalcLocalAabb();
+  // The margin first: the cached local box is the hull grown by the margin at the time it is
+  // computed (Bullet's default 4 cm until set), so a 2 cm shard once had a 10 cm box, which
+  // Bullet's broadphase and the coupling's queries then used.
   shape->setMargin(btScalar(margin));
+  shape->recalcLocalAabb();
   return shape;
 }
 

@@ -9,6 +9,7 @@
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <gtest/gtest.h>
+#include <BulletCollision/CollisionShapes/btConvexHullShape.h>
 
 #include "bullet_fracture/tet_mesh.h"
 #include "support/bullet_scene.h"
@@ -146,6 +147,23 @@ TEST(ShardBuilder, ConvexPieceIsOneHull) {
   auto shard = buildShard(piece, defaultFractureSystemDef().shards, 0.5, 0.0, nullptr, &st);
   EXPECT_FALSE(st.compound);
   EXPECT_EQ(shard->shape()->getShapeType(), CONVEX_HULL_SHAPE_PROXYTYPE);
+  // Its bounding box is the hull's grown by its collision margin (once in the cached local box,
+  // once more in getAabb), not by Bullet's default 4 cm margin.
+  const auto& hull = static_cast<const btConvexHullShape&>(*shard->shape());
+  const double margin = static_cast<double>(hull.getMargin());
+  EXPECT_LT(margin, 0.01);
+  btVector3 vlo(1e9, 1e9, 1e9), vhi(-1e9, -1e9, -1e9), blo, bhi;
+  for (int i = 0; i < hull.getNumPoints(); ++i) {
+    vlo.setMin(hull.getScaledPoint(i));
+    vhi.setMax(hull.getScaledPoint(i));
+  }
+  btTransform identity;
+  identity.setIdentity();
+  hull.getAabb(identity, blo, bhi);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(double(blo[k]), double(vlo[k]) - 2.0 * margin, kScalarTol) << k;
+    EXPECT_NEAR(double(bhi[k]), double(vhi[k]) + 2.0 * margin, kScalarTol) << k;
+  }
   // The inertia of the lumped node masses about the centre (the FEM's own mass model): the
   // 1 x 2 x 1 cell box has its mass at the 12 grid nodes, all at |x| = |z| = 0.05 m, and at
   // y = +-0.1 m (corners) or 0 (middle layer). Principal moments sum_i m_i (y^2 + z^2) etc.
