@@ -9,6 +9,7 @@
 
 #include <BulletCollision/BroadphaseCollision/btBroadphaseInterface.h>
 #include <BulletCollision/CollisionShapes/btConcaveShape.h>
+#include <BulletCollision/CollisionShapes/btStaticPlaneShape.h>
 #include <BulletCollision/CollisionShapes/btTriangleCallback.h>
 #include <BulletDynamics/Dynamics/btDiscreteDynamicsWorld.h>
 #include <BulletDynamics/Dynamics/btRigidBody.h>
@@ -58,6 +59,26 @@ constexpr double kCullSlack = 1e-9;
 // The box of a rigid body's primitives in its own frame, from their exact support points,
 // when every one has an exact signed distance (spheres, boxes, polytopes with face loops):
 // then no point farther than r from the box is within r of the shape. False otherwise.
+// The box of [lo, hi] cut by the half-space n.x <= d, in place: each axis's extreme over the
+// box and the half-space (a linear programme over a box: the other axes at their least n_j x_j).
+// Returns false if they do not meet.
+bool clipBoxToHalfSpace(const Vec3& n, double d, Vec3& lo, Vec3& hi) {
+  const Vec3 lo0 = lo, hi0 = hi;
+  double least = 0.0;  // min of n.x over the box
+  for (int j = 0; j < 3; ++j) least += std::min(n[j] * lo0[j], n[j] * hi0[j]);
+  if (least > d) return false;
+  for (int k = 0; k < 3; ++k) {
+    if (n[k] == 0.0) continue;
+    const double bound = (d - (least - std::min(n[k] * lo0[k], n[k] * hi0[k]))) / n[k];
+    if (n[k] > 0.0) {
+      hi[k] = std::min(hi[k], bound + kCullSlack);
+    } else {
+      lo[k] = std::max(lo[k], bound - kCullSlack);
+    }
+  }
+  return true;
+}
+
 bool exactBodyBox(const std::vector<Primitive>& prims, Vec3& lo, Vec3& hi) {
   if (prims.empty()) return false;
   lo = Vec3::Constant(std::numeric_limits<double>::infinity());
@@ -176,6 +197,18 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       }
       sweptLo = toEigen(slo).array() - margin;
       sweptHi = toEigen(shi).array() + margin;
+      const btCollisionShape* shape = object->getCollisionShape();
+      if (shape->getShapeType() == STATIC_PLANE_PROXYTYPE && (rb == nullptr || rb->isStaticObject())) {
+        // A plane's box is unbounded: the query would return the whole body. Only the part of
+        // the body's box within its reach of the solid side can touch it (a node's reach
+        // against a static plane is at most the body's).
+        const auto& plane = static_cast<const btStaticPlaneShape&>(*shape);
+        const Vec3 n = toEigen(t0.getBasis() * plane.getPlaneNormal());
+        const double c = static_cast<double>(plane.getPlaneConstant()) + n.dot(toEigen(t0.getOrigin()));
+        sweptLo = lo;
+        sweptHi = hi;
+        return clipBoxToHalfSpace(n, c + reach, sweptLo, sweptHi);
+      }
       return !((sweptLo.array() > hi.array()).any() || (sweptHi.array() < lo.array()).any());
     };
     if (asleep) {

@@ -6,6 +6,7 @@
 #include <cmath>
 
 #include <gtest/gtest.h>
+#include <BulletCollision/CollisionShapes/btStaticPlaneShape.h>
 
 #include "bullet_fracture/tet_mesh.h"
 #include "support/bullet_scene.h"
@@ -106,6 +107,39 @@ TEST(RigidCoupling, ImplicitBallOnTwoSlabsMakesNoEnergy) {
   EXPECT_LT(up, std::sqrt(v0 * v0 + 2.0 * 9.81 * 0.004));
   // Held by the ground at least (its own contact is Bullet's).
   EXPECT_GT(lowest - r, -0.005);
+}
+
+// A Bullet plane's box is unbounded, so the coupling bounds its query by the half-space: at
+// rest on a tilted plane, the candidates are exactly the nodes within the contact margin plus
+// a substep's fall of it (what the unbounded query found after its distance test), and with
+// the body a metre up the plane takes no part at all.
+TEST(RigidCoupling, TiltedPlaneQueriesOnlyTheNodesWithinReach) {
+  test::BulletScene s;
+  const btVector3 normal = btVector3(btScalar(0.3), 1, btScalar(-0.2)).normalized();
+  s.add(std::make_unique<btStaticPlaneShape>(normal, btScalar(0.01)), 0.0, btVector3(0, 0, 0));
+  FractureSystemDef sd = defaultFractureSystemDef();
+  FractureSystem system(s.world, sd);
+  FractureBodyDef def = slabDef(2e6, 0.0, 0.0);
+  FractureBody& box = system.addBody(makeBoxMesh(Vec3(0.2, 0.1, 0.2), {4, 2, 4}), def);
+  const Vec3 n(double(normal.x()), double(normal.y()), double(normal.z()));
+  const double c = 0.01, dt = kTick, g = 9.81;
+  // Lower the box until its deepest node is 1 mm into the plane.
+  const bf::Points& x = box.fem().nodes().positions;
+  const double lowest = (n.transpose() * x).minCoeff() - c;
+  box.fem().positions().colwise() -= (lowest + 1e-3) * n;
+  RigidCoupling coupling(s.world, sd);
+  coupling.gather(system.bodies(), dt, Vec3(0, -g, 0));
+  const double reach = sd.contact.margin + g * dt * dt;
+  int within = 0;
+  for (Eigen::Index i = 0; i < x.cols(); ++i) within += n.dot(x.col(i)) - c <= reach ? 1 : 0;
+  ASSERT_GT(within, 0);
+  ASSERT_LT(within, box.fem().nodeCount() / 2);  // the tilt leaves most nodes out of reach
+  EXPECT_EQ(coupling.proxyCount(), 1);
+  EXPECT_EQ(coupling.candidateCount(), within);
+  box.fem().positions().colwise() += 1.0 * n;
+  coupling.gather(system.bodies(), dt, Vec3(0, -g, 0));
+  EXPECT_EQ(coupling.proxyCount(), 0);
+  EXPECT_EQ(coupling.candidateCount(), 0);
 }
 
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {
