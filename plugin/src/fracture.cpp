@@ -22,18 +22,25 @@ void sortUnique(std::vector<std::int32_t>& v) {
   v.erase(std::unique(v.begin(), v.end()), v.end());
 }
 
-// sortUnique() for long lists of repeated ids (every node or element around the touched
-// nodes: tens of thousands of entries after a large pass, which sorting took milliseconds
-// over): the ids are marked in `mark` (zero, long enough for every id; zero again after) and
-// collected in ascending order over the span marked.
-void sortUniqueMarked(std::vector<std::int32_t>& v, std::vector<std::uint8_t>& mark) {
-  if (v.empty()) return;
-  std::int32_t lo = v[0], hi = v[0];
-  for (std::int32_t id : v) {
-    mark[static_cast<std::size_t>(id)] = 1;
-    lo = std::min(lo, id);
-    hi = std::max(hi, id);
+// Appends to v the ids of [first, last) not yet marked, marking them: a list without repeats
+// (so a large pass does not collect every id a dozen times over), for collectMarked().
+template <class It>
+void appendUnmarked(std::vector<std::int32_t>& v, std::vector<std::uint8_t>& mark, It first, It last) {
+  for (; first != last; ++first) {
+    const auto id = static_cast<std::size_t>(*first);
+    if (mark[id]) continue;
+    mark[id] = 1;
+    v.push_back(*first);
   }
+}
+
+// The ids of v (each marked once by appendUnmarked; `mark` long enough for every id, zero
+// elsewhere), in ascending order, their marks cleared: sortUnique() of the same ids with
+// repeats, without sorting tens of thousands of entries (a scan over the span marked).
+void collectMarked(std::vector<std::int32_t>& v, std::vector<std::uint8_t>& mark) {
+  if (v.empty()) return;
+  const std::int32_t lo = *std::min_element(v.begin(), v.end());
+  const std::int32_t hi = *std::max_element(v.begin(), v.end());
   v.clear();
   for (std::int32_t id = lo; id <= hi; ++id)
     if (mark[static_cast<std::size_t>(id)]) {
@@ -283,26 +290,28 @@ void FemBody::finishChange() {
                      [&](std::int32_t e) { return e >= firstNewElement; }),
       change_.changedElements.end());
   // Stability rows depend on the elements around a node and the masses of their corners:
-  // recompute them for every node sharing an element with a touched node.
-  // (This list and the seeds below hold every repeat until sorted: after a big pass, hundreds
-  // of thousands of entries, so they are kept between calls.)
+  // recompute them for every node sharing an element with a touched node. (This list and the
+  // seeds below are kept between calls: tens of thousands of ids after a big pass. Each id
+  // enters once, marked.)
   std::vector<std::int32_t>& rows = finishRows_;
   rows.clear();
+  idMark_.resize(std::max(static_cast<std::size_t>(nodeCount()), rest_.tets.size()), 0);
   for (const auto* list : {&change_.newNodes, &change_.changedNodes})
     for (std::int32_t v : *list)
-      for (std::int32_t e : incident_[v])
-        for (std::int32_t w : rest_.tets[e]) rows.push_back(w);
-  idMark_.resize(std::max(static_cast<std::size_t>(nodeCount()), rest_.tets.size()), 0);
-  sortUniqueMarked(rows, idMark_);
+      for (std::int32_t e : incident_[v]) appendUnmarked(rows, idMark_, rest_.tets[e].begin(), rest_.tets[e].end());
+  collectMarked(rows, idMark_);
   for (std::int32_t v : rows) gershgorin_[v] = gershgorinRow(v);
   refreshStabilityBound();
   // Seeds: the changed and new elements, and the elements still around every node that lost
   // some (an element that took copies of all its corners has left the others no element in
   // common with it: they are reached through the nodes it left).
+  // (Each once: relabelPieces() goes round every seed's corners.)
   std::vector<std::int32_t>& seeds = finishSeeds_;
-  seeds.assign(change_.changedElements.begin(), change_.changedElements.end());
-  seeds.insert(seeds.end(), change_.newElements.begin(), change_.newElements.end());
-  for (std::int32_t v : change_.changedNodes) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
+  seeds.clear();
+  appendUnmarked(seeds, idMark_, change_.changedElements.begin(), change_.changedElements.end());
+  appendUnmarked(seeds, idMark_, change_.newElements.begin(), change_.newElements.end());
+  for (std::int32_t v : change_.changedNodes) appendUnmarked(seeds, idMark_, incident_[v].begin(), incident_[v].end());
+  for (std::int32_t e : seeds) idMark_[static_cast<std::size_t>(e)] = 0;
   relabelPieces(seeds);
   driven_.resize(static_cast<std::size_t>(nodeCount()), 0);
   for (auto& c : constraints_) sortUnique(c.nodes);
@@ -325,10 +334,10 @@ void FemBody::relabelPieces(const std::vector<std::int32_t>& seedElements) {
   // hundreds of thousands of entries, so the list is kept between calls).
   std::vector<std::int32_t>& seeds = bfsSeeds_;
   seeds.clear();
-  for (std::int32_t e : seedElements)
-    for (std::int32_t v : rest_.tets[e]) seeds.insert(seeds.end(), incident_[v].begin(), incident_[v].end());
   if (idMark_.size() < ne) idMark_.resize(ne, 0);
-  sortUniqueMarked(seeds, idMark_);
+  for (std::int32_t e : seedElements)
+    for (std::int32_t v : rest_.tets[e]) appendUnmarked(seeds, idMark_, incident_[v].begin(), incident_[v].end());
+  collectMarked(seeds, idMark_);
   std::vector<std::int32_t> pieces;
   for (std::int32_t e : seeds) pieces.push_back(pieceOf_[e]);
   sortUnique(pieces);
