@@ -98,8 +98,10 @@ void BM_ShatterFrame(benchmark::State& state) {
     const btScalar sub = btScalar(1.0 / 240.0);
     // Untimed: up to the first contact (the ball's bottom within the contact margin of the top).
     const double reach = 0.04 + 0.005 + 0.05;
-    for (int i = 0; i < 240 && ball->getCenterOfMassPosition().y() > reach; ++i)
+    int approach = 0;
+    for (; approach < 240 && ball->getCenterOfMassPosition().y() > reach; ++approach)
       scene.world.stepSimulation(sub, 1, sub);
+    std::fprintf(stderr, "approach: %d Bullet substeps of 1/240 s (untimed), then %d frames timed\n", approach, kFrames);
     const std::int64_t subBefore = system.femWorld().substepCount();
     const long faultsBefore = minorFaults();
     double stepSeconds = 0.0;  // in stepSimulation only, not in the progress line's sums
