@@ -272,6 +272,17 @@ TEST(Implicit, CoarseSpaceIsBitIdenticalOnTwoAndThreeThreads) {
   }
 }
 
+// A slender beam, 0.5 m x 5 cm square (480 tets), E = 1e8 Pa, its end face at x = -0.25 m
+// clamped: the bending modes are the slowest of the block-Jacobi preconditioned matrix.
+FemBody& addClampedBeam(World& world) {
+  BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 0.0));
+  NodeConstraintDef clamp;
+  clamp.regionMin = Vec3(-1, -1, -1);
+  clamp.regionMax = Vec3(-0.25 + 1e-9, 1, 1);
+  def.constraints.push_back(clamp);
+  return world.addBody(makeBoxMesh(Vec3(0.5, 0.05, 0.05), {20, 2, 2}), def);
+}
+
 TEST(Implicit, KeptCoarseSpaceIsRebuiltWhenItNoLongerFits) {
   // coarse_reuse 3 on the clamped box: the Galerkin matrix of the first prepare() serves the
   // next two unchanged, bit for bit, even as the body deforms; the fourth use rebuilds it, and
@@ -341,7 +352,7 @@ TEST(Implicit, KeptCoarseSpaceIsRebuiltWhenItNoLongerFits) {
 }
 
 TEST(Implicit, KeptCoarseSpaceGivesTheSameMotionToTheTolerance) {
-  // The clamped slender beam of the test below, 30 frames at 1/60 s, with the coarse space
+  // The clamped beam (addClampedBeam), 30 frames at 1/60 s, with the coarse space
   // rebuilt every Newton iteration and kept for up to 4. The preconditioner only steers CG:
   // both runs solve every step to cg_tolerance 1e-8, so they may differ by the solves'
   // errors only (the residual bound times the preconditioned condition number, at most a
@@ -352,12 +363,7 @@ TEST(Implicit, KeptCoarseSpaceGivesTheSameMotionToTheTolerance) {
     wd.integrator.cgTolerance = 1e-8;
     wd.integrator.coarseReuse = reuse;
     World world(wd);
-    BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 0.0));
-    NodeConstraintDef clamp;
-    clamp.regionMin = Vec3(-1, -1, -1);
-    clamp.regionMax = Vec3(-0.25 + 1e-9, 1, 1);
-    def.constraints.push_back(clamp);
-    FemBody& b = world.addBody(makeBoxMesh(Vec3(0.5, 0.05, 0.05), {20, 2, 2}), def);
+    FemBody& b = addClampedBeam(world);
     const Points x0 = b.nodes().positions;
     for (int f = 0; f < 30; ++f) world.step(1.0 / 60.0);
     stats = b.implicitStats();
@@ -481,12 +487,7 @@ TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {
   // modes only); the aggregates' piecewise rigid motions represent them.
   WorldDef wd = implicitWorld(1.0 / 60.0);
   World world(wd);
-  BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 0.0));
-  NodeConstraintDef clamp;
-  clamp.regionMin = Vec3(-1, -1, -1);
-  clamp.regionMax = Vec3(-0.25 + 1e-9, 1, 1);
-  def.constraints.push_back(clamp);
-  FemBody& b = world.addBody(makeBoxMesh(Vec3(0.5, 0.05, 0.05), {20, 2, 2}), def);
+  FemBody& b = addClampedBeam(world);
   for (int f = 0; f < 30; ++f) world.step(1.0 / 60.0);
   const ImplicitStats& st = b.implicitStats();
   EXPECT_EQ(st.cgUnconverged, 0);
