@@ -175,28 +175,36 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         if (a != c) put(a, c, k, true, t[c]);
       }
   };
-  // Element e's blocks into blk[4 row + column] (column-major 3x3 each).
-  const auto intoBlocks = [&](std::size_t e, Mat3* blk) {
-    element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
-      double* m = blk[4 * row + column].data();
-      if (fixed[node]) {
-        std::fill(m, m + 9, 0.0);
-      } else if (transposed) {
-        for (int r = 0; r < 3; ++r)
-          for (int q = 0; q < 3; ++q) m[3 * r + q] = k[r][q];
-      } else {
-        for (int r = 0; r < 3; ++r)
-          for (int q = 0; q < 3; ++q) m[3 * q + r] = k[r][q];
-      }
-    });
+  // Block k (k[r][q]: row r, column q; its transpose if `transposed`) added into or set at m
+  // (column-major 3x3).
+  const auto addBlock = [](double* m, const double (&k)[3][3], bool transposed) {
+    if (transposed) {
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) m[3 * r + q] += k[r][q];
+    } else {
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) m[3 * q + r] += k[r][q];
+    }
+  };
+  const auto setBlock = [](double* m, const double (&k)[3][3], bool transposed) {
+    if (transposed) {
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) m[3 * r + q] = k[r][q];
+    } else {
+      for (int r = 0; r < 3; ++r)
+        for (int q = 0; q < 3; ++q) m[3 * q + r] = k[r][q];
+    }
   };
   double* values = blockValues_.data();
   const std::int32_t* slot = pattern_.elementSlot.data();
+  // The slot of element e's block (row corner a, column corner c) in the matrix.
+  const auto slotOf = [&](std::size_t e, int a, int c) {
+    return values + 9 * static_cast<std::size_t>(slot[16 * e + 4 * static_cast<std::size_t>(a) + static_cast<std::size_t>(c)]);
+  };
   // Adds element e's row-corner-a blocks (4 x 9 doubles at row) into the matrix.
-  static_assert(sizeof(Mat3) == 9 * sizeof(double), "a Mat3 array is 9 doubles per block");
   const auto addRow = [&](std::size_t e, int a, const double* row) {
     for (int c = 0; c < 4; ++c) {
-      double* v = values + 9 * static_cast<std::size_t>(slot[16 * e + 4 * static_cast<std::size_t>(a) + static_cast<std::size_t>(c)]);
+      double* v = slotOf(e, a, c);
       const double* r = row + 9 * c;
       for (int q = 0; q < 9; ++q) v[q] += r[q];
     }
@@ -211,15 +219,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         // A constrained column's block stays zero: adding 0.0 to a sum that starts at +0.0
         // changes no bit, so the block is skipped. (Tested once here, not per entry: the
         // stores through m may alias the byte array, so the compiler reloads it each time.)
-        if (fixed[node]) return;
-        double* m = values + 9 * static_cast<std::size_t>(slot[16 * e + 4 * static_cast<std::size_t>(row) + static_cast<std::size_t>(column)]);
-        if (transposed) {
-          for (int r = 0; r < 3; ++r)
-            for (int q = 0; q < 3; ++q) m[3 * r + q] += k[r][q];
-        } else {
-          for (int r = 0; r < 3; ++r)
-            for (int q = 0; q < 3; ++q) m[3 * q + r] += k[r][q];
-        }
+        if (!fixed[node]) addBlock(slotOf(e, row, column), k, transposed);
       });
   } else {
     // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
@@ -233,18 +233,23 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         const auto i = static_cast<std::size_t>(plan->ownedNodes[q]);
         std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
       }
+      // Each block straight into its slot where this thread owns its row, else into the
+      // row's deferred copy (a zero block in a constrained column: the gather adds it).
       for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
-        Mat3 blk[16];
-        intoBlocks(e, blk);
         const unsigned mask = plan->deferMask[e];
-        for (int a = 0; a < 4; ++a) {
-          if (!(mask & (1u << a))) {
-            addRow(e, a, blk[4 * a].data());
-            continue;
+        element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+          if (!(mask & (1u << row))) {
+            if (!fixed[node]) addBlock(slotOf(e, row, column), k, transposed);
+            return;
           }
-          double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(plan->deferIndex[4 * e + static_cast<std::size_t>(a)]);
-          for (int c = 0; c < 4; ++c) std::copy(blk[4 * a + c].data(), blk[4 * a + c].data() + 9, d + 9 * c);
-        }
+          double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(plan->deferIndex[4 * e + static_cast<std::size_t>(row)]) +
+                      9 * static_cast<std::size_t>(column);
+          if (fixed[node]) {
+            std::fill(d, d + 9, 0.0);
+          } else {
+            setBlock(d, k, transposed);
+          }
+        });
       }
       return 0;
     };
