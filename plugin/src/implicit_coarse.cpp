@@ -304,6 +304,7 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     if (coarse.at(j, j) == 0.0) coarse.at(j, j) = 1.0;
   // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
   coarseActive_ = coarse.factor();
+  coarseSig_ = coarseSignature(b);
   coarseUses_ = 1;
   coarseStale_ = false;
   ++coarseBuilds_;

@@ -38,6 +38,17 @@ Mat3 clampedDeformation(const Mat3& F, double g) {
 }
 #pragma GCC diagnostic pop
 
+// Block k (k[r][q]: row r, column q; its transpose if `transposed`) added into (Add) or set
+// at m (column-major 3x3).
+template <bool Add>
+void putBlock(double* m, const double (&k)[3][3], bool transposed) {
+  for (int r = 0; r < 3; ++r)
+    for (int q = 0; q < 3; ++q) {
+      double& out = m[transposed ? 3 * r + q : 3 * q + r];
+      out = Add ? out + k[r][q] : k[r][q];
+    }
+}
+
 }  // namespace
 
 void ImplicitSolver::resize(Eigen::Index nodes, std::size_t elements) {
@@ -175,26 +186,6 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         if (a != c) put(a, c, k, true, t[c]);
       }
   };
-  // Block k (k[r][q]: row r, column q; its transpose if `transposed`) added into or set at m
-  // (column-major 3x3).
-  const auto addBlock = [](double* m, const double (&k)[3][3], bool transposed) {
-    if (transposed) {
-      for (int r = 0; r < 3; ++r)
-        for (int q = 0; q < 3; ++q) m[3 * r + q] += k[r][q];
-    } else {
-      for (int r = 0; r < 3; ++r)
-        for (int q = 0; q < 3; ++q) m[3 * q + r] += k[r][q];
-    }
-  };
-  const auto setBlock = [](double* m, const double (&k)[3][3], bool transposed) {
-    if (transposed) {
-      for (int r = 0; r < 3; ++r)
-        for (int q = 0; q < 3; ++q) m[3 * r + q] = k[r][q];
-    } else {
-      for (int r = 0; r < 3; ++r)
-        for (int q = 0; q < 3; ++q) m[3 * q + r] = k[r][q];
-    }
-  };
   double* values = blockValues_.data();
   const std::int32_t* slot = pattern_.elementSlot.data();
   // The slot of element e's block (row corner a, column corner c) in the matrix.
@@ -219,7 +210,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         // A constrained column's block stays zero: adding 0.0 to a sum that starts at +0.0
         // changes no bit, so the block is skipped. (Tested once here, not per entry: the
         // stores through m may alias the byte array, so the compiler reloads it each time.)
-        if (!fixed[node]) addBlock(slotOf(e, row, column), k, transposed);
+        if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
       });
   } else {
     // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
@@ -239,7 +230,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         const unsigned mask = plan->deferMask[e];
         element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
           if (!(mask & (1u << row))) {
-            if (!fixed[node]) addBlock(slotOf(e, row, column), k, transposed);
+            if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
             return;
           }
           double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(plan->deferIndex[4 * e + static_cast<std::size_t>(row)]) +
@@ -247,7 +238,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
           if (fixed[node]) {
             std::fill(d, d + 9, 0.0);
           } else {
-            setBlock(d, k, transposed);
+            putBlock<false>(d, k, transposed);
           }
         });
       }
@@ -323,13 +314,12 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   // still a symmetric definite preconditioner (Z and Z^T A Z of an earlier iterate): CG
   // meets the same tolerance, in a few more iterations.
   if (coarseWanted_) {
-    const std::uint64_t sig = coarseSignature(b);
-    const bool keep = coarseActive_ && !coarseStale_ && coarseUses_ < coarseReuse_ && sig == coarseSig_;
+    const bool keep = coarseActive_ && !coarseStale_ && coarseUses_ < coarseReuse_ &&
+                      coarseSignature(b) == coarseSig_;
     if (keep) {
       ++coarseUses_;
     } else {
       prepareCoarse(b);
-      coarseSig_ = sig;
     }
   } else {
     coarseActive_ = false;
@@ -337,7 +327,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
 }
 
 std::uint64_t ImplicitSolver::coarseSignature(const FemBody& b) const {
-  std::uint64_t hsh = 1469598103934665603ull;  // FNV-1a, 64 bits
+  std::uint64_t hsh = 14695981039346656037ull;  // FNV-1a, 64 bits
   const auto mix = [&hsh](std::uint64_t v) {
     for (int k = 0; k < 8; ++k) {
       hsh ^= (v >> (8 * k)) & 0xffu;
@@ -650,7 +640,6 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
       // the right-hand side's norm under the new preconditioner.
       coarseWanted_ = true;
       prepareCoarse(b);
-      coarseSig_ = coarseSignature(b);
       if (coarseActive_) {
         r_ = bvec;
         for (Eigen::Index i = 0; i < n; ++i)
