@@ -173,6 +173,34 @@ TEST(ElementKernels, TensileCompressiveSplitHandlesRepeatedEigenvalues) {
   }
 }
 
+TEST(ElementKernels, TensilePartMatchesTheSpectralDefinition) {
+  // sigma+ = R max(s, 0) R^T against Eigen's iterative eigensolver, over random stresses of
+  // every sign pattern and spectra with repeated, tiny and clustered eigenvalues, across
+  // 20 orders of magnitude: every branch of tensilePart (Gershgorin, the sign count, the
+  // lone-root iteration, the closed-form fallback). The bound 1e-8 |sigma| is what Eigen's
+  // closed form reaches for two eigenvalues clustered near zero; elsewhere it is ~1e-15.
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int k = 0; k < 20000; ++k) {
+    const Mat3 R = test::randomRotation(rng);
+    Vec3 s(u(rng), u(rng), u(rng));
+    switch (k % 6) {
+      case 1: s[1] = s[2]; break;                             // repeated
+      case 2: s[0] *= 1e-9; break;                            // one near zero
+      case 3: s[1] *= 1e-12, s[2] *= 1e-12; break;            // two near zero
+      case 4: s = s.cwiseAbs() * (k % 12 < 6 ? 1.0 : -1.0); break;  // one sign
+      case 5: s[2] = -s[1] * (1.0 + 1e-6 * u(rng)); break;   // opposite pair
+      default: break;
+    }
+    s *= std::pow(10.0, 10.0 * u(rng));
+    const Mat3 sigma = R * s.asDiagonal() * R.transpose();
+    Eigen::SelfAdjointEigenSolver<Mat3> es(sigma);
+    const Mat3 ref = es.eigenvectors() * es.eigenvalues().cwiseMax(0.0).asDiagonal() * es.eigenvectors().transpose();
+    const double err = (kernels::tensilePart(sigma) - ref).norm() / sigma.norm();
+    ASSERT_LT(err, 1e-8) << "stress " << k << " eigenvalues " << s.transpose();
+  }
+}
+
 TEST(ElementKernels, QualityIsOneForRegularAndScaleFree) {
   const Vec3 a(1, 1, 1), b(1, -1, -1), c(-1, 1, -1), d(-1, -1, 1);
   EXPECT_NEAR(kernels::tetQuality(a, b, c, d), 1.0, 1e-14);

@@ -116,13 +116,57 @@ inline void symmetricEigen(const Mat3& s, Vec3& values, Mat3& vectors) {
   vectors = es.eigenvectors();
 }
 
+namespace detail {
+
+/// The outermost root of q(x) = x^3 - t x^2 + c x - d, a cubic with three real roots (the
+/// characteristic polynomial of a symmetric 3x3 tensor), by Halley's iteration from `x`, a bound
+/// beyond the largest root or below the smallest. Stops when the Newton correction |q / q'| is
+/// at most `tol`; returns false after 12 iterations (the root is then nearly double, and the
+/// caller takes the closed form instead).
+inline bool cubicOuterRoot(double t, double c, double d, double x, double tol, double& root) {
+  for (int it = 0; it < 12; ++it) {
+    const double q = ((x - t) * x + c) * x - d;
+    const double dq = (3.0 * x - 2.0 * t) * x + c;
+    if (std::abs(q) <= tol * std::abs(dq)) {
+      root = x;
+      return true;
+    }
+    const double d2q = 6.0 * x - 2.0 * t;
+    const double den = 2.0 * dq * dq - q * d2q;
+    if (!(den != 0.0)) return false;
+    x -= 2.0 * q * dq / den;
+  }
+  return false;
+}
+
+/// tensilePart's closed form: all three eigenvalues from Eigen's direct solver.
+inline Mat3 tensilePartClosedForm(const Mat3& sigma) {
+  Eigen::SelfAdjointEigenSolver<Mat3> es;
+  es.computeDirect(sigma, Eigen::EigenvaluesOnly);
+  const Vec3 s = es.eigenvalues();  // ascending
+  const Mat3 I = Mat3::Identity();
+  if (s[2] <= 0.0) return Mat3::Zero();
+  if (s[0] >= 0.0) return sigma;
+  if (s[1] <= 0.0)
+    return s[2] * ((sigma - s[0] * I) * (sigma - s[1] * I)) / ((s[2] - s[0]) * (s[2] - s[1]));
+  return sigma - s[0] * ((sigma - s[1] * I) * (sigma - s[2] * I)) / ((s[0] - s[1]) * (s[0] - s[2]));
+}
+
+}  // namespace detail
+
 /// Tensile part sigma+ = sum_j max(0, s_j) n_j n_j^T of a symmetric stress (Pa); the
 /// compressive part is sigma - sigma+. Gershgorin discs settle the all-tensile and
-/// all-compressive cases at once. Otherwise only the eigenvalues are needed (closed form):
-/// with one positive eigenvalue s3, sigma+ = s3 (sigma - s1)(sigma - s2) / ((s3 - s1)(s3 - s2));
-/// with one negative s1, sigma+ = sigma - s1 (sigma - s2)(sigma - s3) / ((s1 - s2)(s1 - s3)).
-/// Both are stable, repeated eigenvalues included: the eigenvalue in front never exceeds the
-/// gap it is divided by, because the others lie on the other side of zero.
+/// all-compressive cases at once. Otherwise the signs of the characteristic polynomial's
+/// coefficients count the positive eigenvalues (Descartes' rule is exact for real roots, and
+/// reliable while det sigma is well clear of its rounding error). With one positive eigenvalue
+/// s3, sigma+ = s3 (sigma - s1)(sigma - s2) / ((s3 - s1)(s3 - s2)); with one negative s1,
+/// sigma+ = sigma - s1 (sigma - s2)(sigma - s3) / ((s1 - s2)(s1 - s3)). The lone eigenvalue
+/// comes from a few Halley steps, and the other two enter only through their sum and product
+/// (the coefficients), so no trigonometric closed form is needed; the denominator is q'(s).
+/// Both forms are stable, repeated eigenvalues included: the eigenvalue in front never exceeds
+/// the gap it is divided by, because the others lie on the other side of zero. Where the
+/// determinant is too small to trust, or the lone root is nearly double, the eigenvalues come
+/// from Eigen's closed form instead.
 inline Mat3 tensilePart(const Mat3& sigma) {
   double upper = -std::numeric_limits<double>::infinity();
   double lower = std::numeric_limits<double>::infinity();
@@ -133,15 +177,43 @@ inline Mat3 tensilePart(const Mat3& sigma) {
   }
   if (upper <= 0.0) return Mat3::Zero();
   if (lower >= 0.0) return sigma;
-  Eigen::SelfAdjointEigenSolver<Mat3> es;
-  es.computeDirect(sigma, Eigen::EigenvaluesOnly);
-  const Vec3 s = es.eigenvalues();  // ascending
-  const Mat3 I = Mat3::Identity();
-  if (s[2] <= 0.0) return Mat3::Zero();
-  if (s[0] >= 0.0) return sigma;
-  if (s[1] <= 0.0)
-    return s[2] * ((sigma - s[0] * I) * (sigma - s[1] * I)) / ((s[2] - s[0]) * (s[2] - s[1]));
-  return sigma - s[0] * ((sigma - s[1] * I) * (sigma - s[2] * I)) / ((s[0] - s[1]) * (s[0] - s[2]));
+  // q(x) = det(x I - sigma) = x^3 - t x^2 + c x - d.
+  const double a = sigma(0, 0), b = sigma(1, 1), e = sigma(2, 2);
+  const double u = sigma(0, 1), v = sigma(0, 2), w = sigma(1, 2);
+  const double t = a + b + e;
+  const double c = a * b + a * e + b * e - u * u - v * v - w * w;
+  const double d = a * (b * e - w * w) - u * (u * e - w * v) + v * (u * w - b * v);
+  const double scale = std::max(upper, -lower);  // bounds every |eigenvalue|
+  if (!(std::abs(d) > 1e-12 * scale * scale * scale)) return detail::tensilePartClosedForm(sigma);
+  // Sign changes along (1, -t, c, -d), zeros skipped: the number of positive eigenvalues.
+  const int sign[3] = {t > 0.0 ? -1 : t < 0.0 ? 1 : 0, c > 0.0 ? 1 : c < 0.0 ? -1 : 0, d > 0.0 ? -1 : 1};
+  int positive = 0, previous = 1;
+  for (const int sg : sign)
+    if (sg != 0) {
+      positive += sg != previous ? 1 : 0;
+      previous = sg;
+    }
+  if (positive == 0) return Mat3::Zero();
+  if (positive == 3) return sigma;
+  // Start beyond the lone root: the tighter of Gershgorin's bound and Samuelson's
+  // (every eigenvalue within mean +- sqrt(2) standard deviations).
+  const double mean = t / 3.0;
+  const double spread = std::sqrt(std::max(0.0, 2.0 * ((t * t - 2.0 * c) / 3.0 - mean * mean)));
+  const bool onePositive = positive == 1;
+  const double start = onePositive ? std::min(upper, mean + spread) : std::max(lower, mean - spread);
+  double s = 0.0;
+  if (detail::cubicOuterRoot(t, c, d, start, 1e-15 * scale, s)) {
+    const double sum = t - s, product = c - s * sum;  // of the other two eigenvalues
+    const double dq = (3.0 * s - 2.0 * t) * s + c;     // q'(s) = (s - s_i)(s - s_j)
+    const double tol = 1e-12 * scale;
+    // The others on the far side of zero, as the count says (else the closed form decides).
+    const bool consistent = onePositive ? s > 0.0 && sum <= tol : s < 0.0 && sum >= -tol;
+    if (consistent && product >= -tol * scale && dq >= 0.5 * s * s) {
+      const Mat3 projector = sigma * sigma - sum * sigma + product * Mat3::Identity();
+      return onePositive ? Mat3((s / dq) * projector) : Mat3(sigma - (s / dq) * projector);
+    }
+  }
+  return detail::tensilePartClosedForm(sigma);
 }
 
 /// Principal stresses (ascending, Pa) and directions (columns) of a symmetric stress.
