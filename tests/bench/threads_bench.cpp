@@ -45,15 +45,20 @@ void threadsStep(benchmark::State& state, bf::IntegratorType type) {
 void BM_ThreadsExplicitStep(benchmark::State& state) { threadsStep(state, bf::IntegratorType::Explicit); }
 void BM_ThreadsImplicitStep(benchmark::State& state) { threadsStep(state, bf::IntegratorType::Implicit); }
 
-// (tets, threads): 24,576 tets (16^3 cells), on one and two threads.
+// (tets, threads): 24,576 tets (16^3 cells), on one and two threads. A fixed number of steps,
+// so that every thread count times the same steps of the same motion (the state, and with it
+// the cost of a step, changes as the box lands and spins; with a time budget the faster run
+// would also time later steps).
 BENCHMARK(BM_ThreadsExplicitStep)
     ->ArgsProduct({{24000, 100000}, {1, 2}})
     ->ArgNames({"tets", "threads"})
+    ->Iterations(1000)
     ->UseRealTime()
     ->Unit(benchmark::kMicrosecond);
 BENCHMARK(BM_ThreadsImplicitStep)
     ->ArgsProduct({{24000}, {1, 2}})
     ->ArgNames({"tets", "threads"})
+    ->Iterations(200)
     ->UseRealTime()
     ->Unit(benchmark::kMillisecond);
 
