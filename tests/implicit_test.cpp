@@ -481,6 +481,57 @@ TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
   check(1e6 * test::randomField(b.nodeCount(), 4), false);
 }
 
+// A spinning box, stretched by its own rotation (no gravity), next to a second box in the same
+// body: 1 ms substeps, so each substep's velocity change is close to the last one's and the
+// warm-started solve takes a few iterations. The warm start survives the second box leaving
+// (renumbered with the nodes) and a crack appending a node (which starts from zero): the
+// solves right after take about as many iterations as before, not a solve from zero's.
+TEST(Implicit, WarmStartFollowsTheNodesWhenAPieceLeavesOrACrackAddsOne) {
+  WorldDef wd = implicitWorld(1e-3);
+  wd.gravity = Vec3::Zero();
+  wd.ground.enabled = false;
+  World world(wd);
+  TetMesh mesh = makeBoxMesh(Vec3(0.2, 0.1, 0.1), {6, 4, 4});
+  const TetMesh other = makeBoxMesh(Vec3(0.05, 0.05, 0.05), {2, 2, 2});
+  const auto n0 = static_cast<std::int32_t>(mesh.nodeCount());
+  mesh.nodes.conservativeResize(3, n0 + other.nodeCount());
+  for (int i = 0; i < other.nodeCount(); ++i) mesh.nodes.col(n0 + i) = other.nodes.col(i) + Vec3(1.0, 0.0, 0.0);
+  for (Tet t : other.tets) {
+    for (std::int32_t& v : t) v += n0;
+    mesh.tets.push_back(t);
+  }
+  BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 5.0));
+  def.angularVelocity = Vec3(0.0, 0.0, 2.0);
+  FemBody& b = world.addBody(mesh, def);
+  ASSERT_EQ(b.pieceCount(), 2);
+  for (int k = 0; k < 30; ++k) world.step(1e-3);
+  const int steady = b.implicitStats().lastCgIterations;
+  // The same state in a new body solves from zero (its preconditioner also starts from block
+  // Jacobi alone): several times as many iterations, so the bounds below tell the two apart.
+  // (Without the renumbering, the solves after the extraction and the crack take 23 here.)
+  World cold(wd);
+  FemBody& c = cold.addBody(mesh, def);
+  c.positions() = b.nodes().positions;
+  c.velocities() = b.nodes().velocities;
+  cold.step(1e-3);
+  const int fromZero = c.implicitStats().lastCgIterations;
+  ASSERT_GT(fromZero, 2 * steady);  // the test can tell the two apart
+
+  b.extractPieces({b.pieceOf().back()});  // the small box (its elements come last)
+  ASSERT_EQ(b.nodeCount(), n0);
+  world.step(1e-3);
+  EXPECT_LE(b.implicitStats().lastCgIterations, steady + 2) << "after the piece left";
+
+  int centre = -1;  // an interior node of the box, split along the box's length
+  for (int i = 0; i < b.nodeCount(); ++i)
+    if (b.nodes().restPositions.col(i).norm() < 1e-9) centre = i;
+  ASSERT_GE(centre, 0);
+  ASSERT_TRUE(b.splitNode(centre, Vec3(1.0, 0.0, 0.0)));
+  ASSERT_GT(b.nodeCount(), n0);
+  world.step(1e-3);
+  EXPECT_LE(b.implicitStats().lastCgIterations, steady + 3) << "after the crack";
+}
+
 TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {
   // The bending modes of a clamped slender beam are the slowest of the block-Jacobi
   // preconditioned matrix (about 150 CG iterations per solve on this beam with rigid-body

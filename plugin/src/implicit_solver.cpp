@@ -348,6 +348,23 @@ std::uint64_t ImplicitSolver::coarseSignature(const FemBody& b) const {
   return hsh;
 }
 
+void ImplicitSolver::renumberNodes(const std::vector<std::int32_t>& map, Eigen::Index kept) {
+  if (!havePrev_) return;
+  // In place, as the body's arrays: the map keeps order, so a column moves onto one already
+  // read. The kept nodes the guess covers come first in the new numbering.
+  Eigen::Index moved = 0;
+  for (std::size_t i = 0; i < map.size() && static_cast<Eigen::Index>(i) < dvPrev_.cols(); ++i)
+    if (map[i] >= 0) {
+      dvPrev_.col(map[i]) = dvPrev_.col(static_cast<Eigen::Index>(i));
+      ++moved;
+    }
+  if (moved > kept) {  // (cannot happen for a map of `kept` nodes) start from zero instead
+    havePrev_ = false;
+    return;
+  }
+  dvPrev_.conservativeResize(3, moved);
+}
+
 void ImplicitSolver::noteSolveIterations(int iterations) {
   if (!coarseActive_) return;
   if (coarseUses_ <= 1) {
@@ -867,9 +884,14 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
       bool converged = false;
       double rel = 0.0;
       // The first solve starts from the previous substep's velocity change (slowly varying
-      // under a steady load); later Newton corrections from zero.
-      const bool warm = it == 0 && havePrev_ && dvPrev_.cols() == n;
-      if (warm) dv_ = dvPrev_;
+      // under a steady load); later Newton corrections from zero. Fracture appends nodes after
+      // the others, which keep their numbers: those start from zero (a piece leaving
+      // renumbers the guess with the body, renumberNodes()).
+      const bool warm = it == 0 && havePrev_ && dvPrev_.cols() <= n;
+      if (warm) {
+        dv_.leftCols(dvPrev_.cols()) = dvPrev_;
+        dv_.rightCols(n - dvPrev_.cols()).setZero();
+      }
       const int cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations,
                            converged, rel, warm);
       noteSolveIterations(cg);

@@ -92,6 +92,11 @@ class ImplicitSolver {
   /// Tells the solver how many CG iterations the last solve took, so that a kept coarse space
   /// that has grown much worse than when it was built is rebuilt at the next prepare().
   void noteSolveIterations(int iterations);
+  /// Renumbers the warm start (the last substep's velocity change) with the body's nodes when
+  /// pieces leave it: map[i] is old node i's new number, -1 if it left, in the old order
+  /// (map[i] <= i); `kept` is the new node count. Nodes numbered after the guess (appended by
+  /// fracture since it was made) start the next solve from zero.
+  void renumberNodes(const std::vector<std::int32_t>& map, Eigen::Index kept);
   /// Whether the coarse correction is in use for the current Newton iteration.
   bool coarseActive() const { return coarseActive_; }
   /// Number of node aggregates of the coarse space (each carries up to 6 rigid motions).

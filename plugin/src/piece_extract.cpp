@@ -5,6 +5,7 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/fem_body.h"
+#include "implicit_solver.h"
 
 namespace bf {
 
@@ -177,6 +178,7 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
   compactColumns(nodes_.forces, out.nodeMap, keptNodes);
   if (externalActive_) compactColumns(external_, out.nodeMap, keptNodes);
   if (contactActive_) compactColumns(contact_, out.nodeMap, keptNodes);
+  if (implicit_) implicit_->renumberNodes(out.nodeMap, keptNodes);  // its warm start
   Eigen::VectorXd mass(keptNodes), gersh(keptNodes);
   for (Eigen::Index i = 0; i < nn; ++i)
     if (out.nodeMap[i] >= 0) {
