@@ -217,16 +217,25 @@ bool Remesher::splitNode(std::int32_t node, const Vec3& normal, std::vector<std:
   return true;
 }
 
-std::int32_t Remesher::duplicateNode(std::int32_t v) {
+Eigen::Index Remesher::appendNodes(Eigen::Index count) {
+  // One reallocation of each node array for all the nodes a split makes (its crack-front
+  // nodes and its twin) instead of one per node: each is a copy of the whole array.
   NodeState& ns = b_.nodes_;
   const Eigen::Index n = ns.positions.cols();
-  ns.restPositions.conservativeResize(3, n + 1);
-  ns.positions.conservativeResize(3, n + 1);
-  ns.velocities.conservativeResize(3, n + 1);
-  ns.forces.conservativeResize(3, n + 1);
-  ns.mass.conservativeResize(n + 1);
-  ns.invMass.conservativeResize(n + 1);
-  b_.gershgorin_.conservativeResize(n + 1);
+  ns.restPositions.conservativeResize(3, n + count);
+  ns.positions.conservativeResize(3, n + count);
+  ns.velocities.conservativeResize(3, n + count);
+  ns.forces.conservativeResize(3, n + count);
+  ns.mass.conservativeResize(n + count);
+  ns.invMass.conservativeResize(n + count);
+  b_.gershgorin_.conservativeResize(n + count);
+  return n;
+}
+
+std::int32_t Remesher::duplicateNode(std::int32_t v) { return copyNode(v, appendNodes(1)); }
+
+std::int32_t Remesher::copyNode(std::int32_t v, Eigen::Index n) {
+  NodeState& ns = b_.nodes_;
   ns.restPositions.col(n) = ns.restPositions.col(v);
   ns.positions.col(n) = ns.positions.col(v);
   ns.velocities.col(n) = ns.velocities.col(v);
@@ -328,8 +337,9 @@ void Remesher::commit(std::int32_t node, std::int32_t firstNew, std::vector<std:
   // New crack-front nodes where the plane crosses edges: rest position, position and velocity
   // interpolate with the same parameter (each element is affine), which keeps momentum exact.
   NodeState& ns = b_.nodes_;
+  Eigen::Index next = appendNodes(static_cast<Eigen::Index>(cuts_.size()) + 1);  // the cuts' nodes, then the twin
   for (const Cut& c : cuts_) {
-    const std::int32_t p = duplicateNode(c.a);
+    const std::int32_t p = copyNode(c.a, next++);
     for (auto& k : b_.constraints_)  // driven only if both ends are
       if (!k.nodes.empty() && k.nodes.back() == p &&
           !std::binary_search(k.nodes.begin(), k.nodes.end() - 1, c.b))
@@ -340,9 +350,9 @@ void Remesher::commit(std::int32_t node, std::int32_t firstNew, std::vector<std:
     ns.velocities.col(p) = (1.0 - c.t) * ns.velocities.col(c.a) + c.t * ns.velocities.col(c.b);
     front.push_back(p);
   }
-  if (ns.positions.cols() != firstNew + static_cast<Eigen::Index>(cuts_.size()))
+  if (next != firstNew + static_cast<Eigen::Index>(cuts_.size()) || ns.positions.cols() != next + 1)
     throw Error("fracture: internal error, node numbering out of step");
-  const std::int32_t twin = duplicateNode(node);
+  const std::int32_t twin = copyNode(node, next);
   // Tets on the negative side of the plane take the twin.
   for (LocalTet& lt : local_) {
     const int s = slotOf(lt.v, node);

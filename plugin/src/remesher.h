@@ -60,6 +60,10 @@ class Remesher {
   void findPinchedEdges(const std::vector<std::int32_t>& around, std::int32_t firstNew);
   int ringGroups(std::int32_t u, std::int32_t w, std::vector<std::int32_t>& ring, std::vector<int>& group) const;
   std::int32_t duplicateNode(std::int32_t v);
+  // Appends `count` node columns (values unset) to every node array; returns the first.
+  Eigen::Index appendNodes(Eigen::Index count);
+  // Makes appended node n a copy of node v (no mass, no elements yet); returns n.
+  std::int32_t copyNode(std::int32_t v, Eigen::Index n);
   void setElement(std::int32_t e, const Tet& t, std::uint8_t original);
   // Appends a part of element `parent` (same piece; inherits its plastic strain).
   std::int32_t appendElement(const Tet& t, std::uint8_t original, std::int32_t parent);
