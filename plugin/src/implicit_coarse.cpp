@@ -121,6 +121,18 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   }
   for (std::size_t a = 0; a < G; ++a)
     if (aggFree_[a] > 0) aggCentre_[a] /= aggFree_[a];
+  // The free nodes of each aggregate, ascending (a counting sort over the nodes).
+  aggListBegin_.assign(G + 1, 0);
+  for (std::size_t a = 0; a < G; ++a) aggListBegin_[a + 1] = aggListBegin_[a] + aggFree_[a];
+  growResize(aggList_, static_cast<std::size_t>(aggListBegin_[G]));
+  {
+    std::vector<std::int32_t>& fill = aggId_;  // (buildAggregates' scratch, free again here)
+    fill.assign(aggListBegin_.begin(), aggListBegin_.end() - 1);
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto s = static_cast<std::size_t>(i);
+      if (!fixed_[s]) aggList_[static_cast<std::size_t>(fill[static_cast<std::size_t>(aggregate_[s])]++)] = static_cast<std::int32_t>(i);
+    }
+  }
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
     if (fixed_[s]) continue;
@@ -348,18 +360,25 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
   // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
   // Z_i y = y_t + y_r x d_i, written out. The Jacobi term and the coarse correction are added
   // in one pass over the nodes, z_i = D_i^-1 r_i + Z_i y.
-  coarseY_.setZero();
+  // Z^T r per aggregate over its free nodes in ascending order (aggList_): the additions of a
+  // pass over the nodes, in the same order, but in registers, and on the body's threads.
   double* y = coarseY_.data();
-  for (std::size_t i = 0; i < N; ++i) {
-    if (fixed_[i]) continue;
-    const double* ri = in + 3 * i;
-    const Vec3& d = coarseD_[i];
-    double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
-    yg[0] += ri[0], yg[1] += ri[1], yg[2] += ri[2];
-    yg[3] += d[1] * ri[2] - d[2] * ri[1];
-    yg[4] += d[2] * ri[0] - d[0] * ri[2];
-    yg[5] += d[0] * ri[1] - d[1] * ri[0];
-  }
+  rowRanges(parts, static_cast<std::size_t>(aggregates_), [&](std::size_t g0, std::size_t g1) {
+    for (std::size_t g = g0; g < g1; ++g) {
+      double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, s4 = 0.0, s5 = 0.0;
+      for (std::int32_t k = aggListBegin_[g]; k < aggListBegin_[g + 1]; ++k) {
+        const auto i = static_cast<std::size_t>(aggList_[static_cast<std::size_t>(k)]);
+        const double* ri = in + 3 * i;
+        const Vec3& d = coarseD_[i];
+        s0 += ri[0], s1 += ri[1], s2 += ri[2];
+        s3 += d[1] * ri[2] - d[2] * ri[1];
+        s4 += d[2] * ri[0] - d[0] * ri[2];
+        s5 += d[0] * ri[1] - d[1] * ri[0];
+      }
+      double* yg = y + 6 * g;
+      yg[0] = s0, yg[1] = s1, yg[2] = s2, yg[3] = s3, yg[4] = s4, yg[5] = s5;
+    }
+  });
   coarseChol_.solveInPlace(coarseY_);
   rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
     for (std::size_t i = i0; i < i1; ++i) {

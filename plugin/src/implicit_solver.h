@@ -189,6 +189,9 @@ class ImplicitSolver {
   std::vector<Vec3> aggCentre_;
   std::vector<Mat3> aggMoment_;
   std::vector<int> aggFree_;
+  // Per aggregate its free nodes, ascending (aggListBegin_: aggregates + 1 offsets into
+  // aggList_): the preconditioner's restriction sums each aggregate over them.
+  std::vector<std::int32_t> aggListBegin_, aggList_;
   std::vector<double> aggScale_;
   std::vector<std::uint8_t> aggRotations_;
   Eigen::Index coarseDim_ = 0;  // 6 per aggregate
