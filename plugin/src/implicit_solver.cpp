@@ -10,6 +10,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "compact.h"
 #include "force_loop.h"
 #include "grow.h"
 #include "parallel.h"
@@ -349,20 +350,8 @@ std::uint64_t ImplicitSolver::coarseSignature(const FemBody& b) const {
 }
 
 void ImplicitSolver::renumberNodes(const std::vector<std::int32_t>& map, Eigen::Index kept) {
-  if (!havePrev_) return;
-  // In place, as the body's arrays: the map keeps order, so a column moves onto one already
-  // read. The kept nodes the guess covers come first in the new numbering.
-  Eigen::Index moved = 0;
-  for (std::size_t i = 0; i < map.size() && static_cast<Eigen::Index>(i) < dvPrev_.cols(); ++i)
-    if (map[i] >= 0) {
-      dvPrev_.col(map[i]) = dvPrev_.col(static_cast<Eigen::Index>(i));
-      ++moved;
-    }
-  if (moved > kept) {  // (cannot happen for a map of `kept` nodes) start from zero instead
-    havePrev_ = false;
-    return;
-  }
-  dvPrev_.conservativeResize(3, moved);
+  // As the body's own node arrays; the nodes the guess does not cover come out zero.
+  if (havePrev_) compactColumns(dvPrev_, map, kept);
 }
 
 void ImplicitSolver::noteSolveIterations(int iterations) {

@@ -181,7 +181,7 @@ class ImplicitSolver {
   using Mat36 = Eigen::Matrix<double, 3, 6>;
   using Mat66 = Eigen::Matrix<double, 6, 6>;
   std::vector<std::int32_t> aggregate_;
-  std::vector<std::int32_t> aggRoot_, aggId_;  // buildAggregates' union-find scratch
+  std::vector<std::int32_t> aggRoot_, aggId_;  // scratch: buildAggregates' union-find, prepareCoarse's list fill
   int aggregates_ = 0;
   std::size_t aggNodes_ = 0, aggElements_ = 0;  // the counts the aggregates were built for
   std::vector<Mat36, Eigen::aligned_allocator<Mat36>> coarseZ_;

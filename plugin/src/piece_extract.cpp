@@ -5,37 +5,13 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/fem_body.h"
+#include "compact.h"
 #include "implicit_solver.h"
 
 namespace bf {
 
-namespace {
-
-// Keeps the columns of `m` whose map entry is >= 0, in order (map[i] is the new index).
-template <typename M>
-void compactColumns(M& m, const std::vector<std::int32_t>& map, Eigen::Index kept) {
-  // In place: the map keeps order (map[i] <= i), so a column moves only onto one already
-  // read. A force buffer may be shorter than the node count (nodes fracture added since it
-  // was last written carry no force): those columns come out zero.
-  Eigen::Index moved = 0;
-  for (std::size_t i = 0; i < map.size() && static_cast<Eigen::Index>(i) < m.cols(); ++i)
-    if (map[i] >= 0) {
-      if (map[i] != static_cast<std::int32_t>(i)) m.col(map[i]) = m.col(static_cast<Eigen::Index>(i));
-      ++moved;
-    }
-  m.conservativeResize(m.rows(), kept);
-  m.rightCols(kept - moved).setZero();
-}
-
-template <typename T>
-void compactVector(std::vector<T>& v, const std::vector<std::int32_t>& map, std::size_t kept) {
-  // In place, as compactColumns(): the capacity stays, so the next growth need not reallocate.
-  for (std::size_t i = 0; i < map.size() && i < v.size(); ++i)
-    if (map[i] >= 0 && static_cast<std::size_t>(map[i]) != i) v[static_cast<std::size_t>(map[i])] = std::move(v[i]);
-  v.resize(kept);
-}
-
-}  // namespace
+using detail::compactColumns;
+using detail::compactVector;
 
 std::vector<double> FemBody::pieceElasticEnergies() const {
   std::vector<double> w(static_cast<std::size_t>(pieceCount_), 0.0);
