@@ -17,6 +17,7 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/geometry/aabb_tree.h"
 #include "bullet_fracture/geometry/signed_distance.h"
+#include "bullet_fracture/hash.h"
 #include "bullet_fracture/io/mesh_readers.h"
 #include "scene/mesh_cache.h"
 
@@ -368,7 +369,7 @@ TetMesh cachedSurfaceMesh(const std::string& surfacePath, double size, double th
   if (!std::isfinite(scale) || !(scale > 0.0))
     throw Error(surfacePath + ":0: scale must be a finite number > 0 (got " + str(scale) + ")");
   const std::string file = surfaceFile(surfacePath, cacheDir);
-  std::uint64_t key = 14695981039346656037ull;  // FNV offset basis
+  std::uint64_t key = kFnv1aBasis;
   key = hashFile(file, key);
   key = hashText(std::string(kAlgorithm) + ";scale=" + str(scale) + ";size=" + str(size) +
                      ";thickness=" + str(thickness) + ";" + gmshVersion(),

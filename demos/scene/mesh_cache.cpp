@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/hash.h"
 #include "bullet_fracture/io/mesh_readers.h"
 
 #ifndef BF_MESH_CACHE_DIR
@@ -21,8 +22,6 @@ namespace fs = std::filesystem;
 
 namespace {
 
-constexpr std::uint64_t kFnvPrime = 1099511628211ull;
-
 std::string hex16(std::uint64_t v) {
   char s[17];
   std::snprintf(s, sizeof s, "%016llx", static_cast<unsigned long long>(v));
@@ -34,11 +33,7 @@ std::string hex16(std::uint64_t v) {
 std::string defaultMeshCacheDir() { return BF_MESH_CACHE_DIR; }
 
 std::uint64_t hashText(const std::string& text, std::uint64_t hash) {
-  for (const unsigned char c : text) {
-    hash ^= c;
-    hash *= kFnvPrime;
-  }
-  return hash;
+  return fnv1a(text.data(), text.size(), hash);
 }
 
 std::uint64_t hashFile(const std::string& path, std::uint64_t hash) {
@@ -47,11 +42,7 @@ std::uint64_t hashFile(const std::string& path, std::uint64_t hash) {
   std::array<char, 1 << 14> buf{};
   while (in) {
     in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-    const std::streamsize got = in.gcount();
-    for (std::streamsize i = 0; i < got; ++i) {
-      hash ^= static_cast<unsigned char>(buf[static_cast<std::size_t>(i)]);
-      hash *= kFnvPrime;
-    }
+    hash = fnv1a(buf.data(), static_cast<std::size_t>(in.gcount()), hash);
   }
   return hash;
 }
@@ -100,7 +91,7 @@ TetMesh cachedMesh(const std::string& cacheDir, const std::string& stem, std::ui
 
 TetMesh cachedGeoMesh(const std::string& geoPath, double size, const std::string& cacheDir,
                       bool* made) {
-  std::uint64_t key = 14695981039346656037ull;  // FNV offset basis
+  std::uint64_t key = kFnv1aBasis;
   key = hashFile(geoPath, key);
   std::ostringstream s;
   s.imbue(std::locale::classic());

@@ -16,6 +16,7 @@
 
 #include "bullet_fracture/bullet/fracture_system.h"
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/hash.h"
 #include "bullet_fracture/io/mesh_readers.h"
 #include "bullet_fracture/io/mesh_writers.h"
 #include "scene/hollow_mesh.h"
@@ -229,14 +230,6 @@ void placeFrom(const btTransform& t, Mat3& rotation, Vec3& position) {
 }
 btVector3 toBt(const Vec3& v) { return btVector3(btScalar(v.x()), btScalar(v.y()), btScalar(v.z())); }
 
-void mixBytes(std::uint64_t& h, const void* data, std::size_t n) {
-  const auto* bytes = static_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < n; ++i) {
-    h ^= bytes[i];
-    h *= 1099511628211ull;  // FNV prime
-  }
-}
-
 // A scene with rigid bodies: a double-precision Bullet world, the scene's rigid bodies and
 // ground plane in it, and a FractureSystem holding the FEM bodies. Members are destroyed in
 // reverse order: the system first (it must go before the world), the rigid bodies (removed from
@@ -376,7 +369,7 @@ class BulletScene {
         values[12 + a] = b.getLinearVelocity()[a];
         values[15 + a] = b.getAngularVelocity()[a];
       }
-      mixBytes(h, values, sizeof values);
+      h = fnv1a(values, sizeof values, h);
     });
     return h;
   }
@@ -583,15 +576,8 @@ json summaryToJson(const RunSummary& s) {
 }
 
 std::uint64_t stateHash(const World& world) {
-  std::uint64_t h = 14695981039346656037ull;  // FNV-1a 64 offset basis
-  auto mix = [&h](const Points& p) {
-    const auto* bytes = reinterpret_cast<const unsigned char*>(p.data());
-    const std::size_t n = static_cast<std::size_t>(p.size()) * sizeof(double);
-    for (std::size_t i = 0; i < n; ++i) {
-      h ^= bytes[i];
-      h *= 1099511628211ull;  // FNV prime
-    }
-  };
+  std::uint64_t h = kFnv1aBasis;
+  auto mix = [&h](const Points& p) { h = fnv1a(p.data(), static_cast<std::size_t>(p.size()) * sizeof(double), h); };
   for (const auto& b : world.bodies()) {
     mix(b->nodes().positions);
     mix(b->nodes().velocities);

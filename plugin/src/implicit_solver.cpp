@@ -10,6 +10,7 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/hash.h"
 #include "compact.h"
 #include "force_loop.h"
 #include "grow.h"
@@ -328,13 +329,8 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
 }
 
 std::uint64_t ImplicitSolver::coarseSignature(const FemBody& b) const {
-  std::uint64_t hsh = 14695981039346656037ull;  // FNV-1a, 64 bits
-  const auto mix = [&hsh](std::uint64_t v) {
-    for (int k = 0; k < 8; ++k) {
-      hsh ^= (v >> (8 * k)) & 0xffu;
-      hsh *= 1099511628211ull;
-    }
-  };
+  std::uint64_t hsh = kFnv1aBasis;
+  const auto mix = [&hsh](std::uint64_t v) { hsh = fnv1aWord(v, hsh); };
   const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
   mix(n);
   mix(b.rest_.tets.size());

@@ -11,6 +11,7 @@
 #include "bullet_fracture/body_def.h"
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/fem_body.h"
+#include "bullet_fracture/hash.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "bullet_fracture/world.h"
 #include "bullet_fracture/types.h"
@@ -63,12 +64,9 @@ inline BodyDef bodyWith(const Material& m) {
   return d;
 }
 
-/// FNV-1a 64 over raw bytes, chained through `h`: equal hashes of a state mean bit-identical.
-inline std::uint64_t fnv1a(const void* data, std::size_t n, std::uint64_t h = 1469598103934665603ull) {
-  const auto* p = static_cast<const unsigned char*>(data);
-  for (std::size_t i = 0; i < n; ++i) h = (h ^ p[i]) * 1099511628211ull;
-  return h;
-}
+/// FNV-1a 64 over raw bytes, chained through `h` (bullet_fracture/hash.h): equal hashes of a
+/// state mean bit-identical.
+using bf::fnv1a;
 
 /// Hash of node positions and velocities (3 x n each): equal hashes mean a bit-identical state.
 inline std::uint64_t nodeStateHash(const Points& x, const Points& v) {
