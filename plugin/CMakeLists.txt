@@ -20,6 +20,7 @@ add_library(bullet_fracture STATIC
   src/geometry/aabb_tree.cpp
   src/plasticity.cpp
   src/sleep.cpp
+  src/page_populate.cpp
 )
 target_include_directories(bullet_fracture PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include> $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>

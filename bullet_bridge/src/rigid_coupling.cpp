@@ -605,13 +605,28 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     for (std::int32_t node : link.nodes) slot_[static_cast<std::size_t>(node)] = -1;
   }
   if (links.size() > linksUsed_[bi]) links.resize(linksUsed_[bi]);  // unused ones drop
+  std::vector<bf::ExternalJacobianBlock>& jac = fem.externalJacobian();
+  {
+    // Room for all of this body's blocks at once, in storage mapped in before it is filled
+    // (bf::populatePages): the list grows with the crack, and doubling it block by block
+    // faults each new page in on its own.
+    std::size_t need = jac.size();
+    for (const ImplicitContact& ic : implicit_)
+      if (ic.body == static_cast<int>(bi) && ic.active) need += static_cast<std::size_t>(ic.count * ic.count);
+    if (need > jac.capacity()) {
+      std::vector<bf::ExternalJacobianBlock> grown;
+      grown.reserve(need + need / 2);
+      bf::populatePages(grown.data(), grown.capacity() * sizeof(bf::ExternalJacobianBlock));
+      grown.insert(grown.end(), jac.begin(), jac.end());
+      jac.swap(grown);
+    }
+  }
   for (ImplicitContact& ic : implicit_) {
     if (ic.body != static_cast<int>(bi) || !ic.active) continue;
     // Written force f0 + k h vr0 with the blocks (k, c): F = that - k h vbar1 - c (vbar1 - vbar0)
     // is e - B (vbar1 - vr0); the link adds B J dV.
     ic.g = ic.f0 + h * (ic.k * ic.vr0);
     bf::Points& ext = fem.externalForces();
-    std::vector<bf::ExternalJacobianBlock>& jac = fem.externalJacobian();
     for (int i = 0; i < ic.count; ++i) {
       ext.col(ic.nodes[static_cast<std::size_t>(i)]) += ic.weights[i] * ic.g;
       for (int j = 0; j < ic.count; ++j) {

@@ -14,6 +14,7 @@
 #include "bullet_fracture/bullet/fracture_body.h"
 #include "bullet_fracture/bullet/fracture_system.h"
 #include "bullet_fracture/bullet/precision.h"
+#include "bullet_fracture/page_populate.h"
 #include "bullet_fracture/world.h"
 #include "shape_geometry.h"
 #include "tet_broadphase.h"
@@ -201,9 +202,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::map<const FractureBody*, std::unique_ptr<TetBroadphase>> broadphase_;
   std::vector<Proxy> proxies_;
   std::map<const btCollisionObject*, int> proxyIndex_;  // lookup only, never iterated
-  std::vector<Candidate> candidates_;
+  // The per-tick lists grow with the crack: their allocations are mapped in at once.
+  bf::PopulatedVector<Candidate> candidates_;
   std::vector<Tri> tris_;
-  std::vector<FaceCandidate> faces_;
+  bf::PopulatedVector<FaceCandidate> faces_;
   std::vector<std::int32_t> faceProbes_;  // probe indices of the face candidates (see there)
   std::vector<std::int32_t> scratchFaces_;
   // gather's reused buffers for the face probes: per surface face of the current body what
@@ -216,7 +218,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     double speed = 0.0;       // fastest corner, m/s
     double depthLimit = 0.0;  // owning tet's smallest altitude, m
   };
-  std::vector<FaceGeometry> faceGeometry_;     // per surface face
+  bf::PopulatedVector<FaceGeometry> faceGeometry_;     // per surface face
   std::vector<std::uint64_t> faceStamp_;       // per surface face: geometryStamp_ when computed
   std::uint64_t geometryStamp_ = 0;            // one per body per gather
   std::vector<bf::Vec3> faceMidLocal_;         // per face of the current query, m
@@ -227,7 +229,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<double> speed_;  // per node of the current body: |v|, m/s
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
-  std::vector<ImplicitContact> implicit_;
+  bf::PopulatedVector<ImplicitContact> implicit_;
   // Implicit, per proxy: index of its FemBody::externalRigidLinks entry (-1 none), the body
   // index it links to (-1 several, -2 none), its velocity change after the substep.
   std::vector<int> linkOf_, linkBody_;

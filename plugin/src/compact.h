@@ -27,8 +27,8 @@ void compactColumns(M& m, const std::vector<std::int32_t>& map, Eigen::Index kep
   m.rightCols(kept - moved).setZero();
 }
 
-template <typename T>
-void compactVector(std::vector<T>& v, const std::vector<std::int32_t>& map, std::size_t kept) {
+template <typename Vector>
+void compactVector(Vector& v, const std::vector<std::int32_t>& map, std::size_t kept) {
   // In place, as compactColumns(): the capacity stays, so the next growth need not reallocate.
   for (std::size_t i = 0; i < map.size() && i < v.size(); ++i)
     if (map[i] >= 0 && static_cast<std::size_t>(map[i]) != i) v[static_cast<std::size_t>(map[i])] = std::move(v[i]);

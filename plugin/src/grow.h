@@ -2,6 +2,11 @@
 #pragma once
 
 #include <cstddef>
+#include <iterator>
+
+#include <Eigen/Core>
+
+#include "bullet_fracture/page_populate.h"
 
 namespace bf::detail {
 
@@ -10,10 +15,26 @@ namespace bf::detail {
 // faults in on first touch, which costs microseconds a page on a virtual machine (9 us here: a
 // 3 MB block matrix, 7 ms). Growing by half again makes the reallocation rare.
 
+/// Maps in the pages of `v`'s storage at once (populatePages) when it is large: called after
+/// a reallocation, before the new storage is filled.
+template <class Vector>
+void populateCapacity(Vector& v) {
+  const std::size_t bytes = v.capacity() * sizeof(typename Vector::value_type);
+  if (bytes >= kPopulateMinBytes) populatePages(v.data(), bytes);
+}
+
 /// Resizes `v` to `n` elements; when the capacity is short, reserves 1.5 n first.
 template <class Vector>
 void growResize(Vector& v, std::size_t n) {
-  if (n > v.capacity()) v.reserve(n + n / 2);
+  if (n > v.capacity()) {
+    // Into storage mapped in before the old entries are moved there (reserve() would copy
+    // them into the new storage first, faulting it in page by page).
+    Vector grown(v.get_allocator());
+    grown.reserve(n + n / 2);
+    populateCapacity(grown);
+    grown.insert(grown.end(), std::make_move_iterator(v.begin()), std::make_move_iterator(v.end()));
+    v.swap(grown);
+  }
   v.resize(n);
 }
 
@@ -24,8 +45,22 @@ void growAssign(Vector& v, std::size_t n, const T& value) {
   if (n > v.capacity()) {
     v.clear();
     v.reserve(n + n / 2);
+    populateCapacity(v);
   }
   v.assign(n, value);
+}
+
+/// Resizes the dense matrix or vector `m` to rows x cols keeping its entries, as Eigen's
+/// conservativeResize (the new entries uninitialised), but into storage whose pages are mapped
+/// in before the old entries are copied there (conservativeResize reallocates, and the copy
+/// then faults the new storage in page by page).
+template <class Dense>
+void growKeeping(Dense& m, Eigen::Index rows, Eigen::Index cols) {
+  Dense grown(rows, cols);
+  const auto bytes = static_cast<std::size_t>(rows * cols) * sizeof(typename Dense::Scalar);
+  if (bytes >= kPopulateMinBytes) populatePages(grown.data(), bytes);
+  grown.topLeftCorner(m.rows(), m.cols()) = m;
+  m.swap(grown);
 }
 
 }  // namespace bf::detail

@@ -14,6 +14,7 @@
 
 #include "bullet_fracture/body_def.h"
 #include "bullet_fracture/material.h"
+#include "bullet_fracture/page_populate.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "bullet_fracture/types.h"
 #include "bullet_fracture/world_def.h"
@@ -524,8 +525,8 @@ class FemBody {
   std::vector<double> nodeBound_;               // scratch of the pass, per node
   std::vector<std::int32_t> candidates_;        // scratch of the pass
   // Per-element force parts of the current pass (H and H+, see forceMatrix), by stamp.
-  mutable std::vector<std::uint32_t> partsStamp_;
-  mutable std::vector<Mat3> partsTotal_, partsTensile_;
+  mutable PopulatedVector<std::uint32_t> partsStamp_;
+  mutable PopulatedVector<Mat3> partsTotal_, partsTensile_;
   std::uint32_t passStamp_ = 0;
   std::vector<std::int32_t> pieceOf_;
   std::vector<std::int32_t> pieceSize_;  // elements per piece
