@@ -4,8 +4,6 @@
 #include <cstddef>
 #include <iterator>
 
-#include <Eigen/Core>
-
 #include "bullet_fracture/page_populate.h"
 
 namespace bf::detail {
@@ -48,19 +46,6 @@ void growAssign(Vector& v, std::size_t n, const T& value) {
     populateCapacity(v);
   }
   v.assign(n, value);
-}
-
-/// Resizes the dense matrix or vector `m` to rows x cols keeping its entries, as Eigen's
-/// conservativeResize (the new entries uninitialised), but into storage whose pages are mapped
-/// in before the old entries are copied there (conservativeResize reallocates, and the copy
-/// then faults the new storage in page by page).
-template <class Dense>
-void growKeeping(Dense& m, Eigen::Index rows, Eigen::Index cols) {
-  Dense grown(rows, cols);
-  const auto bytes = static_cast<std::size_t>(rows * cols) * sizeof(typename Dense::Scalar);
-  if (bytes >= kPopulateMinBytes) populatePages(grown.data(), bytes);
-  grown.topLeftCorner(m.rows(), m.cols()) = m;
-  m.swap(grown);
 }
 
 }  // namespace bf::detail

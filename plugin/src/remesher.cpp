@@ -5,7 +5,6 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
-#include "grow.h"
 #include "union_find.h"
 
 namespace bf::detail {
@@ -223,13 +222,16 @@ Eigen::Index Remesher::appendNodes(Eigen::Index count) {
   // nodes and its twin) instead of one per node: each is a copy of the whole array.
   NodeState& ns = b_.nodes_;
   const Eigen::Index n = ns.positions.cols();
-  growKeeping(ns.restPositions, 3, n + count);
-  growKeeping(ns.positions, 3, n + count);
-  growKeeping(ns.velocities, 3, n + count);
-  growKeeping(ns.forces, 3, n + count);
-  growKeeping(ns.mass, n + count, 1);
-  growKeeping(ns.invMass, n + count, 1);
-  growKeeping(b_.gershgorin_, n + count, 1);
+  // (Eigen's conservativeResize reallocates, in place where the heap allows. Copying into new
+  // storage mapped in first, bf::populatePages, cost more than the faults it saved: the arrays
+  // are a few pages each and regrown at every split, a system call each.)
+  ns.restPositions.conservativeResize(3, n + count);
+  ns.positions.conservativeResize(3, n + count);
+  ns.velocities.conservativeResize(3, n + count);
+  ns.forces.conservativeResize(3, n + count);
+  ns.mass.conservativeResize(n + count);
+  ns.invMass.conservativeResize(n + count);
+  b_.gershgorin_.conservativeResize(n + count);
   return n;
 }
 

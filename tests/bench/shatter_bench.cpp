@@ -22,7 +22,9 @@
 // four FEM substeps in each 1/60 s tick), and BF_COARSE_REUSE=n integrator.coarse_reuse
 // (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration). Each line
 // ends with the frame's minor page faults (fresh memory touched): on this machine's VM each
-// costs about 9 us.
+// costs about 11 us when the page is first written, under 1 us when bf::populatePages maps it
+// in with others (rusage counts both alike; `perf stat -e exceptions:page_fault_user` counts
+// the first kind alone).
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
