@@ -1,7 +1,9 @@
 // The hand-written force loop against the reference composition of element_kernels.h.
 #include "force_loop.h"
 
+#include <cstring>
 #include <random>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -75,6 +77,84 @@ TEST(ForceLoop, MatchesReferenceKernelsThroughTheGuard) { checkAgainstReference(
 TEST(ForceLoop, MatchesReferenceKernelsWithPlasticStrain) { checkAgainstReference(20.0, false, true); }
 TEST(ForceLoop, MatchesReferenceKernelsWithPlasticStrainThroughTheGuard) {
   checkAgainstReference(20.0, true, true);
+}
+
+
+// The owner split (parallel.h) gives the one-thread scatter's forces bit for bit wherever the
+// cuts between its parts fall: the even cuts, skewed ones, an empty part, and the cuts that
+// OwnerPlan::rebalance makes from (here invented) part timings, which move elements away from
+// the slower part. Parts run on as many threads as OpenMP gives; the result does not depend
+// on it either.
+TEST(ForceLoop, OwnerSplitGivesTheSerialForcesWhereverTheCutsFall) {
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e6, 0.3, 5.0, 20.0);
+  FemBody b(test::irregularBox(Vec3(0.1, 0.1, 0.1), {6, 5, 7}, 0.3, 71), def);
+  std::mt19937 rng(72);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < b.nodeCount(); ++i)
+    for (int a = 0; a < 3; ++a) {
+      b.positions()(a, i) += 0.003 * u(rng);
+      b.velocities()(a, i) = u(rng);
+    }
+  const Material& m = b.material();
+  const std::vector<Tet>& tets = b.rest().tets;
+  const std::size_t ne = tets.size(), nn = static_cast<std::size_t>(b.nodeCount());
+  detail::ForceLoopInput in{};
+  in.tets = tets.data();
+  in.dmInv = b.rest().dmInv.data();
+  in.volume = b.rest().volume.data();
+  in.x = b.nodes().positions.data();
+  in.v = b.nodes().velocities.data();
+  in.count = ne;
+  in.lambda = m.lambda;
+  in.mu = m.mu;
+  in.phi = m.phi;
+  in.psi = m.psi;
+  in.guardSingularValue = ForceContext{}.guardSingularValue;
+  Points serial = Points::Zero(3, b.nodeCount());
+  detail::ForceLoopThreads one;
+  detail::accumulateForces<true, false>(in, serial.data(), one);
+  std::vector<double> deferred(16 * ne);
+  in.deferred = deferred.data();
+  const auto owned = [&](const detail::OwnerPlan& plan) {
+    Points f = Points::Constant(3, b.nodeCount(), 1e300);  // every entry must be written
+    in.deferMask = plan.deferMask.data();
+    detail::accumulateForcesOwned<true, false, false>(in, f.data(), plan, [](std::size_t, std::size_t) {});
+    return f;
+  };
+  const auto same = [&](const Points& f) {
+    return std::memcmp(f.data(), serial.data(), sizeof(double) * static_cast<std::size_t>(f.size())) == 0;
+  };
+  const std::size_t third = (ne / 3) & ~std::size_t{7};
+  const std::vector<std::vector<std::size_t>> cuts = {
+      {0, 8, ne}, {0, third, ne}, {0, ne - 8, ne}, {0, 0, ne}, {0, 8, third, ne}, {0, third, third, ne}};
+  for (const auto& begin : cuts) {
+    detail::OwnerPlan plan;
+    plan.build(static_cast<int>(begin.size()) - 1, tets, nn, 0);
+    EXPECT_TRUE(same(owned(plan))) << "the build's cuts, " << begin.size() - 1 << " parts";
+    plan.cut(tets, begin);
+    EXPECT_TRUE(same(owned(plan))) << "cut at " << begin[1] << ", " << begin.size() - 1 << " parts";
+  }
+  // Part 1 took twice as long per element as part 0: the cut moves towards part 1's start
+  // (part 0 takes more), halfway to the even-time cut, and the forces stay the same.
+  detail::OwnerPlan plan;
+  plan.build(2, tets, nn, 0);
+  const std::size_t before = plan.elementBegin[1];
+  const double n0 = static_cast<double>(before), n1 = static_cast<double>(ne - before);
+  plan.clock[0].seconds = 1.0 * n0;
+  plan.clock[1].seconds = 2.0 * n1;
+  plan.timedRegions = detail::OwnerPlan::kRebalanceRegions;
+  ASSERT_TRUE(plan.rebalance(tets));
+  // Even time: part 0 holds 2/3 of the elements; halfway there from where it was.
+  const double expected = 0.5 * (n0 + 2.0 * static_cast<double>(ne) / 3.0);
+  EXPECT_NEAR(static_cast<double>(plan.elementBegin[1]), expected, 8.0);
+  EXPECT_TRUE(same(owned(plan)));
+  // Balanced timings move nothing.
+  plan.clock[0].seconds = plan.clock[1].seconds = 1.0;
+  plan.timedRegions = detail::OwnerPlan::kRebalanceRegions;
+  const std::size_t settled = plan.elementBegin[1];
+  EXPECT_FALSE(plan.rebalance(tets));
+  EXPECT_EQ(plan.elementBegin[1], settled);
 }
 
 }  // namespace

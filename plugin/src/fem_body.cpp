@@ -355,6 +355,8 @@ const detail::OwnerPlan& FemBody::ownerPlanFor(int threads) {
   const auto n = static_cast<std::size_t>(nodes_.positions.cols());
   if (!ownerPlan_->current(threads, rest_.tets.size(), n, topologyRevision_))
     ownerPlan_->build(threads, rest_.tets, n, topologyRevision_);
+  else
+    ownerPlan_->rebalance(rest_.tets);  // the parts' timed work uneven: cuts moved (same results)
   return *ownerPlan_;
 }
 

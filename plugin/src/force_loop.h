@@ -288,7 +288,7 @@ int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const 
       if (Bound && in.nodeBound != nullptr) in.nodeBound[i] += d[3];
     }
   };
-  return static_cast<int>(ownerRegionRanges(plan.threads, plan.nodes, zero, scatter, gather, nodeTail));
+  return static_cast<int>(ownerRegionRanges(plan, zero, scatter, gather, nodeTail));
 }
 
 }  // namespace bf::detail

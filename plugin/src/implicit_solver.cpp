@@ -253,7 +253,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
       return 0;
     };
-    ownerRegion(plan->threads, scatter, gather);
+    ownerRegion(*plan, scatter, gather);
   }
   // The adapters' implicit springs (FemBody::externalJacobian): h^2 K + h C per block, zero
   // where a constrained node is involved. A block between nodes that share an element (every
@@ -562,7 +562,7 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
       }
       return 0;
     };
-    ownerRegion(plan->threads, scatter, gather);
+    ownerRegion(*plan, scatter, gather);
     return;
   }
   if (elasticParts_.size() < ne) elasticParts_.resize(ne);

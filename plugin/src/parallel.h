@@ -10,6 +10,8 @@
 // thread count, and the same as the one-thread scatter: bit-identical results. Only integer
 // counts are reduced across threads.
 
+#include <algorithm>
+#include <chrono>
 #include <cstddef>
 #include <cstdint>
 #include <vector>
@@ -85,6 +87,9 @@ long elementsThenNodes(int threads, std::size_t count, Body&& body, std::size_t 
 /// count, and only the few elements along the range boundaries touch the buffer.
 /// Built once per topology (and thread count), never inside a step that changed nothing.
 struct OwnerPlan {
+  /// What adding one deferred corner costs, in elements' work (OwnerPlan::build balances by it).
+  static constexpr double kDeferredWeight = 1.0 / 12.0;
+
   int threads = 0;
   std::size_t elements = 0, nodes = 0;
   std::uint64_t revision = ~std::uint64_t{0};
@@ -101,6 +106,19 @@ struct OwnerPlan {
     return threads == t && elements == ne && nodes == nn && revision == rev;
   }
 
+  /// Per part: seconds of scatter and gather work since the last rebalance (padded so the
+  /// parts' clocks do not share a cache line), and the owner regions timed.
+  struct alignas(64) PartClock {
+    double seconds = 0.0;
+  };
+  mutable std::vector<PartClock> clock;
+  mutable long timedRegions = 0;
+
+  /// Regions timed before a rebalance is considered, and the imbalance (slowest part's time
+  /// over the mean, less one) it must exceed.
+  static constexpr long kRebalanceRegions = 64;
+  static constexpr double kRebalanceTolerance = 0.03;
+
   void build(int t, const std::vector<Tet>& tets, std::size_t nn, std::uint64_t rev) {
     threads = t;
     elements = tets.size();
@@ -108,8 +126,81 @@ struct OwnerPlan {
     revision = rev;
     const std::size_t ne = elements;
     const auto T = static_cast<std::size_t>(t);
-    elementBegin.assign(T + 1, ne);
-    for (std::size_t k = 0; k < T; ++k) elementBegin[k] = (k * ne / T) & ~std::size_t{7};
+    // Equal ranges first (multiples of the force loop's batch of 8). The owners of the deferred
+    // corners, the earlier parts, add them after the barrier while the others wait, so the
+    // ranges are then moved to even out elements plus deferred corners, a corner counted as
+    // kDeferredWeight of an element (what its addition costs beside an element's work in the
+    // force loop and in the Newton matrix, measured). Where the cut falls changes no result.
+    std::vector<std::size_t> begin(T + 1, ne);
+    for (std::size_t k = 0; k < T; ++k) begin[k] = (k * ne / T) & ~std::size_t{7};
+    cut(tets, begin);
+    if (T > 1) {
+      std::vector<double> weight(T);
+      for (std::size_t k = 0; k < T; ++k)
+        weight[k] = static_cast<double>(begin[k + 1] - begin[k]) +
+                    kDeferredWeight * static_cast<double>(deferBegin[k + 1] - deferBegin[k]);
+      cut(tets, rebalancedBoundaries(begin, weight, 1.0));
+    }
+  }
+
+  /// Moves the cuts between the parts when the timed work says they are uneven (a core slowed
+  /// by another process, or parts whose data sit farther from their core). Called between
+  /// steps; the results do not change, only which thread computes what. Returns whether the
+  /// cuts moved.
+  bool rebalance(const std::vector<Tet>& tets) {
+    if (threads < 2 || timedRegions < kRebalanceRegions || tets.size() != elements) return false;
+    const auto T = static_cast<std::size_t>(threads);
+    std::vector<double> seconds(T);
+    double mean = 0.0, slowest = 0.0;
+    for (std::size_t k = 0; k < T; ++k) {
+      seconds[k] = clock[k].seconds;
+      mean += seconds[k] / static_cast<double>(T);
+      slowest = std::max(slowest, seconds[k]);
+    }
+    for (PartClock& c : clock) c.seconds = 0.0;
+    timedRegions = 0;
+    if (!(mean > 0.0) || slowest <= (1.0 + kRebalanceTolerance) * mean) return false;
+    const std::vector<std::size_t> begin = rebalancedBoundaries(elementBegin, seconds, 0.5);
+    if (begin == elementBegin) return false;
+    cut(tets, begin);
+    return true;
+  }
+
+  /// New cuts for parts whose current ranges `begin` (parts + 1 offsets) cost `cost` each (any
+  /// unit): each part's range scaled by its speed (elements per unit of cost) so that all cost
+  /// the same, moved `step` of the way there (1: all the way; less, so that a noisy measurement
+  /// does not swing the cuts), in multiples of 8 elements, in order, covering the same elements.
+  static std::vector<std::size_t> rebalancedBoundaries(const std::vector<std::size_t>& begin,
+                                                       const std::vector<double>& cost, double step) {
+    const std::size_t T = cost.size(), ne = begin[T];
+    std::vector<double> rate(T, 0.0);
+    double rateSum = 0.0;
+    for (std::size_t k = 0; k < T; ++k) {
+      const auto len = static_cast<double>(begin[k + 1] - begin[k]);
+      rate[k] = cost[k] > 0.0 ? len / cost[k] : len;
+      rateSum += rate[k];
+    }
+    if (!(rateSum > 0.0)) return begin;
+    std::vector<std::size_t> out(T + 1, ne);
+    out[0] = 0;
+    double at = 0.0;
+    for (std::size_t k = 0; k + 1 < T; ++k) {
+      const auto len = static_cast<double>(begin[k + 1] - begin[k]);
+      at += (1.0 - step) * len + step * static_cast<double>(ne) * rate[k] / rateSum;
+      const auto cut = static_cast<std::size_t>(std::max(0.0, at)) & ~std::size_t{7};
+      out[k + 1] = std::min(ne, std::max(out[k], cut));
+    }
+    return out;
+  }
+
+  /// Ownership, deferred corners and the owners' lists for the element ranges `begin` (threads
+  /// + 1 ascending offsets from 0 to the element count); the parts' clocks start again.
+  void cut(const std::vector<Tet>& tets, const std::vector<std::size_t>& begin) {
+    const std::size_t ne = elements, nn = nodes;
+    const auto T = static_cast<std::size_t>(threads);
+    elementBegin = begin;
+    clock.assign(T, PartClock{});
+    timedRegions = 0;
     std::vector<std::int32_t> owner(nn, -1);
     deferMask.assign(ne, 0);
     std::vector<std::size_t> deferCount(T, 0);
@@ -193,53 +284,82 @@ inline void regionBarrier() {
 #endif
 }
 
-/// The owner split's parallel region (OwnerPlan), one fork and join on `parts` threads:
+/// Seconds on the steady clock, for timing the owner split's parts.
+inline double partClockNow() {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+/// The owner split's parallel region (OwnerPlan), one fork and join on plan.threads threads:
 /// scatter(k) for every part k (the part's own nodes and elements), one barrier, then
 /// gather(k) for every part (the deferred corners of its nodes, and anything per node). A team
-/// smaller than asked for takes several parts per thread; the result does not change. Returns
-/// the sum of what scatter() returned (an integer, so the sum is order-independent).
+/// smaller than asked for takes several parts per thread; the result does not change. Each
+/// part's scatter and gather time goes to the plan's clock (OwnerPlan::rebalance). Returns the
+/// sum of what scatter() returned (an integer, so the sum is order-independent).
 template <class Scatter, class Gather>
-long ownerRegion(int parts, Scatter&& scatter, Gather&& gather) {
+long ownerRegion(const OwnerPlan& plan, Scatter&& scatter, Gather&& gather) {
   long total = 0;
+  OwnerPlan::PartClock* clock = plan.clock.data();
 #ifdef _OPENMP
-#pragma omp parallel num_threads(parts) reduction(+ : total)
+#pragma omp parallel num_threads(plan.threads) reduction(+ : total)
 #endif
   {
-    forThreadParts(parts, [&](std::size_t k) { total += static_cast<long>(scatter(k)); });
+    forThreadParts(plan.threads, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      total += static_cast<long>(scatter(k));
+      clock[k].seconds += partClockNow() - t0;
+    });
     regionBarrier();
-    forThreadParts(parts, gather);
+    forThreadParts(plan.threads, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      gather(k);
+      clock[k].seconds += partClockNow() - t0;
+    });
   }
+  ++plan.timedRegions;
   return total;
 }
 
 /// The owner split's region with per-node work on contiguous node ranges, which vectorises
-/// where the owned-node lists of ownerRegion do not: one fork and join on `parts` threads, and
-/// for every part k with its share [begin, end) = [k n / parts, (k + 1) n / parts) of the
-/// `nodes` nodes:
+/// where the owned-node lists of ownerRegion do not: one fork and join on plan.threads threads,
+/// and for every part k with its share [begin, end) = [k n / parts, (k + 1) n / parts) of the
+/// plan's nodes:
 ///   1. before(begin, end), e.g. zeroing the sums; barrier;
 ///   2. scatter(k); barrier;
 ///   3. gather(k) (the deferred corners of part k's nodes); barrier;
 ///   4. after(begin, end): anything per node that needs its finished sum.
 /// Each node's result is computed by the same operations whoever runs it, so the outcome does
-/// not depend on the team size. Returns the sum of what scatter() returned.
+/// not depend on the team size. Steps 2 and 3 are timed into the plan's clock as in
+/// ownerRegion. Returns the sum of what scatter() returned.
 template <class Before, class Scatter, class Gather, class After>
-long ownerRegionRanges(int parts, std::size_t nodes, Before&& before, Scatter&& scatter,
-                       Gather&& gather, After&& after) {
+long ownerRegionRanges(const OwnerPlan& plan, Before&& before, Scatter&& scatter, Gather&& gather,
+                       After&& after) {
   long total = 0;
+  const int parts = plan.threads;
+  const std::size_t nodes = plan.nodes;
   const auto P = static_cast<std::size_t>(parts);
   const auto share = [&](std::size_t k) { return k * nodes / P; };
+  OwnerPlan::PartClock* clock = plan.clock.data();
 #ifdef _OPENMP
 #pragma omp parallel num_threads(parts) reduction(+ : total)
 #endif
   {
     forThreadParts(parts, [&](std::size_t k) { before(share(k), share(k + 1)); });
     regionBarrier();
-    forThreadParts(parts, [&](std::size_t k) { total += static_cast<long>(scatter(k)); });
+    forThreadParts(parts, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      total += static_cast<long>(scatter(k));
+      clock[k].seconds += partClockNow() - t0;
+    });
     regionBarrier();
-    forThreadParts(parts, gather);
+    forThreadParts(parts, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      gather(k);
+      clock[k].seconds += partClockNow() - t0;
+    });
     regionBarrier();
     forThreadParts(parts, [&](std::size_t k) { after(share(k), share(k + 1)); });
   }
+  ++plan.timedRegions;
   return total;
 }
 
