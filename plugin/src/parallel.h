@@ -139,7 +139,8 @@ struct OwnerPlan {
       for (std::size_t k = 0; k < T; ++k)
         weight[k] = static_cast<double>(begin[k + 1] - begin[k]) +
                     kDeferredWeight * static_cast<double>(deferBegin[k + 1] - deferBegin[k]);
-      cut(tets, rebalancedBoundaries(begin, weight, 1.0));
+      rebalancedBoundaries(begin, weight, 1.0, cuts_);
+      cut(tets, cuts_);
     }
   }
 
@@ -150,47 +151,45 @@ struct OwnerPlan {
   bool rebalance(const std::vector<Tet>& tets) {
     if (threads < 2 || timedRegions < kRebalanceRegions || tets.size() != elements) return false;
     const auto T = static_cast<std::size_t>(threads);
-    std::vector<double> seconds(T);
+    seconds_.resize(T);  // the plan's own buffers: no allocation after the first time
     double mean = 0.0, slowest = 0.0;
     for (std::size_t k = 0; k < T; ++k) {
-      seconds[k] = clock[k].seconds;
-      mean += seconds[k] / static_cast<double>(T);
-      slowest = std::max(slowest, seconds[k]);
+      seconds_[k] = clock[k].seconds;
+      mean += seconds_[k] / static_cast<double>(T);
+      slowest = std::max(slowest, seconds_[k]);
     }
     for (PartClock& c : clock) c.seconds = 0.0;
     timedRegions = 0;
     if (!(mean > 0.0) || slowest <= (1.0 + kRebalanceTolerance) * mean) return false;
-    const std::vector<std::size_t> begin = rebalancedBoundaries(elementBegin, seconds, 0.5);
-    if (begin == elementBegin) return false;
-    cut(tets, begin);
+    rebalancedBoundaries(elementBegin, seconds_, 0.5, cuts_);
+    if (cuts_ == elementBegin) return false;
+    cut(tets, cuts_);
     return true;
   }
 
-  /// New cuts for parts whose current ranges `begin` (parts + 1 offsets) cost `cost` each (any
-  /// unit): each part's range scaled by its speed (elements per unit of cost) so that all cost
-  /// the same, moved `step` of the way there (1: all the way; less, so that a noisy measurement
-  /// does not swing the cuts), in multiples of 8 elements, in order, covering the same elements.
-  static std::vector<std::size_t> rebalancedBoundaries(const std::vector<std::size_t>& begin,
-                                                       const std::vector<double>& cost, double step) {
+  /// New cuts `out` for parts whose current ranges `begin` (parts + 1 offsets) cost `cost` each
+  /// (any unit): each part's range scaled by its speed (elements per unit of cost) so that all
+  /// cost the same, moved `step` of the way there (1: all the way; less, so that a noisy
+  /// measurement does not swing the cuts), in multiples of 8 elements, in order, covering the
+  /// same elements.
+  static void rebalancedBoundaries(const std::vector<std::size_t>& begin, const std::vector<double>& cost,
+                                   double step, std::vector<std::size_t>& out) {
     const std::size_t T = cost.size(), ne = begin[T];
-    std::vector<double> rate(T, 0.0);
-    double rateSum = 0.0;
-    for (std::size_t k = 0; k < T; ++k) {
+    const auto rate = [&](std::size_t k) {
       const auto len = static_cast<double>(begin[k + 1] - begin[k]);
-      rate[k] = cost[k] > 0.0 ? len / cost[k] : len;
-      rateSum += rate[k];
-    }
-    if (!(rateSum > 0.0)) return begin;
-    std::vector<std::size_t> out(T + 1, ne);
-    out[0] = 0;
+      return cost[k] > 0.0 ? len / cost[k] : len;
+    };
+    double rateSum = 0.0;
+    for (std::size_t k = 0; k < T; ++k) rateSum += rate(k);
+    out.assign(begin.begin(), begin.end());
+    if (!(rateSum > 0.0)) return;
     double at = 0.0;
     for (std::size_t k = 0; k + 1 < T; ++k) {
       const auto len = static_cast<double>(begin[k + 1] - begin[k]);
-      at += (1.0 - step) * len + step * static_cast<double>(ne) * rate[k] / rateSum;
+      at += (1.0 - step) * len + step * static_cast<double>(ne) * rate(k) / rateSum;
       const auto cut = static_cast<std::size_t>(std::max(0.0, at)) & ~std::size_t{7};
       out[k + 1] = std::min(ne, std::max(out[k], cut));
     }
-    return out;
   }
 
   /// Ownership, deferred corners and the owners' lists for the element ranges `begin` (threads
@@ -201,9 +200,11 @@ struct OwnerPlan {
     elementBegin = begin;
     clock.assign(T, PartClock{});
     timedRegions = 0;
-    std::vector<std::int32_t> owner(nn, -1);
+    std::vector<std::int32_t>& owner = owner_;
+    owner.assign(nn, -1);
     deferMask.assign(ne, 0);
-    std::vector<std::size_t> deferCount(T, 0);
+    std::vector<std::size_t>& deferCount = count_;
+    deferCount.assign(T, 0);
     for (std::size_t k = 0; k < T; ++k)
       for (std::size_t e = elementBegin[k]; e < elementBegin[k + 1]; ++e)
         for (int c = 0; c < 4; ++c) {
@@ -220,7 +221,8 @@ struct OwnerPlan {
     for (std::size_t v = 0; v < nn; ++v) ++ownedBegin[static_cast<std::size_t>(owner[v]) + 1];
     for (std::size_t k = 0; k < T; ++k) ownedBegin[k + 1] += ownedBegin[k];
     ownedNodes.resize(nn);
-    std::vector<std::size_t> fill(ownedBegin.begin(), ownedBegin.end() - 1);
+    std::vector<std::size_t>& fill = fill_;
+    fill.assign(ownedBegin.begin(), ownedBegin.end() - 1);
     for (std::size_t v = 0; v < nn; ++v)
       ownedNodes[fill[static_cast<std::size_t>(owner[v])]++] = static_cast<std::int32_t>(v);
     deferBegin.assign(T + 1, 0);
@@ -239,6 +241,13 @@ struct OwnerPlan {
         deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
       }
   }
+
+ private:
+  // Reused by build(), rebalance() and cut(), so that a rebalance between steps allocates
+  // nothing once the plan has been built.
+  std::vector<std::int32_t> owner_;
+  std::vector<std::size_t> count_, fill_, cuts_;
+  std::vector<double> seconds_;
 };
 
 /// Grows `buffer` to at least `size` entries; never shrinks it, so a body's steps allocate only
