@@ -37,6 +37,17 @@ Points referenceForces(const FemBody& b, double g) {
   return f;
 }
 
+// Nodes moved by up to 3 mm and given velocities up to 1 m/s per component: a strained,
+// straining state with every element different.
+void jiggle(FemBody& b, std::mt19937& rng) {
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int i = 0; i < b.nodeCount(); ++i)
+    for (int a = 0; a < 3; ++a) {
+      b.positions()(a, i) += 0.003 * u(rng);
+      b.velocities()(a, i) = u(rng);
+    }
+}
+
 void checkAgainstReference(double psi, bool invertSome, bool plastic = false) {
   BodyDef def = defaultBodyDef();
   def.material = materialFromYoung(1000, 1e6, 0.3, psi > 0 ? 5.0 : 0.0, psi);
@@ -45,11 +56,7 @@ void checkAgainstReference(double psi, bool invertSome, bool plastic = false) {
   FemBody b(test::irregularBox(Vec3(0.1, 0.1, 0.1), {3, 3, 3}, 0.3, 61), def);
   std::mt19937 rng(62);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  for (int i = 0; i < b.nodeCount(); ++i)
-    for (int a = 0; a < 3; ++a) {
-      b.positions()(a, i) += 0.003 * u(rng);
-      b.velocities()(a, i) = u(rng);
-    }
+  jiggle(b, rng);
   if (invertSome) b.positions().col(5) = b.positions().col(30) + Vec3(0.001, -0.002, 0.001);
   if (plastic) {
     ASSERT_TRUE(b.isPlastic());
@@ -90,12 +97,7 @@ TEST(ForceLoop, OwnerSplitGivesTheSerialForcesWhereverTheCutsFall) {
   def.material = materialFromYoung(1000, 1e6, 0.3, 5.0, 20.0);
   FemBody b(test::irregularBox(Vec3(0.1, 0.1, 0.1), {6, 5, 7}, 0.3, 71), def);
   std::mt19937 rng(72);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  for (int i = 0; i < b.nodeCount(); ++i)
-    for (int a = 0; a < 3; ++a) {
-      b.positions()(a, i) += 0.003 * u(rng);
-      b.velocities()(a, i) = u(rng);
-    }
+  jiggle(b, rng);
   const Material& m = b.material();
   const std::vector<Tet>& tets = b.rest().tets;
   const std::size_t ne = tets.size(), nn = static_cast<std::size_t>(b.nodeCount());
