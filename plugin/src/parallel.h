@@ -85,7 +85,8 @@ long elementsThenNodes(int threads, std::size_t count, Body&& body, std::size_t 
 /// contributions to its nodes in ascending element order. Every node therefore receives the
 /// same additions in the same order as on one thread (bit-identical), whatever the thread
 /// count, and only the few elements along the range boundaries touch the buffer.
-/// Built once per topology (and thread count), never inside a step that changed nothing.
+/// Built once per topology (and thread count), never inside a step that changed nothing; its
+/// cuts may move between steps (rebalance()), which changes only which thread computes what.
 struct OwnerPlan {
   /// What adding one deferred corner costs, in elements' work (OwnerPlan::build balances by it).
   static constexpr double kDeferredWeight = 1.0 / 12.0;
