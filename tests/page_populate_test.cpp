@@ -73,4 +73,16 @@ TEST(PagePopulate, PopulatedVectorIsAVector) {
   EXPECT_TRUE(bf::PopulatingAllocator<double>() == bf::PopulatingAllocator<int>());
 }
 
+TEST(PagePopulate, ReservePopulatedKeepsTheElementsAndOnlyGrows) {
+  std::vector<int> v(1000);
+  std::iota(v.begin(), v.end(), 3);
+  bf::reservePopulated(v, 100000);  // 400 KB: mapped in, the old elements moved there
+  ASSERT_EQ(v.size(), 1000u);
+  EXPECT_GE(v.capacity(), 100000u);
+  for (std::size_t i = 0; i < v.size(); ++i) ASSERT_EQ(v[i], static_cast<int>(3 + i)) << "entry " << i;
+  const int* before = v.data();
+  bf::reservePopulated(v, 10);  // room enough already: nothing moves
+  EXPECT_EQ(v.data(), before);
+}
+
 }  // namespace

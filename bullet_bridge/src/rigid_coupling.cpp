@@ -607,19 +607,12 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
   if (links.size() > linksUsed_[bi]) links.resize(linksUsed_[bi]);  // unused ones drop
   std::vector<bf::ExternalJacobianBlock>& jac = fem.externalJacobian();
   {
-    // Room for all of this body's blocks at once, in storage mapped in before it is filled
-    // (bf::populatePages): the list grows with the crack, and doubling it block by block
-    // faults each new page in on its own.
+    // Room for all of this body's blocks at once, in storage mapped in before it is filled: the
+    // list grows with the crack, and doubling it block by block faults each new page in alone.
     std::size_t need = jac.size();
     for (const ImplicitContact& ic : implicit_)
       if (ic.body == static_cast<int>(bi) && ic.active) need += static_cast<std::size_t>(ic.count * ic.count);
-    if (need > jac.capacity()) {
-      std::vector<bf::ExternalJacobianBlock> grown;
-      grown.reserve(need + need / 2);
-      bf::populatePages(grown.data(), grown.capacity() * sizeof(bf::ExternalJacobianBlock));
-      grown.insert(grown.end(), jac.begin(), jac.end());
-      jac.swap(grown);
-    }
+    if (need > jac.capacity()) bf::reservePopulated(jac, need + need / 2);
   }
   for (ImplicitContact& ic : implicit_) {
     if (ic.body != static_cast<int>(bi) || !ic.active) continue;

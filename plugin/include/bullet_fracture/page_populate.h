@@ -6,6 +6,7 @@
 // call. The allocator below does that for every allocation of 64 KiB or more.
 
 #include <cstddef>
+#include <iterator>
 #include <memory>
 #include <type_traits>
 #include <vector>
@@ -55,6 +56,21 @@ class PopulatingAllocator {
     return false;
   }
 };
+
+/// Gives the vector `v` (any allocator) room for `capacity` elements when it has less: its
+/// elements move into new storage whose pages are mapped in first (populatePages, when it is
+/// kPopulateMinBytes or more), so that neither the move nor later filling faults page by page
+/// (std::vector::reserve would copy into the new storage first).
+template <class Vector>
+void reservePopulated(Vector& v, std::size_t capacity) {
+  if (capacity <= v.capacity()) return;
+  Vector grown(v.get_allocator());
+  grown.reserve(capacity);
+  const std::size_t bytes = grown.capacity() * sizeof(typename Vector::value_type);
+  if (bytes >= kPopulateMinBytes) populatePages(grown.data(), bytes);
+  grown.insert(grown.end(), std::make_move_iterator(v.begin()), std::make_move_iterator(v.end()));
+  v.swap(grown);
+}
 
 /// A std::vector whose large allocations are mapped in at once (PopulatingAllocator).
 template <class T>
