@@ -401,7 +401,8 @@ double RigidCoupling::implicitStiffness(int proxy, const FractureBody* body, dou
   return std::min(k, def_.contact.stiffness * 4.0 / (hImplicit_ * hImplicit_) * mEff);
 }
 
-bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& n, double d, double h, double kinetic) {
+bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNormal, double startDistance, double h,
+                                 double kinetic) {
   Candidate& c = candidates_[static_cast<std::size_t>(candidate)];
   const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
   const bf::FemBody& fem = body->fem();
@@ -409,6 +410,28 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& n, double 
   const Vec3 vNode = fem.nodes().velocities.col(c.node);
   const double mNode = fem.nodes().mass[c.node];
   const Vec3 arm = x - p.x;
+  // The spring acts along one normal for the whole substep, linear in the end velocities:
+  // across the relative motion, it stops it. A node that the start velocities carry to just
+  // inside an adjacent side (within the margin, and shallower than the start side's linear
+  // depth) grazes in through that side, and its spring acts along that side's normal, with
+  // the start distance along it. A node a few microns above the bottom of a box sliding
+  // towards it is nearest the front face at the start; that face's spring, 1.7 cm deep by the
+  // end, stopped a frictionless box sliding at 1 m/s on a slab within one 1/60 s tick. The
+  // bottom presses it down.
+  Vec3 n = startNormal;
+  double d = startDistance;
+  {
+    const Vec3 vRel0 = vNode - (p.v + p.w.cross(arm));
+    const double linearEnd = d + h * vRel0.dot(n);
+    double dEnd;
+    Vec3 nEnd;
+    if (linearEnd < 0.0 && distance(c, p, x + h * vRel0, dEnd, nEnd) && dEnd < 0.0 && dEnd > linearEnd &&
+        -dEnd < def_.contact.margin && nEnd.dot(n) > -0.5) {
+      n = nEnd;
+      d = dEnd - h * vRel0.dot(nEnd);
+    }
+  }
+  const bool predicted = d >= 0.0;
   // The spring the explicit coupling would use at the body's explicit substep (the node side
   // is implicit now, so the FEM substep does not limit it; the rigid body's end velocity is
   // predicted implicitly too, see writeImplicit), damped for the pair's reduced mass.
@@ -430,7 +453,7 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& n, double 
   ic.arm = arm;
   ic.vr0 = vr0;
   ic.vbar0 = vNode;
-  if (d >= 0.0) {
+  if (predicted) {
     // Not touching yet, but the start velocities carry it in within the substep: the spring
     // on the end state's depth, linear (the start part of its force may pull; the end force
     // pushes while the prediction holds). No friction until it touches.

@@ -149,9 +149,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
   // coupling's at the explicit substep the body would need (its longest seen).
   double implicitKappa(const FractureBody* body) const;
-  // A node candidate at signed distance d (m) along n; false if it is not in contact, nor
-  // carried into contact within the substep h (s) by the start velocities.
-  bool implicitNode(int candidate, Proxy& p, const bf::Vec3& n, double d, double h, double kinetic);
+  // A node candidate at signed distance startDistance (m) along startNormal; false if it is
+  // not in contact, nor carried into contact within the substep h (s) by the start velocities.
+  bool implicitNode(int candidate, Proxy& p, const bf::Vec3& startNormal, double startDistance, double h,
+                    double kinetic);
   void implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kinetic);
   // Implicit: a contact spring's stiffness, N/m, for a node (or face) of mass mNode (kg)
   // against proxy `proxy` with inverse effective mass invMassRigid (1/kg) there.

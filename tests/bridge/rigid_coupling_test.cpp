@@ -471,6 +471,31 @@ TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
   EXPECT_LT(double(box->getAngularVelocity().length()), 0.1);
 }
 
+// A frictionless box sliding on a slab keeps its speed as it passes over the slab's surface
+// nodes, at 0.5 to 4 m/s and one 1/60 s tick per frame (explicit too, at 1/240 s ticks). A
+// node reaching the box's front face a few microns above its bottom was held by the front
+// face's spring along the slide, which acts as a stop within one long tick: the box stopped
+// at 1 m/s and went back at 0.5 m/s. Within 1 mm/s: the slab's surface tilts by about 1e-4
+// under the box's weight, which over 0.2 s changes the speed by about 0.2 mm/s.
+TEST(RigidCoupling, FrictionlessBoxSlidesOverTheSlabsNodesAtItsSpeed) {
+  for (const bool implicit : {false, true})
+    for (const double v0 : {0.5, 1.0, 2.0, 4.0}) {
+      SCOPED_TRACE(testing::Message() << (implicit ? "implicit " : "explicit ") << v0 << " m/s");
+      test::BulletScene s;
+      FractureSystem system(s.world, systemDef(implicit));
+      btRigidBody* box = boxOnLongSlab(s, system);
+      box->setFriction(0);
+      const auto frames = [&](int n) { implicit ? stepFrames(s, n) : step(s, n); };
+      frames(20);  // settle
+      box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
+      box->activate();
+      for (int f = 0; f < 12; ++f) {
+        frames(1);
+        EXPECT_NEAR(box->getLinearVelocity().x(), v0, 1e-3) << "frame " << f;
+      }
+    }
+}
+
 // A small rigid box born 4 mm inside a slab (a shard's hull overlapping the crater it came
 // from) is pushed out at contact.maxPushVelocity at most, at one 1/60 s tick per frame, and
 // ends at rest on the surface. A spring removing the depth in one tick threw it out at 0.23 m/s.
