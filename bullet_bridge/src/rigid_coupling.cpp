@@ -456,7 +456,8 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   if (predicted) {
     // Not touching yet, but the start velocities carry it in within the substep: the spring
     // on the end state's depth, linear (the start part of its force may pull; the end force
-    // pushes while the prediction holds). No friction until it touches.
+    // pushes while the prediction holds). Friction only from the normal force predicted at
+    // the end (an eliminated rigid body's, writeImplicitBody), none from the start force.
     if (!(d + h * vn < 0.0)) return false;
     // Beyond the margin (contact.lookAhead) the spring is one-sided: where the prediction
     // overshoots (the rigid body is stopped sooner by others) its end force would pull, and
@@ -473,6 +474,14 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     ic.candidate = candidate;
     ic.normal = n;
     c.anchored = false;
+    if (!ahead && c.mu > 0.0 && p.dynamic && linkBody_[static_cast<std::size_t>(c.proxy)] == c.body) {
+      const Vec3 vt = vRel - vn * n;
+      if (vt.norm() > 0.0) {
+        ic.slideMu = kinetic * c.mu;
+        ic.slideCap = damp;
+        ic.u0t = vt;
+      }
+    }
     ++p.touching;
     implicit_.push_back(ic);
     return true;
@@ -493,9 +502,12 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     } else {
       const Vec3 vt = vRel - vn * n;
       if (vt.norm() > 0.0) {  // (not sliding yet, a spring stretched past the limit: as explicit)
-        const double cf = slidingDamper(vt, kinetic * c.mu * fn, damp);
-        ic.c += cf * tangent;
-        ft = -cf * vt;
+        // The damper from the start normal force; writeImplicitBody may set it again from the
+        // predicted end force.
+        ic.slideMu = kinetic * c.mu;
+        ic.slideCap = damp;
+        ic.u0t = vt;
+        ft.setZero();
         c.anchor = p.r.transpose() * arm;  // the stick spring starts again from here, unstretched
       }
     }
@@ -503,6 +515,8 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   }
   if (f.isZero(0.0) && ic.k.isZero(0.0)) return true;
   ic.f0 = f;
+  ic.normal = n;
+  if (ic.slideMu > 0.0) setSlide(ic, slidingDamper(ic.u0t, ic.slideMu * fn, ic.slideCap));
   ++p.touching;
   implicit_.push_back(ic);
   return true;
@@ -536,19 +550,33 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   ic.arm = arm;
   ic.k = (hit.fade * k) * nn;
   ic.c = (hit.fade * damp) * nn;
-  Vec3 f = fn * hit.normal;  // on the rigid body
+  ic.f0 = -fn * hit.normal;  // on the nodes
+  ic.normal = -hit.normal;
   if (c.mu > 0.0) {
-    const Vec3 vt = vRel - vn * hit.normal;
-    const double cf = slidingDamper(vt, kinetic * c.mu * fn, damp);
-    f -= cf * vt;
-    ic.c += cf * (bf::Mat3::Identity() - nn);
+    // The damper from the start normal force; writeImplicitBody may set it again from the
+    // predicted end force (not at rest: there it is the cap either way).
+    ic.u0t = -(vRel - vn * hit.normal);
+    if (ic.u0t.norm() > 0.0) {
+      ic.slideMu = kinetic * c.mu;
+      ic.slideCap = damp;
+    }
+    setSlide(ic, slidingDamper(ic.u0t, kinetic * c.mu * fn, damp));
   }
-  ic.f0 = -f;
   ic.vr0 = vr0;
   ic.vbar0 = vFace;
   ++p.touching;
   ++active_;
   implicit_.push_back(ic);
+}
+
+void RigidCoupling::setSlide(ImplicitContact& ic, double cf) {
+  // On the nodes: F = f0 + c u0 - (h k + c) u1 with f0 = -cf u0t and c = cf (I - n n^T)
+  // in the tangent plane, so the damper's part is -cf u1t, the end tangential velocity.
+  const double dc = cf - ic.cf;
+  if (dc == 0.0) return;
+  ic.c += dc * (bf::Mat3::Identity() - ic.normal * ic.normal.transpose());
+  ic.f0 -= dc * ic.u0t;
+  ic.cf = cf;
 }
 
 void RigidCoupling::writeImplicit(double h) {
@@ -585,18 +613,67 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     linkOf_[pi] = -1;
     if (!proxies_[pi].dynamic || !touched_[pi]) continue;
     const Proxy& p = proxies_[pi];
-    Mat66 hj = Mat66::Zero();  // h sum J^T B J
-    Vec6 rhs = Vec6::Zero();   // h sum J^T (-B vr0 - e)
-    for (const ImplicitContact& ic : implicit_) {
-      if (ic.proxy != static_cast<int>(pi) || !ic.active) continue;
-      const Mat36 j = pointMap(ic.arm);
-      const bf::Mat3 bm = h * ic.k + ic.c;
-      hj.noalias() += h * (j.transpose() * bm * j);
-      rhs.noalias() += h * (j.transpose() * (-bm * ic.vr0 - (ic.f0 + ic.c * (ic.vbar0 - ic.vr0))));
-    }
-    Mat66 minv = Mat66::Zero();
+    Mat66 hj, minv = Mat66::Zero();
+    Vec6 rhs, grav = Vec6::Zero();
     minv.topLeftCorner<3, 3>() = p.invMass * bf::Mat3::Identity();
     minv.bottomRightCorner<3, 3>() = p.r * p.invInertiaLocal.asDiagonal() * p.r.transpose();
+    grav.head<3>() = h * p.gravity;
+    const auto assemble = [&] {
+      hj.setZero();   // h sum J^T B J
+      rhs.setZero();  // h sum J^T (-B vr0 - e)
+      for (const ImplicitContact& ic : implicit_) {
+        if (ic.proxy != static_cast<int>(pi) || !ic.active) continue;
+        const Mat36 j = pointMap(ic.arm);
+        const bf::Mat3 bm = h * ic.k + ic.c;
+        hj.noalias() += h * (j.transpose() * bm * j);
+        rhs.noalias() += h * (j.transpose() * (-bm * ic.vr0 - (ic.f0 + ic.c * (ic.vbar0 - ic.vr0))));
+      }
+    };
+    // Sliding friction's limit from the normal force at the end of the substep, where backward
+    // Euler puts the normal impulse (Coulomb's law on impulses), not the start force: under
+    // the stiff contact springs of a long substep the start force swings about the load, and
+    // a box sliding on a slab at 1/60 s ticks slowed about 20 % faster than mu_k g. The end
+    // force is predicted with the rigid body's backward-Euler step under its contacts without
+    // the sliding dampers, the nodes moving on at their start velocities.
+    bool slides = false;
+    for (ImplicitContact& ic : implicit_)
+      if (ic.proxy == static_cast<int>(pi) && ic.active && ic.slideMu > 0.0) {
+        setSlide(ic, 0.0);
+        slides = true;
+      }
+    assemble();
+    if (slides) {
+      Vec6 rhsNodes = rhs;  // + h sum J^T B vbar, the nodes at their start velocities
+      for (const ImplicitContact& ic : implicit_)
+        if (ic.proxy == static_cast<int>(pi) && ic.active)
+          rhsNodes.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
+      const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
+      const Vec6 dv = lu.solve(minv * rhsNodes + grav);
+      // Each sliding contact's limit, and the rigid body's further change under those limits
+      // as constant forces along the slides (on the rigid body, with the relative slide).
+      Vec6 rhsSlide = Vec6::Zero();
+      for (ImplicitContact& ic : implicit_) {
+        if (ic.proxy != static_cast<int>(pi) || !ic.active || !(ic.slideMu > 0.0)) continue;
+        const Vec3 u1 = ic.vbar0 - (ic.vr0 + pointMap(ic.arm) * dv);
+        const Vec3 f = ic.f0 + ic.c * (ic.vbar0 - ic.vr0) - (h * ic.k + ic.c) * u1;
+        ic.cf = ic.slideMu * std::max(0.0, ic.normal.dot(f));  // (the limit, N, until set below)
+        rhsSlide.noalias() += h * (pointMap(ic.arm).transpose() * (ic.cf / ic.u0t.norm() * ic.u0t));
+      }
+      const Vec6 dvSlide = dv + lu.solve(minv * rhsSlide);
+      // The damper that gives the limit at the predicted end slide: the limit over the end
+      // speed along the start slide; the cap where the slide would stop within the substep.
+      // (The limit over the start speed slowed a box more and more weakly as it slowed
+      // itself: half of mu_k g at 10 cm/s.)
+      for (ImplicitContact& ic : implicit_) {
+        if (ic.proxy != static_cast<int>(pi) || !ic.active || !(ic.slideMu > 0.0)) continue;
+        const double limit = ic.cf;
+        ic.cf = 0.0;
+        const Vec3 u1 = ic.vbar0 - (ic.vr0 + pointMap(ic.arm) * dvSlide);
+        const double along = u1.dot(ic.u0t) / ic.u0t.norm();
+        setSlide(ic, along > 0.0 ? std::min(ic.slideCap, limit / along) : ic.slideCap);
+      }
+      assemble();
+    }
     // S^-1 = (I + M^-1 hJ)^-1 M^-1, which also serves a body with an infinite inertia.
     const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
     if (linksUsed_[bi] == links.size()) links.emplace_back();
@@ -605,8 +682,6 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     link.u.clear();
     Mat66 sInv = lu.solve(minv);
     link.sInverse = 0.5 * (sInv + sInv.transpose());
-    Vec6 grav = Vec6::Zero();
-    grav.head<3>() = h * p.gravity;
     link.dv0 = link.sInverse * rhs + lu.solve(grav);
     linkOf_[pi] = static_cast<int>(linksUsed_[bi]) - 1;
     // U, one block per node (first appearance order: deterministic).

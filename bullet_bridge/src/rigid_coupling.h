@@ -137,8 +137,15 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bool active = true;     // in the FEM's system (always, unless lookAhead)
     bool wanted = true;     // rewriteAfterSolve's verdict at the last end state
     int candidate = -1;     // node contacts: index into candidates_
-    bf::Vec3 normal{0, 0, 0};  // the rigid surface's outward normal at the start, world
+    bf::Vec3 normal{0, 0, 0};  // the direction the contact pushes the nodes, world
+    // Sliding: a damper cf (N s/m) on the end tangential relative velocity, in k, c and f0
+    // (setSlide). Its limit is slideMu times a normal force, its cap slideCap (N s/m); u0t is
+    // the start tangential relative velocity (nodes minus rigid body), m/s. slideMu 0: none.
+    double slideMu = 0.0, slideCap = 0.0, cf = 0.0;
+    bf::Vec3 u0t{0, 0, 0};
   };
+  // Replaces contact ic's sliding damper by one of cf N s/m.
+  static void setSlide(ImplicitContact& ic, double cf);
   bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
   // Whether `object` can move a fracture body it touches: an awake dynamic rigid body or a
   // moving kinematic one (not a static body, a kinematic one at rest or a sleeping one).

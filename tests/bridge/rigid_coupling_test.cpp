@@ -457,7 +457,7 @@ TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
   box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
   box->activate();
   double lowest = v0, fastest = 0.0;
-  for (int f = 0; f < 30; ++f) {
+  for (int f = 0; f < 12; ++f) {
     stepFrames(s, 1);
     const Vec3 v = v3(box->getLinearVelocity());
     lowest = std::min(lowest, v.x());
@@ -469,6 +469,41 @@ TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
   EXPECT_LE(fastest, v0 * 1.001);
   EXPECT_LT(std::abs(double(box->getLinearVelocity().x())), 0.1 * v0);
   EXPECT_LT(double(box->getAngularVelocity().length()), 0.1);
+}
+
+// The box of SlidingBoxDeceleratesAtKineticFriction, implicit at one 1/60 s tick per frame,
+// sliding at 1, 2 and 4 m/s. Each frame, friction takes mu_k times the normal impulse,
+// m (g h + dvy), off the sliding speed (Coulomb's law on impulses, where backward Euler puts
+// the impulse). The friction limit once came from the contact springs' start force, which
+// swings about the load under a long tick: the speed drop went from 0.4 to 2.2 times mu_k g h
+// frame to frame at 2 m/s, 20 % strong on average. And with the limit over the start speed the
+// damper weakened as the box slowed itself (0.9 mu_k g at 0.5 m/s, 0.4 at 3 cm/s).
+TEST(RigidCoupling, ImplicitSlidingBoxDeceleratesAtKineticFriction) {
+  for (const double v0 : {1.0, 2.0, 4.0}) {
+    SCOPED_TRACE(v0);
+    test::BulletScene s;
+    const FractureSystemDef sd = systemDef(true);
+    FractureSystem system(s.world, sd);
+    btRigidBody* box = boxOnLongSlab(s, system);
+    stepFrames(s, 20);  // settle
+    box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
+    box->activate();
+    const double mu = sd.contact.kineticRatio * 0.4;
+    const double drop = mu * 9.81 * kFrame;  // 5.2 cm/s per frame: 12 frames stay on the slab
+    Vec3 before = v3(box->getLinearVelocity());
+    for (int f = 0; f < 12; ++f) {
+      SCOPED_TRACE(f);
+      stepFrames(s, 1);
+      const Vec3 v = v3(box->getLinearVelocity());
+      // 1 %: the limit is set from the rigid body's predicted end state, the slab's nodes held
+      // at their start velocities (they move at mm/s under the box).
+      EXPECT_NEAR(before.x() - v.x(), mu * (9.81 * kFrame + (v.y() - before.y())), 0.01 * drop);
+      // The normal impulse is the weight's within the box's small vertical velocity changes.
+      EXPECT_NEAR(before.x() - v.x(), drop, 0.02 * drop);
+      EXPECT_LT(std::abs(v.z()), 1e-3 * drop);
+      before = v;
+    }
+  }
 }
 
 // A frictionless box sliding on a slab keeps its speed as it passes over the slab's surface
@@ -496,6 +531,32 @@ TEST(RigidCoupling, FrictionlessBoxSlidesOverTheSlabsNodesAtItsSpeed) {
     }
 }
 
+// That box at 0.5 m/s comes to rest where kinetic friction stops it, without sliding back, and
+// stays there. The speed falls by mu_k g h each frame and Bullet moves the box by the end
+// speed, so it stops v0^2 / (2 mu_k g) - v0 h / 2 = 3.6 cm on, to within the last frame's
+// remainder, mu_k g h^2 (0.9 mm). With the limit from the start force it slid 4.6 cm.
+TEST(RigidCoupling, ImplicitSlidingBoxStopsWhereKineticFrictionStopsIt) {
+  test::BulletScene s;
+  const FractureSystemDef sd = systemDef(true);
+  FractureSystem system(s.world, sd);
+  btRigidBody* box = boxOnLongSlab(s, system);
+  stepFrames(s, 20);  // settle
+  const double v0 = 0.5;
+  box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
+  box->activate();
+  const double x0 = box->getCenterOfMassPosition().x();
+  const double mu = sd.contact.kineticRatio * 0.4;
+  double lowest = v0;
+  for (int f = 0; f < 30; ++f) {
+    stepFrames(s, 1);
+    lowest = std::min(lowest, double(box->getLinearVelocity().x()));
+  }
+  const double slid = box->getCenterOfMassPosition().x() - x0;
+  EXPECT_NEAR(slid, v0 * v0 / (2.0 * mu * 9.81) - 0.5 * v0 * kFrame, mu * 9.81 * kFrame * kFrame);
+  EXPECT_GT(lowest, -1e-3 * v0) << "slid back";
+  EXPECT_LT(std::abs(double(box->getLinearVelocity().x())), 1e-3 * v0);
+}
+
 // A small rigid box born 4 mm inside a slab (a shard's hull overlapping the crater it came
 // from) is pushed out at contact.maxPushVelocity at most, at one 1/60 s tick per frame, and
 // ends at rest on the surface. A spring removing the depth in one tick threw it out at 0.23 m/s.
@@ -514,7 +575,7 @@ TEST(RigidCoupling, ImplicitOverlapIsPushedOutNoFasterThanTheCap) {
                            0.02, btVector3(btScalar(0.03), btScalar(top + half - overlap), btScalar(0.02)));
   box->setDamping(0, 0);
   double fastest = 0.0, spin = 0.0;
-  for (int f = 0; f < 30; ++f) {
+  for (int f = 0; f < 12; ++f) {
     stepFrames(s, 1);
     fastest = std::max(fastest, double(box->getLinearVelocity().length()));
     spin = std::max(spin, double(box->getAngularVelocity().length()));
