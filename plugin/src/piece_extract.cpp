@@ -191,10 +191,12 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
   compactVector(rest_.originalFaces, out.elementMap, ke);
   compactVector(elementBound_, out.elementMap, ke);
   if (plastic_) compactVector(plasticStrain_, out.elementMap, ke);
+  // The fracture pass's per-element caches are stale (their elements moved): the stamps say
+  // so, and the cached values need no zeroing. The search labels are -1 between calls.
   partsStamp_.assign(ke, 0);
-  partsTotal_.assign(ke, Mat3::Zero());
-  partsTensile_.assign(ke, Mat3::Zero());
-  bfsLabel_.assign(ke, -1);
+  partsTotal_.resize(ke);
+  partsTensile_.resize(ke);
+  bfsLabel_.resize(ke);
 
   // The pieces that stay, numbered as in a body made from the remaining mesh. They are the
   // old pieces not taken, their element sets unchanged: numbered from their last elements as
