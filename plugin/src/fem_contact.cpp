@@ -267,6 +267,33 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
   ++stats.listBuilds;
 }
 
+void FemContact::reserveAhead(const std::vector<std::unique_ptr<FemBody>>& bodies) {
+  // Before the first crack, in a step before the impact: a 10k-tet slab's planes and boxes
+  // took 2.4 ms to map in and clear in the impact frame (fresh pages cost microseconds each
+  // on a virtual machine). Once per body (a cache slot keeps its capacity until invalidate()).
+  if (cache_.size() < bodies.size()) cache_.resize(bodies.size());
+  for (std::size_t i = 0; i < bodies.size(); ++i) {
+    const FemBody& b = *bodies[i];
+    if (!b.selfContact() || !b.canFracture()) continue;
+    BodyCache& c = cache_[i];
+    const auto ne = static_cast<std::size_t>(b.elementCount());
+    if (c.planes.capacity() >= ne) continue;
+    const std::size_t room = ne + ne / 2;  // growResize's headroom
+    reservePopulated(c.planes, room);
+    reservePopulated(c.boxes, room);
+    // Written once now as well: on this VM the first write from user space to a page mapped in
+    // still costs microseconds (1.3 ms for the planes' megabyte, 0.1 ms written again).
+    c.planes.resize(room);
+    c.planes.clear();
+    c.boxes.resize(room);
+    c.boxes.clear();
+    c.tets.reserve(room);
+    c.nearCrack.reserve(room);
+    c.isActive.reserve(room);
+    c.active.reserve(room);
+  }
+}
+
 void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
                        const FemContactDef& def, double h, FemContactStats& stats) {
   const std::size_t nb = bodies.size();
@@ -282,6 +309,7 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     self[i] = b.selfContact() && (b.pieceCount() > 1 || b.fractureStats().events > 0) ? 1 : 0;
     any = any || self[i] != 0;
   }
+  reserveAhead(bodies);
   if (!any) return;
   ++stats.passes;
   stats.lastMaxOverlapRatio = 0.0;

@@ -107,6 +107,8 @@ class FemContact {
   };
 
   void refresh(BodyCache& c, const FemBody& body);
+  // Gives every body that may crack and touch itself room in its cache for all its elements.
+  void reserveAhead(const std::vector<std::unique_ptr<FemBody>>& bodies);
   // Remakes every candidate list from the current positions.
   void remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& bodies, FemContactStats& stats);
   // Whether some node of an awake body has moved past its body's margin since the lists were
