@@ -20,6 +20,11 @@ void step(test::BulletScene& s, int frames) {
   for (int i = 0; i < frames; ++i) s.world.stepSimulation(btScalar(kFrame), 10, btScalar(kTick));
 }
 
+// One 1/60 s tick per frame, the implicit integrator's frame-size step (one FEM substep).
+void stepFrames(test::BulletScene& s, int frames) {
+  for (int i = 0; i < frames; ++i) s.world.stepSimulation(btScalar(kFrame), 1, btScalar(kFrame));
+}
+
 FractureBodyDef slabDef(double e, double y, double psi) {
   FractureBodyDef def = defaultFractureBodyDef();
   def.body.material = materialFromYoung(1000, e, 0.3, 0.0, psi);
@@ -419,14 +424,23 @@ btRigidBody* boxOnLongSlab(test::BulletScene& s, FractureSystem& system) {
   return box;
 }
 
+// That box with friction `friction`, settled for 20 frames (implicit: one 1/60 s tick a frame,
+// else four 1/240 s ticks), then sliding along x at v0 m/s.
+btRigidBody* slidingBoxOnLongSlab(test::BulletScene& s, FractureSystem& system, bool implicit, double v0,
+                                  double friction = 0.4) {
+  btRigidBody* box = boxOnLongSlab(s, system);
+  box->setFriction(btScalar(friction));
+  implicit ? stepFrames(s, 20) : step(s, 20);
+  box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
+  box->activate();
+  return box;
+}
+
 TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
   test::BulletScene s;
   FractureSystemDef sd = defaultFractureSystemDef();
   FractureSystem system(s.world, sd);
-  btRigidBody* box = boxOnLongSlab(s, system);
-  step(s, 20);  // settle
-  box->setLinearVelocity(btVector3(2, box->getLinearVelocity().y(), 0));
-  box->activate();
+  btRigidBody* box = slidingBoxOnLongSlab(s, system, false, 2.0);
   const double x0 = box->getCenterOfMassPosition().x();
   const double t = 0.2;
   step(s, 12);
@@ -435,11 +449,6 @@ TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
   const double mu = sd.contact.kineticRatio * 0.4;
   EXPECT_NEAR(2.0 - v1, mu * 9.81 * t, 0.15 * mu * 9.81 * t);
   EXPECT_GT(box->getCenterOfMassPosition().x(), x0 + 0.2);
-}
-
-// One 1/60 s tick per frame, the implicit integrator's frame-size step (one FEM substep).
-void stepFrames(test::BulletScene& s, int frames) {
-  for (int i = 0; i < frames; ++i) s.world.stepSimulation(btScalar(kFrame), 1, btScalar(kFrame));
 }
 
 // A box sliding slower than the speed kinetic friction takes off in one long tick (mu_k g h =
@@ -451,11 +460,8 @@ TEST(RigidCoupling, ImplicitSlowSlidingBoxStopsWithoutSlidingBack) {
   test::BulletScene s;
   const FractureSystemDef sd = systemDef(true);
   FractureSystem system(s.world, sd);
-  btRigidBody* box = boxOnLongSlab(s, system);
-  stepFrames(s, 20);  // settle
   const double v0 = 0.6 * sd.contact.kineticRatio * 0.4 * 9.81 * kFrame;  // 3 cm/s
-  box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
-  box->activate();
+  btRigidBody* box = slidingBoxOnLongSlab(s, system, true, v0);
   double lowest = v0, fastest = 0.0;
   for (int f = 0; f < 12; ++f) {
     stepFrames(s, 1);
@@ -484,10 +490,7 @@ TEST(RigidCoupling, ImplicitSlidingBoxDeceleratesAtKineticFriction) {
     test::BulletScene s;
     const FractureSystemDef sd = systemDef(true);
     FractureSystem system(s.world, sd);
-    btRigidBody* box = boxOnLongSlab(s, system);
-    stepFrames(s, 20);  // settle
-    box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
-    box->activate();
+    btRigidBody* box = slidingBoxOnLongSlab(s, system, true, v0);
     const double mu = sd.contact.kineticRatio * 0.4;
     const double drop = mu * 9.81 * kFrame;  // 5.2 cm/s per frame: 12 frames stay on the slab
     Vec3 before = v3(box->getLinearVelocity());
@@ -518,14 +521,9 @@ TEST(RigidCoupling, FrictionlessBoxSlidesOverTheSlabsNodesAtItsSpeed) {
       SCOPED_TRACE(testing::Message() << (implicit ? "implicit " : "explicit ") << v0 << " m/s");
       test::BulletScene s;
       FractureSystem system(s.world, systemDef(implicit));
-      btRigidBody* box = boxOnLongSlab(s, system);
-      box->setFriction(0);
-      const auto frames = [&](int n) { implicit ? stepFrames(s, n) : step(s, n); };
-      frames(20);  // settle
-      box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
-      box->activate();
+      btRigidBody* box = slidingBoxOnLongSlab(s, system, implicit, v0, 0.0);
       for (int f = 0; f < 12; ++f) {
-        frames(1);
+        implicit ? stepFrames(s, 1) : step(s, 1);
         EXPECT_NEAR(box->getLinearVelocity().x(), v0, 1e-3) << "frame " << f;
       }
     }
@@ -539,11 +537,8 @@ TEST(RigidCoupling, ImplicitSlidingBoxStopsWhereKineticFrictionStopsIt) {
   test::BulletScene s;
   const FractureSystemDef sd = systemDef(true);
   FractureSystem system(s.world, sd);
-  btRigidBody* box = boxOnLongSlab(s, system);
-  stepFrames(s, 20);  // settle
   const double v0 = 0.5;
-  box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
-  box->activate();
+  btRigidBody* box = slidingBoxOnLongSlab(s, system, true, v0);
   const double x0 = box->getCenterOfMassPosition().x();
   const double mu = sd.contact.kineticRatio * 0.4;
   double lowest = v0;
