@@ -35,6 +35,17 @@ void eraseSorted(std::vector<std::int32_t>& list, std::int32_t v) {
   if (it != list.end() && *it == v) list.erase(it);
 }
 
+// Whether the sorted lists a and b have an element below e in common.
+bool shareBelow(const std::vector<std::int32_t>& a, const std::vector<std::int32_t>& b, std::int32_t e) {
+  auto i = a.begin(), j = b.begin();
+  while (i != a.end() && j != b.end() && *i < e && *j < e) {
+    if (*i == *j) return true;
+    if (*i < *j) ++i;
+    else ++j;
+  }
+  return false;
+}
+
 }  // namespace
 
 int Remesher::signOf(std::int32_t v) const {
@@ -401,19 +412,24 @@ int Remesher::ringGroups(std::int32_t u, std::int32_t w, std::vector<std::int32_
   std::set_intersection(lu.begin(), lu.end(), lw.begin(), lw.end(), std::back_inserter(ring));
   group.assign(ring.size(), -1);
   int groups = 0;
-  std::vector<std::size_t> stack;
+  // A stack on the machine's stack: a ring holds a dozen tets or so (heap only past 64).
+  std::size_t local[64];
+  std::vector<std::size_t> spill;
+  const bool small = ring.size() <= 64;
+  if (!small) spill.resize(ring.size());
+  std::size_t* stack = small ? local : spill.data();
   for (std::size_t i = 0; i < ring.size(); ++i) {
     if (group[i] >= 0) continue;
-    stack.assign(1, i);
+    std::size_t top = 0;
+    stack[top++] = i;
     group[i] = groups;
-    while (!stack.empty()) {
-      const std::size_t a = stack.back();
-      stack.pop_back();
+    while (top > 0) {
+      const std::size_t a = stack[--top];
       for (std::size_t c = 0; c < ring.size(); ++c) {
         if (group[c] >= 0) continue;
         if (sharedCorners(b_.rest_.tets[ring[a]], b_.rest_.tets[ring[c]]) >= 3) {
           group[c] = groups;
-          stack.push_back(c);
+          stack[top++] = c;  // each tet once: at most ring.size() entries
         }
       }
     }
@@ -442,7 +458,9 @@ void Remesher::findPinchedEdges(const std::vector<std::int32_t>& around, std::in
     for (std::int32_t e : b_.incident_[u])
       for (std::int32_t w : b_.rest_.tets[e]) {
         if (w <= u || !std::binary_search(around.begin(), around.end(), w)) continue;
-        if (ringGroups(u, w, ring, group) < 2 || ring.front() != e) continue;  // once per edge
+        // Once per edge, from its first tet, before grouping its ring.
+        if (shareBelow(b_.incident_[u], b_.incident_[w], e)) continue;
+        if (ringGroups(u, w, ring, group) < 2) continue;
         if (w >= firstNew || u < firstNew) pinched_.emplace_back(u, w);
         else pinched_.emplace_back(w, u);
       }
