@@ -418,17 +418,18 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   // towards it is nearest the front face at the start; that face's spring, 1.7 cm deep by the
   // end, stopped a frictionless box sliding at 1 m/s on a slab within one 1/60 s tick. The
   // bottom presses it down.
+  const Vec3 vr0 = p.v + p.w.cross(arm);
+  const Vec3 vRel = vNode - vr0;
   Vec3 n = startNormal;
   double d = startDistance;
   {
-    const Vec3 vRel0 = vNode - (p.v + p.w.cross(arm));
-    const double linearEnd = d + h * vRel0.dot(n);
+    const double linearEnd = d + h * vRel.dot(n);
     double dEnd;
     Vec3 nEnd;
-    if (linearEnd < 0.0 && distance(c, p, x + h * vRel0, dEnd, nEnd) && dEnd < 0.0 && dEnd > linearEnd &&
+    if (linearEnd < 0.0 && distance(c, p, x + h * vRel, dEnd, nEnd) && dEnd < 0.0 && dEnd > linearEnd &&
         -dEnd < def_.contact.margin && nEnd.dot(n) > -0.5) {
       n = nEnd;
-      d = dEnd - h * vRel0.dot(nEnd);
+      d = dEnd - h * vRel.dot(nEnd);
     }
   }
   const bool predicted = d >= 0.0;
@@ -438,8 +439,6 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   const double k = implicitStiffness(c.proxy, body, mNode, inverseMassAt(p, arm, n), p.share);
   const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, n));
   const double damp = 2.0 * c.zeta * std::sqrt(k * mRed);
-  const Vec3 vr0 = p.v + p.w.cross(arm);
-  const Vec3 vRel = vNode - vr0;
   const double vn = vRel.dot(n);
   // Inside a dynamic rigid body, the depth the spring sees is capped (contact.maxPushVelocity).
   const double depth = d < 0.0 && p.dynamic ? std::max(d, -def_.contact.maxPushVelocity * h) : d;
