@@ -428,6 +428,30 @@ TEST(FemBody, ExtractPieceKeepsExternalForcesWrittenBeforeASplit) {
   }
 }
 
+// A body in two pieces from its mesh, one taken out before it ever cracked, then cut in two
+// along its mid-plane by node splits: its pieces are numbered as in a body made from the
+// remaining mesh. (The piece search's scratch labels, -1 between searches, were sized by the
+// extraction before the first search ever ran: grown with 0 instead, every element looked
+// already reached.)
+TEST(FemBody, ExtractPieceThenCrackNumbersThePiecesAsAFreshBodyWould) {
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e5, 0.3);
+  FemBody body(twoBoxes(), def);
+  const int small = body.pieces()[0].tets < body.pieces()[1].tets ? 0 : 1;
+  body.extractPiece(small);
+  ASSERT_EQ(body.pieceCount(), 1);
+  // The big box spans x in [-0.05, 0.05]: split every node of its x = 0 plane along x.
+  for (int i = 0; i < body.nodeCount(); ++i)
+    if (std::abs(body.nodes().restPositions(0, i)) < 1e-12) body.splitNode(i, Vec3(1.0, 0.0, 0.0));
+  TetMesh rest;
+  rest.nodes = body.nodes().restPositions;
+  rest.tets = body.rest().tets;
+  const FemBody fresh(rest, defaultBodyDef());
+  ASSERT_EQ(fresh.pieceCount(), 2);  // the cut went through
+  EXPECT_EQ(body.pieceCount(), fresh.pieceCount());
+  EXPECT_EQ(body.pieceOf(), fresh.pieceOf());
+}
+
 TEST(FemBody, ExtractPieceOfAPlasticBodyCarriesItsPlasticState) {
   BodyDef def = defaultBodyDef();
   def.material = materialPreset("ductile_metal");

@@ -126,12 +126,13 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     // from), taken before the first crack and written once, instead of grown by doubling in
     // the frame the shards appear: four reallocations of up to 0.9 MB there took 1.5 ms in
     // the shatter benchmark (whose candidates peak at 3.7 a surface face, its probes at 9.1).
+    const bool cracked = std::any_of(bodies_.begin(), bodies_.end(), [](const FractureBody* b) {
+      return b->fem().fractureStats().events > 0;
+    });
     std::size_t faces = 0;
-    bool cracked = false;
-    for (const FractureBody* b : bodies_) {
-      if (b->fem().canFracture()) faces += b->fem().surface().size();
-      cracked = cracked || b->fem().fractureStats().events > 0;
-    }
+    if (!cracked)
+      for (const FractureBody* b : bodies_)
+        if (b->fem().canFracture()) faces += b->fem().surface().size();
     if (!cracked && faces_.capacity() < 4 * faces) {
       faces_.resize(4 * faces);
       faces_.clear();

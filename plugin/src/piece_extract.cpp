@@ -196,7 +196,7 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
   partsStamp_.assign(ke, 0);
   partsTotal_.resize(ke);
   partsTensile_.resize(ke);
-  bfsLabel_.resize(ke);
+  bfsLabel_.resize(ke, -1);
 
   // The pieces that stay, numbered as in a body made from the remaining mesh. They are the
   // old pieces not taken, their element sets unchanged: numbered from their last elements as
