@@ -85,4 +85,18 @@ TEST(PagePopulate, ReservePopulatedKeepsTheElementsAndOnlyGrows) {
   EXPECT_EQ(v.data(), before);
 }
 
+// reserveWritten: the same growth as reservePopulated, the elements kept, nothing past them.
+TEST(PagePopulate, ReserveWrittenKeepsTheElementsAndOnlyGrows) {
+  std::vector<int> v(1000);
+  std::iota(v.begin(), v.end(), 3);
+  bf::reserveWritten(v, 100000);
+  ASSERT_EQ(v.size(), 1000u);
+  EXPECT_GE(v.capacity(), 100000u);
+  for (std::size_t i = 0; i < v.size(); ++i) ASSERT_EQ(v[i], static_cast<int>(3 + i)) << "entry " << i;
+  const int* before = v.data();
+  bf::reserveWritten(v, 10);  // room enough already: nothing moves
+  EXPECT_EQ(v.data(), before);
+  EXPECT_EQ(v.size(), 1000u);
+}
+
 }  // namespace

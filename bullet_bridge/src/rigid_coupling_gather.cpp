@@ -133,12 +133,9 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     if (!cracked)
       for (const FractureBody* b : bodies_)
         if (b->fem().canFracture()) faces += b->fem().surface().size();
-    if (!cracked && faces_.capacity() < 4 * faces) {
-      faces_.resize(4 * faces);
-      faces_.clear();
-      faceProbes_.reserve(10 * faces);
-      faceProbes_.resize(10 * faces);
-      faceProbes_.clear();
+    if (!cracked) {
+      bf::reserveWritten(faces_, 4 * faces);
+      bf::reserveWritten(faceProbes_, 10 * faces);
     }
   }
   const double margin = def_.contact.margin;

@@ -279,14 +279,8 @@ void FemContact::reserveAhead(const std::vector<std::unique_ptr<FemBody>>& bodie
     const auto ne = static_cast<std::size_t>(b.elementCount());
     if (c.planes.capacity() >= ne) continue;
     const std::size_t room = ne + ne / 2;  // growResize's headroom
-    reservePopulated(c.planes, room);
-    reservePopulated(c.boxes, room);
-    // Written once now as well: on this VM the first write from user space to a page mapped in
-    // still costs microseconds (1.3 ms for the planes' megabyte, 0.1 ms written again).
-    c.planes.resize(room);
-    c.planes.clear();
-    c.boxes.resize(room);
-    c.boxes.clear();
+    reserveWritten(c.planes, room);  // (1.3 ms for the planes' megabyte at the first write)
+    reserveWritten(c.boxes, room);
     c.tets.reserve(room);
     c.nearCrack.reserve(room);
     c.isActive.reserve(room);

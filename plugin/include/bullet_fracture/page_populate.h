@@ -72,6 +72,19 @@ void reservePopulated(Vector& v, std::size_t capacity) {
   v.swap(grown);
 }
 
+/// reservePopulated(v, capacity), then the whole new capacity written once (its elements
+/// value-initialised past size() and dropped again; the elements kept). For storage taken
+/// ahead of its use: on a virtual machine a page mapped in but not yet written from user space
+/// still costs microseconds at its first write (about 4.5 us a page here).
+template <class Vector>
+void reserveWritten(Vector& v, std::size_t capacity) {
+  if (capacity <= v.capacity()) return;
+  reservePopulated(v, capacity);
+  const std::size_t n = v.size();
+  v.resize(v.capacity());
+  v.resize(n);
+}
+
 /// A std::vector whose large allocations are mapped in at once (PopulatingAllocator).
 template <class T>
 using PopulatedVector = std::vector<T, PopulatingAllocator<T>>;
