@@ -10,6 +10,7 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_math.h"
+#include "multipoint_contact.h"
 #include "rigid_coupling.h"
 #include "shard_builder.h"
 #include "tick_hook.h"
@@ -54,6 +55,8 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
           c.margin);
   require(std::isfinite(c.maxPushVelocity) && c.maxPushVelocity > 0.0, "contact.max_push_velocity",
           "must be a speed > 0, m/s", c.maxPushVelocity);
+  require(std::isfinite(c.supportDamping) && c.supportDamping >= 0.0, "contact.support_damping", "must be >= 0",
+          c.supportDamping);
   const ShardDef& s = def.shards;
   require(s.maxTets >= 0, "shards.max_tets", "must be >= 0", s.maxTets);
   require(std::isfinite(s.settleEnergy) && s.settleEnergy >= 0.0, "shards.settle_energy",
@@ -69,6 +72,7 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
 
 FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
     : world_(world), def_(def), fem_((validateFractureSystemDef(def), femWorldDef(def, world.getGravity()))) {
+  if (def_.multipointContact) multipoint_ = std::make_unique<MultipointContact>(world_);
   coupling_ = std::make_unique<RigidCoupling>(world_, def_);
   fem_.setSubstepListener(coupling_.get());
   hook_ = std::make_unique<TickHook>(world_, *this);
@@ -78,6 +82,7 @@ FractureSystem::~FractureSystem() {
   hook_.reset();
   for (const auto& b : bodies_) world_.removeCollisionObject(b->collisionObject());
   shards_.clear();  // each removes its body from the world
+  multipoint_.reset();  // the world's manifold settings as they were
 }
 
 FractureBody& FractureSystem::addBody(bf::TetMesh mesh, const FractureBodyDef& def,

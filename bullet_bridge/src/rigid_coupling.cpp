@@ -443,6 +443,7 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   // Inside a dynamic rigid body, the depth the spring sees is capped (contact.maxPushVelocity).
   const double depth = d < 0.0 && p.dynamic ? std::max(d, -def_.contact.maxPushVelocity * h) : d;
   const double push = -k * depth - damp * vn;
+  const double capped = k * (depth - d);  // >= 0
   const bf::Mat3 nn = n * n.transpose();
   ImplicitContact ic;
   ic.body = c.body;
@@ -515,6 +516,7 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   if (f.isZero(0.0) && ic.k.isZero(0.0)) return true;
   ic.f0 = f;
   ic.normal = n;
+  if (push > 0.0) ic.capped = capped;
   if (ic.slideMu > 0.0) setSlide(ic, slidingDamper(ic.u0t, ic.slideMu * fn, ic.slideCap));
   ++p.touching;
   implicit_.push_back(ic);
@@ -538,6 +540,7 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   const double depth = p.dynamic ? std::min(hit.depth, def_.contact.maxPushVelocity * hImplicit_) : hit.depth;
   const double push = k * depth - damp * vn;
   if (!(push > 0.0)) return;
+  const double capped = hit.fade * k * (hit.depth - depth);
   const double fn = hit.fade * push;
   const bf::Mat3 nn = hit.normal * hit.normal.transpose();
   ImplicitContact ic;
@@ -551,6 +554,7 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   ic.c = (hit.fade * damp) * nn;
   ic.f0 = -fn * hit.normal;  // on the nodes
   ic.normal = -hit.normal;
+  ic.capped = capped;
   if (c.mu > 0.0) {
     // The damper from the start normal force; writeImplicitBody may set it again from the
     // predicted end force (not at rest: there it is the cap either way).
@@ -566,6 +570,12 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   ++p.touching;
   ++active_;
   implicit_.push_back(ic);
+}
+
+void RigidCoupling::setUncapped(ImplicitContact& ic, bool on) {
+  if (on == ic.uncapped) return;
+  ic.f0 += (on ? ic.capped : -ic.capped) * ic.normal;
+  ic.uncapped = on;
 }
 
 void RigidCoupling::setSlide(ImplicitContact& ic, double cf) {
@@ -586,7 +596,6 @@ void RigidCoupling::writeImplicit(double h) {
 
 void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
   using Mat66 = Eigen::Matrix<double, 6, 6>;
-  using Vec6 = Eigen::Matrix<double, 6, 1>;
   // A contact's force on its nodes at the end of the substep, u = vbar - vr the relative
   // velocity, B = h k + c:  F = f0 - k h u1 - c (u1 - u0) = e - B u1, e = f0 + c u0.
   // A dynamic rigid body touching one FEM body is eliminated from that body's system
@@ -627,6 +636,16 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
         hj.noalias() += h * (j.transpose() * bm * j);
         rhs.noalias() += h * (j.transpose() * (-bm * ic.vr0 - (ic.f0 + ic.c * (ic.vbar0 - ic.vr0))));
       }
+      // The supports (decided below), as in supportedChange.
+      for (int k = supportBegin_[pi]; k < supportBegin_[pi + 1]; ++k) {
+        const Support& s = supports_[static_cast<std::size_t>(k)];
+        if (!s.active) continue;
+        const Vec3 arm = p.r * s.local;
+        const Mat36 j = pointMap(arm);
+        const bf::Mat3 d = supportDamper(s, p, h);
+        hj.noalias() += h * (j.transpose() * d * j);
+        rhs.noalias() += h * (j.transpose() * (d * (s.vOther - (p.v + p.w.cross(arm)))));
+      }
     };
     // Sliding friction's limit from the normal force at the end of the substep, where backward
     // Euler puts the normal impulse (Coulomb's law on impulses), not the start force: under
@@ -634,6 +653,36 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     // a box sliding on a slab at 1/60 s ticks slowed about 20 % faster than mu_k g. The end
     // force is predicted with the rigid body's backward-Euler step under its contacts without
     // the sliding dampers, the nodes moving on at their start velocities.
+    // A rigid body on the ground: its supports, and the depth its contacts push out. Beyond
+    // contact.maxPushVelocity times the substep, a contact's depth is left out of its force
+    // unless the push-out would not throw the body off faster than that: held, the body carries
+    // a load there (the FEM resting on it), which a capped spring cannot, and an FEM plate sank
+    // through the small boxes it rested on. Both are decided on the rigid body under the
+    // contacts' start forces (the nodes moving with it, so that the springs' own response
+    // neither pushes nor pulls), gravity and the supports. (With the nodes at their start
+    // velocities instead, a plate node leaving a held box made the springs lift the box off its
+    // support: the support dropped, the box gave way, and node and box bounced with a period
+    // of two substeps.) The supports are dampers towards bodies the coupling does not move,
+    // applied as solved in: whatever the FEM's end state, they take energy out.
+    const bool onGround = held(pi);
+    for (ImplicitContact& ic : implicit_)
+      if (ic.proxy == static_cast<int>(pi) && ic.active) setUncapped(ic, onGround && ic.capped > 0.0);
+    for (int round = 0; onGround && round < 6; ++round) {
+      Vec6 load = Vec6::Zero();
+      for (const ImplicitContact& ic : implicit_)
+        if (ic.proxy == static_cast<int>(pi) && ic.active)
+          load.noalias() -= pointMap(ic.arm).transpose() * (ic.f0 + ic.c * (ic.vbar0 - ic.vr0));
+      const Vec6 dv = supportedChange(pi, load, h);
+      bool changed = false;
+      for (ImplicitContact& ic : implicit_) {
+        if (ic.proxy != static_cast<int>(pi) || !ic.active || !ic.uncapped) continue;
+        if (ic.normal.dot(ic.vbar0 - (ic.vr0 + pointMap(ic.arm) * dv)) > def_.contact.maxPushVelocity) {
+          setUncapped(ic, false);
+          changed = true;
+        }
+      }
+      if (!changed) break;
+    }
     bool slides = false;
     for (ImplicitContact& ic : implicit_)
       if (ic.proxy == static_cast<int>(pi) && ic.active && ic.slideMu > 0.0) {
@@ -820,6 +869,22 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
     p.torque -= ic.arm.cross(f);
   }
   implicit_.clear();
+  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
+    Proxy& p = proxies_[pi];
+    if (!p.dynamic || !held(pi)) continue;
+    Vec6 dv;
+    if (implicitMode() && linkOf_[pi] >= 0) {
+      dv = linkDv_[pi];  // solved in: the supports as the FEM's solve had them
+    } else {
+      if (p.force.isZero(0.0) && p.torque.isZero(0.0)) continue;  // the coupling does not move it
+      Vec6 load;
+      load << p.force, p.torque;
+      dv = supportedChange(pi, load, h);
+    }
+    const Vec6 w = supportWrench(pi, dv, h);
+    p.force += w.head<3>();
+    p.torque += w.tail<3>();
+  }
   for (Proxy& p : proxies_) {
     p.touching = 0;
     if (p.dynamic) {

@@ -143,7 +143,39 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     // the start tangential relative velocity (nodes minus rigid body), m/s. slideMu 0: none.
     double slideMu = 0.0, slideCap = 0.0, cf = 0.0;
     bf::Vec3 u0t{0, 0, 0};
+    // Inside a dynamic rigid body deeper than contact.maxPushVelocity allows in one substep:
+    // the spring force the cap takes away (N, along `normal`), and whether f0 has it back
+    // (writeImplicitBody decides: only where the push-out would not fling the body).
+    double capped = 0.0;
+    bool uncapped = false;
   };
+  // Gives contact ic its depth beyond the cap back (true) or takes it away (false).
+  static void setUncapped(ImplicitContact& ic, bool on);
+  // A Bullet contact point (from the last tick's manifolds) between a dynamic rigid body the
+  // FEM touches and a static or kinematic body (ContactDef::supportDamping): a damper on the
+  // point's velocity relative to that body while the coupling moves the rigid body, pushing
+  // only, along the surface within Coulomb's limit. No depth: Bullet's solver removes that.
+  struct Support {
+    bf::Vec3 local{0, 0, 0};   // contact point from the centre of mass, rigid body frame, m
+    bf::Vec3 normal{0, 0, 0};  // pushes the rigid body, world
+    bf::Vec3 vOther{0, 0, 0};  // the supporting body's velocity at the point, m/s
+    double mu = 0.0;           // Bullet's combined friction
+    double tangent = 1.0;      // tangential damper over the normal one (Coulomb's limit)
+    bool active = true;
+  };
+  using Vec6 = Eigen::Matrix<double, 6, 1>;
+  // Proxy pi's supports: supports_[supportBegin_[pi], supportBegin_[pi + 1]).
+  bool held(std::size_t pi) const { return supportBegin_[pi + 1] > supportBegin_[pi]; }
+  // The supports of the dynamic proxies, from Bullet's manifolds (their order within a proxy).
+  void gatherSupports();
+  // Support s's damper on proxy p over a substep of h (s), N s/m, world.
+  bf::Mat3 supportDamper(const Support& s, const Proxy& p, double h) const;
+  // Proxy pi's change of (linear, angular) velocity over a substep of h under the wrench `load`
+  // (N, N m; gravity is added) and its supports, which it first makes push, within Coulomb's
+  // limit, at that change (their `active` and `tangent`).
+  Vec6 supportedChange(std::size_t pi, const Vec6& load, double h);
+  // The active supports' wrench on proxy pi at its velocity change dv over a substep of h.
+  Vec6 supportWrench(std::size_t pi, const Vec6& dv, double h) const;
   // Replaces contact ic's sliding damper by one of cf N s/m.
   static void setSlide(ImplicitContact& ic, double cf);
   bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
@@ -238,6 +270,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
   bf::PopulatedVector<ImplicitContact> implicit_;
+  std::vector<Support> supports_;
+  std::vector<int> supportBegin_;  // per proxy, and one past the last
   // Implicit, per proxy: index of its FemBody::externalRigidLinks entry (-1 none), the body
   // index it links to (-1 several, -2 none), its velocity change after the substep.
   std::vector<int> linkOf_, linkBody_;

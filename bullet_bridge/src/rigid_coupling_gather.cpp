@@ -421,6 +421,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     }
   }
   anchors_.clear();
+  gatherSupports();
 }
 
 BF_BULLET_END

@@ -2,10 +2,15 @@
 // ownership of bodies and shards.
 #include "bullet_fracture/bullet/fracture_system.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 #include <limits>
 
 #include <gtest/gtest.h>
+#include <BulletCollision/CollisionDispatch/btConvexConvexAlgorithm.h>
+#include <BulletCollision/CollisionDispatch/btConvexPlaneCollisionAlgorithm.h>
+#include <BulletCollision/CollisionShapes/btConvexHullShape.h>
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/tet_mesh.h"
@@ -163,6 +168,67 @@ TEST(FractureSystem, AddingRemovingAndDestroyingMidRunLeavesNothingBehind) {
   }
   EXPECT_EQ(s.world.getNumCollisionObjects(), before);
   s.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / 240.0));
+}
+
+// FractureSystemDef::multipointContact: Bullet's multipoint manifolds while the system lives,
+// the world's own settings after; left alone when off.
+int planePerturbations(test::BulletScene& s) {
+  return dynamic_cast<const btConvexPlaneCollisionAlgorithm::CreateFunc&>(
+             *s.config.getCollisionAlgorithmCreateFunc(CONVEX_HULL_SHAPE_PROXYTYPE, STATIC_PLANE_PROXYTYPE))
+      .m_numPerturbationIterations;
+}
+int convexPerturbations(test::BulletScene& s) {
+  return dynamic_cast<const btConvexConvexAlgorithm::CreateFunc&>(
+             *s.config.getCollisionAlgorithmCreateFunc(CONVEX_HULL_SHAPE_PROXYTYPE, CONVEX_HULL_SHAPE_PROXYTYPE))
+      .m_numPerturbationIterations;
+}
+
+TEST(FractureSystem, MultipointContactIsOnWhileTheSystemLivesAndRestoredAfter) {
+  test::BulletScene s;
+  const int plane = planePerturbations(s), convex = convexPerturbations(s);
+  ASSERT_LT(convex, 3);  // Bullet's defaults: 1 and 0
+  {
+    FractureSystem system(s.world);
+    EXPECT_EQ(planePerturbations(s), 3);
+    EXPECT_EQ(convexPerturbations(s), 3);
+  }
+  EXPECT_EQ(planePerturbations(s), plane);
+  EXPECT_EQ(convexPerturbations(s), convex);
+  FractureSystemDef def = defaultFractureSystemDef();
+  def.multipointContact = false;
+  FractureSystem system(s.world, def);
+  EXPECT_EQ(planePerturbations(s), plane);
+  EXPECT_EQ(convexPerturbations(s), convex);
+}
+
+// What it is for: a light shard-sized tetrahedron (0.9 g, 3 cm) dropped tilted onto the ground
+// at one 1/60 s tick per frame comes to rest. With one new contact point per tick it rocks from
+// corner to corner, a corner up to 13 mm into the ground, and still tumbled at 6 rad/s after 3 s.
+TEST(FractureSystem, MultipointContactLetsALightShardRestOnTheGroundAtSixtyHertz) {
+  for (const bool multipoint : {true, false}) {
+    test::BulletScene s;
+    s.ground();
+    FractureSystemDef def = defaultFractureSystemDef();
+    def.multipointContact = multipoint;
+    FractureSystem system(s.world, def);
+    auto hull = std::make_unique<btConvexHullShape>();
+    hull->setMargin(btScalar(0.001));
+    const btVector3 corners[4] = {{0, 0, 0}, {btScalar(0.03), 0, btScalar(0.005)}, {btScalar(0.01), btScalar(0.003), btScalar(0.028)},
+                                  {btScalar(0.012), btScalar(0.025), btScalar(0.01)}};
+    btVector3 c(0, 0, 0);
+    for (const btVector3& p : corners) c += p / 4;
+    for (const btVector3& p : corners) hull->addPoint(p - c);
+    btRigidBody* shard = s.add(std::move(hull), 0.00087, btVector3(0, btScalar(c.y() + 0.002), 0));
+    shard->getWorldTransform().setRotation(btQuaternion(btVector3(1, btScalar(0.3), btScalar(0.2)).normalized(), btScalar(0.3)));
+    double spin = 0.0;
+    for (int f = 0; f < 120; ++f) {
+      s.world.stepSimulation(btScalar(1.0 / 60.0), 1, btScalar(1.0 / 60.0));
+      if (f >= 60) spin = std::max(spin, double(shard->getAngularVelocity().length()));
+    }
+    // At rest over the second second: under 0.1 rad/s (a corner 15 mm out moving 1.5 mm/s).
+    if (multipoint) EXPECT_LT(spin, 0.1);
+    else EXPECT_GT(spin, 1.0) << "Bullet's single-point manifold let it rest: the comparison shows nothing";
+  }
 }
 
 TEST(FractureSystem, BadSettingsAreNamed) {

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <BulletCollision/CollisionShapes/btStaticPlaneShape.h>
@@ -635,6 +636,88 @@ TEST(RigidCoupling, ImplicitRigidBoxOnASlabSleepsWithItAndWakesWhenTheSlabIsHit)
   // And it still rests on the slab (it was not left hanging where it slept).
   EXPECT_NEAR(box->getCenterOfMassPosition().y(), y, 5e-3);
 }
+
+
+// A FEM plate resting on four small rigid boxes on the Bullet ground: the boxes carry it
+// (ContactDef::supportDamping). Without their ground contacts in the coupling's step, the plate's
+// weight drove the boxes into the ground every tick and Bullet pushed them back, and the plate
+// sank through them to the ground, 2 cm lower (implicit: it also bounced on a box with a period
+// of two ticks; explicit: the boxes were squirted out at up to 1.5 m/s and 86 rad/s).
+void plateOnFourBoxes(bool implicit) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystem system(s.world, systemDef(implicit));
+  const double half = 0.01, mass = 0.005;  // 2 cm, 5 g boxes under a 0.2 kg plate
+  FractureBody& plate =
+      system.addBody(makeBoxMesh(Vec3(0.1, 0.02, 0.1), {4, 1, 4}), slabDef(2e6, 2.0 * half + 0.01 + 0.001, 200.0));
+  std::vector<btRigidBody*> boxes;
+  for (int i = 0; i < 4; ++i) {
+    const double x = (i & 1) ? 0.035 : -0.035, z = (i & 2) ? 0.035 : -0.035;
+    boxes.push_back(s.add(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))),
+                          mass, btVector3(btScalar(x), btScalar(half), btScalar(z))));
+  }
+  std::vector<btTransform> start;
+  for (const btRigidBody* b : boxes) start.push_back(b->getWorldTransform());
+  const auto frames = [&](int n) {
+    for (int i = 0; i < n; ++i) implicit ? stepFrames(s, 1) : step(s, 1);
+  };
+  frames(105);  // 1.75 s
+  double bottom = 1e9, fastest = 0.0;
+  for (int i = 0; i < 15; ++i) {
+    frames(1);
+    bottom = std::min(bottom, plate.fem().nodes().positions.row(1).minCoeff());
+    fastest = std::max(fastest, plate.fem().nodes().velocities.colwise().norm().maxCoeff());
+  }
+  // On the boxes' tops, within a millimetre (the springs' give under 0.5 N a box), not through.
+  EXPECT_GT(bottom, 2.0 * half - 1e-3) << "the plate sank through the boxes";
+  // At rest: no node faster than 1 cm/s over the last quarter second (the bounce was 8.6 cm/s).
+  EXPECT_LT(fastest, 1e-2) << "the plate jitters";
+  for (std::size_t i = 0; i < boxes.size(); ++i) {
+    const btTransform& t = boxes[i]->getWorldTransform();
+    EXPECT_LT(double((t.getOrigin() - start[i].getOrigin()).length()), 1e-3) << "box " << i << " moved";
+    EXPECT_LT(double((t.getRotation() * start[i].getRotation().inverse()).getAngle()), 0.05) << "box " << i;
+    EXPECT_LT(double(boxes[i]->getAngularVelocity().length()), 0.1) << "box " << i << " spins";
+  }
+  if (implicit) {
+    frames(150);  // Bullet's deactivation time is 2 s
+    for (std::size_t i = 0; i < boxes.size(); ++i) EXPECT_FALSE(boxes[i]->isActive()) << "box " << i << " never sleeps";
+  }
+}
+
+TEST(RigidCoupling, PlateRestsOnFourSmallBoxesOnTheGround) { plateOnFourBoxes(false); }
+TEST(RigidCoupling, ImplicitPlateRestsOnFourSmallBoxesOnTheGround) { plateOnFourBoxes(true); }
+
+// The ground only pushes: a box resting on it beside a FEM block, thrown up and against the
+// block's side, leaves the ground at its speed less the tick's gravity (the block's side is
+// frictionless and vertical). A support that pulled would hold it down.
+void supportLetsGo(bool implicit) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystem system(s.world, systemDef(implicit));
+  FractureBodyDef def = slabDef(2e6, 0.05, 200.0);
+  def.friction = 0.0;
+  system.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), def);
+  const double half = 0.01, gap = 1e-3;
+  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))), 0.005,
+                           btVector3(btScalar(0.05 + half + gap), btScalar(half), 0));
+  const auto frames = [&](int n) {
+    for (int i = 0; i < n; ++i) implicit ? stepFrames(s, 1) : step(s, 1);
+  };
+  frames(30);
+  ASSERT_LT(double(box->getLinearVelocity().length()), 0.01);
+  ASSERT_NEAR(double(box->getCenterOfMassPosition().x()), 0.05 + half + gap, 1e-4) << "not at rest beside the block";
+  // Up at 2 m/s, and into the block at 0.3 m/s: 4 mm in within the tick, so the coupling moves
+  // it while the ground is under it.
+  const double up = 2.0;
+  box->setLinearVelocity(btVector3(btScalar(-0.3), btScalar(up), 0));
+  frames(1);
+  EXPECT_NEAR(double(box->getLinearVelocity().y()), up - 9.81 * kFrame, 0.02 * up);
+  EXPECT_GT(double(box->getCenterOfMassPosition().y()), half + 0.5 * up * kFrame);
+  EXPECT_GT(double(box->getLinearVelocity().x()), -0.3) << "the block did not push back";
+}
+
+TEST(RigidCoupling, GroundUnderAPushedBoxLetsItGoUp) { supportLetsGo(false); }
+TEST(RigidCoupling, ImplicitGroundUnderAPushedBoxLetsItGoUp) { supportLetsGo(true); }
 
 }  // namespace
 }  // namespace bf::bullet

@@ -43,6 +43,7 @@ BF_BULLET_BEGIN
 
 class TickHook;
 class RigidCoupling;
+class MultipointContact;
 
 /// Penalty contact between FEM nodes and Bullet rigid bodies.
 struct ContactDef {
@@ -70,6 +71,18 @@ struct ContactDef {
   /// same bound). The approach velocity is still stopped in one step; only the depth already
   /// there is removed at this speed. Static and kinematic bodies are not limited.
   double maxPushVelocity = 0.05;
+  /// A dynamic rigid body the FEM touches is also held by its Bullet contacts with static and
+  /// kinematic bodies (the ground) while the coupling moves it: each contact point a damper on
+  /// the point's velocity relative to that body, of this many times the rigid body's effective
+  /// mass there per substep (dimensionless, >= 0; 0 leaves them out). It only pushes, and along
+  /// the surface only within the contact's Coulomb limit. Without it the FEM drove a small box
+  /// it rested on into the ground (Bullet pushed it back after the coupling, every tick) and
+  /// sank through it or squirted it out. Bullet's own solver still acts on those contacts
+  /// afterwards; the damper holds the body within the coupling's step only. The implicit
+  /// integrator then also pushes out a held body's depth beyond maxPushVelocity in full (it
+  /// carries a load there, which a capped spring cannot) unless that would throw the body off
+  /// faster than maxPushVelocity.
+  double supportDamping = 1000.0;
 };
 
 /// Which pieces become Bullet rigid bodies.
@@ -106,6 +119,16 @@ struct FractureSystemDef {
   ShardDef shards;                  ///< rigid hand-off
   int collisionGroup = btBroadphaseProxy::DefaultFilter;  ///< broadphase group of fracture bodies
   int collisionMask = btBroadphaseProxy::AllFilter;       ///< broadphase mask of fracture bodies
+  /// Turns on Bullet's multipoint contact manifolds for convex shapes against each other and
+  /// against planes in the world's btDefaultCollisionConfiguration (its
+  /// setConvexConvexMultipointIterations and setPlaneConvexMultipointIterations), and restores
+  /// the previous settings when the system is destroyed. It applies to every body of the world.
+  /// With Bullet's default single new point per tick, a light shard on the ground at 1/60 s
+  /// ticks rocks on one corner after another and never rests (a 0.9 g tetrahedron still
+  /// tumbled at 6-13 rad/s after 3 s), and the coupling's ground supports (ContactDef::
+  /// supportDamping) are as lopsided as the manifold. No effect on other collision
+  /// configurations.
+  bool multipointContact = true;
 };
 
 /// Defaults, in the style of b2DefaultWorldDef().
@@ -207,6 +230,7 @@ class FractureSystem {
   FractureSystemDef def_;
   bf::World fem_;
   std::vector<std::unique_ptr<FractureBody>> bodies_;
+  std::unique_ptr<MultipointContact> multipoint_;  // null unless def_.multipointContact
   std::unique_ptr<RigidCoupling> coupling_;
   std::unique_ptr<TickHook> hook_;
   std::function<void(const PieceEvent&)> pieceCallback_;

@@ -1,0 +1,30 @@
+#pragma once
+// Bullet's multipoint contact manifolds for convex shapes, on for the life of a FractureSystem
+// (FractureSystemDef::multipointContact).
+
+#include "bullet_fracture/bullet/precision.h"
+
+class btDiscreteDynamicsWorld;
+class btDefaultCollisionConfiguration;
+
+BF_BULLET_BEGIN
+
+class MultipointContact {
+ public:
+  // Turns the world's convex-convex and plane-convex perturbation iterations on (Bullet's
+  // 3 and 3), if its dispatcher uses a btDefaultCollisionConfiguration; otherwise nothing.
+  explicit MultipointContact(btDiscreteDynamicsWorld& world);
+  // Puts back the iterations found.
+  ~MultipointContact();
+  MultipointContact(const MultipointContact&) = delete;
+  MultipointContact& operator=(const MultipointContact&) = delete;
+
+  bool applied() const { return config_ != nullptr; }
+
+ private:
+  btDefaultCollisionConfiguration* config_ = nullptr;
+  int convexIterations_ = 0, convexThreshold_ = 3;  // the previous settings
+  int planeIterations_ = 1, planeThreshold_ = 0;
+};
+
+BF_BULLET_END
