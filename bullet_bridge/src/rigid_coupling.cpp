@@ -591,6 +591,17 @@ void RigidCoupling::setSlide(ImplicitContact& ic, double cf) {
 void RigidCoupling::writeImplicit(double h) {
   linkOf_.assign(proxies_.size(), -1);
   linksUsed_.assign(bodies_.size(), 0);
+  // The contacts grouped by rigid body once, each group in list order (the sums' order, and
+  // so the bits, as when each body walked the whole list): writeImplicitBody visits a solved-in
+  // body's contacts a dozen times. The list itself does not change until afterSubstep.
+  contactBegin_.assign(proxies_.size() + 1, 0);
+  for (const ImplicitContact& ic : implicit_) ++contactBegin_[static_cast<std::size_t>(ic.proxy) + 1];
+  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) contactBegin_[pi + 1] += contactBegin_[pi];
+  contactOrder_.resize(implicit_.size());
+  contactNext_.assign(contactBegin_.begin(), contactBegin_.end() - 1);
+  for (std::size_t k = 0; k < implicit_.size(); ++k)
+    contactOrder_[static_cast<std::size_t>(contactNext_[static_cast<std::size_t>(implicit_[k].proxy)]++)] =
+        static_cast<int>(k);
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi) writeImplicitBody(bi, h);
 }
 
@@ -629,8 +640,9 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     const auto assemble = [&] {
       hj.setZero();   // h sum J^T B J
       rhs.setZero();  // h sum J^T (-B vr0 - e)
-      for (const ImplicitContact& ic : implicit_) {
-        if (ic.proxy != static_cast<int>(pi) || !ic.active) continue;
+      for (const int c : contactsOf(pi)) {
+        const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        if (!ic.active) continue;
         const Mat36 j = pointMap(ic.arm);
         const bf::Mat3 bm = h * ic.k + ic.c;
         hj.noalias() += h * (j.transpose() * bm * j);
@@ -647,12 +659,6 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
         rhs.noalias() += h * (j.transpose() * (d * (s.vOther - (p.v + p.w.cross(arm)))));
       }
     };
-    // Sliding friction's limit from the normal force at the end of the substep, where backward
-    // Euler puts the normal impulse (Coulomb's law on impulses), not the start force: under
-    // the stiff contact springs of a long substep the start force swings about the load, and
-    // a box sliding on a slab at 1/60 s ticks slowed about 20 % faster than mu_k g. The end
-    // force is predicted with the rigid body's backward-Euler step under its contacts without
-    // the sliding dampers, the nodes moving on at their start velocities.
     // A rigid body on the ground: its supports, and the depth its contacts push out. Beyond
     // contact.maxPushVelocity times the substep, a contact's depth is left out of its force
     // unless the push-out would not throw the body off faster than that: held, the body carries
@@ -665,17 +671,21 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     // of two substeps.) The supports are dampers towards bodies the coupling does not move,
     // applied as solved in: whatever the FEM's end state, they take energy out.
     const bool onGround = held(pi);
-    for (ImplicitContact& ic : implicit_)
-      if (ic.proxy == static_cast<int>(pi) && ic.active) setUncapped(ic, onGround && ic.capped > 0.0);
+    for (const int c : contactsOf(pi)) {
+      ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+      if (ic.active) setUncapped(ic, onGround && ic.capped > 0.0);
+    }
     for (int round = 0; onGround && round < 6; ++round) {
       Vec6 load = Vec6::Zero();
-      for (const ImplicitContact& ic : implicit_)
-        if (ic.proxy == static_cast<int>(pi) && ic.active)
-          load.noalias() -= pointMap(ic.arm).transpose() * (ic.f0 + ic.c * (ic.vbar0 - ic.vr0));
+      for (const int c : contactsOf(pi)) {
+        const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        if (ic.active) load.noalias() -= pointMap(ic.arm).transpose() * (ic.f0 + ic.c * (ic.vbar0 - ic.vr0));
+      }
       const Vec6 dv = supportedChange(pi, load, h);
       bool changed = false;
-      for (ImplicitContact& ic : implicit_) {
-        if (ic.proxy != static_cast<int>(pi) || !ic.active || !ic.uncapped) continue;
+      for (const int c : contactsOf(pi)) {
+        ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        if (!ic.active || !ic.uncapped) continue;
         if (ic.normal.dot(ic.vbar0 - (ic.vr0 + pointMap(ic.arm) * dv)) > def_.contact.maxPushVelocity) {
           setUncapped(ic, false);
           changed = true;
@@ -683,25 +693,35 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
       }
       if (!changed) break;
     }
+    // Sliding friction's limit from the normal force at the end of the substep, where backward
+    // Euler puts the normal impulse (Coulomb's law on impulses), not the start force: under
+    // the stiff contact springs of a long substep the start force swings about the load, and
+    // a box sliding on a slab at 1/60 s ticks slowed about 20 % faster than mu_k g. The end
+    // force is predicted with the rigid body's backward-Euler step under its contacts without
+    // the sliding dampers, the nodes moving on at their start velocities.
     bool slides = false;
-    for (ImplicitContact& ic : implicit_)
-      if (ic.proxy == static_cast<int>(pi) && ic.active && ic.slideMu > 0.0) {
+    for (const int c : contactsOf(pi)) {
+      ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+      if (ic.active && ic.slideMu > 0.0) {
         setSlide(ic, 0.0);
         slides = true;
       }
+    }
     assemble();
     if (slides) {
       Vec6 rhsNodes = rhs;  // + h sum J^T B vbar, the nodes at their start velocities
-      for (const ImplicitContact& ic : implicit_)
-        if (ic.proxy == static_cast<int>(pi) && ic.active)
-          rhsNodes.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
+      for (const int c : contactsOf(pi)) {
+        const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        if (ic.active) rhsNodes.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
+      }
       const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
       const Vec6 dv = lu.solve(minv * rhsNodes + grav);
       // Each sliding contact's limit, and the rigid body's further change under those limits
       // as constant forces along the slides (on the rigid body, with the relative slide).
       Vec6 rhsSlide = Vec6::Zero();
-      for (ImplicitContact& ic : implicit_) {
-        if (ic.proxy != static_cast<int>(pi) || !ic.active || !(ic.slideMu > 0.0)) continue;
+      for (const int c : contactsOf(pi)) {
+        ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        if (!ic.active || !(ic.slideMu > 0.0)) continue;
         const Vec3 u1 = ic.vbar0 - (ic.vr0 + pointMap(ic.arm) * dv);
         const Vec3 f = ic.f0 + ic.c * (ic.vbar0 - ic.vr0) - (h * ic.k + ic.c) * u1;
         ic.cf = ic.slideMu * std::max(0.0, ic.normal.dot(f));  // (the limit, N, until set below)
@@ -712,8 +732,9 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
       // speed along the start slide; the cap where the slide would stop within the substep.
       // (The limit over the start speed slowed a box more and more weakly as it slowed
       // itself: half of mu_k g at 10 cm/s.)
-      for (ImplicitContact& ic : implicit_) {
-        if (ic.proxy != static_cast<int>(pi) || !ic.active || !(ic.slideMu > 0.0)) continue;
+      for (const int c : contactsOf(pi)) {
+        ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        if (!ic.active || !(ic.slideMu > 0.0)) continue;
         const double limit = ic.cf;
         ic.cf = 0.0;
         const Vec3 u1 = ic.vbar0 - (ic.vr0 + pointMap(ic.arm) * dvSlide);
@@ -734,8 +755,9 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     linkOf_[pi] = static_cast<int>(linksUsed_[bi]) - 1;
     // U, one block per node (first appearance order: deterministic).
     if (slot_.size() < static_cast<std::size_t>(fem.nodeCount())) slot_.resize(static_cast<std::size_t>(fem.nodeCount()), -1);
-    for (const ImplicitContact& ic : implicit_) {
-      if (ic.proxy != static_cast<int>(pi) || !ic.active) continue;
+    for (const int c : contactsOf(pi)) {
+      const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+      if (!ic.active) continue;
       const Mat36 bj = h * ((h * ic.k + ic.c) * pointMap(ic.arm));
       for (int i = 0; i < ic.count; ++i) {
         const auto node = ic.nodes[static_cast<std::size_t>(i)];

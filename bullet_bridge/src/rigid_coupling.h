@@ -270,6 +270,18 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<const btCollisionObject*> scratchObjects_;
   std::vector<std::uint8_t> hadForces_;
   bf::PopulatedVector<ImplicitContact> implicit_;
+  // implicit_ grouped by proxy (writeImplicit): proxy pi's contacts are implicit_[contactOrder_[k]]
+  // for k in [contactBegin_[pi], contactBegin_[pi + 1]).
+  std::vector<int> contactOrder_, contactBegin_, contactNext_;
+  struct ContactRange {
+    const int* first;
+    const int* last;
+    const int* begin() const { return first; }
+    const int* end() const { return last; }
+  };
+  ContactRange contactsOf(std::size_t pi) const {
+    return {contactOrder_.data() + contactBegin_[pi], contactOrder_.data() + contactBegin_[pi + 1]};
+  }
   std::vector<Support> supports_;
   std::vector<int> supportBegin_;  // per proxy, and one past the last
   // Implicit, per proxy: index of its FemBody::externalRigidLinks entry (-1 none), the body
