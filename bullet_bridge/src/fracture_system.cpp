@@ -72,7 +72,8 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
 
 FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
     : world_(world), def_(def), fem_((validateFractureSystemDef(def), femWorldDef(def, world.getGravity()))) {
-  if (def_.multipointContact) multipoint_ = std::make_unique<MultipointContact>(world_);
+  if (def_.multipointPlanes || def_.multipointConvex)
+    multipoint_ = std::make_unique<MultipointContact>(world_, def_.multipointPlanes, def_.multipointConvex);
   coupling_ = std::make_unique<RigidCoupling>(world_, def_);
   fem_.setSubstepListener(coupling_.get());
   hook_ = std::make_unique<TickHook>(world_, *this);

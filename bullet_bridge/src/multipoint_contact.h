@@ -1,6 +1,6 @@
 #pragma once
 // Bullet's multipoint contact manifolds for convex shapes, on for the life of a FractureSystem
-// (FractureSystemDef::multipointContact).
+// (FractureSystemDef::multipointPlanes, multipointConvex).
 
 #include "bullet_fracture/bullet/precision.h"
 
@@ -11,9 +11,9 @@ BF_BULLET_BEGIN
 
 class MultipointContact {
  public:
-  // Turns the world's convex-convex and plane-convex perturbation iterations on (Bullet's
+  // Turns the world's plane-convex and/or convex-convex perturbation iterations on (Bullet's
   // 3 and 3), if its dispatcher uses a btDefaultCollisionConfiguration; otherwise nothing.
-  explicit MultipointContact(btDiscreteDynamicsWorld& world);
+  MultipointContact(btDiscreteDynamicsWorld& world, bool planes, bool convex);
   // Puts back the iterations found.
   ~MultipointContact();
   MultipointContact(const MultipointContact&) = delete;
@@ -23,6 +23,7 @@ class MultipointContact {
 
  private:
   btDefaultCollisionConfiguration* config_ = nullptr;
+  bool planes_ = false, convex_ = false;
   int convexIterations_ = 0, convexThreshold_ = 3;  // the previous settings
   int planeIterations_ = 1, planeThreshold_ = 0;
 };

@@ -18,7 +18,8 @@
 // ball's height and speed, CG iterations per solve, the slab's energies and the rigid shards'
 // kinetic energy and fastest spin. For ablations, BF_NO_FEMCONTACT=1 turns off contact between
 // pieces, BF_NO_SHARDS=1 the rigid hand-off, BF_NO_MULTIPOINT=1 Bullet's multipoint manifolds
-// (FractureSystemDef::multipointContact), BF_NO_SUPPORTS=1 the rigid bodies' ground supports
+// against planes (FractureSystemDef::multipointPlanes), BF_MULTIPOINT_CONVEX=1 turns them on
+// between convex shapes too (multipointConvex), BF_NO_SUPPORTS=1 the rigid bodies' ground supports
 // in the coupling (contact.supportDamping = 0), BF_CG_TOLERANCE=x sets integrator.cg_tolerance
 // (default 1e-4), BF_IMPLICIT_DT=x integrator.implicit_dt (default 1/60 s; 0.0041667 gives
 // four FEM substeps in each 1/60 s tick), and BF_COARSE_REUSE=n integrator.coarse_reuse
@@ -74,7 +75,8 @@ void BM_ShatterFrame(benchmark::State& state) {
     if (implicit) sd.integrator.type = bf::IntegratorType::Implicit;
     if (std::getenv("BF_NO_FEMCONTACT")) sd.femContact.enabled = false;
     if (std::getenv("BF_NO_SHARDS")) sd.shards.enabled = false;
-    if (std::getenv("BF_NO_MULTIPOINT")) sd.multipointContact = false;
+    if (std::getenv("BF_NO_MULTIPOINT")) sd.multipointPlanes = false;
+    if (std::getenv("BF_MULTIPOINT_CONVEX")) sd.multipointConvex = true;
     if (std::getenv("BF_NO_SUPPORTS")) sd.contact.supportDamping = 0.0;
     if (const char* tol = std::getenv("BF_CG_TOLERANCE")) sd.integrator.cgTolerance = std::atof(tol);
     if (const char* dt = std::getenv("BF_IMPLICIT_DT")) sd.integrator.implicitDt = std::atof(dt);

@@ -170,8 +170,8 @@ TEST(FractureSystem, AddingRemovingAndDestroyingMidRunLeavesNothingBehind) {
   s.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / 240.0));
 }
 
-// FractureSystemDef::multipointContact: Bullet's multipoint manifolds while the system lives,
-// the world's own settings after; left alone when off.
+// FractureSystemDef::multipointPlanes and multipointConvex: Bullet's multipoint manifolds while
+// the system lives, the world's own settings after; left alone when off.
 int planePerturbations(test::BulletScene& s) {
   return dynamic_cast<const btConvexPlaneCollisionAlgorithm::CreateFunc&>(
              *s.config.getCollisionAlgorithmCreateFunc(CONVEX_HULL_SHAPE_PROXYTYPE, STATIC_PLANE_PROXYTYPE))
@@ -186,16 +186,25 @@ int convexPerturbations(test::BulletScene& s) {
 TEST(FractureSystem, MultipointContactIsOnWhileTheSystemLivesAndRestoredAfter) {
   test::BulletScene s;
   const int plane = planePerturbations(s), convex = convexPerturbations(s);
-  ASSERT_LT(convex, 3);  // Bullet's defaults: 1 and 0
+  ASSERT_LT(plane, 3);  // Bullet's defaults: 1 and 0
+  ASSERT_LT(convex, 3);
   {
-    FractureSystem system(s.world);
+    FractureSystem system(s.world);  // planes only, by default
+    EXPECT_EQ(planePerturbations(s), 3);
+    EXPECT_EQ(convexPerturbations(s), convex);
+  }
+  EXPECT_EQ(planePerturbations(s), plane);
+  {
+    FractureSystemDef def = defaultFractureSystemDef();
+    def.multipointConvex = true;
+    FractureSystem system(s.world, def);
     EXPECT_EQ(planePerturbations(s), 3);
     EXPECT_EQ(convexPerturbations(s), 3);
   }
   EXPECT_EQ(planePerturbations(s), plane);
   EXPECT_EQ(convexPerturbations(s), convex);
   FractureSystemDef def = defaultFractureSystemDef();
-  def.multipointContact = false;
+  def.multipointPlanes = false;
   FractureSystem system(s.world, def);
   EXPECT_EQ(planePerturbations(s), plane);
   EXPECT_EQ(convexPerturbations(s), convex);
@@ -209,7 +218,7 @@ TEST(FractureSystem, MultipointContactLetsALightShardRestOnTheGroundAtSixtyHertz
     test::BulletScene s;
     s.ground();
     FractureSystemDef def = defaultFractureSystemDef();
-    def.multipointContact = multipoint;
+    def.multipointPlanes = multipoint;
     FractureSystem system(s.world, def);
     auto hull = std::make_unique<btConvexHullShape>();
     hull->setMargin(btScalar(0.001));

@@ -119,16 +119,19 @@ struct FractureSystemDef {
   ShardDef shards;                  ///< rigid hand-off
   int collisionGroup = btBroadphaseProxy::DefaultFilter;  ///< broadphase group of fracture bodies
   int collisionMask = btBroadphaseProxy::AllFilter;       ///< broadphase mask of fracture bodies
-  /// Turns on Bullet's multipoint contact manifolds for convex shapes against each other and
-  /// against planes in the world's btDefaultCollisionConfiguration (its
-  /// setConvexConvexMultipointIterations and setPlaneConvexMultipointIterations), and restores
-  /// the previous settings when the system is destroyed. It applies to every body of the world.
-  /// With Bullet's default single new point per tick, a light shard on the ground at 1/60 s
-  /// ticks rocks on one corner after another and never rests (a 0.9 g tetrahedron still
-  /// tumbled at 6-13 rad/s after 3 s), and the coupling's ground supports (ContactDef::
-  /// supportDamping) are as lopsided as the manifold. No effect on other collision
+  /// Turns on Bullet's multipoint contact manifolds for convex shapes against planes in the
+  /// world's btDefaultCollisionConfiguration (setPlaneConvexMultipointIterations) while the
+  /// system lives, and restores the previous setting when it is destroyed. It applies to every
+  /// body of the world. With Bullet's default single new point per tick, a light shard on the
+  /// ground at 1/60 s ticks rocks on one corner after another and never rests (a 0.9 g
+  /// tetrahedron still tumbled at 6-13 rad/s after 3 s), and the coupling's ground supports
+  /// (ContactDef::supportDamping) are as lopsided as the manifold. No effect on other collision
   /// configurations.
-  bool multipointContact = true;
+  bool multipointPlanes = true;
+  /// The same for convex shapes against each other (setConvexConvexMultipointIterations): off
+  /// by default, since every shard pair pays for it (about 1 ms of a 16 ms frame in the shatter
+  /// benchmark, whose crater shards it did not calm).
+  bool multipointConvex = false;
 };
 
 /// Defaults, in the style of b2DefaultWorldDef().
@@ -230,7 +233,7 @@ class FractureSystem {
   FractureSystemDef def_;
   bf::World fem_;
   std::vector<std::unique_ptr<FractureBody>> bodies_;
-  std::unique_ptr<MultipointContact> multipoint_;  // null unless def_.multipointContact
+  std::unique_ptr<MultipointContact> multipoint_;  // null unless def_.multipointPlanes or Convex
   std::unique_ptr<RigidCoupling> coupling_;
   std::unique_ptr<TickHook> hook_;
   std::function<void(const PieceEvent&)> pieceCallback_;
