@@ -69,7 +69,8 @@ struct ContactDef {
   /// centre, spins it, the linearisation's error makes new depth, and a small shard born
   /// overlapping the crater it came from spins up (PhysX's maxDepenetrationVelocity is the
   /// same bound). The approach velocity is still stopped in one step; only the depth already
-  /// there is removed at this speed. Static and kinematic bodies are not limited.
+  /// there is removed at this speed. Static and kinematic bodies are not limited, nor is a body
+  /// held by its ground contacts where the push would not throw it off faster (supportDamping).
   double maxPushVelocity = 0.05;
   /// A dynamic rigid body the FEM touches is also held by its Bullet contacts with static and
   /// kinematic bodies (the ground) while the coupling moves it: each contact point a damper on
