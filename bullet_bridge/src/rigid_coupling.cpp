@@ -16,16 +16,6 @@ using bf::Vec3;
 
 namespace {
 
-using Mat36 = Eigen::Matrix<double, 3, 6>;
-
-// The velocity of a point at `arm` from a rigid body's centre of mass: J (v, w) = v + w x arm.
-Mat36 pointMap(const Vec3& arm) {
-  Mat36 j;
-  j.leftCols<3>().setIdentity();
-  j.rightCols<3>() << 0, arm[2], -arm[1], -arm[2], 0, arm[0], arm[1], -arm[0], 0;
-  return j;
-}
-
 // Kinetic friction within a long (implicit) substep, as a damper on the end velocity whose start
 // force is the kinetic force: viscous below the limit, limit / speed above it. It slows the
 // sliding and cannot reverse it, as a constant force of that size can within one long step
@@ -36,6 +26,13 @@ double slidingDamper(const Vec3& vt, double limit, double damp) {
 }
 
 }  // namespace
+
+RigidCoupling::Mat36 RigidCoupling::pointMap(const Vec3& arm) {
+  Mat36 j;
+  j.leftCols<3>().setIdentity();
+  j.rightCols<3>() << 0, arm[2], -arm[1], -arm[2], 0, arm[0], arm[1], -arm[0], 0;
+  return j;
+}
 
 RigidCoupling::RigidCoupling(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
     : world_(world), def_(def) {}
@@ -606,7 +603,6 @@ void RigidCoupling::writeImplicit(double h) {
 }
 
 void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
-  using Mat66 = Eigen::Matrix<double, 6, 6>;
   // A contact's force on its nodes at the end of the substep, u = vbar - vr the relative
   // velocity, B = h k + c:  F = f0 - k h u1 - c (u1 - u0) = e - B u1, e = f0 + c u0.
   // A dynamic rigid body touching one FEM body is eliminated from that body's system

@@ -164,6 +164,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bool active = true;
   };
   using Vec6 = Eigen::Matrix<double, 6, 1>;
+  using Mat36 = Eigen::Matrix<double, 3, 6>;
+  using Mat66 = Eigen::Matrix<double, 6, 6>;
+  // The velocity of a point at `arm` (m) from a rigid body's centre of mass: J (v, w) = v + w x arm.
+  static Mat36 pointMap(const bf::Vec3& arm);
   // Proxy pi's supports: supports_[supportBegin_[pi], supportBegin_[pi + 1]).
   bool held(std::size_t pi) const { return supportBegin_[pi + 1] > supportBegin_[pi]; }
   // The supports of the dynamic proxies, from Bullet's manifolds (their order within a proxy).

@@ -23,21 +23,6 @@ BF_BULLET_BEGIN
 
 using bf::Vec3;
 
-namespace {
-
-using Mat36 = Eigen::Matrix<double, 3, 6>;
-using Mat66 = Eigen::Matrix<double, 6, 6>;
-
-// J (v, w) = v + w x arm: the velocity of a point at `arm` from the centre of mass.
-Mat36 supportPointMap(const Vec3& arm) {
-  Mat36 j;
-  j.leftCols<3>().setIdentity();
-  j.rightCols<3>() << 0, arm[2], -arm[1], -arm[2], 0, arm[0], arm[1], -arm[0], 0;
-  return j;
-}
-
-}  // namespace
-
 void RigidCoupling::gatherSupports() {
   supports_.clear();
   supportBegin_.assign(proxies_.size() + 1, 0);
@@ -111,7 +96,7 @@ RigidCoupling::Vec6 RigidCoupling::supportedChange(std::size_t pi, const Vec6& l
     for (auto s = first; s != last; ++s) {
       if (!s->active) continue;
       const Vec3 arm = p.r * s->local;
-      const Mat36 j = supportPointMap(arm);
+      const Mat36 j = pointMap(arm);
       const bf::Mat3 d = supportDamper(*s, p, h);
       hs.noalias() += h * (j.transpose() * d * j);
       r.noalias() += h * (j.transpose() * (d * (s->vOther - (p.v + p.w.cross(arm)))));
@@ -122,7 +107,7 @@ RigidCoupling::Vec6 RigidCoupling::supportedChange(std::size_t pi, const Vec6& l
     for (auto s = first; s != last; ++s) {
       if (!s->active) continue;
       const Vec3 arm = p.r * s->local;
-      const Vec3 f = supportDamper(*s, p, h) * (s->vOther - (p.v + p.w.cross(arm) + supportPointMap(arm) * dv));
+      const Vec3 f = supportDamper(*s, p, h) * (s->vOther - (p.v + p.w.cross(arm) + pointMap(arm) * dv));
       const double fn = f.dot(s->normal);
       if (!(fn > 0.0)) {  // it would pull
         s->active = false;
@@ -147,7 +132,7 @@ RigidCoupling::Vec6 RigidCoupling::supportWrench(std::size_t pi, const Vec6& dv,
     const Support& s = supports_[static_cast<std::size_t>(k)];
     if (!s.active) continue;
     const Vec3 arm = p.r * s.local;
-    const Vec3 f = supportDamper(s, p, h) * (s.vOther - (p.v + p.w.cross(arm) + supportPointMap(arm) * dv));
+    const Vec3 f = supportDamper(s, p, h) * (s.vOther - (p.v + p.w.cross(arm) + pointMap(arm) * dv));
     w.head<3>() += f;
     w.tail<3>() += arm.cross(f);
   }

@@ -661,7 +661,7 @@ void plateOnFourBoxes(bool implicit) {
   const auto frames = [&](int n) {
     for (int i = 0; i < n; ++i) implicit ? stepFrames(s, 1) : step(s, 1);
   };
-  frames(105);  // 1.75 s
+  frames(45);  // 0.75 s: dropped 1 mm, it has settled (explicit, this is most of the test's time)
   double bottom = 1e9, fastest = 0.0;
   for (int i = 0; i < 15; ++i) {
     frames(1);
@@ -679,7 +679,7 @@ void plateOnFourBoxes(bool implicit) {
     EXPECT_LT(double(boxes[i]->getAngularVelocity().length()), 0.1) << "box " << i << " spins";
   }
   if (implicit) {
-    frames(150);  // Bullet's deactivation time is 2 s
+    frames(150);  // Bullet's deactivation time is 2 s (3.5 s in all)
     for (std::size_t i = 0; i < boxes.size(); ++i) EXPECT_FALSE(boxes[i]->isActive()) << "box " << i << " never sleeps";
   }
 }
