@@ -471,14 +471,8 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     ic.candidate = candidate;
     ic.normal = n;
     c.anchored = false;
-    if (!ahead && c.mu > 0.0 && p.dynamic && linkBody_[static_cast<std::size_t>(c.proxy)] == c.body) {
-      const Vec3 vt = vRel - vn * n;
-      if (vt.norm() > 0.0) {
-        ic.slideMu = kinetic * c.mu;
-        ic.slideCap = damp;
-        ic.u0t = vt;
-      }
-    }
+    if (!ahead && c.mu > 0.0 && p.dynamic && linkBody_[static_cast<std::size_t>(c.proxy)] == c.body)
+      startSlide(ic, vRel - vn * n, kinetic * c.mu, damp);
     ++p.touching;
     implicit_.push_back(ic);
     return true;
@@ -497,13 +491,9 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
       ic.k += k * tangent;
       ic.c += damp * tangent;
     } else {
-      const Vec3 vt = vRel - vn * n;
-      if (vt.norm() > 0.0) {  // (not sliding yet, a spring stretched past the limit: as explicit)
-        // The damper from the start normal force; writeImplicitBody may set it again from the
-        // predicted end force.
-        ic.slideMu = kinetic * c.mu;
-        ic.slideCap = damp;
-        ic.u0t = vt;
+      // The damper from the start normal force; writeImplicitBody may set it again from the
+      // predicted end force. With no slide yet (a spring stretched past the limit), as explicit.
+      if (startSlide(ic, vRel - vn * n, kinetic * c.mu, damp)) {
         ft.setZero();
         c.anchor = p.r.transpose() * arm;  // the stick spring starts again from here, unstretched
       }
@@ -555,11 +545,7 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   if (c.mu > 0.0) {
     // The damper from the start normal force; writeImplicitBody may set it again from the
     // predicted end force (not at rest: there it is the cap either way).
-    ic.u0t = -(vRel - vn * hit.normal);
-    if (ic.u0t.norm() > 0.0) {
-      ic.slideMu = kinetic * c.mu;
-      ic.slideCap = damp;
-    }
+    startSlide(ic, -(vRel - vn * hit.normal), kinetic * c.mu, damp);
     setSlide(ic, slidingDamper(ic.u0t, kinetic * c.mu * fn, damp));
   }
   ic.vr0 = vr0;
@@ -567,6 +553,14 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   ++p.touching;
   ++active_;
   implicit_.push_back(ic);
+}
+
+bool RigidCoupling::startSlide(ImplicitContact& ic, const Vec3& vt, double mu, double cap) {
+  ic.u0t = vt;
+  if (!(vt.norm() > 0.0)) return false;
+  ic.slideMu = mu;
+  ic.slideCap = cap;
+  return true;
 }
 
 void RigidCoupling::setUncapped(ImplicitContact& ic, bool on) {

@@ -180,6 +180,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   Vec6 supportedChange(std::size_t pi, const Vec6& load, double h);
   // The active supports' wrench on proxy pi at its velocity change dv over a substep of h.
   Vec6 supportWrench(std::size_t pi, const Vec6& dv, double h) const;
+  // Contact ic slides from the start tangential velocity vt (nodes minus rigid body, m/s) under
+  // kinetic friction mu, its damper capped at cap (N s/m); false (and no slide) if vt is zero.
+  static bool startSlide(ImplicitContact& ic, const bf::Vec3& vt, double mu, double cap);
   // Replaces contact ic's sliding damper by one of cf N s/m.
   static void setSlide(ImplicitContact& ic, double cf);
   bool implicitMode() const { return def_.integrator.type == bf::IntegratorType::Implicit; }
