@@ -19,8 +19,6 @@ class MultipointContact {
   MultipointContact(const MultipointContact&) = delete;
   MultipointContact& operator=(const MultipointContact&) = delete;
 
-  bool applied() const { return config_ != nullptr; }
-
  private:
   btDefaultCollisionConfiguration* config_ = nullptr;
   bool planes_ = false, convex_ = false;

@@ -585,14 +585,8 @@ void RigidCoupling::writeImplicit(double h) {
   // The contacts grouped by rigid body once, each group in list order (the sums' order, and
   // so the bits, as when each body walked the whole list): writeImplicitBody visits a solved-in
   // body's contacts a dozen times. The list itself does not change until afterSubstep.
-  contactBegin_.assign(proxies_.size() + 1, 0);
-  for (const ImplicitContact& ic : implicit_) ++contactBegin_[static_cast<std::size_t>(ic.proxy) + 1];
-  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) contactBegin_[pi + 1] += contactBegin_[pi];
-  contactOrder_.resize(implicit_.size());
-  contactNext_.assign(contactBegin_.begin(), contactBegin_.end() - 1);
-  for (std::size_t k = 0; k < implicit_.size(); ++k)
-    contactOrder_[static_cast<std::size_t>(contactNext_[static_cast<std::size_t>(implicit_[k].proxy)]++)] =
-        static_cast<int>(k);
+  groupByKey(implicit_.size(), proxies_.size(), [&](std::size_t k) { return implicit_[k].proxy; }, contactBegin_,
+             contactOrder_, groupNext_);
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi) writeImplicitBody(bi, h);
 }
 
@@ -622,10 +616,9 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     linkOf_[pi] = -1;
     if (!proxies_[pi].dynamic || !touched_[pi]) continue;
     const Proxy& p = proxies_[pi];
-    Mat66 hj, minv = Mat66::Zero();
+    Mat66 hj;
+    const Mat66 minv = inverseMassMatrix(p);
     Vec6 rhs, grav = Vec6::Zero();
-    minv.topLeftCorner<3, 3>() = p.invMass * bf::Mat3::Identity();
-    minv.bottomRightCorner<3, 3>() = p.r * p.invInertiaLocal.asDiagonal() * p.r.transpose();
     grav.head<3>() = h * p.gravity;
     const auto assemble = [&] {
       hj.setZero();   // h sum J^T B J
@@ -638,16 +631,7 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
         hj.noalias() += h * (j.transpose() * bm * j);
         rhs.noalias() += h * (j.transpose() * (-bm * ic.vr0 - (ic.f0 + ic.c * (ic.vbar0 - ic.vr0))));
       }
-      // The supports (decided below), as in supportedChange.
-      for (int k = supportBegin_[pi]; k < supportBegin_[pi + 1]; ++k) {
-        const Support& s = supports_[static_cast<std::size_t>(k)];
-        if (!s.active) continue;
-        const Vec3 arm = p.r * s.local;
-        const Mat36 j = pointMap(arm);
-        const bf::Mat3 d = supportDamper(s, p, h);
-        hj.noalias() += h * (j.transpose() * d * j);
-        rhs.noalias() += h * (j.transpose() * (d * (s.vOther - (p.v + p.w.cross(arm)))));
-      }
+      addSupports(pi, h, hj, rhs);  // (decided below)
     };
     // A rigid body on the ground: its supports, and the depth its contacts push out. Beyond
     // contact.maxPushVelocity times the substep, a contact's depth is left out of its force

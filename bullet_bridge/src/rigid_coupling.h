@@ -25,6 +25,20 @@ class btRigidBody;
 
 BF_BULLET_BEGIN
 
+// Groups n items by key(i) in [0, groups), a stable counting sort: begin (groups + 1 entries)
+// gets each group's start in order, order the items' indices group by group, each group in item
+// order. next is scratch. The buffers keep their capacity from call to call.
+template <class Key>
+void groupByKey(std::size_t n, std::size_t groups, Key key, std::vector<int>& begin, std::vector<int>& order,
+                std::vector<int>& next) {
+  begin.assign(groups + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) ++begin[static_cast<std::size_t>(key(i)) + 1];
+  for (std::size_t g = 0; g < groups; ++g) begin[g + 1] += begin[g];
+  order.resize(n);
+  next.assign(begin.begin(), begin.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) order[static_cast<std::size_t>(next[static_cast<std::size_t>(key(i))]++)] = static_cast<int>(i);
+}
+
 class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
  public:
   RigidCoupling(btDiscreteDynamicsWorld& world, const FractureSystemDef& def);
@@ -170,6 +184,13 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   static Mat36 pointMap(const bf::Vec3& arm);
   // Proxy pi's supports: supports_[supportBegin_[pi], supportBegin_[pi + 1]).
   bool held(std::size_t pi) const { return supportBegin_[pi + 1] > supportBegin_[pi]; }
+  // A rigid body's inverse mass matrix (linear, angular), world: M^-1 (6 x 6), 1/kg and 1/(kg m^2).
+  static Mat66 inverseMassMatrix(const Proxy& p);
+  // Adds proxy pi's active supports over a substep of h to hs (h sum J^T D J) and r
+  // (h sum J^T D (vOther - vr0)), as the rigid body's backward-Euler step takes them.
+  void addSupports(std::size_t pi, double h, Mat66& hs, Vec6& r) const;
+  // Support s's force on proxy p (N, world) at p's velocity change dv over a substep of h.
+  bf::Vec3 supportForce(const Support& s, const Proxy& p, const Vec6& dv, double h) const;
   // The supports of the dynamic proxies, from Bullet's manifolds (their order within a proxy).
   void gatherSupports();
   // Support s's damper on proxy p over a substep of h (s), N s/m, world.
@@ -279,7 +300,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   bf::PopulatedVector<ImplicitContact> implicit_;
   // implicit_ grouped by proxy (writeImplicit): proxy pi's contacts are implicit_[contactOrder_[k]]
   // for k in [contactBegin_[pi], contactBegin_[pi + 1]).
-  std::vector<int> contactOrder_, contactBegin_, contactNext_;
+  std::vector<int> contactOrder_, contactBegin_, groupNext_;
   struct ContactRange {
     const int* first;
     const int* last;
@@ -291,6 +312,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   }
   std::vector<Support> supports_;
   std::vector<int> supportBegin_;  // per proxy, and one past the last
+  std::vector<Support> foundSupports_;  // gatherSupports' scratch: in manifold order,
+  std::vector<int> foundProxy_, foundOrder_;  // their proxies, and their order by proxy
   // Implicit, per proxy: index of its FemBody::externalRigidLinks entry (-1 none), the body
   // index it links to (-1 several, -2 none), its velocity change after the substep.
   std::vector<int> linkOf_, linkBody_;

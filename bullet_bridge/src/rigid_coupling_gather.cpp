@@ -129,11 +129,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     const bool cracked = std::any_of(bodies_.begin(), bodies_.end(), [](const FractureBody* b) {
       return b->fem().fractureStats().events > 0;
     });
-    std::size_t faces = 0;
-    if (!cracked)
+    if (!cracked) {
+      std::size_t faces = 0;
       for (const FractureBody* b : bodies_)
         if (b->fem().canFracture()) faces += b->fem().surface().size();
-    if (!cracked) {
       bf::reserveWritten(faces_, 4 * faces);
       bf::reserveWritten(faceProbes_, 10 * faces);
     }

@@ -188,26 +188,26 @@ TEST(FractureSystem, MultipointContactIsOnWhileTheSystemLivesAndRestoredAfter) {
   const int plane = planePerturbations(s), convex = convexPerturbations(s);
   ASSERT_LT(plane, 3);  // Bullet's defaults: 1 and 0
   ASSERT_LT(convex, 3);
+  const auto expectIterations = [&](int planeNow, int convexNow, const char* when) {
+    EXPECT_EQ(planePerturbations(s), planeNow) << when;
+    EXPECT_EQ(convexPerturbations(s), convexNow) << when;
+  };
   {
-    FractureSystem system(s.world);  // planes only, by default
-    EXPECT_EQ(planePerturbations(s), 3);
-    EXPECT_EQ(convexPerturbations(s), convex);
+    FractureSystem system(s.world);
+    expectIterations(3, convex, "defaults: planes only");
   }
-  EXPECT_EQ(planePerturbations(s), plane);
+  expectIterations(plane, convex, "after the default system");
   {
     FractureSystemDef def = defaultFractureSystemDef();
     def.multipointConvex = true;
     FractureSystem system(s.world, def);
-    EXPECT_EQ(planePerturbations(s), 3);
-    EXPECT_EQ(convexPerturbations(s), 3);
+    expectIterations(3, 3, "planes and convex");
   }
-  EXPECT_EQ(planePerturbations(s), plane);
-  EXPECT_EQ(convexPerturbations(s), convex);
+  expectIterations(plane, convex, "after the convex system");
   FractureSystemDef def = defaultFractureSystemDef();
   def.multipointPlanes = false;
   FractureSystem system(s.world, def);
-  EXPECT_EQ(planePerturbations(s), plane);
-  EXPECT_EQ(convexPerturbations(s), convex);
+  expectIterations(plane, convex, "both off");
 }
 
 // What it is for: a light shard-sized tetrahedron (0.9 g, 3 cm) dropped tilted onto the ground

@@ -26,6 +26,10 @@ void stepFrames(test::BulletScene& s, int frames) {
   for (int i = 0; i < frames; ++i) s.world.stepSimulation(btScalar(kFrame), 1, btScalar(kFrame));
 }
 
+// Frames as each integrator is meant to be stepped: implicit one 1/60 s tick each, explicit four
+// 1/240 s ticks.
+void stepAs(test::BulletScene& s, bool implicit, int frames) { implicit ? stepFrames(s, frames) : step(s, frames); }
+
 FractureBodyDef slabDef(double e, double y, double psi) {
   FractureBodyDef def = defaultFractureBodyDef();
   def.body.material = materialFromYoung(1000, e, 0.3, 0.0, psi);
@@ -431,7 +435,7 @@ btRigidBody* slidingBoxOnLongSlab(test::BulletScene& s, FractureSystem& system, 
                                   double friction = 0.4) {
   btRigidBody* box = boxOnLongSlab(s, system);
   box->setFriction(btScalar(friction));
-  implicit ? stepFrames(s, 20) : step(s, 20);
+  stepAs(s, implicit, 20);
   box->setLinearVelocity(btVector3(btScalar(v0), box->getLinearVelocity().y(), 0));
   box->activate();
   return box;
@@ -524,7 +528,7 @@ TEST(RigidCoupling, FrictionlessBoxSlidesOverTheSlabsNodesAtItsSpeed) {
       FractureSystem system(s.world, systemDef(implicit));
       btRigidBody* box = slidingBoxOnLongSlab(s, system, implicit, v0, 0.0);
       for (int f = 0; f < 12; ++f) {
-        implicit ? stepFrames(s, 1) : step(s, 1);
+        stepAs(s, implicit, 1);
         EXPECT_NEAR(box->getLinearVelocity().x(), v0, 1e-3) << "frame " << f;
       }
     }
@@ -637,7 +641,6 @@ TEST(RigidCoupling, ImplicitRigidBoxOnASlabSleepsWithItAndWakesWhenTheSlabIsHit)
   EXPECT_NEAR(box->getCenterOfMassPosition().y(), y, 5e-3);
 }
 
-
 // A FEM plate resting on four small rigid boxes on the Bullet ground: the boxes carry it
 // (ContactDef::supportDamping). Without their ground contacts in the coupling's step, the plate's
 // weight drove the boxes into the ground every tick and Bullet pushed them back, and the plate
@@ -658,9 +661,7 @@ void plateOnFourBoxes(bool implicit) {
   }
   std::vector<btTransform> start;
   for (const btRigidBody* b : boxes) start.push_back(b->getWorldTransform());
-  const auto frames = [&](int n) {
-    for (int i = 0; i < n; ++i) implicit ? stepFrames(s, 1) : step(s, 1);
-  };
+  const auto frames = [&](int n) { stepAs(s, implicit, n); };
   frames(45);  // 0.75 s: dropped 1 mm, it has settled (explicit, this is most of the test's time)
   double bottom = 1e9, fastest = 0.0;
   for (int i = 0; i < 15; ++i) {
@@ -700,9 +701,7 @@ void supportLetsGo(bool implicit) {
   const double half = 0.01, gap = 1e-3;
   btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))), 0.005,
                            btVector3(btScalar(0.05 + half + gap), btScalar(half), 0));
-  const auto frames = [&](int n) {
-    for (int i = 0; i < n; ++i) implicit ? stepFrames(s, 1) : step(s, 1);
-  };
+  const auto frames = [&](int n) { stepAs(s, implicit, n); };
   frames(30);
   ASSERT_LT(double(box->getLinearVelocity().length()), 0.01);
   ASSERT_NEAR(double(box->getCenterOfMassPosition().x()), 0.05 + half + gap, 1e-4) << "not at rest beside the block";
