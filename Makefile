@@ -2,6 +2,9 @@
 BUILD      ?= build
 BUILD_SAN  ?= build-sanitize
 JOBS       ?= $(shell nproc)
+# Each test executable runs as this many ctest tests, each one process for every SHARDS-th case
+# (0: a process per case, which `ctest -R name` can pick out; tests/CMakeLists.txt).
+SHARDS     ?= 4
 CMAKE_TYPE ?= Release
 
 .PHONY: all deps configure build demo demos gallery test test-fast test-sanitize bench study clean
@@ -12,7 +15,7 @@ deps:
 	@bash scripts/install-deps.sh
 
 configure: deps
-	@cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(CMAKE_TYPE) > /dev/null
+	@cmake -S . -B $(BUILD) -DCMAKE_BUILD_TYPE=$(CMAKE_TYPE) -DBF_TEST_SHARDS=$(SHARDS) > /dev/null
 
 build: configure
 	@cmake --build $(BUILD) -j $(JOBS)
@@ -50,7 +53,7 @@ test: build
 
 test-sanitize: deps
 	@cmake -S . -B $(BUILD_SAN) -DCMAKE_BUILD_TYPE=Release "-DCMAKE_CXX_FLAGS_RELEASE=-O1" -DBF_SANITIZE=ON \
-	  -DBF_BUILD_BENCHMARKS=OFF -DBF_MESH_CACHE_DIR=$(abspath $(BUILD))/mesh_cache > /dev/null
+	  -DBF_TEST_SHARDS=$(SHARDS) -DBF_BUILD_BENCHMARKS=OFF -DBF_MESH_CACHE_DIR=$(abspath $(BUILD))/mesh_cache > /dev/null
 	@cmake --build $(BUILD_SAN) -j $(JOBS)
 	@cd $(BUILD_SAN) && ctest --output-on-failure -j $(JOBS)
 

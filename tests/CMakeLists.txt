@@ -1,6 +1,31 @@
 if(BF_BUILD_TESTS)
   find_package(GTest REQUIRED CONFIG)
   include(GoogleTest)
+  # How ctest sees a test executable. 0: one ctest test per GoogleTest case (gtest_discover_tests),
+  # so `ctest -R name` picks single cases. N > 0: N ctest tests per executable, each running
+  # every N-th case in one process (GoogleTest's GTEST_TOTAL_SHARDS / GTEST_SHARD_INDEX).
+  # `make test` uses shards: a process per case costs 0.1 s to start here and 0.25 s under
+  # ASan, which was a third of the suite's time over its 700 cases.
+  set(BF_TEST_SHARDS 0 CACHE STRING "ctest tests per test executable (0: one per GoogleTest case)")
+  if(NOT BF_TEST_SHARDS MATCHES "^[0-9]+$")
+    message(FATAL_ERROR "BF_TEST_SHARDS must be a whole number, not '${BF_TEST_SHARDS}'")
+  endif()
+  # bf_add_gtests(<target> <prefix of the cases' ctest names> <relative cost of a shard>)
+  function(bf_add_gtests target prefix cost)
+    if(BF_TEST_SHARDS EQUAL 0)
+      gtest_discover_tests(${target} TEST_PREFIX "${prefix}" DISCOVERY_TIMEOUT 60
+                           PROPERTIES TIMEOUT 600)
+      return()
+    endif()
+    math(EXPR last "${BF_TEST_SHARDS} - 1")
+    foreach(i RANGE ${last})
+      set(name "${target}.shard_${i}_of_${BF_TEST_SHARDS}")
+      add_test(NAME ${name} COMMAND ${target})
+      # COST: ctest starts the longest shards first, so the short ones fill in at the end.
+      set_tests_properties(${name} PROPERTIES TIMEOUT 1200 COST ${cost}
+        ENVIRONMENT "GTEST_TOTAL_SHARDS=${BF_TEST_SHARDS};GTEST_SHARD_INDEX=${i}")
+    endforeach()
+  endfunction()
   # One file per module; every *_test.cpp here joins the suite.
   file(GLOB BF_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
   add_executable(bf_tests ${BF_TEST_SOURCES} support/test_main.cpp)
@@ -46,7 +71,7 @@ if(BF_BUILD_TESTS)
   if(CMAKE_BUILD_TYPE STREQUAL "Release")
     target_compile_options(bf_tests PRIVATE -O1)
   endif()
-  gtest_discover_tests(bf_tests DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  bf_add_gtests(bf_tests "" 100)
 
   # The Bullet bridge's tests, built against float and against double Bullet. Under the
   # sanitizers against double Bullet only: the code they check is the same, and the float
@@ -66,15 +91,14 @@ if(BF_BUILD_TESTS)
       target_compile_options(bf_${prec}_tests PRIVATE -O1)
     endif()
     bf_test_uninstrumented(bf_${prec}_tests)
-    gtest_discover_tests(bf_${prec}_tests TEST_PREFIX "${prec}." DISCOVERY_TIMEOUT 60
-                         PROPERTIES TIMEOUT 600)
+    bf_add_gtests(bf_${prec}_tests "${prec}." 50)
   endforeach()
 
   # Replaces the global operator new to count allocations, so it is its own executable.
   add_executable(bf_alloc_test alloc/step_allocation_test.cpp support/test_main.cpp)
   target_link_libraries(bf_alloc_test PRIVATE bullet_fracture GTest::gtest bf_warnings)
   bf_test_uninstrumented(bf_alloc_test)
-  gtest_discover_tests(bf_alloc_test DISCOVERY_TIMEOUT 60)
+  bf_add_gtests(bf_alloc_test "" 1)
 
   # The CMake package, used by a separate project (tests/consumer): found in the build tree,
   # and installed into a prefix under the build dir. A few seconds each (`ctest -L consumer`).
@@ -92,7 +116,7 @@ if(BF_BUILD_TESTS)
       -DINSTALL_FROM=${PROJECT_BINARY_DIR} -DPREFIX=${CMAKE_CURRENT_BINARY_DIR}/consumer-prefix
       -P ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run_consumer.cmake)
     set_tests_properties(Consumer.BuildTree Consumer.Install PROPERTIES
-      LABELS consumer TIMEOUT 300)
+      LABELS consumer TIMEOUT 300 COST 20)
   endif()
 endif()
 
