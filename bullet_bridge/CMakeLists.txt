@@ -19,6 +19,7 @@ set(BF_BRIDGE_SOURCES
   src/shape_geometry.cpp
   src/rigid_coupling.cpp
   src/rigid_coupling_gather.cpp
+  src/rigid_coupling_implicit.cpp
   src/rigid_coupling_support.cpp
   src/multipoint_contact.cpp
   src/tet_broadphase.cpp

@@ -229,8 +229,21 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // external forces and Jacobian blocks.
   void writeImplicit(double h);
   // The same for body bi alone, from scratch (its forces, blocks and links), with the active
-  // contacts only.
+  // contacts only: for each eliminated rigid body decideUncapped, limitSlides, writeLink; then
+  // writeSprings.
   void writeImplicitBody(std::size_t bi, double h);
+  // Proxy pi's backward-Euler terms from its active contacts and supports over a substep of h:
+  // hj = h sum J^T B J (+ the supports'), rhs = h sum J^T (-B vr0 - e) (+ the supports').
+  void assembleRigid(std::size_t pi, double h, Mat66& hj, Vec6& rhs) const;
+  // Which of held proxy pi's capped contacts push out their whole depth (ImplicitContact::uncapped).
+  void decideUncapped(std::size_t pi, double h);
+  // Proxy pi's sliding contacts' dampers from the friction limit at the predicted end state;
+  // false if none of its contacts slides.
+  bool limitSlides(std::size_t pi, double h);
+  // Body bi's link eliminating proxy pi (S^-1, U, dv0: FemBody::externalRigidLinks).
+  void writeLink(std::size_t bi, std::size_t pi, double h);
+  // Body bi's active contact springs as external forces and Jacobian blocks.
+  void writeSprings(std::size_t bi, double h);
   // An eliminated rigid body's change of (linear, angular) velocity over the substep at the
   // FEM's current (end) node velocities; zero if proxy pi is not eliminated.
   Eigen::Matrix<double, 6, 1> linkVelocityChange(std::size_t pi) const;
