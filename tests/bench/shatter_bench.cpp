@@ -13,6 +13,9 @@
 // `--benchmark_filter=frames:1` times the impact frame only; `frames:120` runs on for 2 s, to see
 // whether the shards left in the crater come to rest (their kinetic energy in the progress lines,
 // and how many Bullet has put to sleep).
+// BM_ShatterImpactPoint/ballx_mm:X runs the implicit `tick:60` 15 frames with the ball striking
+// X mm off the slab's centre in x (-40 to 60; the figure's run strikes at 20): the figure holds
+// at that point only (README, "A 10k-tet slab shattered by a ball").
 // `tick:60` runs Bullet (and so the implicit FEM) at one 1/60 s tick per frame instead of four
 // 1/240 s ticks; the approach is stepped at 1/240 s either way. Progress lines also give the
 // ball's height and speed, CG iterations per solve, the slab's energies and the rigid shards'
@@ -56,15 +59,9 @@ long minorFaults() {
 
 constexpr double kToughness = 5.0;  // newtons: the 10k-tet slab shatters (100 N only cracks it)
 
-// One run: state.range(0) = 0 explicit, 1 implicit; state.range(1) = threads; state.range(2)
-// = frames timed (15: the 0.25 s of the figure; 1: the impact frame alone, a quicker look).
-void BM_ShatterFrame(benchmark::State& state) {
-  const bool implicit = state.range(0) == 1;
-  const int threads = static_cast<int>(state.range(1));
-  const int kFrames = static_cast<int>(state.range(2));
-  // Bullet ticks per second: 240 (the scene's 1/240 s, one FEM coupling step each), or 60 for
-  // the implicit integrator at one substep per frame.
-  const int ticks = state.range(3) > 0 ? static_cast<int>(state.range(3)) : 240;
+// One run of `frames` timed frames: explicit or implicit, on `threads` threads, Bullet at
+// `ticks` ticks per second, the ball dropped at x = ballX (m) from the slab's centre.
+void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames, int ticks, double ballX) {
   double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0, faults = 0.0;
   for (auto _ : state) {
     bf::test::BulletScene scene;
@@ -99,7 +96,7 @@ void BM_ShatterFrame(benchmark::State& state) {
     bf::bullet::FractureBody& slab =
         system.addBody(bf::makeBoxMesh(bf::Vec3(0.4, 0.04, 0.4), {24, 3, 24}), def);
     btRigidBody* ball = scene.add(std::make_unique<btSphereShape>(btScalar(0.05)), 4.11,
-                                  btVector3(btScalar(0.02), btScalar(0.14), btScalar(0.01)),
+                                  btVector3(btScalar(ballX), btScalar(0.14), btScalar(0.01)),
                                   btVector3(0, -3, 0));
     ball->setFriction(btScalar(0.5));
     ball->setRestitution(0);
@@ -161,6 +158,30 @@ void BM_ShatterFrame(benchmark::State& state) {
   state.counters["tets_end"] = tets;
   state.counters["page_faults_per_frame"] = faults;
 }
+
+// The figure's run: state.range(0) = 0 explicit, 1 implicit; state.range(1) = threads;
+// state.range(2) = frames timed (15: the 0.25 s of the figure; 1: the impact frame alone, a
+// quicker look); state.range(3) = Bullet ticks per second: 240 (the scene's 1/240 s, one FEM
+// coupling step each), or 60 for the implicit integrator at one substep per frame. The ball
+// strikes 2 cm off the slab's centre in x.
+void BM_ShatterFrame(benchmark::State& state) {
+  shatterRun(state, state.range(0) == 1, static_cast<int>(state.range(1)), static_cast<int>(state.range(2)),
+             state.range(3) > 0 ? static_cast<int>(state.range(3)) : 240, 0.02);
+}
+
+// The same implicit 15 frames at one 1/60 s tick, one thread, with the ball striking elsewhere:
+// state.range(0) = its x offset from the slab's centre, mm (the figure's run is at 20). Brittle
+// fracture is chaotic, and the cost per frame follows the pieces and shards a blow makes.
+void BM_ShatterImpactPoint(benchmark::State& state) {
+  shatterRun(state, true, 1, 15, 60, 1e-3 * static_cast<double>(state.range(0)));
+}
+
+BENCHMARK(BM_ShatterImpactPoint)
+    ->DenseRange(-40, 60, 10)
+    ->ArgName("ballx_mm")
+    ->UseManualTime()
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_ShatterFrame)
     ->ArgsProduct({{0, 1}, {1, 2}, {1, 15}, {240}})
