@@ -167,6 +167,18 @@ bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& 
   const double w2 = (b - a).cross(q - a).dot(n) / area2;
   const double w0 = 1.0 - w1 - w2;
   if (w0 < 0.0 || w1 < 0.0 || w2 < 0.0) return false;
+  // Nor beyond another surface face of the owning tet: the point is then outside the body,
+  // only in the prism under this face (in the shatter benchmark's crater half of the rigid
+  // corners found under a face were such, beside a crack's wall, up to the tet's altitude deep).
+  const bf::Tet& t = fem.rest().tets[static_cast<std::size_t>(c.element)];
+  const std::uint8_t faces = (*surfaceFaces_[static_cast<std::size_t>(c.body)])[static_cast<std::size_t>(c.element)];
+  for (int k = 0; k < 4; ++k) {
+    if (!(faces & (1u << k))) continue;
+    const Vec3 p0 = x.col(t[(k + 1) % 4]), p1 = x.col(t[(k + 2) % 4]), p2 = x.col(t[(k + 3) % 4]);
+    const Vec3 fn = (p1 - p0).cross(p2 - p0);
+    // (This contact's own face has the point inside: depth > 0 above.)
+    if (fn.dot(x.col(t[k]) - p0) * fn.dot(point - p0) < 0.0) return false;
+  }
   // Towards a corner the node there takes over (a node contact), and the faces around it fade
   // out continuously, so the two never count the same contact several times over, nor flicker.
   const double wmax = std::max(w0, std::max(w1, w2));

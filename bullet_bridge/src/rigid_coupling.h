@@ -281,6 +281,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   FractureSystemDef def_;
   std::vector<FractureBody*> bodies_;
   std::map<const FractureBody*, std::unique_ptr<TetBroadphase>> broadphase_;
+  // Per body of bodies_ (gather): its broadphase's TetBroadphase::surfaceFaces(), for faceHit.
+  std::vector<const std::vector<std::uint8_t>*> surfaceFaces_;
   std::vector<Proxy> proxies_;
   std::map<const btCollisionObject*, int> proxyIndex_;  // lookup only, never iterated
   // The per-tick lists grow with the crack: their allocations are mapped in at once.

@@ -121,6 +121,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     }
   }
   hadForces_.assign(bodies_.size(), 0);
+  surfaceFaces_.assign(bodies_.size(), nullptr);
   {
     // Room for the face candidates that shards bring (their faces against the body they came
     // from), taken before the first crack and written once, instead of grown by doubling in
@@ -180,6 +181,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     const bool fresh = !tree;
     if (fresh) tree = std::make_unique<TetBroadphase>();
     if (fresh || !asleep) tree->update(fem, reach);  // asleep, it has not moved since its last refit
+    surfaceFaces_[bi] = &tree->surfaceFaces();
 
     scratchObjects_.clear();
     world_.getBroadphase()->aabbTest(toBullet(Vec3(lo.array() - rigidReach)),

@@ -20,6 +20,7 @@ struct TetBroadphase::Impl {
   std::vector<std::int32_t> faceList;
   std::vector<std::int32_t> hits;        // leaves found by the last query
   std::vector<std::uint8_t> mark;        // gatherRanges' scratch, all zero between queries
+  std::vector<std::uint8_t> surfaceFaces;  // per element: bit k, the face opposite corner k is on the surface
   int elementCount = -1;
   int nodeCount = -1;
 
@@ -32,6 +33,14 @@ struct TetBroadphase::Impl {
     faceList.clear();
     const std::vector<bf::Tri>& surface = body.surface();
     const std::vector<std::int32_t>& owner = body.surfaceElement();
+    const std::vector<bf::Tet>& tets = body.rest().tets;
+    surfaceFaces.assign(tets.size(), 0);
+    for (std::size_t f = 0; f < surface.size(); ++f) {
+      const auto e = static_cast<std::size_t>(owner[f]);
+      for (int k = 0; k < 4; ++k)
+        if (std::find(surface[f].begin(), surface[f].end(), tets[e][k]) == surface[f].end())
+          surfaceFaces[e] = static_cast<std::uint8_t>(surfaceFaces[e] | (1u << k));
+    }
     // Surface triangles grouped by their element, in element order (deterministic).
     std::vector<std::int32_t> order(surface.size());
     for (std::size_t f = 0; f < order.size(); ++f) order[f] = static_cast<std::int32_t>(f);
@@ -94,6 +103,8 @@ TetBroadphase::TetBroadphase() : impl_(std::make_unique<Impl>()) {}
 TetBroadphase::~TetBroadphase() = default;
 
 int TetBroadphase::leafCount() const { return static_cast<int>(impl_->element.size()); }
+
+const std::vector<std::uint8_t>& TetBroadphase::surfaceFaces() const { return impl_->surfaceFaces; }
 
 void TetBroadphase::update(const bf::FemBody& body, double inflate) {
   Impl& m = *impl_;

@@ -28,6 +28,9 @@ class TetBroadphase {
                           std::vector<std::int32_t>& nodes);
   // Boundary tets in the tree.
   int leafCount() const;
+  // Per element of the body at the last rebuild (nTets): bit k set where the face opposite
+  // corner k is one of the body's surface triangles.
+  const std::vector<std::uint8_t>& surfaceFaces() const;
 
  private:
   struct Impl;

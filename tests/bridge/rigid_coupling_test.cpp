@@ -9,6 +9,7 @@
 #include <gtest/gtest.h>
 #include <BulletCollision/CollisionShapes/btStaticPlaneShape.h>
 
+#include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/tet_mesh.h"
 #include "support/bullet_scene.h"
 
@@ -717,6 +718,38 @@ void supportLetsGo(bool implicit) {
 
 TEST(RigidCoupling, GroundUnderAPushedBoxLetsItGoUp) { supportLetsGo(false); }
 TEST(RigidCoupling, ImplicitGroundUnderAPushedBoxLetsItGoUp) { supportLetsGo(true); }
+
+// A rigid box's corner under a FEM face (its projection inside the triangle, less deep than the
+// owning tet's altitude) but outside the body through another surface face of the same tet is
+// no contact. The FEM body is one tetrahedron, corners at the origin and 0.1 m along each axis.
+// A flat box lies 2 mm below its bottom face (y = 0), its centre beyond the slanted face
+// x + y + z = 0.1, and its upper corner nearest the origin 24 mm under that face, within the
+// face's triangle seen along its normal. Taken as inside that face, the corner was pushed out
+// of it and box and tet flew apart. In zero gravity nothing may move.
+void cornerOutsideTheBody(bool implicit) {
+  test::BulletScene s(btVector3(0, 0, 0));
+  FractureSystem system(s.world, systemDef(implicit));
+  TetMesh tet;
+  tet.nodes.resize(3, 4);
+  tet.nodes << 0, 0.1, 0, 0,  //
+      0, 0, 0, 0.1,           //
+      0, 0, 0.1, 0;
+  tet.tets = {{0, 1, 2, 3}};
+  if (kernels::signedVolume(tet.nodes.col(0), tet.nodes.col(1), tet.nodes.col(2), tet.nodes.col(3)) < 0.0)
+    std::swap(tet.tets[0][1], tet.tets[0][2]);
+  FractureBody& body = system.addBody(tet, slabDef(1e6, 0.0, 10.0));
+  const Vec3 x0 = body.fem().nodes().positions.col(0);
+  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.04), btScalar(0.01), btScalar(0.04))),
+                           0.05, btVector3(btScalar(0.08), btScalar(-0.012 + x0.y()), btScalar(0.06)));
+  box->setDamping(0, 0);
+  stepAs(s, implicit, 5);
+  EXPECT_LT(box->getLinearVelocity().length(), 1e-6) << "the box was pushed";
+  EXPECT_LT(box->getAngularVelocity().length(), 1e-4);
+  EXPECT_LT(body.fem().linearMomentum().norm(), 1e-9) << "the tet was pushed";
+}
+
+TEST(RigidCoupling, ACornerUnderAFaceButOutsideTheBodyIsNoContact) { cornerOutsideTheBody(false); }
+TEST(RigidCoupling, ImplicitACornerUnderAFaceButOutsideTheBodyIsNoContact) { cornerOutsideTheBody(true); }
 
 }  // namespace
 }  // namespace bf::bullet
