@@ -174,9 +174,10 @@ bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& 
   const std::uint8_t faces = (*surfaceFaces_[static_cast<std::size_t>(c.body)])[static_cast<std::size_t>(c.element)];
   for (int k = 0; k < 4; ++k) {
     if (!(faces & (1u << k))) continue;
+    // (This contact's own face, opposite the corner not on it, has the point inside: depth > 0.)
+    if (std::find(c.nodes.begin(), c.nodes.end(), t[k]) == c.nodes.end()) continue;
     const Vec3 p0 = x.col(t[(k + 1) % 4]), p1 = x.col(t[(k + 2) % 4]), p2 = x.col(t[(k + 3) % 4]);
     const Vec3 fn = (p1 - p0).cross(p2 - p0);
-    // (This contact's own face has the point inside: depth > 0 above.)
     if (fn.dot(x.col(t[k]) - p0) * fn.dot(point - p0) < 0.0) return false;
   }
   // Towards a corner the node there takes over (a node contact), and the faces around it fade
@@ -389,7 +390,7 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   // ended with (equal and opposite: momentum is exchanged exactly).
   if (!implicit_.empty()) {
     // The eliminated rigid bodies' velocity changes at the FEM's end state.
-    linkDv_.assign(proxies_.size(), Eigen::Matrix<double, 6, 1>::Zero());
+    linkDv_.assign(proxies_.size(), Vec6::Zero());
     for (std::size_t pi = 0; pi < proxies_.size(); ++pi) linkDv_[pi] = linkVelocityChange(pi);
   }
   for (FractureBody* b : bodies_) b->fem().setExternalEndCheck(nullptr);

@@ -186,6 +186,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   bool held(std::size_t pi) const { return supportBegin_[pi + 1] > supportBegin_[pi]; }
   // A rigid body's inverse mass matrix (linear, angular), world: M^-1 (6 x 6), 1/kg and 1/(kg m^2).
   static Mat66 inverseMassMatrix(const Proxy& p);
+  // Gravity's change of a rigid body's (linear, angular) velocity over a substep of h: (h g, 0).
+  static Vec6 gravityChange(const Proxy& p, double h);
   // Adds proxy pi's active supports over a substep of h to hs (h sum J^T D J) and r
   // (h sum J^T D (vOther - vr0)), as the rigid body's backward-Euler step takes them.
   void addSupports(std::size_t pi, double h, Mat66& hs, Vec6& r) const;
@@ -246,10 +248,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   void writeSprings(std::size_t bi, double h);
   // An eliminated rigid body's change of (linear, angular) velocity over the substep at the
   // FEM's current (end) node velocities; zero if proxy pi is not eliminated.
-  Eigen::Matrix<double, 6, 1> linkVelocityChange(std::size_t pi) const;
+  Vec6 linkVelocityChange(std::size_t pi) const;
   // Whether look-ahead contact ic pushes at the FEM's end state (rigid body's end velocity
   // change dv).
-  bool pushesAtEnd(const ImplicitContact& ic, const Eigen::Matrix<double, 6, 1>& dv, double h) const;
+  bool pushesAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const;
   // Whether node candidate c at x (m) moving at vNode (m/s) comes inside proxy p within a
   // substep of h (s), both moving freely (p at its velocities and under gravity), sampled
   // along the substep.
@@ -333,9 +335,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // index it links to (-1 several, -2 none), its velocity change after the substep.
   std::vector<int> linkOf_, linkBody_;
   std::vector<std::size_t> linksUsed_;  // per body: externalRigidLinks entries written
-  std::vector<std::uint8_t> touched_;  // per proxy: has an implicit contact this substep
   double hImplicit_ = 0.0;             // the implicit substep being written, s
-  std::vector<Eigen::Matrix<double, 6, 1>> linkDv_;
+  std::vector<Vec6> linkDv_;
   std::vector<std::int32_t> slot_;  // per node: its block in the link being written, -1 none
   std::map<const FractureBody*, double> explicitStep_;  // lookup only: longest explicit substep seen, s
   int active_ = 0;

@@ -308,8 +308,7 @@ bool RigidCoupling::limitSlides(std::size_t pi, double h) {
   if (!slides) return false;
   const Proxy& p = proxies_[pi];
   const Mat66 minv = inverseMassMatrix(p);
-  Vec6 grav = Vec6::Zero();
-  grav.head<3>() = h * p.gravity;
+  const Vec6 grav = gravityChange(p, h);
   Mat66 hj;
   Vec6 rhsNodes;  // + h sum J^T B vbar, the nodes at their start velocities
   assembleRigid(pi, h, hj, rhsNodes);
@@ -352,8 +351,7 @@ void RigidCoupling::writeLink(std::size_t bi, std::size_t pi, double h) {
   std::vector<bf::ExternalRigidLink>& links = fem.externalRigidLinks();
   const Proxy& p = proxies_[pi];
   const Mat66 minv = inverseMassMatrix(p);
-  Vec6 grav = Vec6::Zero();
-  grav.head<3>() = h * p.gravity;
+  const Vec6 grav = gravityChange(p, h);
   Mat66 hj;
   Vec6 rhs;
   assembleRigid(pi, h, hj, rhs);
@@ -433,13 +431,13 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
   }
   fem.externalJacobian().clear();
   linksUsed_[bi] = 0;
-  touched_.assign(proxies_.size(), 0);
-  for (const ImplicitContact& ic : implicit_)
-    if (ic.active) touched_[static_cast<std::size_t>(ic.proxy)] = 1;
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
     if (linkBody_[pi] != static_cast<int>(bi)) continue;
     linkOf_[pi] = -1;
-    if (!proxies_[pi].dynamic || !touched_[pi]) continue;
+    if (!proxies_[pi].dynamic) continue;
+    const auto group = contactsOf(pi);
+    if (std::none_of(group.begin(), group.end(), [&](int c) { return implicit_[static_cast<std::size_t>(c)].active; }))
+      continue;  // no contact in the system this substep
     decideUncapped(pi, h);
     limitSlides(pi, h);
     writeLink(bi, pi, h);
@@ -449,13 +447,13 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
   writeSprings(bi, h);
 }
 
-Eigen::Matrix<double, 6, 1> RigidCoupling::linkVelocityChange(std::size_t pi) const {
-  if (linkOf_[pi] < 0) return Eigen::Matrix<double, 6, 1>::Zero();
+RigidCoupling::Vec6 RigidCoupling::linkVelocityChange(std::size_t pi) const {
+  if (linkOf_[pi] < 0) return Vec6::Zero();
   const bf::FemBody& fem = bodies_[static_cast<std::size_t>(linkBody_[pi])]->fem();
   return fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])].velocityChange(fem.nodes().velocities);
 }
 
-bool RigidCoupling::pushesAtEnd(const ImplicitContact& ic, const Eigen::Matrix<double, 6, 1>& dv, double h) const {
+bool RigidCoupling::pushesAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const {
   const bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
   const Vec3 vbar = fem.nodes().velocities.col(ic.nodes[0]);
   const Vec3 vr1 = ic.vr0 + pointMap(ic.arm) * dv;
@@ -495,7 +493,7 @@ bool RigidCoupling::rewriteAfterSolve(bf::FemBody& body, int round) {
   });
   if (!any) return false;  // nothing one-sided on this body
   const double h = hImplicit_;
-  linkDv_.assign(proxies_.size(), Eigen::Matrix<double, 6, 1>::Zero());
+  linkDv_.assign(proxies_.size(), Vec6::Zero());
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi)
     if (linkBody_[pi] == static_cast<int>(bi)) linkDv_[pi] = linkVelocityChange(pi);
   // An active set: a look-ahead spring is in the system where it pushes at the end state.

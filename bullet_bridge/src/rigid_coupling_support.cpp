@@ -71,6 +71,12 @@ RigidCoupling::Mat66 RigidCoupling::inverseMassMatrix(const Proxy& p) {
   return minv;
 }
 
+RigidCoupling::Vec6 RigidCoupling::gravityChange(const Proxy& p, double h) {
+  Vec6 g = Vec6::Zero();
+  g.head<3>() = h * p.gravity;
+  return g;
+}
+
 void RigidCoupling::addSupports(std::size_t pi, double h, Mat66& hs, Vec6& r) const {
   const Proxy& p = proxies_[pi];
   for (int k = supportBegin_[pi]; k < supportBegin_[pi + 1]; ++k) {
@@ -101,8 +107,7 @@ bf::Mat3 RigidCoupling::supportDamper(const Support& s, const Proxy& p, double h
 RigidCoupling::Vec6 RigidCoupling::supportedChange(std::size_t pi, const Vec6& load, double h) {
   const Proxy& p = proxies_[pi];
   const Mat66 minv = inverseMassMatrix(p);
-  Vec6 grav = Vec6::Zero();
-  grav.head<3>() = h * p.gravity;
+  const Vec6 grav = gravityChange(p, h);
   const auto first = supports_.begin() + supportBegin_[pi], last = supports_.begin() + supportBegin_[pi + 1];
   for (auto s = first; s != last; ++s) {
     s->active = true;
