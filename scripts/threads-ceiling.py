@@ -3,24 +3,30 @@
 
     scripts/threads-ceiling.py [--rounds N] [--integrator explicit|implicit|both] BUILD_DIR
 
-The virtual CPUs of a cloud machine are not equally fast, nor steadily so: on the machine this
-project is measured on, one of its two cores has run the same one-thread step 5-40 % slower
-than the other, in spells. A speed-up "against one thread" then depends on the core that
-thread had, and two threads cannot beat 1 + t_fast / t_slow however well the work is split.
+The two virtual CPUs of a cloud machine are not two steady, equal cores. On the machine this
+project is measured on they have been, within one hour, two cores on different dies (a cache
+line's round trip between them 510 ns, two compute-bound processes each as fast as one alone)
+and two hyperthreads of one core (100 ns, each process 30 % slower beside the other, and two
+copies of the one-thread step each 1.7 times slower); and one core has run the same step
+5-40 % slower than the other, in spells. A speed-up "against one thread" then depends on what
+the two threads had, and no split of the work can beat what two independent processes get.
 
-Each round runs BUILD_DIR/tests/bf_bench's Threads<Integrator>Step at 24,576 tets three times,
-in turn, each in its own process (so that no spinning OpenMP worker shares a core with the
-one-thread run): one thread pinned to core A (taskset), one thread pinned to core B, and two
-threads unpinned, as a user runs them. Per round it prints
+Each round runs BUILD_DIR/tests/bf_bench's Threads<Integrator>Step at 24,576 tets, each run
+in its own process (so that no spinning OpenMP worker shares a core with a one-thread run):
+one thread pinned to core A (taskset), one thread pinned to core B, one thread on A and one on
+B at the same time (two processes), and two threads unpinned, as a user runs them. Per round:
 
-    t_A, t_B, t_2           the mean step times (ms)
-    speedup                 min(t_A, t_B) / t_2, against the faster core
-    ceiling                 min(t_A, t_B) (1 / t_A + 1 / t_B): the speed-up of a perfect split
-                            by speed, with no waiting and no serial work
-    efficiency              (1 / (1 / t_A + 1 / t_B)) / t_2 = speedup / ceiling
+    a, b          the one-thread step alone on core A, on core B (ms)
+    a2, b2        the same, the two processes running side by side (ms)
+    t2            the two-thread step (ms)
+    speedup       min(a, b) / t2, against the faster core alone
+    ceiling       min(a, b) (1 / a2 + 1 / b2): the speed-up two threads would reach if they
+                  lost nothing to waiting, serial work or the split, each running as fast as
+                  a one-thread process beside another
+    efficiency    (1 / (1 / a2 + 1 / b2)) / t2 = speedup / ceiling
 
-and the medians over the rounds. The three runs of a round are seconds apart, so the machine's
-drift between them is a part of the noise; more rounds make the medians steadier.
+and the medians over the rounds. The runs of a round are seconds apart, so the machine's drift
+between them is a part of the noise; more rounds make the medians steadier.
 """
 
 import argparse
@@ -33,19 +39,30 @@ import sys
 LINE = re.compile(r"^BM_Threads\w+Step/tets:24000/threads:(\d)/\S+\s+([0-9.]+) (us|ms)")
 
 
-def run(exe, integrator, threads, cpu):
+def command(exe, integrator, threads, cpu):
     name = integrator.capitalize()
     cmd = [exe, f"--benchmark_filter=Threads{name}Step/tets:24000/threads:{threads}/"]
-    if cpu is not None:
-        cmd = ["taskset", "-c", str(cpu)] + cmd
-    out = subprocess.run(cmd, check=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                         text=True).stdout
+    return cmd if cpu is None else ["taskset", "-c", str(cpu)] + cmd
+
+
+def result(cmd, out):
     for line in out.splitlines():
         m = LINE.match(line)
         if m:
             value = float(m.group(2))
             return value / 1000.0 if m.group(3) == "us" else value
     sys.exit(f"{' '.join(cmd)}: no result line in\n{out}")
+
+
+def run(*cmds):
+    """Runs the commands side by side; their step times in ms."""
+    procs = [subprocess.Popen(c, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for c in cmds]
+    outs = [p.communicate()[0] for p in procs]
+    for c, p, o in zip(cmds, procs, outs):
+        if p.returncode != 0:
+            sys.exit(f"{' '.join(c)} failed:\n{o}")
+    return [result(c, o) for c, o in zip(cmds, outs)]
 
 
 def main():
@@ -62,18 +79,21 @@ def main():
     kinds = ["explicit", "implicit"] if args.integrator == "both" else [args.integrator]
     for kind in kinds:
         speedups, ceilings, effs = [], [], []
-        print(f"{kind} step, 24,576 tets: t_cpu{a}, t_cpu{b}, t_2 threads (ms)")
+        print(f"{kind} step, 24,576 tets (ms): a = core {a} alone, b = core {b} alone, "
+              "a2, b2 side by side, t2 two threads")
         for r in range(args.rounds):
-            ta = run(exe, kind, 1, a)
-            tb = run(exe, kind, 1, b)
-            t2 = run(exe, kind, 2, None)
+            ta, = run(command(exe, kind, 1, a))
+            tb, = run(command(exe, kind, 1, b))
+            ta2, tb2 = run(command(exe, kind, 1, a), command(exe, kind, 1, b))
+            t2, = run(command(exe, kind, 2, None))
             fast = min(ta, tb)
-            ideal = 1.0 / (1.0 / ta + 1.0 / tb)
+            ideal = 1.0 / (1.0 / ta2 + 1.0 / tb2)
             speedups.append(fast / t2)
             ceilings.append(fast / ideal)
             effs.append(ideal / t2)
-            print(f"  round {r + 1}: {ta:.3f} {tb:.3f} {t2:.3f}  speedup {speedups[-1]:.3f}"
-                  f"  ceiling {ceilings[-1]:.3f}  efficiency {effs[-1]:.3f}")
+            print(f"  round {r + 1}: a {ta:.3f} b {tb:.3f} a2 {ta2:.3f} b2 {tb2:.3f} t2 {t2:.3f}"
+                  f"  speedup {speedups[-1]:.3f}  ceiling {ceilings[-1]:.3f}"
+                  f"  efficiency {effs[-1]:.3f}")
         print(f"  median: speedup {statistics.median(speedups):.3f}  ceiling "
               f"{statistics.median(ceilings):.3f}  efficiency {statistics.median(effs):.3f}")
 

@@ -345,9 +345,9 @@ long ownerRegionRanges(const OwnerPlan& plan, Before&& before, Scatter&& scatter
                        After&& after) {
   long total = 0;
   const int parts = plan.threads;
-  const std::size_t nodes = plan.nodes;
-  const auto P = static_cast<std::size_t>(parts);
-  const auto share = [&](std::size_t k) { return k * nodes / P; };
+  // The node shares follow the ownership (the nodes of part k are mostly those it owns, and
+  // their number follows the element cuts, which follow the parts' measured speeds).
+  const auto share = [&](std::size_t k) { return plan.ownedBegin[k]; };
   OwnerPlan::PartClock* clock = plan.clock.data();
 #ifdef _OPENMP
 #pragma omp parallel num_threads(parts) reduction(+ : total)
