@@ -36,6 +36,8 @@ void RigidCoupling::forget(const FractureBody* body) {
   implicit_.clear();
   for (auto it = anchors_.begin(); it != anchors_.end();)
     it = std::get<0>(it->first) == body ? anchors_.erase(it) : std::next(it);
+  for (auto it = allowances_.begin(); it != allowances_.end();)
+    it = std::get<0>(it->first) == body ? allowances_.erase(it) : std::next(it);
   candidates_.clear();
   bodies_.clear();
 }
@@ -52,6 +54,23 @@ void RigidCoupling::remapNodes(const FractureBody* body, const std::vector<std::
       kept.emplace(AnchorKey{body, nodeMap[n], std::get<2>(key)}, anchor);
   }
   anchors_ = std::move(kept);
+  // A contact whose node or face nodes all stay keeps its allowance under the new numbers.
+  std::map<AllowanceKey, double> keptAllowances;
+  const auto mapped = [&](std::int32_t n) {
+    return n >= 0 && static_cast<std::size_t>(n) < nodeMap.size() ? nodeMap[static_cast<std::size_t>(n)] : -1;
+  };
+  for (const auto& [key, allowance] : allowances_) {
+    if (std::get<0>(key) != body) {
+      keptAllowances.emplace(key, allowance);
+      continue;
+    }
+    const std::int32_t a = mapped(std::get<1>(key));
+    const bool face = std::get<2>(key) >= 0;
+    const std::int32_t b = face ? mapped(std::get<2>(key)) : -1, c = face ? mapped(std::get<3>(key)) : -1;
+    if (a < 0 || (face && (b < 0 || c < 0))) continue;
+    keptAllowances.emplace(AllowanceKey{body, a, b, c, std::get<4>(key), std::get<5>(key), std::get<6>(key)}, allowance);
+  }
+  allowances_ = std::move(keptAllowances);
   candidates_.clear();
   implicit_.clear();
 }
@@ -202,8 +221,16 @@ void RigidCoupling::faceMassAndVelocity(const bf::FemBody& fem, const FaceCandid
   }
 }
 
+double RigidCoupling::springDepth(const Proxy& p, double depth, double vn, double h, double& allowance) const {
+  if (!p.dynamic) return depth;
+  // First seen inside: the depth beyond what the approach made over the last substep.
+  if (allowance < 0.0) allowance = std::max(0.0, depth - std::max(0.0, -vn) * h);
+  allowance = std::max(0.0, std::min(allowance, depth) - def_.contact.maxPushVelocity * h);
+  return depth - allowance;
+}
+
 void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa,
-                              double kinetic) {
+                              double kinetic, double h, double& allowance) {
   bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
   double mNode;
   Vec3 vFace;
@@ -216,7 +243,7 @@ void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& h
   const double damp = 2.0 * c.zeta * std::sqrt(k * mEff);
   const Vec3 vRel = (p.v + p.w.cross(arm)) - vFace;  // rigid point relative to the face
   const double vn = vRel.dot(hit.normal);           // < 0: moving into the face
-  const double fn = hit.fade * std::max(0.0, k * hit.depth - damp * vn);
+  const double fn = hit.fade * std::max(0.0, k * springDepth(p, hit.depth, vn, h, allowance) - damp * vn);
   // On the rigid body: out of the face, and kinetic friction (regularised) against sliding.
   Vec3 f = fn * hit.normal;
   if (c.mu > 0.0) {
@@ -308,6 +335,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     }
     if (!distance(c, p, x, d, n, true) || d >= 0.0) {
       c.anchored = false;
+      c.allowance = 0.0;  // seen outside: any depth from now on is the approach's
       continue;
     }
     ++active_;
@@ -319,7 +347,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     const double damp = 2.0 * c.zeta * std::sqrt(k * mEff);
     const Vec3 vRel = Vec3(fem.nodes().velocities.col(c.node)) - (p.v + p.w.cross(arm));
     const double vn = vRel.dot(n);
-    const double fn = std::max(0.0, -k * d - damp * vn);
+    const double fn = std::max(0.0, k * springDepth(p, -d, vn, h, c.allowance) - damp * vn);
     Vec3 f = fn * n;
     if (c.mu > 0.0) {
       Vec3 ft;
@@ -331,7 +359,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     p.force -= f;
     p.torque -= arm.cross(f);
   }
-  for (const FaceCandidate& c : faces_) {
+  for (FaceCandidate& c : faces_) {
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
     if (!keepsAwake(bodies_[static_cast<std::size_t>(c.body)]->fem(), p)) continue;
     const Primitive& prim = p.prims[static_cast<std::size_t>(c.prim)];
@@ -347,7 +375,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     if (prim.probes.empty()) {
       if (faceHit(c, centre + toWorld * support(prim, toWorld.transpose() * (-n)), hit)) {
         if (implicit) implicitFace(c, p, hit, kinetic);
-        else faceForce(c, p, hit, kappa, kinetic);
+        else faceForce(c, p, hit, kappa, kinetic, h, c.allowance);
       }
       continue;
     }
@@ -355,7 +383,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
       const Vec3& probe = prim.probes[static_cast<std::size_t>(faceProbes_[static_cast<std::size_t>(k)])];
       if (faceHit(c, centre + toWorld * probe, hit)) {
         if (implicit) implicitFace(c, p, hit, kinetic);
-        else faceForce(c, p, hit, kappa, kinetic);
+        else faceForce(c, p, hit, kappa, kinetic, h, probeAllowance_[static_cast<std::size_t>(k)]);
       }
     }
   }
@@ -465,11 +493,23 @@ void RigidCoupling::finish(double dt) {
     // Not activate(): that restarts Bullet's deactivation timer, so a body resting on a
     // fracture body would never sleep. Bullet's own velocity test decides (the impulse is in).
   }
-  for (const Candidate& c : candidates_)
-    if (c.anchored)
-      anchors_.emplace(AnchorKey{bodies_[static_cast<std::size_t>(c.body)], c.node,
-                                 proxies_[static_cast<std::size_t>(c.proxy)].object},
-                       c.anchor);
+  for (const Candidate& c : candidates_) {
+    const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
+    const btCollisionObject* object = proxies_[static_cast<std::size_t>(c.proxy)].object;
+    if (c.anchored) anchors_.emplace(AnchorKey{body, c.node, object}, c.anchor);
+    if (c.allowance >= 0.0) allowances_.emplace(AllowanceKey{body, c.node, -1, -1, object, -1, -1}, c.allowance);
+  }
+  for (const FaceCandidate& c : faces_) {
+    const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
+    const btCollisionObject* object = proxies_[static_cast<std::size_t>(c.proxy)].object;
+    const auto key = [&](int probe) {
+      return AllowanceKey{body, c.nodes[0], c.nodes[1], c.nodes[2], object, c.prim, probe};
+    };
+    if (c.allowance >= 0.0) allowances_.emplace(key(-1), c.allowance);
+    for (int k = c.probeBegin; k < c.probeEnd; ++k)
+      if (probeAllowance_[static_cast<std::size_t>(k)] >= 0.0)
+        allowances_.emplace(key(faceProbes_[static_cast<std::size_t>(k)]), probeAllowance_[static_cast<std::size_t>(k)]);
+  }
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
     if (hadForces_[bi]) {
       bodies_[bi]->fem().clearExternalForces();

@@ -102,6 +102,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     double mu = 0.0, zeta = 1.0;
     bool anchored = false;
     bf::Vec3 anchor{0, 0, 0};  // friction anchor in the rigid body's frame
+    double allowance = -1.0;   // explicit: depth the spring leaves out, m (< 0: not yet seen)
   };
   // A surface triangle against one convex primitive: the primitive's deepest point below the
   // face (its support point along the inward normal) is what a node-only test would miss.
@@ -115,6 +116,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     // The primitive's corner probes that can reach the face within this Bullet substep:
     // faceProbes_[probeBegin, probeEnd) (unused for primitives without probes).
     int probeBegin = 0, probeEnd = 0;
+    double allowance = -1.0;  // explicit, primitives without probes: as Candidate::allowance
   };
   struct FaceHit {
     double depth;        // metres, > 0 when the support point is below the face
@@ -125,7 +127,20 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   };
   // Contact of `point` (world) with the face; false if it is not below the face's interior.
   bool faceHit(const FaceCandidate& c, const bf::Vec3& point, FaceHit& hit) const;
-  void faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa, double kinetic);
+  // Explicit integrator: the face contact's force over substep h (seconds); `allowance` is the
+  // contact's (Candidate::allowance).
+  void faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa, double kinetic,
+                 double h, double& allowance);
+  // Explicit integrator: the depth (m, >= 0) a contact's spring sees at penetration `depth`
+  // (m) and normal relative velocity vn (m/s, < 0 approaching) over substep h (s), given its
+  // allowance (m, updated). A contact first seen already deeper than its approach explains (a
+  // shard born inside the crater it came from, a body placed inside) gets that excess as its
+  // allowance, which shrinks by contact.maxPushVelocity h per substep: the spring leaves it
+  // out, so the overlap is pushed out at that speed at most, as the implicit coupling does,
+  // instead of flinging the body out with the energy of a spring compressed from nothing. The
+  // approach is stopped in full, and a load carried in full. Static and kinematic bodies get
+  // no allowance.
+  double springDepth(const Proxy& p, double depth, double vn, double h, double& allowance) const;
 
   // Implicit integrator: a contact whose spring the FEM's backward-Euler substep takes
   // implicitly (FemBody::externalJacobian). The force on the contact's nodes (total, shared
@@ -259,6 +274,11 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
                            double h) const;
 
   using AnchorKey = std::tuple<const FractureBody*, std::int32_t, const btCollisionObject*>;
+  // A contact's allowance from tick to tick (explicit): a node (the face nodes -1) or a face
+  // (its three nodes) of a fracture body against a rigid object, with the primitive and probe
+  // for a face (-1 for a node, and the probe -1 for a primitive without probes).
+  using AllowanceKey = std::tuple<const FractureBody*, std::int32_t, std::int32_t, std::int32_t,
+                                  const btCollisionObject*, int, int>;
 
   // Smallest signed distance of world point x to proxy p (its state now); false if none.
   // With penetrationOnly, primitives the point is certainly outside of are skipped (the
@@ -310,6 +330,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<bf::Vec3> probeWorld_;  // m
   std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
   std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
+  std::map<AllowanceKey, double> allowances_;  // m; lookup only, like anchors_
+  std::vector<double> probeAllowance_;  // per faceProbes_ entry: as Candidate::allowance, m
   std::vector<std::int32_t> scratchNodes_;
   std::vector<double> speed_;  // per node of the current body: |v|, m/s
   std::vector<const btCollisionObject*> scratchObjects_;

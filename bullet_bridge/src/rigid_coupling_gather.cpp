@@ -108,6 +108,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   candidates_.clear();
   faces_.clear();
   faceProbes_.clear();
+  probeAllowance_.clear();
   tris_.clear();
   implicit_.clear();
   bodies_.clear();
@@ -136,6 +137,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         if (b->fem().canFracture()) faces += b->fem().surface().size();
       bf::reserveWritten(faces_, 4 * faces);
       bf::reserveWritten(faceProbes_, 10 * faces);
+      bf::reserveWritten(probeAllowance_, 10 * faces);
     }
   }
   const double margin = def_.contact.margin;
@@ -314,6 +316,8 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           c.anchored = true;
           c.anchor = a->second;
         }
+        const auto al = allowances_.find(AllowanceKey{&body, node, -1, -1, object, -1, -1});
+        if (al != allowances_.end()) c.allowance = al->second;
         candidates_.push_back(c);
         ++proxies_[static_cast<std::size_t>(c.proxy)].share;
       }
@@ -411,10 +415,17 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
               const double rel = base + probeSpin_[pr];
               const double probeReach = 2.0 * rel * dt + margin + fall + g.depthLimit;
               const double lower = std::max(std::abs(g.n.dot(point - g.a)), (point - g.mid).norm() - g.radius);
-              if (lower <= probeReach) faceProbes_.push_back(static_cast<std::int32_t>(pr));
+              if (lower > probeReach) continue;
+              faceProbes_.push_back(static_cast<std::int32_t>(pr));
+              const auto al = allowances_.find(AllowanceKey{&body, fc.nodes[0], fc.nodes[1], fc.nodes[2], object,
+                                                            fc.prim, static_cast<int>(pr)});
+              probeAllowance_.push_back(al != allowances_.end() ? al->second : -1.0);
             }
             fc.probeEnd = static_cast<int>(faceProbes_.size());
             if (fc.probeEnd == fc.probeBegin) continue;  // nothing can reach this face
+          } else {
+            const auto al = allowances_.find(AllowanceKey{&body, fc.nodes[0], fc.nodes[1], fc.nodes[2], object, fc.prim, -1});
+            if (al != allowances_.end()) fc.allowance = al->second;
           }
           faces_.push_back(fc);
         }
@@ -422,6 +433,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     }
   }
   anchors_.clear();
+  allowances_.clear();
   gatherSupports();
 }
 

@@ -560,11 +560,13 @@ TEST(RigidCoupling, ImplicitSlidingBoxStopsWhereKineticFrictionStopsIt) {
 
 // A small rigid box born 4 mm inside a slab (a shard's hull overlapping the crater it came
 // from) is pushed out at contact.maxPushVelocity at most, at one 1/60 s tick per frame, and
-// ends at rest on the surface. A spring removing the depth in one tick threw it out at 0.23 m/s.
-TEST(RigidCoupling, ImplicitOverlapIsPushedOutNoFasterThanTheCap) {
+// ends at rest on the surface. Implicit: a spring removing the depth in one tick threw it out
+// at 0.23 m/s. Explicit: the springs, stiff for the short substep, threw it out at 5.6 m/s and
+// 20 rad/s, 1.6 m high (before the contacts' depth allowance).
+void overlapIsPushedOutNoFasterThanTheCap(bool implicit) {
   test::BulletScene s;
   s.ground();
-  FractureSystemDef sd = systemDef(true);
+  FractureSystemDef sd = systemDef(implicit);
   FractureSystem system(s.world, sd);
   FractureBody& slab =
       system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));
@@ -585,11 +587,15 @@ TEST(RigidCoupling, ImplicitOverlapIsPushedOutNoFasterThanTheCap) {
   EXPECT_LT(fastest, 1.05 * sd.contact.maxPushVelocity);
   // Pushed straight out: the face is flat, so no spin (a tenth of the cap over the half-size).
   EXPECT_LT(spin, 0.1 * sd.contact.maxPushVelocity / half);
-  // Out and at rest after half a second (the 4 mm take 0.08 s at the cap): the bottom within
-  // half a millimetre of the top, which 0.2 N hardly moves; under 1 mm/s.
+  // Out and at rest after 0.2 s (the 4 mm take 0.08 s at the cap): the bottom within half a
+  // millimetre of the top, which 0.2 N hardly moves; under 1 mm/s.
   EXPECT_NEAR(box->getCenterOfMassPosition().y() - half, slab.fem().nodes().positions.row(1).maxCoeff(), 5e-4);
   EXPECT_LT(double(box->getLinearVelocity().length()), 1e-3);
 }
+
+TEST(RigidCoupling, ImplicitOverlapIsPushedOutNoFasterThanTheCap) { overlapIsPushedOutNoFasterThanTheCap(true); }
+
+TEST(RigidCoupling, ExplicitOverlapIsPushedOutNoFasterThanTheCap) { overlapIsPushedOutNoFasterThanTheCap(false); }
 
 // Sleeping in a Bullet world. A fracture body resting on Bullet's static ground falls asleep
 // (the ground's contact forces no longer wake it: against static bodies and sleeping ones

@@ -63,14 +63,20 @@ struct ContactDef {
   /// now: the changed impacts can leave new shards overlapping the body they came from, and
   /// the contact pushing them out makes energy (README, "Still to come").
   bool lookAhead = false;
-  /// Implicit integrator only: the fastest a node or face is pushed out of a dynamic rigid
-  /// body it overlaps, m/s (> 0). A long substep's stiff spring would remove the whole depth in
-  /// one step, and the rigid body's rotation is linearised over that step: the push, off its
+  /// The fastest a node or face is pushed out of a dynamic rigid body it overlaps, m/s (> 0)
+  /// (PhysX's maxDepenetrationVelocity is the same bound). The approach velocity is still
+  /// stopped in full; only the depth already there is removed at this speed. Static and
+  /// kinematic bodies are not limited.
+  /// Implicit integrator: a long substep's stiff spring would remove the whole depth in one
+  /// step, and the rigid body's rotation is linearised over that step: the push, off its
   /// centre, spins it, the linearisation's error makes new depth, and a small shard born
-  /// overlapping the crater it came from spins up (PhysX's maxDepenetrationVelocity is the
-  /// same bound). The approach velocity is still stopped in one step; only the depth already
-  /// there is removed at this speed. Static and kinematic bodies are not limited, nor is a body
-  /// held by its ground contacts where the push would not throw it off faster (supportDamping).
+  /// overlapping the crater it came from spins up. The depth each spring sees is capped at this
+  /// speed times the substep, except for a body held by its ground contacts where the push
+  /// would not throw it off faster (supportDamping).
+  /// Explicit integrator: a contact first found deeper than its approach over the last
+  /// substep explains (a shard born overlapping its crater, a body placed inside) keeps that
+  /// excess as an allowance its spring leaves out, shrinking at this speed; without it the
+  /// short substep's stiff springs threw a 20 g box born 4 mm deep out at 5.6 m/s.
   double maxPushVelocity = 0.05;
   /// A dynamic rigid body the FEM touches is also held by its Bullet contacts with static and
   /// kinematic bodies (the ground) while the coupling moves it: each contact point a damper on
