@@ -451,9 +451,11 @@ TEST(RigidCoupling, SlidingBoxDeceleratesAtKineticFriction) {
   const double t = 0.2;
   step(s, 12);
   const double v1 = box->getLinearVelocity().x();
-  // mu_k = kinetic ratio * 0.4 * 1.0; the speed falls by mu_k g t.
+  // mu_k = kinetic ratio * 0.4 * 1.0; the speed falls by mu_k g t. 1 %, as for the implicit
+  // coupling below: the normal force is the box's weight only on average (the slab's nodes
+  // move at mm/s under the box; measured 0.02 % off in session 19).
   const double mu = sd.contact.kineticRatio * 0.4;
-  EXPECT_NEAR(2.0 - v1, mu * 9.81 * t, 0.15 * mu * 9.81 * t);
+  EXPECT_NEAR(2.0 - v1, mu * 9.81 * t, 0.01 * mu * 9.81 * t);
   EXPECT_GT(box->getCenterOfMassPosition().x(), x0 + 0.2);
 }
 
