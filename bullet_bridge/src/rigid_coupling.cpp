@@ -34,43 +34,31 @@ void RigidCoupling::forget(const FractureBody* body) {
   broadphase_.erase(body);
   explicitStep_.erase(body);
   implicit_.clear();
-  for (auto it = anchors_.begin(); it != anchors_.end();)
-    it = std::get<0>(it->first) == body ? anchors_.erase(it) : std::next(it);
-  for (auto it = allowances_.begin(); it != allowances_.end();)
-    it = std::get<0>(it->first) == body ? allowances_.erase(it) : std::next(it);
+  for (auto it = memory_.begin(); it != memory_.end();)
+    it = std::get<0>(it->first) == body ? memory_.erase(it) : std::next(it);
   candidates_.clear();
   bodies_.clear();
 }
 
 void RigidCoupling::remapNodes(const FractureBody* body, const std::vector<std::int32_t>& nodeMap) {
-  std::map<AnchorKey, Vec3> kept;
-  for (const auto& [key, anchor] : anchors_) {
-    if (std::get<0>(key) != body) {
-      kept.emplace(key, anchor);
-      continue;
-    }
-    const std::int32_t n = std::get<1>(key);
-    if (n >= 0 && static_cast<std::size_t>(n) < nodeMap.size() && nodeMap[n] >= 0)
-      kept.emplace(AnchorKey{body, nodeMap[n], std::get<2>(key)}, anchor);
-  }
-  anchors_ = std::move(kept);
-  // A contact whose node or face nodes all stay keeps its allowance under the new numbers.
-  std::map<AllowanceKey, double> keptAllowances;
+  // A contact whose node, or all of whose face nodes, stay keeps what it carries under the
+  // new numbers.
+  std::map<ContactKey, ContactMemory> kept;
   const auto mapped = [&](std::int32_t n) {
     return n >= 0 && static_cast<std::size_t>(n) < nodeMap.size() ? nodeMap[static_cast<std::size_t>(n)] : -1;
   };
-  for (const auto& [key, allowance] : allowances_) {
+  for (const auto& [key, memory] : memory_) {
     if (std::get<0>(key) != body) {
-      keptAllowances.emplace(key, allowance);
+      kept.emplace(key, memory);
       continue;
     }
     const std::int32_t a = mapped(std::get<1>(key));
     const bool face = std::get<2>(key) >= 0;
     const std::int32_t b = face ? mapped(std::get<2>(key)) : -1, c = face ? mapped(std::get<3>(key)) : -1;
     if (a < 0 || (face && (b < 0 || c < 0))) continue;
-    keptAllowances.emplace(AllowanceKey{body, a, b, c, std::get<4>(key), std::get<5>(key), std::get<6>(key)}, allowance);
+    kept.emplace(ContactKey{body, a, b, c, std::get<4>(key), std::get<5>(key), std::get<6>(key)}, memory);
   }
-  allowances_ = std::move(keptAllowances);
+  memory_ = std::move(kept);
   candidates_.clear();
   implicit_.clear();
 }
@@ -494,21 +482,27 @@ void RigidCoupling::finish(double dt) {
     // fracture body would never sleep. Bullet's own velocity test decides (the impulse is in).
   }
   for (const Candidate& c : candidates_) {
-    const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
-    const btCollisionObject* object = proxies_[static_cast<std::size_t>(c.proxy)].object;
-    if (c.anchored) anchors_.emplace(AnchorKey{body, c.node, object}, c.anchor);
-    if (c.allowance >= 0.0) allowances_.emplace(AllowanceKey{body, c.node, -1, -1, object, -1, -1}, c.allowance);
+    if (!c.anchored && c.allowance < 0.0) continue;  // nothing to carry
+    ContactMemory m;
+    m.anchored = c.anchored;
+    m.anchor = c.anchor;
+    m.allowance = c.allowance;
+    memory_.emplace(nodeKey(bodies_[static_cast<std::size_t>(c.body)], c.node,
+                            proxies_[static_cast<std::size_t>(c.proxy)].object),
+                    m);
   }
   for (const FaceCandidate& c : faces_) {
     const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
     const btCollisionObject* object = proxies_[static_cast<std::size_t>(c.proxy)].object;
-    const auto key = [&](int probe) {
-      return AllowanceKey{body, c.nodes[0], c.nodes[1], c.nodes[2], object, c.prim, probe};
+    const auto keep = [&](int probe, double allowance) {
+      if (allowance < 0.0) return;
+      ContactMemory m;
+      m.allowance = allowance;
+      memory_.emplace(faceKey(body, c.nodes, object, c.prim, probe), m);
     };
-    if (c.allowance >= 0.0) allowances_.emplace(key(-1), c.allowance);
+    keep(-1, c.allowance);
     for (int k = c.probeBegin; k < c.probeEnd; ++k)
-      if (probeAllowance_[static_cast<std::size_t>(k)] >= 0.0)
-        allowances_.emplace(key(faceProbes_[static_cast<std::size_t>(k)]), probeAllowance_[static_cast<std::size_t>(k)]);
+      keep(faceProbes_[static_cast<std::size_t>(k)], probeAllowance_[static_cast<std::size_t>(k)]);
   }
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
     if (hadForces_[bi]) {

@@ -273,12 +273,23 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   bool reachesInFreeFlight(const Candidate& c, const Proxy& p, const bf::Vec3& x, const bf::Vec3& vNode,
                            double h) const;
 
-  using AnchorKey = std::tuple<const FractureBody*, std::int32_t, const btCollisionObject*>;
-  // A contact's allowance from tick to tick (explicit): a node (the face nodes -1) or a face
-  // (its three nodes) of a fracture body against a rigid object, with the primitive and probe
-  // for a face (-1 for a node, and the probe -1 for a primitive without probes).
-  using AllowanceKey = std::tuple<const FractureBody*, std::int32_t, std::int32_t, std::int32_t,
-                                  const btCollisionObject*, int, int>;
+  // What a contact carries from tick to tick: a node (the other two nodes -1) or a face (its
+  // three nodes) of a fracture body against a rigid object, with the primitive and probe for a
+  // face (-1 for a node, and the probe -1 for a primitive without probes).
+  using ContactKey = std::tuple<const FractureBody*, std::int32_t, std::int32_t, std::int32_t,
+                                const btCollisionObject*, int, int>;
+  struct ContactMemory {
+    bool anchored = false;
+    bf::Vec3 anchor{0, 0, 0};  // node contacts: Candidate::anchor
+    double allowance = -1.0;   // explicit: Candidate::allowance, m
+  };
+  static ContactKey nodeKey(const FractureBody* body, std::int32_t node, const btCollisionObject* object) {
+    return ContactKey{body, node, -1, -1, object, -1, -1};
+  }
+  static ContactKey faceKey(const FractureBody* body, const std::array<std::int32_t, 3>& nodes,
+                            const btCollisionObject* object, int prim, int probe) {
+    return ContactKey{body, nodes[0], nodes[1], nodes[2], object, prim, probe};
+  }
 
   // Smallest signed distance of world point x to proxy p (its state now); false if none.
   // With penetrationOnly, primitives the point is certainly outside of are skipped (the
@@ -329,8 +340,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<bf::Vec3> faceMidLocal_;         // per face of the current query, m
   std::vector<bf::Vec3> probeWorld_;  // m
   std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
-  std::map<AnchorKey, bf::Vec3> anchors_;  // lookup only, never iterated for arithmetic
-  std::map<AllowanceKey, double> allowances_;  // m; lookup only, like anchors_
+  std::map<ContactKey, ContactMemory> memory_;  // lookup only, never iterated for arithmetic
   std::vector<double> probeAllowance_;  // per faceProbes_ entry: as Candidate::allowance, m
   std::vector<std::int32_t> scratchNodes_;
   std::vector<double> speed_;  // per node of the current body: |v|, m/s

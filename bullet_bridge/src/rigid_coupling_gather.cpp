@@ -311,13 +311,12 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           tris_.resize(static_cast<std::size_t>(c.triBegin));
           continue;
         }
-        const auto a = anchors_.find(AnchorKey{&body, node, object});
-        if (a != anchors_.end()) {
-          c.anchored = true;
-          c.anchor = a->second;
+        const auto m = memory_.find(nodeKey(&body, node, object));
+        if (m != memory_.end()) {
+          c.anchored = m->second.anchored;
+          c.anchor = m->second.anchor;
+          c.allowance = m->second.allowance;
         }
-        const auto al = allowances_.find(AllowanceKey{&body, node, -1, -1, object, -1, -1});
-        if (al != allowances_.end()) c.allowance = al->second;
         candidates_.push_back(c);
         ++proxies_[static_cast<std::size_t>(c.proxy)].share;
       }
@@ -417,23 +416,21 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
               const double lower = std::max(std::abs(g.n.dot(point - g.a)), (point - g.mid).norm() - g.radius);
               if (lower > probeReach) continue;
               faceProbes_.push_back(static_cast<std::int32_t>(pr));
-              const auto al = allowances_.find(AllowanceKey{&body, fc.nodes[0], fc.nodes[1], fc.nodes[2], object,
-                                                            fc.prim, static_cast<int>(pr)});
-              probeAllowance_.push_back(al != allowances_.end() ? al->second : -1.0);
+              const auto m = memory_.find(faceKey(&body, fc.nodes, object, fc.prim, static_cast<int>(pr)));
+              probeAllowance_.push_back(m != memory_.end() ? m->second.allowance : -1.0);
             }
             fc.probeEnd = static_cast<int>(faceProbes_.size());
             if (fc.probeEnd == fc.probeBegin) continue;  // nothing can reach this face
           } else {
-            const auto al = allowances_.find(AllowanceKey{&body, fc.nodes[0], fc.nodes[1], fc.nodes[2], object, fc.prim, -1});
-            if (al != allowances_.end()) fc.allowance = al->second;
+            const auto m = memory_.find(faceKey(&body, fc.nodes, object, fc.prim, -1));
+            if (m != memory_.end()) fc.allowance = m->second.allowance;
           }
           faces_.push_back(fc);
         }
       }
     }
   }
-  anchors_.clear();
-  allowances_.clear();
+  memory_.clear();
   gatherSupports();
 }
 
