@@ -491,7 +491,9 @@ void RigidCoupling::finish(double dt) {
                             proxies_[static_cast<std::size_t>(c.proxy)].object),
                     m);
   }
+  // Faces carry the explicit allowances only.
   for (const FaceCandidate& c : faces_) {
+    if (implicitMode()) break;
     const FractureBody* body = bodies_[static_cast<std::size_t>(c.body)];
     const btCollisionObject* object = proxies_[static_cast<std::size_t>(c.proxy)].object;
     const auto keep = [&](int probe, double allowance) {

@@ -142,6 +142,9 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   }
   const double margin = def_.contact.margin;
   const double fall = gravity.norm() * dt * dt;
+  // Faces carry only the explicit coupling's allowances: the implicit one keeps no face entries
+  // (memory_ then holds friction anchors alone), so its faces skip the lookups.
+  const bool faceMemory = !implicitMode();
 
   // The fastest rigid body bounds how far anything can come in one substep.
   double rigidReach = 0.0;
@@ -416,12 +419,14 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
               const double lower = std::max(std::abs(g.n.dot(point - g.a)), (point - g.mid).norm() - g.radius);
               if (lower > probeReach) continue;
               faceProbes_.push_back(static_cast<std::int32_t>(pr));
+              probeAllowance_.push_back(-1.0);
+              if (!faceMemory) continue;
               const auto m = memory_.find(faceKey(&body, fc.nodes, object, fc.prim, static_cast<int>(pr)));
-              probeAllowance_.push_back(m != memory_.end() ? m->second.allowance : -1.0);
+              if (m != memory_.end()) probeAllowance_.back() = m->second.allowance;
             }
             fc.probeEnd = static_cast<int>(faceProbes_.size());
             if (fc.probeEnd == fc.probeBegin) continue;  // nothing can reach this face
-          } else {
+          } else if (faceMemory) {
             const auto m = memory_.find(faceKey(&body, fc.nodes, object, fc.prim, -1));
             if (m != memory_.end()) fc.allowance = m->second.allowance;
           }
