@@ -92,7 +92,7 @@ int RigidCoupling::proxyFor(const btCollisionObject* object, double dt) {
       p.w.setZero();
     }
   }
-  flattenShape(*object->getCollisionShape(), Eigen::Isometry3d::Identity(), p.prims);
+  flattenShape(*object->getCollisionShape(), Eigen::Isometry3d::Identity(), p.prims, &hulls_);
   (void)dt;
   proxies_.push_back(std::move(p));
   const int index = static_cast<int>(proxies_.size()) - 1;

@@ -318,6 +318,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<const std::vector<std::uint8_t>*> surfaceFaces_;
   std::vector<Proxy> proxies_;
   std::map<const btCollisionObject*, int> proxyIndex_;  // lookup only, never iterated
+  HullCache hulls_;  // the rigid shapes' hulls from substep to substep (shards': rebuilt only when changed)
   // The per-tick lists grow with the crack: their allocations are mapped in at once.
   bf::PopulatedVector<Candidate> candidates_;
   std::vector<Tri> tris_;
@@ -341,7 +342,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<bf::Vec3> probeWorld_;  // m
   std::vector<double> probeSpin_;     // |w| times the probe's distance from the centre of mass, m/s
   std::map<ContactKey, ContactMemory> memory_;  // lookup only, never iterated for arithmetic
-  std::vector<double> probeAllowance_;  // per faceProbes_ entry: as Candidate::allowance, m
+  std::vector<double> probeAllowance_;  // explicit only: per faceProbes_ entry, as Candidate::allowance, m
   std::vector<std::int32_t> scratchNodes_;
   std::vector<double> speed_;  // per node of the current body: |v|, m/s
   std::vector<const btCollisionObject*> scratchObjects_;

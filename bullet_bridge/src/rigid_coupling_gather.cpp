@@ -105,6 +105,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
                            const Vec3& gravity) {
   proxies_.clear();
   proxyIndex_.clear();
+  hulls_.prune();  // the hulls of shapes the last substep did not flatten
   candidates_.clear();
   faces_.clear();
   faceProbes_.clear();
@@ -137,7 +138,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         if (b->fem().canFracture()) faces += b->fem().surface().size();
       bf::reserveWritten(faces_, 4 * faces);
       bf::reserveWritten(faceProbes_, 10 * faces);
-      bf::reserveWritten(probeAllowance_, 10 * faces);
+      if (!implicitMode()) bf::reserveWritten(probeAllowance_, 10 * faces);
     }
   }
   const double margin = def_.contact.margin;
@@ -383,8 +384,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           localHi = localHi.cwiseMax(local);
           spinMax = std::max(spinMax, probeSpin_[pr]);
         }
-        for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
-          const std::int32_t f = scratchFaces_[i];
+        // Every face in the swept bounds shares the rigid mass, reachable or not, as before
+        // the probe culling below, which only drops tests that cannot succeed.
+        proxies_[static_cast<std::size_t>(pi)].share += static_cast<int>(scratchFaces_.size());
+        const auto keepFace = [&](std::int32_t f, int probeBegin, int probeEnd, double allowance) {
           FaceCandidate fc;
           fc.body = static_cast<int>(bi);
           fc.nodes = surface[static_cast<std::size_t>(f)];
@@ -393,44 +396,58 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           fc.prim = static_cast<int>(k);
           fc.mu = mu;
           fc.zeta = zeta;
-          // Every face in the swept bounds shares the rigid mass, reachable or not, as before
-          // the probe culling below, which only drops tests that cannot succeed.
-          ++proxies_[static_cast<std::size_t>(fc.proxy)].share;
-          if (np > 0) {
-            // Keep the probes that can come within the owning tet's depth of the face in this
-            // Bullet substep: a lower bound on the probe's distance to the triangle (to its
-            // plane, and to its bounding sphere) against twice the relative reach.
-            const FaceGeometry& g = faceGeometry_[static_cast<std::size_t>(f)];
-            const Vec3& midLocal = faceMidLocal_[i];
-            const double base = g.speed + qSpeed;
-            // The whole face first: no probe is nearer its centre than the probes' bounds
-            // (the margin covers rounding; the test per probe decides the rest).
-            const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
-            const double gap =
-                std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
-                         (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).norm()) -
-                g.radius;
-            if (gap > reachMax + kCullSlack) continue;
-            fc.probeBegin = static_cast<int>(faceProbes_.size());
-            for (std::size_t pr = 0; pr < np; ++pr) {
-              const Vec3& point = probeWorld_[pr];
-              const double rel = base + probeSpin_[pr];
-              const double probeReach = 2.0 * rel * dt + margin + fall + g.depthLimit;
-              const double lower = std::max(std::abs(g.n.dot(point - g.a)), (point - g.mid).norm() - g.radius);
-              if (lower > probeReach) continue;
-              faceProbes_.push_back(static_cast<std::int32_t>(pr));
-              probeAllowance_.push_back(-1.0);
-              if (!faceMemory) continue;
-              const auto m = memory_.find(faceKey(&body, fc.nodes, object, fc.prim, static_cast<int>(pr)));
-              if (m != memory_.end()) probeAllowance_.back() = m->second.allowance;
-            }
-            fc.probeEnd = static_cast<int>(faceProbes_.size());
-            if (fc.probeEnd == fc.probeBegin) continue;  // nothing can reach this face
-          } else if (faceMemory) {
-            const auto m = memory_.find(faceKey(&body, fc.nodes, object, fc.prim, -1));
-            if (m != memory_.end()) fc.allowance = m->second.allowance;
-          }
+          fc.probeBegin = probeBegin;
+          fc.probeEnd = probeEnd;
+          fc.allowance = allowance;
           faces_.push_back(fc);
+        };
+        if (np == 0) {
+          for (const std::int32_t f : scratchFaces_) {
+            double allowance = -1.0;
+            if (faceMemory) {
+              const auto m = memory_.find(faceKey(&body, surface[static_cast<std::size_t>(f)], object, static_cast<int>(k), -1));
+              if (m != memory_.end()) allowance = m->second.allowance;
+            }
+            keepFace(f, 0, 0, allowance);
+          }
+          continue;
+        }
+        for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
+          const std::int32_t f = scratchFaces_[i];
+          // Keep the probes that can come within the owning tet's depth of the face in this
+          // Bullet substep: a lower bound on the probe's distance to the triangle (to its
+          // plane, and to its bounding sphere) against twice the relative reach.
+          const FaceGeometry& g = faceGeometry_[static_cast<std::size_t>(f)];
+          const Vec3& midLocal = faceMidLocal_[i];
+          const double base = g.speed + qSpeed;
+          // The whole face first: no probe is nearer its centre than the probes' bounds
+          // (the margin covers rounding; the test per probe decides the rest).
+          const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
+          const double gap =
+              std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
+                       (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).norm()) -
+              g.radius;
+          if (gap > reachMax + kCullSlack) continue;
+          const auto begin = static_cast<int>(faceProbes_.size());
+          for (std::size_t pr = 0; pr < np; ++pr) {
+            const Vec3& point = probeWorld_[pr];
+            const double probeReach = 2.0 * (base + probeSpin_[pr]) * dt + margin + fall + g.depthLimit;
+            // The plane's distance first: it needs no square root, and drops most probes.
+            if (std::abs(g.n.dot(point - g.a)) > probeReach || (point - g.mid).norm() - g.radius > probeReach)
+              continue;
+            faceProbes_.push_back(static_cast<std::int32_t>(pr));
+          }
+          const auto end = static_cast<int>(faceProbes_.size());
+          if (end == begin) continue;  // nothing can reach this face
+          if (faceMemory) {
+            // The explicit coupling's allowances, one per kept probe (the implicit one has none).
+            const bf::Tri& nodes = surface[static_cast<std::size_t>(f)];
+            for (int a = begin; a < end; ++a) {
+              const auto m = memory_.find(faceKey(&body, nodes, object, static_cast<int>(k), faceProbes_[static_cast<std::size_t>(a)]));
+              probeAllowance_.push_back(m != memory_.end() ? m->second.allowance : -1.0);
+            }
+          }
+          keepFace(f, begin, end, -1.0);
         }
       }
     }

@@ -1,6 +1,7 @@
 #include "shape_geometry.h"
 
 #include <cmath>
+#include <cstring>
 
 #include <BulletCollision/CollisionShapes/btBoxShape.h>
 #include <BulletCollision/CollisionShapes/btCapsuleShape.h>
@@ -45,8 +46,34 @@ std::shared_ptr<const geo::ConvexPolytope> hullOf(const std::vector<bf::Vec3>& p
 
 }  // namespace
 
+static_assert(sizeof(bf::Vec3) == 3 * sizeof(double), "HullCache compares points as bytes");
+
+std::shared_ptr<const geo::ConvexPolytope> HullCache::hull(const btCollisionShape* shape,
+                                                           const std::vector<bf::Vec3>& points) {
+  Entry& e = entries_[shape];
+  e.used = true;
+  const bool same = e.hull != nullptr && e.points.size() == points.size() &&
+                    (points.empty() || std::memcmp(e.points.data(), points.data(), points.size() * sizeof(bf::Vec3)) == 0);
+  if (!same) {
+    e.points = points;
+    e.hull = hullOf(points);
+  }
+  return e.hull;
+}
+
+void HullCache::prune() {
+  for (auto it = entries_.begin(); it != entries_.end();) {
+    if (it->second.used) {
+      it->second.used = false;
+      ++it;
+    } else {
+      it = entries_.erase(it);
+    }
+  }
+}
+
 void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody,
-                  std::vector<Primitive>& out) {
+                  std::vector<Primitive>& out, HullCache* cache) {
   Primitive p;
   const btVector3 scale = shape.getLocalScaling();
   switch (shape.getShapeType()) {
@@ -93,7 +120,7 @@ void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody
     case COMPOUND_SHAPE_PROXYTYPE: {
       const auto& c = static_cast<const btCompoundShape&>(shape);
       for (int i = 0; i < c.getNumChildShapes(); ++i)
-        flattenShape(*c.getChildShape(i), toBody * toEigen(c.getChildTransform(i)), out);
+        flattenShape(*c.getChildShape(i), toBody * toEigen(c.getChildTransform(i)), out, cache);
       return;
     }
     default:
@@ -131,7 +158,7 @@ void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody
     }
   }
   p.kind = Primitive::Kind::Polytope;
-  p.polytope = hullOf(points);
+  p.polytope = cache != nullptr ? cache->hull(&shape, points) : hullOf(points);
   push(out, p, toBody);
 }
 

@@ -2,6 +2,7 @@
 // Bullet collision shapes as exact primitives for the node-versus-rigid contact: every shape
 // of a (possibly compound) btCollisionShape becomes one Primitive in the rigid body's frame.
 
+#include <map>
 #include <memory>
 #include <vector>
 
@@ -31,10 +32,34 @@ struct Primitive {
   std::vector<bf::Vec3> probes;  // cornerProbes(), filled by flattenShape()
 };
 
+// The hulls flattenShape has built, kept from one Bullet substep to the next: a shard's
+// btConvexHullShape is flattened every substep it touches a fracture body, and its hull is
+// the same as long as its points are. Each entry holds the points it was built from and is
+// reused only for the same points bit for bit, so a changed shape (or a new shape at a freed
+// address) gets its own hull: what flattenShape returns does not depend on the cache.
+class HullCache {
+ public:
+  // The hull of `points` (the convex shape `shape`'s, its frame).
+  std::shared_ptr<const bf::geometry::ConvexPolytope> hull(const btCollisionShape* shape,
+                                                           const std::vector<bf::Vec3>& points);
+  // Forgets the entries not used since the last call (shapes gone or out of reach).
+  void prune();
+  std::size_t size() const { return entries_.size(); }
+
+ private:
+  struct Entry {
+    std::vector<bf::Vec3> points;
+    std::shared_ptr<const bf::geometry::ConvexPolytope> hull;
+    bool used = false;
+  };
+  std::map<const btCollisionShape*, Entry> entries_;  // lookup only, never iterated for arithmetic
+};
+
 // Appends the primitives of `shape` placed by `toBody`. Convex shapes without an exact form
 // (multi-sphere, user convex shapes) become the hull of their support points in 62 directions.
+// Hulls come from `cache` when given (the same result, built once per shape).
 void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody,
-                  std::vector<Primitive>& out);
+                  std::vector<Primitive>& out, HullCache* cache = nullptr);
 
 // Whether support() is defined (bounded convex primitives: not planes or meshes).
 inline bool hasSupport(const Primitive& prim) {

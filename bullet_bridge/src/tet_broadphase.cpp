@@ -99,7 +99,12 @@ struct TetBroadphase::Impl {
   }
 };
 
-TetBroadphase::TetBroadphase() : impl_(std::make_unique<Impl>()) {}
+TetBroadphase::TetBroadphase() : impl_(std::make_unique<Impl>()) {
+  // Built from the leaves' Morton order (FCL's init level 2) instead of top-down splits: every
+  // fracture pass rebuilds the tree, and this build took about half as long in the shatter
+  // benchmark, with queries as fast. A query's result does not depend on the tree's shape.
+  impl_->manager.tree_init_level = 2;
+}
 TetBroadphase::~TetBroadphase() = default;
 
 int TetBroadphase::leafCount() const { return static_cast<int>(impl_->element.size()); }
