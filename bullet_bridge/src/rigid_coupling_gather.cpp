@@ -430,6 +430,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           if (gap > reachMax + kCullSlack) continue;
           const auto begin = static_cast<int>(faceProbes_.size());
           for (std::size_t pr = 0; pr < np; ++pr) {
+            if (!prim.probeRepeats.empty() && prim.probeRepeats[pr]) continue;  // an earlier part's corner
             const Vec3& point = probeWorld_[pr];
             const double probeReach = 2.0 * (base + probeSpin_[pr]) * dt + margin + fall + g.depthLimit;
             // The plane's distance first: it needs no square root, and drops most probes.

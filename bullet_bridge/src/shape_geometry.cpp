@@ -1,5 +1,7 @@
 #include "shape_geometry.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstring>
 
@@ -72,8 +74,10 @@ void HullCache::prune() {
   }
 }
 
-void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody,
-                  std::vector<Primitive>& out, HullCache* cache) {
+namespace {
+
+void flattenInto(const btCollisionShape& shape, const Eigen::Isometry3d& toBody,
+                 std::vector<Primitive>& out, HullCache* cache) {
   Primitive p;
   const btVector3 scale = shape.getLocalScaling();
   switch (shape.getShapeType()) {
@@ -120,7 +124,7 @@ void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody
     case COMPOUND_SHAPE_PROXYTYPE: {
       const auto& c = static_cast<const btCompoundShape&>(shape);
       for (int i = 0; i < c.getNumChildShapes(); ++i)
-        flattenShape(*c.getChildShape(i), toBody * toEigen(c.getChildTransform(i)), out, cache);
+        flattenInto(*c.getChildShape(i), toBody * toEigen(c.getChildTransform(i)), out, cache);
       return;
     }
     default:
@@ -160,6 +164,37 @@ void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody
   p.kind = Primitive::Kind::Polytope;
   p.polytope = cache != nullptr ? cache->hull(&shape, points) : hullOf(points);
   push(out, p, toBody);
+}
+
+}  // namespace
+
+void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody,
+                  std::vector<Primitive>& out, HullCache* cache) {
+  const std::size_t first = out.size();
+  flattenInto(shape, toBody, out, cache);
+  // The parts of a compound share corners (a shard's tetrahedra, one hull each, meet at their
+  // nodes): each corner is one probe, on the first part that has it, not one per part.
+  std::vector<std::pair<std::array<double, 3>, std::size_t>> seen;  // body-frame corner, order
+  std::size_t count = 0;
+  for (std::size_t k = first; k < out.size(); ++k) count += out[k].probes.size();
+  if (out.size() - first < 2 || count == 0) return;
+  seen.reserve(count);
+  for (std::size_t k = first; k < out.size(); ++k) {
+    Primitive& prim = out[k];
+    prim.probeRepeats.assign(prim.probes.size(), 0);
+    for (std::size_t i = 0; i < prim.probes.size(); ++i) {
+      const bf::Vec3 b = prim.toBody * prim.probes[i];
+      seen.push_back({{b.x(), b.y(), b.z()}, seen.size()});
+    }
+  }
+  // Sorted by position, then by order: the first of equal corners is the one kept.
+  std::sort(seen.begin(), seen.end());
+  std::vector<std::uint8_t> repeat(seen.size(), 0);
+  for (std::size_t i = 1; i < seen.size(); ++i)
+    if (seen[i].first == seen[i - 1].first) repeat[seen[i].second] = 1;
+  std::size_t at = 0;
+  for (std::size_t k = first; k < out.size(); ++k)
+    for (std::size_t i = 0; i < out[k].probes.size(); ++i) out[k].probeRepeats[i] = repeat[at++];
 }
 
 std::vector<bf::Vec3> cornerProbes(const Primitive& prim) {

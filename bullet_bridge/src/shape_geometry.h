@@ -2,6 +2,7 @@
 // Bullet collision shapes as exact primitives for the node-versus-rigid contact: every shape
 // of a (possibly compound) btCollisionShape becomes one Primitive in the rigid body's frame.
 
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <vector>
@@ -30,6 +31,9 @@ struct Primitive {
   const btConcaveShape* mesh = nullptr;                          // TriangleMesh
   bf::Vec3 meshScale{1, 1, 1};
   std::vector<bf::Vec3> probes;  // cornerProbes(), filled by flattenShape()
+  // Per probe, 1 where an earlier primitive of the same shape has the same corner (the parts
+  // of a compound sharing a vertex): that corner is tested once, on the first. Empty: none.
+  std::vector<std::uint8_t> probeRepeats;
 };
 
 // The hulls flattenShape has built, kept from one Bullet substep to the next: a shard's
@@ -57,6 +61,8 @@ class HullCache {
 
 // Appends the primitives of `shape` placed by `toBody`. Convex shapes without an exact form
 // (multi-sphere, user convex shapes) become the hull of their support points in 62 directions.
+// A corner shared by several of the shape's primitives is marked as a repeat on all but the
+// first (Primitive::probeRepeats).
 // Hulls come from `cache` when given (the same result, built once per shape).
 void flattenShape(const btCollisionShape& shape, const Eigen::Isometry3d& toBody,
                   std::vector<Primitive>& out, HullCache* cache = nullptr);

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <BulletCollision/CollisionShapes/btCompoundShape.h>
 #include <BulletCollision/CollisionShapes/btStaticPlaneShape.h>
 
 #include "bullet_fracture/element_kernels.h"
@@ -151,6 +152,35 @@ TEST(RigidCoupling, TiltedPlaneQueriesOnlyTheNodesWithinReach) {
   coupling.gather(system.bodies(), dt, Vec3(0, -g, 0));
   EXPECT_EQ(coupling.proxyCount(), 0);
   EXPECT_EQ(coupling.candidateCount(), 0);
+}
+
+// A compound's parts meeting at a corner (a shard's tetrahedra, one hull each) touch a face
+// there once, not once per part: a compound of the same box twice has the face contacts of
+// one box.
+TEST(RigidCoupling, ACornerSharedByThePartsOfACompoundTouchesAFaceOnce) {
+  const double half = 0.02;
+  // The part outlives the scene's compound that refers to it.
+  auto child = std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half)));
+  test::BulletScene s(btVector3(0, 0, 0));
+  FractureSystemDef sd = systemDef(true);
+  FractureSystem system(s.world, sd);
+  system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));
+  const btVector3 at(btScalar(0.011), btScalar(0.05 + half - 1e-3), btScalar(0.013));  // 1 mm into the top
+  const auto faceCandidates = [&](std::unique_ptr<btCollisionShape> shape) {
+    btRigidBody* body = s.add(std::move(shape), 0.1, at);
+    RigidCoupling coupling(s.world, sd);
+    coupling.gather(system.bodies(), kFrame, Vec3(0, 0, 0));
+    const int n = coupling.faceCandidateCount();
+    s.world.removeRigidBody(body);
+    return n;
+  };
+  const int single = faceCandidates(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))));
+  auto twice = std::make_unique<btCompoundShape>();
+  twice->addChildShape(btTransform::getIdentity(), child.get());
+  twice->addChildShape(btTransform::getIdentity(), child.get());
+  const int doubled = faceCandidates(std::move(twice));
+  ASSERT_GT(single, 0);
+  EXPECT_EQ(doubled, single);
 }
 
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {

@@ -7,6 +7,7 @@
 #include <memory>
 #include <vector>
 
+#include <BulletCollision/CollisionShapes/btCompoundShape.h>
 #include <BulletCollision/CollisionShapes/btConvexHullShape.h>
 #include <gtest/gtest.h>
 
@@ -88,6 +89,38 @@ TEST(HullCache, PruneForgetsShapesNotUsedSinceTheLastPrune) {
   EXPECT_EQ(cache.size(), 1u);
   cache.prune();
   EXPECT_EQ(cache.size(), 0u);
+}
+
+// Two tetrahedra sharing a face, as a shard's compound of one hull per tet: five corners, so
+// five probes, the three shared ones on the first part only.
+TEST(FlattenShape, ACornerSharedByTwoPartsOfACompoundIsOneProbe) {
+  auto first = tetShape(0.01);
+  auto second = std::make_unique<btConvexHullShape>();
+  for (const auto& q : {btVector3(0, 0, 0), btVector3(btScalar(0.01), 0, 0), btVector3(0, btScalar(0.01), 0),
+                        btVector3(0, 0, btScalar(-0.01))})
+    second->addPoint(q);
+  btCompoundShape compound;
+  compound.addChildShape(btTransform::getIdentity(), first.get());
+  compound.addChildShape(btTransform::getIdentity(), second.get());
+  std::vector<Primitive> prims;
+  flattenShape(compound, Eigen::Isometry3d::Identity(), prims);
+  ASSERT_EQ(prims.size(), 2u);
+  ASSERT_EQ(prims[0].probes.size(), 4u);
+  ASSERT_EQ(prims[1].probes.size(), 4u);
+  int repeats0 = 0, repeats1 = 0;
+  for (std::uint8_t r : prims[0].probeRepeats) repeats0 += r;
+  for (std::size_t i = 0; i < prims[1].probes.size(); ++i) {
+    repeats1 += prims[1].probeRepeats[i];
+    // A repeat is exactly a corner of the first part.
+    const bool shared = std::find(prims[0].probes.begin(), prims[0].probes.end(), prims[1].probes[i]) != prims[0].probes.end();
+    EXPECT_EQ(prims[1].probeRepeats[i] != 0, shared) << i;
+  }
+  EXPECT_EQ(repeats0, 0);
+  EXPECT_EQ(repeats1, 3);
+  // A single shape has no repeats to mark.
+  std::vector<Primitive> one;
+  flattenShape(*first, Eigen::Isometry3d::Identity(), one);
+  EXPECT_TRUE(one[0].probeRepeats.empty());
 }
 
 }  // namespace
