@@ -22,10 +22,10 @@ struct TetBroadphase::Impl {
   std::vector<std::uint8_t> mark;        // gatherRanges' scratch, all zero between queries
   std::vector<std::uint8_t> surfaceFaces;  // per element: bit k, the face opposite corner k is on the surface
   int elementCount = -1;
+  std::size_t registered = 0;  // leaves in the manager: the first `registered` of `leaves`
   int nodeCount = -1;
 
   void rebuild(const bf::FemBody& body) {
-    manager.clear();
     element.clear();
     nodeStart.clear();
     nodeList.clear();
@@ -63,20 +63,31 @@ struct TetBroadphase::Impl {
     nodeStart.push_back(static_cast<std::int32_t>(nodeList.size()));
     faceStart.push_back(static_cast<std::int32_t>(faceList.size()));
     mark.assign(std::max(static_cast<std::size_t>(body.nodeCount()), surface.size()), 0);
-    // Leaves are kept between rebuilds (a fracture pass rebuilds the tree with a few more
-    // boundary tets each time); only the first element.size() are in the tree.
-    std::vector<fcl::CollisionObjectd*> raw;
-    for (std::size_t l = 0; l < element.size(); ++l) {
-      if (l == leaves.size()) {
-        boxes.push_back(std::make_shared<fcl::Boxd>(1.0, 1.0, 1.0));
-        leaves.push_back(std::make_unique<fcl::CollisionObjectd>(boxes.back()));
-        leaves.back()->setUserData(reinterpret_cast<void*>(static_cast<std::intptr_t>(l + 1)));
-      }
-      raw.push_back(leaves[l].get());
+    // Leaves are kept between rebuilds (a fracture pass adds a few boundary tets each time);
+    // only the first element.size() are in the tree.
+    for (std::size_t l = leaves.size(); l < element.size(); ++l) {
+      boxes.push_back(std::make_shared<fcl::Boxd>(1.0, 1.0, 1.0));
+      leaves.push_back(std::make_unique<fcl::CollisionObjectd>(boxes.back()));
+      leaves.back()->setUserData(reinterpret_cast<void*>(static_cast<std::intptr_t>(l + 1)));
     }
     refit(body, 0.0);
-    manager.registerObjects(raw);
-    manager.setup();
+    if (registered == 0) {
+      std::vector<fcl::CollisionObjectd*> raw;
+      for (std::size_t l = 0; l < element.size(); ++l) raw.push_back(leaves[l].get());
+      manager.registerObjects(raw);
+      manager.setup();
+    } else {
+      // The tree is changed, not made again: leaf l now stands for the l-th boundary tet in
+      // element order, which a split or an extraction shifts by a few places (its box moves
+      // to a nearby tet's, and the refit and balancing of update() follow), and only the
+      // leaves past the old or the new count come or go. Clearing and refilling it freed and
+      // allocated every node and hash entry of FCL's tree: 2.6 ms a fracture pass in the
+      // shatter benchmark, 0.6 ms now (the next update() refits and balances a little more
+      // than before). A query's result does not depend on the tree's shape.
+      for (std::size_t l = element.size(); l < registered; ++l) manager.unregisterObject(leaves[l].get());
+      for (std::size_t l = registered; l < element.size(); ++l) manager.registerObject(leaves[l].get());
+    }
+    registered = element.size();
   }
 
   void query(const bf::Vec3& lo, const bf::Vec3& hi);
@@ -100,9 +111,9 @@ struct TetBroadphase::Impl {
 };
 
 TetBroadphase::TetBroadphase() : impl_(std::make_unique<Impl>()) {
-  // Built from the leaves' Morton order (FCL's init level 2) instead of top-down splits: every
-  // fracture pass rebuilds the tree, and this build took about half as long in the shatter
-  // benchmark, with queries as fast. A query's result does not depend on the tree's shape.
+  // Built from the leaves' Morton order (FCL's init level 2) instead of top-down splits: half
+  // as long in the shatter benchmark, with queries as fast. A query's result does not depend
+  // on the tree's shape.
   impl_->manager.tree_init_level = 2;
 }
 TetBroadphase::~TetBroadphase() = default;

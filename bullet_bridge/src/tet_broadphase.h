@@ -19,8 +19,9 @@ class TetBroadphase {
   TetBroadphase(const TetBroadphase&) = delete;
   TetBroadphase& operator=(const TetBroadphase&) = delete;
 
-  // Brings the tree up to date with `body`: rebuilt when its surface changed, otherwise every
-  // leaf box refitted to its tet's nodes, grown by `inflate` metres.
+  // Brings the tree up to date with `body`: its boundary tets listed again when its surface
+  // changed (the tree's leaves added or removed at the end of the list), then every leaf box
+  // refitted to its tet's nodes, grown by `inflate` metres.
   void update(const bf::FemBody& body, double inflate);
   // Appends to `faces` the surface triangles (indices into body.surface()) of every boundary
   // tet whose box meets [lo, hi], and to `nodes` their corners; each sorted, unique.

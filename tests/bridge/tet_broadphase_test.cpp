@@ -1,6 +1,6 @@
 // The coupling's broad phase over a body's boundary tets (FCL's dynamic AABB tree): every query
-// against brute force over the surface, before and after a refit, and after a rebuild when the
-// body loses a piece.
+// against brute force over the surface, before and after a refit, and after rebuilds when the
+// body loses a piece and gains boundary tets.
 #include "tet_broadphase.h"
 
 #include <algorithm>
@@ -104,6 +104,13 @@ TEST(TetBroadphase, QueriesAreTheBoundaryTetsWhoseBoxesMeetTheQueryAfterRefitAnd
   tree.update(body, 0.002);
   EXPECT_LT(tree.leafCount(), leaves);
   expectQueriesMatchBruteForce(tree, body, 0.002, 13);
+
+  // And a rebuild with more leaves than the tree holds (a fracture pass adds boundary tets): the
+  // same tree brought up to a body of both boxes again.
+  FemBody both(m, defaultBodyDef());
+  tree.update(both, 0.003);
+  EXPECT_EQ(tree.leafCount(), leaves);
+  expectQueriesMatchBruteForce(tree, both, 0.003, 14);
 }
 
 }  // namespace
