@@ -20,6 +20,7 @@ struct Outcome {
   long events = 0;
   int tets = 0;
   long cg = 0;
+  long refused = 0;  // fracture splits refused (poor elements)
 };
 
 // The spinning, falling box (test::dropSpinningBox) of a damped St. Venant–Kirchhoff
@@ -73,16 +74,21 @@ Outcome pullBar(int threads, IntegratorType type) {
   FemBody& b = world.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.05), {32, 4, 2}), def);
   for (int i = 0; i < 25; ++i) world.step(1e-3);
   return {test::nodeStateHash(b.nodes().positions, b.nodes().velocities),
-          b.fractureStats().events, b.elementCount(), 0};
+          b.fractureStats().events, b.elementCount(), 0, b.fractureStats().rejected};
 }
 
-TEST(Threads, FractureIsBitIdenticalOnTwoThreads) {
+// The explicit loop's threads also filter the fracture pass's candidates, each over its share
+// of the nodes: the same splits on every thread count.
+TEST(Threads, FractureIsBitIdenticalOnTwoAndThreeThreads) {
   const Outcome one = pullBar(1, IntegratorType::Explicit);
   ASSERT_GT(one.events, 0) << "the bar must crack for this test to mean anything";
-  const Outcome two = pullBar(2, IntegratorType::Explicit);
-  EXPECT_EQ(two.events, one.events);
-  EXPECT_EQ(two.tets, one.tets);
-  EXPECT_EQ(two.hash, one.hash);
+  for (int threads : {2, 3}) {
+    const Outcome many = pullBar(threads, IntegratorType::Explicit);
+    EXPECT_EQ(many.events, one.events) << threads;
+    EXPECT_EQ(many.tets, one.tets) << threads;
+    EXPECT_EQ(many.refused, one.refused) << threads;
+    EXPECT_EQ(many.hash, one.hash) << threads;
+  }
 }
 
 TEST(Threads, ImplicitFractureIsBitIdenticalOnTwoThreads) {

@@ -174,6 +174,7 @@ FemBody::~FemBody() = default;
 bool FemBody::implicitStep(double t, double h, const IntegratorDef& settings, const ForceContext& ctx) {
   if (!implicit_) implicit_ = std::make_unique<detail::ImplicitSolver>();
   nodeBoundFresh_ = false;  // the solver's last force loop sums the node filter (or not)
+  candidatesFresh_ = false;
   implicit_->step(*this, t, h, settings, ctx);
   forcesValid_ = false;
   return fractureActive_ && fracturePass() > 0;
@@ -290,6 +291,7 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   }
   ++forceEvaluations_;
   nodeBoundFresh_ = fractureActive_;
+  candidatesFresh_ = false;  // set again below where the threads filter them
   // Everything per node after the element sum, on the nodes [b, e): gravity, ground, the
   // adapter's external and contact forces, then the kick and drift. In passes over the range
   // so the plain ones vectorise; each node gets the same operations in the same order whoever
@@ -343,11 +345,31 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   }
   // Threads: the owner split (parallel.h), the node tail on contiguous shares of the nodes in
   // the same region.
-  ownerPlanFor(ctx.threads);
+  const detail::OwnerPlan& plan = ownerPlanFor(ctx.threads);
   detail::reserveScratch(deferredScratch_, 16 * in.count);
   in.deferMask = ownerPlan_->deferMask.data();
   in.deferred = deferredScratch_.data();
-  guarded_ = plastic_ ? accumulateOwned<true>(in, fData, nodeTail) : accumulateOwned<false>(in, fData, nodeTail);
+  if (!fractureActive_) {
+    guarded_ = plastic_ ? accumulateOwned<true>(in, fData, nodeTail) : accumulateOwned<false>(in, fData, nodeTail);
+    return;
+  }
+  // The fracture pass's candidate filter (fracturePass), on each share of the nodes right
+  // after its bounds are summed: read on the main thread, the other thread's part of nodeBound_
+  // moved to its core every substep and back at the next scatter. The pass that follows is
+  // the next one (stats_.passes + 1), as the filter there would see it.
+  const double threshold = fractureDef_.candidateMargin * minToughness_;
+  const long pass = stats_.passes + 1;
+  candidateShares_.resize(static_cast<std::size_t>(plan.threads));
+  auto tailAndFilter = [&](std::size_t b, std::size_t e) {
+    nodeTail(b, e);
+    const auto k = static_cast<std::size_t>(std::lower_bound(plan.ownedBegin.begin(), plan.ownedBegin.end(), b) -
+                                            plan.ownedBegin.begin());
+    std::vector<std::int32_t>& out = candidateShares_[k];
+    out.clear();
+    filterCandidates(b, e, threshold, pass, out);
+  };
+  guarded_ = plastic_ ? accumulateOwned<true>(in, fData, tailAndFilter) : accumulateOwned<false>(in, fData, tailAndFilter);
+  candidatesFresh_ = true;
 }
 
 const detail::OwnerPlan& FemBody::ownerPlanFor(int threads) {

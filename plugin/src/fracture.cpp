@@ -199,6 +199,13 @@ bool FemBody::splitResolvingPinches(detail::Remesher& remesher, std::int32_t nod
   return true;
 }
 
+void FemBody::filterCandidates(std::size_t begin, std::size_t end, double threshold, long pass,
+                               std::vector<std::int32_t>& out) const {
+  for (std::size_t i = begin; i < end; ++i)
+    if (nodeBound_[i] >= threshold && !(i < refusedUntil_.size() && refusedUntil_[i] > pass))
+      out.push_back(static_cast<std::int32_t>(i));
+}
+
 int FemBody::fracturePass() {
   change_ = MeshChange{};
   if (!fractureActive_) return 0;
@@ -210,18 +217,24 @@ int FemBody::fracturePass() {
   const Eigen::Index n = nodes_.positions.cols();
   // Cheap filter: a node's separation eigenvalue is at most the sum of its elements' bounds.
   // The force loop that wrote elementBound_ usually summed it already, in this same order.
+  const bool prefiltered = nodeBoundFresh_ && candidatesFresh_ && nodeBound_.size() == static_cast<std::size_t>(n);
   if (!nodeBoundFresh_ || nodeBound_.size() != static_cast<std::size_t>(n)) {
     nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
     for (std::size_t e = 0; e < rest_.tets.size(); ++e)
       for (int k = 0; k < 4; ++k) nodeBound_[rest_.tets[e][k]] += elementBound_[e] * rest_.gradNorm[e][k];
   }
-  nodeBoundFresh_ = false;
   const double threshold = fractureDef_.candidateMargin * minToughness_;
   candidates_.clear();
-  for (Eigen::Index i = 0; i < n; ++i)
-    if (nodeBound_[i] >= threshold && !(static_cast<std::size_t>(i) < refusedUntil_.size() &&
-                                         refusedUntil_[static_cast<std::size_t>(i)] > stats_.passes))
-      candidates_.push_back(static_cast<std::int32_t>(i));
+  if (prefiltered) {
+    // The threaded force loop filtered its shares already (forcesAndUpdate): in share order,
+    // the same ascending list.
+    for (const std::vector<std::int32_t>& share : candidateShares_)
+      candidates_.insert(candidates_.end(), share.begin(), share.end());
+  } else {
+    filterCandidates(0, static_cast<std::size_t>(n), threshold, stats_.passes, candidates_);
+  }
+  nodeBoundFresh_ = false;
+  candidatesFresh_ = false;
   stats_.candidates += static_cast<long>(candidates_.size());
   if (candidates_.empty()) return 0;
 
