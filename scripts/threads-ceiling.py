@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The two-thread speed-up at 24k tets against what this machine's cores allow.
 
-    scripts/threads-ceiling.py [--rounds N] [--integrator explicit|implicit|both] BUILD_DIR
+    scripts/threads-ceiling.py [--rounds N] [--integrator explicit|implicit|both] [--tets 24000|100000] BUILD_DIR
 
 The two virtual CPUs of a cloud machine are not two steady, equal cores. On the machine this
 project is measured on they have been, within one hour, two cores on different dies (a cache
@@ -11,7 +11,8 @@ copies of the one-thread step each 1.7 times slower); and one core has run the s
 5-40 % slower than the other, in spells. A speed-up "against one thread" then depends on what
 the two threads had, and no split of the work can beat what two independent processes get.
 
-Each round runs BUILD_DIR/tests/bf_bench's Threads<Integrator>Step at 24,576 tets, each run
+Each round runs BUILD_DIR/tests/bf_bench's Threads<Integrator>Step at 24,576 tets (--tets 100000:
+the explicit step's 105,456-tet box), each run
 in its own process (so that no spinning OpenMP worker shares a core with a one-thread run):
 one thread pinned to core A (taskset), one thread pinned to core B, one thread on A and one on
 B at the same time (two processes), and two threads unpinned, as a user runs them. Per round:
@@ -36,12 +37,12 @@ import statistics
 import subprocess
 import sys
 
-LINE = re.compile(r"^BM_Threads\w+Step/tets:24000/threads:(\d)/\S+\s+([0-9.]+) (us|ms)")
+LINE = re.compile(r"^BM_Threads\w+Step/tets:\d+/threads:(\d)/\S+\s+([0-9.]+) (us|ms)")
 
 
-def command(exe, integrator, threads, cpu):
+def command(exe, integrator, threads, cpu, tets=24000):
     name = integrator.capitalize()
-    cmd = [exe, f"--benchmark_filter=Threads{name}Step/tets:24000/threads:{threads}/"]
+    cmd = [exe, f"--benchmark_filter=Threads{name}Step/tets:{tets}/threads:{threads}/"]
     return cmd if cpu is None else ["taskset", "-c", str(cpu)] + cmd
 
 
@@ -69,6 +70,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--integrator", choices=["explicit", "implicit", "both"], default="both")
+    ap.add_argument("--tets", type=int, choices=[24000, 100000], default=24000,
+                    help="box size (100000: explicit only, the benchmark has no such implicit case)")
     ap.add_argument("build")
     args = ap.parse_args()
     exe = os.path.join(args.build, "tests", "bf_bench")
@@ -77,15 +80,20 @@ def main():
         sys.exit("threads-ceiling.py: needs two cores to run on")
     a, b = cpus[0], cpus[1]
     kinds = ["explicit", "implicit"] if args.integrator == "both" else [args.integrator]
+    if args.tets != 24000:
+        if args.integrator == "implicit":
+            sys.exit("threads-ceiling.py: the implicit step is benchmarked at 24,000 tets only")
+        kinds = ["explicit"]
+    size = {24000: "24,576", 100000: "105,456"}[args.tets]
     for kind in kinds:
         speedups, ceilings, effs = [], [], []
-        print(f"{kind} step, 24,576 tets (ms): a = core {a} alone, b = core {b} alone, "
+        print(f"{kind} step, {size} tets (ms): a = core {a} alone, b = core {b} alone, "
               "a2, b2 side by side, t2 two threads")
         for r in range(args.rounds):
-            ta, = run(command(exe, kind, 1, a))
-            tb, = run(command(exe, kind, 1, b))
-            ta2, tb2 = run(command(exe, kind, 1, a), command(exe, kind, 1, b))
-            t2, = run(command(exe, kind, 2, None))
+            ta, = run(command(exe, kind, 1, a, args.tets))
+            tb, = run(command(exe, kind, 1, b, args.tets))
+            ta2, tb2 = run(command(exe, kind, 1, a, args.tets), command(exe, kind, 1, b, args.tets))
+            t2, = run(command(exe, kind, 2, None, args.tets))
             fast = min(ta, tb)
             ideal = 1.0 / (1.0 / ta2 + 1.0 / tb2)
             speedups.append(fast / t2)
