@@ -401,15 +401,13 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           fc.allowance = allowance;
           faces_.push_back(fc);
         };
+        // The explicit allowance a face contact carried from the last tick (-1: none).
+        const auto remembered = [&](std::int32_t f, int probe) {
+          const auto m = memory_.find(faceKey(&body, surface[static_cast<std::size_t>(f)], object, static_cast<int>(k), probe));
+          return m != memory_.end() ? m->second.allowance : -1.0;
+        };
         if (np == 0) {
-          for (const std::int32_t f : scratchFaces_) {
-            double allowance = -1.0;
-            if (faceMemory) {
-              const auto m = memory_.find(faceKey(&body, surface[static_cast<std::size_t>(f)], object, static_cast<int>(k), -1));
-              if (m != memory_.end()) allowance = m->second.allowance;
-            }
-            keepFace(f, 0, 0, allowance);
-          }
+          for (const std::int32_t f : scratchFaces_) keepFace(f, 0, 0, faceMemory ? remembered(f, -1) : -1.0);
           continue;
         }
         for (std::size_t i = 0; i < scratchFaces_.size(); ++i) {
@@ -440,14 +438,9 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           }
           const auto end = static_cast<int>(faceProbes_.size());
           if (end == begin) continue;  // nothing can reach this face
-          if (faceMemory) {
-            // The explicit coupling's allowances, one per kept probe (the implicit one has none).
-            const bf::Tri& nodes = surface[static_cast<std::size_t>(f)];
-            for (int a = begin; a < end; ++a) {
-              const auto m = memory_.find(faceKey(&body, nodes, object, static_cast<int>(k), faceProbes_[static_cast<std::size_t>(a)]));
-              probeAllowance_.push_back(m != memory_.end() ? m->second.allowance : -1.0);
-            }
-          }
+          // The explicit coupling's allowances, one per kept probe (the implicit one has none).
+          if (faceMemory)
+            for (int a = begin; a < end; ++a) probeAllowance_.push_back(remembered(f, faceProbes_[static_cast<std::size_t>(a)]));
           keepFace(f, begin, end, -1.0);
         }
       }

@@ -357,7 +357,6 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   // after its bounds are summed: read on the main thread, the other thread's part of nodeBound_
   // moved to its core every substep and back at the next scatter. The pass that follows is
   // the next one (stats_.passes + 1), as the filter there would see it.
-  const double threshold = fractureDef_.candidateMargin * minToughness_;
   const long pass = stats_.passes + 1;
   candidateShares_.resize(static_cast<std::size_t>(plan.threads));
   auto tailAndFilter = [&](std::size_t b, std::size_t e) {
@@ -366,7 +365,7 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
                                             plan.ownedBegin.begin());
     std::vector<std::int32_t>& out = candidateShares_[k];
     out.clear();
-    filterCandidates(b, e, threshold, pass, out);
+    filterCandidates(b, e, pass, out);
   };
   guarded_ = plastic_ ? accumulateOwned<true>(in, fData, tailAndFilter) : accumulateOwned<false>(in, fData, tailAndFilter);
   candidatesFresh_ = true;

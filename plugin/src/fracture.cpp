@@ -199,8 +199,8 @@ bool FemBody::splitResolvingPinches(detail::Remesher& remesher, std::int32_t nod
   return true;
 }
 
-void FemBody::filterCandidates(std::size_t begin, std::size_t end, double threshold, long pass,
-                               std::vector<std::int32_t>& out) const {
+void FemBody::filterCandidates(std::size_t begin, std::size_t end, long pass, std::vector<std::int32_t>& out) const {
+  const double threshold = fractureDef_.candidateMargin * minToughness_;
   for (std::size_t i = begin; i < end; ++i)
     if (nodeBound_[i] >= threshold && !(i < refusedUntil_.size() && refusedUntil_[i] > pass))
       out.push_back(static_cast<std::int32_t>(i));
@@ -217,13 +217,13 @@ int FemBody::fracturePass() {
   const Eigen::Index n = nodes_.positions.cols();
   // Cheap filter: a node's separation eigenvalue is at most the sum of its elements' bounds.
   // The force loop that wrote elementBound_ usually summed it already, in this same order.
-  const bool prefiltered = nodeBoundFresh_ && candidatesFresh_ && nodeBound_.size() == static_cast<std::size_t>(n);
+  // (Fresh candidates come from the force loop that just summed and sized nodeBound_.)
+  const bool prefiltered = candidatesFresh_;
   if (!nodeBoundFresh_ || nodeBound_.size() != static_cast<std::size_t>(n)) {
     nodeBound_.assign(static_cast<std::size_t>(n), 0.0);
     for (std::size_t e = 0; e < rest_.tets.size(); ++e)
       for (int k = 0; k < 4; ++k) nodeBound_[rest_.tets[e][k]] += elementBound_[e] * rest_.gradNorm[e][k];
   }
-  const double threshold = fractureDef_.candidateMargin * minToughness_;
   candidates_.clear();
   if (prefiltered) {
     // The threaded force loop filtered its shares already (forcesAndUpdate): in share order,
@@ -231,7 +231,7 @@ int FemBody::fracturePass() {
     for (const std::vector<std::int32_t>& share : candidateShares_)
       candidates_.insert(candidates_.end(), share.begin(), share.end());
   } else {
-    filterCandidates(0, static_cast<std::size_t>(n), threshold, stats_.passes, candidates_);
+    filterCandidates(0, static_cast<std::size_t>(n), stats_.passes, candidates_);
   }
   nodeBoundFresh_ = false;
   candidatesFresh_ = false;

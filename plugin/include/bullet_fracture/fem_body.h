@@ -529,10 +529,10 @@ class FemBody {
   // threads' bounds; fresh when that loop filled them for this pass.
   std::vector<std::vector<std::int32_t>> candidateShares_;
   bool candidatesFresh_ = false;
-  // Appends to `out` the nodes of [begin, end) whose bound reaches `threshold` and that are not
-  // resting after a refused split at pass `pass`.
-  void filterCandidates(std::size_t begin, std::size_t end, double threshold, long pass,
-                        std::vector<std::int32_t>& out) const;
+  // Appends to `out` the nodes of [begin, end) whose bound reaches the candidate threshold
+  // (candidateMargin times the smallest toughness) and that are not resting after a refused
+  // split at pass `pass`.
+  void filterCandidates(std::size_t begin, std::size_t end, long pass, std::vector<std::int32_t>& out) const;
   // Per-element force parts of the current pass (H and H+, see forceMatrix), by stamp.
   mutable PopulatedVector<std::uint32_t> partsStamp_;
   mutable PopulatedVector<Mat3> partsTotal_, partsTensile_;
