@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <random>
 #include <utility>
 #include <vector>
@@ -532,6 +533,103 @@ TEST(Implicit, WarmStartFollowsTheNodesWhenAPieceLeavesOrACrackAddsOne) {
   EXPECT_LE(b.implicitStats().lastCgIterations, steady + 3) << "after the crack";
 }
 
+// Lagged element blocks (IntegratorDef::stiffnessReuse).
+TEST(Implicit, ElementBlocksAreReusedForABodyInTranslationAndNotForARotatingOne) {
+  // Free fall without contact translates every element: F stays the identity, so after the
+  // first Newton matrix every element puts its blocks again. Spinning at 2 rad/s, F turns by
+  // 2 h = 0.033 rad a step, far beyond 1e-4: every element is computed every step. With
+  // stiffnessReuse 0 none is ever reused.
+  constexpr int kSteps = 5;
+  for (const double spin : {0.0, 2.0}) {
+    for (const double reuse : {1e-4, 0.0}) {
+      WorldDef wd = implicitWorld(1.0 / 60.0);
+      wd.integrator.stiffnessReuse = reuse;
+      World world(wd);
+      BodyDef def = bodyWith(damped(1e6, 0.3, 0.0, 10.0));
+      def.angularVelocity = Vec3(0.0, 0.0, spin);
+      FemBody& b = world.addBody(test::irregularBox(Vec3(0.2, 0.1, 0.1), {4, 2, 2}, 0.25, 3), def);
+      for (int s = 0; s < kSteps; ++s) world.step(1.0 / 60.0);
+      const ImplicitStats& st = b.implicitStats();
+      const long ne = b.elementCount();
+      ASSERT_EQ(st.newtonIterations, kSteps);
+      EXPECT_EQ(st.elementBlocks + st.elementBlocksReused, kSteps * ne) << "spin " << spin << " reuse " << reuse;
+      const long expectedReused = reuse > 0.0 && spin == 0.0 ? (kSteps - 1) * ne : 0;
+      EXPECT_EQ(st.elementBlocksReused, expectedReused) << "spin " << spin << " reuse " << reuse;
+    }
+  }
+}
+
+TEST(Implicit, ReusedElementBlocksLeaveTheStaticDeflectionUnchanged) {
+  // A lagged Jacobian changes the Newton path, not its fixed point (the forces are exact): the
+  // settled cantilever's tip with reused blocks is the one computed afresh, to the static
+  // solve's own residual (1e-4 of the weight per node, the fine beam's tip error 1e-4
+  // relative and more), and blocks were reused on the way.
+  const Material mat = damped(1e8, 0.3, 0.0, 0.0);
+  const test::Cantilever fresh = settleCantilever(0.5, 0.05, mat, 20, 2, 0.0);
+  const test::Cantilever lagged = settleCantilever(0.5, 0.05, mat, 20, 2, 1e-4);
+  EXPECT_EQ(fresh.reused, 0);
+  EXPECT_GT(lagged.reused, 0);
+  EXPECT_LT(lagged.maxResidualOverWeight, 1e-4);
+  EXPECT_NEAR(lagged.tip, fresh.tip, 1e-3 * fresh.tip);
+}
+
+TEST(Implicit, ReusedElementBlocksFollowTheirElementsWhenAPieceLeaves) {
+  // Two irregular boxes, the small one's elements first, so that taking it out moves every
+  // element of the other to a new index. A world that reuses blocks and one that does not,
+  // stepped alike from the same bent state (CG to 1e-10, so the two differ by the lag
+  // alone): after the extraction the next step reuses every element's blocks and stays with
+  // the fresh one to twice the largest change of F allowed (about the blocks' largest relative
+  // error) times the step's velocity change. Blocks (or the F and S+ of the right-hand side's K v) left
+  // at the old indices would belong to other elements, of other shapes and strains: an error
+  // of per cents of the change at least.
+  TetMesh mesh = test::irregularBox(Vec3(0.05, 0.05, 0.05), {2, 2, 2}, 0.25, 5);
+  const TetMesh big = test::irregularBox(Vec3(0.2, 0.1, 0.1), {6, 3, 3}, 0.25, 9);
+  const auto n0 = static_cast<std::int32_t>(mesh.nodeCount());
+  mesh.nodes.conservativeResize(3, n0 + big.nodeCount());
+  for (int i = 0; i < big.nodeCount(); ++i) mesh.nodes.col(n0 + i) = big.nodes.col(i) + Vec3(0.5, 0.0, 0.0);
+  for (Tet t : big.tets) {
+    for (std::int32_t& v : t) v += n0;
+    mesh.tets.push_back(t);
+  }
+  constexpr double kReuse = 1e-4;
+  // Soft and heavily damped (relaxation time psi / E = 10 s): in a step of 1 ms F moves by
+  // about 1e-6, so every element reuses its blocks, while the damping blocks h C outweigh the
+  // mass 100 times, so that the blocks decide the step.
+  constexpr double kStep = 1e-3;
+  std::vector<std::unique_ptr<World>> worlds;
+  std::vector<FemBody*> bodies;
+  for (const double reuse : {kReuse, 0.0}) {
+    WorldDef wd = implicitWorld(kStep);
+    wd.gravity = Vec3::Zero();
+    wd.integrator.cgTolerance = 1e-10;
+    wd.integrator.stiffnessReuse = reuse;
+    worlds.push_back(std::make_unique<World>(wd));
+    FemBody& b = worlds.back()->addBody(mesh, bodyWith(damped(1e4, 0.3, 0.0, 1e5)));
+    // A bend and a shear that differ from element to element (strains of a few per cent).
+    for (int i = n0; i < b.nodeCount(); ++i) {
+      const Vec3 p = b.nodes().restPositions.col(i) - Vec3(0.5, 0.0, 0.0);
+      b.positions().col(i) += 0.2 * Vec3(p.y() * p.z(), p.x() * p.x(), p.x() * p.y());
+    }
+    bodies.push_back(&b);
+  }
+  for (std::size_t k = 0; k < 2; ++k) {
+    worlds[k]->step(kStep);
+    ASSERT_EQ(bodies[k]->pieceCount(), 2);
+    bodies[k]->extractPieces({bodies[k]->pieceOf().front()});  // the small box
+    ASSERT_EQ(bodies[k]->nodeCount(), big.nodeCount());
+  }
+  // The same state in both (the lag of the first step set aside), then one step each.
+  bodies[0]->positions() = bodies[1]->nodes().positions;
+  bodies[0]->velocities() = bodies[1]->nodes().velocities;
+  const Points v0 = bodies[1]->nodes().velocities;
+  const long reused0 = bodies[0]->implicitStats().elementBlocksReused;
+  for (std::size_t k = 0; k < 2; ++k) worlds[k]->step(kStep);
+  EXPECT_EQ(bodies[0]->implicitStats().elementBlocksReused - reused0, bodies[0]->elementCount());
+  const double change = (bodies[1]->nodes().velocities - v0).norm();
+  ASSERT_GT(change, 0.0);
+  EXPECT_LT((bodies[0]->nodes().velocities - bodies[1]->nodes().velocities).norm(), 2 * kReuse * change);
+}
+
 TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {
   // The bending modes of a clamped slender beam are the slowest of the block-Jacobi
   // preconditioned matrix (about 150 CG iterations per solve on this beam with rigid-body
@@ -905,6 +1003,11 @@ TEST(Implicit, SettingsValidationNamesTheField) {
   d = implicitWorld(1.0 / 60.0);
   d.integrator.coarseReuse = 0;
   EXPECT_EQ(errorOf(d).rfind("integrator.coarse_reuse: must be at least 1", 0), 0u) << errorOf(d);
+  for (const double bad : {-1e-4, 0.5, std::nan("")}) {
+    d = implicitWorld(1.0 / 60.0);
+    d.integrator.stiffnessReuse = bad;
+    EXPECT_EQ(errorOf(d).rfind("integrator.stiffness_reuse", 0), 0u) << errorOf(d);
+  }
 }
 
 TEST(Implicit, ExplicitRefusesAFixedStepAboveTheLimit) {

@@ -200,7 +200,8 @@ TEST(Scene, ImplicitIntegratorKeys) {
   json j = fullScene();
   j["integrator"] = {{"type", "implicit"},         {"implicit_dt", 1.0 / 30.0},
                      {"newton_iterations", 3},     {"cg_tolerance", 1e-6},
-                     {"cg_max_iterations", 200},   {"coarse_reuse", 2}};
+                     {"cg_max_iterations", 200},   {"coarse_reuse", 2},
+                     {"stiffness_reuse", 0.0}};
   const IntegratorDef in = parseScene(j.dump(), "").world.integrator;
   EXPECT_EQ(in.type, IntegratorType::Implicit);
   EXPECT_EQ(in.implicitDt, 1.0 / 30.0);
@@ -208,6 +209,7 @@ TEST(Scene, ImplicitIntegratorKeys) {
   EXPECT_EQ(in.cgTolerance, 1e-6);
   EXPECT_EQ(in.cgMaxIterations, 200);
   EXPECT_EQ(in.coarseReuse, 2);
+  EXPECT_EQ(in.stiffnessReuse, 0.0);
   // The defaults are those of IntegratorDef.
   j["integrator"] = {{"type", "implicit"}};
   const IntegratorDef d = parseScene(j.dump(), "").world.integrator;
@@ -217,6 +219,7 @@ TEST(Scene, ImplicitIntegratorKeys) {
   EXPECT_EQ(d.cgTolerance, ref.cgTolerance);
   EXPECT_EQ(d.cgMaxIterations, ref.cgMaxIterations);
   EXPECT_EQ(d.coarseReuse, ref.coarseReuse);
+  EXPECT_EQ(d.stiffnessReuse, ref.stiffnessReuse);
   EXPECT_FALSE(parseScene(fullScene().dump(), "").world.integrator.allowUnstableDt);
   j["integrator"] = {{"dt", 1e-3}, {"allow_unstable_dt", true}};
   EXPECT_TRUE(parseScene(j.dump(), "").world.integrator.allowUnstableDt);
@@ -451,6 +454,10 @@ INSTANTIATE_TEST_SUITE_P(
                      "integrator.cg_max_iterations"},
         BadValueCase{"CoarseReuseZero", [](json& j) { j["integrator"]["coarse_reuse"] = 0; },
                      "integrator.coarse_reuse"},
+        BadValueCase{"StiffnessReuseNegative", [](json& j) { j["integrator"]["stiffness_reuse"] = -1e-4; },
+                     "integrator.stiffness_reuse"},
+        BadValueCase{"StiffnessReuseText", [](json& j) { j["integrator"]["stiffness_reuse"] = "small"; },
+                     "integrator.stiffness_reuse"},
         BadValueCase{"AllowUnstableString",
                      [](json& j) { j["integrator"]["allow_unstable_dt"] = "yes"; },
                      "integrator.allow_unstable_dt"},

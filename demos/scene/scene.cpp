@@ -622,7 +622,7 @@ IntegratorDef parseIntegrator(const json& j) {
   requireObject(j, path);
   checkKeys(j, path,
             {"type", "dt", "safety", "scheme", "max_substeps", "allow_unstable_dt", "implicit_dt",
-             "newton_iterations", "cg_tolerance", "cg_max_iterations", "coarse_reuse"});
+             "newton_iterations", "cg_tolerance", "cg_max_iterations", "coarse_reuse", "stiffness_reuse"});
   IntegratorDef in;
   if (j.contains("type")) {
     const std::string t = text(j["type"], "integrator.type");
@@ -673,6 +673,11 @@ IntegratorDef parseIntegrator(const json& j) {
         integer(j["cg_max_iterations"], "integrator.cg_max_iterations", 1, 100'000'000));
   if (j.contains("coarse_reuse"))
     in.coarseReuse = static_cast<int>(integer(j["coarse_reuse"], "integrator.coarse_reuse", 1, 1'000'000));
+  if (j.contains("stiffness_reuse")) {
+    in.stiffnessReuse = number(j["stiffness_reuse"], "integrator.stiffness_reuse");
+    if (!(in.stiffnessReuse >= 0.0 && in.stiffnessReuse <= 0.1))
+      failGot("integrator.stiffness_reuse", "must lie in [0, 0.1]", j["stiffness_reuse"]);
+  }
   return in;
 }
 

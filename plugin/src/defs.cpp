@@ -76,6 +76,9 @@ void validateWorldDef(const WorldDef& def) {
   if (in.cgMaxIterations < 1)
     fail("integrator.cg_max_iterations", "must be at least 1", in.cgMaxIterations);
   if (in.coarseReuse < 1) fail("integrator.coarse_reuse", "must be at least 1", in.coarseReuse);
+  finite("integrator.stiffness_reuse", in.stiffnessReuse);
+  if (!(in.stiffnessReuse >= 0.0 && in.stiffnessReuse <= 0.1))
+    fail("integrator.stiffness_reuse", "must lie in [0, 0.1]", in.stiffnessReuse);
   finite("guard_singular_value", def.guardSingularValue);
   if (!(def.guardSingularValue > 0.0 && def.guardSingularValue < 1.0))
     fail("guard_singular_value", "must lie in (0, 1)", def.guardSingularValue);

@@ -1,6 +1,7 @@
 #include "implicit_solver.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <utility>
 
@@ -122,12 +123,48 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   // Fd = Fe the two parts share one set of outer products.
   const double h2mu = 2.0 * h2 * mat.mu, h2lambda = 2.0 * h2 * mat.lambda;
   const double hpsi = damped ? 2.0 * h * mat.psi : 0.0, hphi = damped ? 2.0 * h * mat.phi : 0.0;
+  // Reuse (IntegratorDef::stiffnessReuse): an element whose F is within `reuse` (largest
+  // entry) of the F its blocks were last computed at, with the same corners and volume and
+  // the same step and material, puts those blocks again; its fe_, fd_, sPlus_ and guarded_
+  // stay those of that F, so the right-hand side's K v0 (elasticTimes) uses the same K.
+  const double reuse = stiffnessReuse_;
+  const std::array<double, 8> lagKey{h, mat.lambda, mat.mu, damped ? mat.phi : 0.0, damped ? mat.psi : 0.0, g,
+                                     corotational ? 1.0 : 0.0, damped ? 1.0 : 0.0};
+  if (reuse > 0.0) {
+    if (lagKey != lagKey_) {
+      lagKey_ = lagKey;
+      std::fill(lagTets_.begin(), lagTets_.end(), Tet{-1, -1, -1, -1});
+    }
+    growResize(lagBlocks_, kLagBlockDoubles * ne);
+    growResize(lagF_, ne);
+    growResize(lagVolume_, ne);
+    growResize(lagTets_, ne);  // new entries {0, 0, 0, 0}: no element's corners
+  }
   // put(row corner, column corner, k, transposed, column node) takes each block: into a block
-  // array (the owner split) or straight into the matrix (one thread).
+  // array (the owner split) or straight into the matrix (one thread). Returns whether the
+  // element's blocks were reused.
   auto element = [&](std::size_t e, auto&& put) {
     const Tet& t = b.rest_.tets[e];
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
+    double* cached = reuse > 0.0 ? lagBlocks_.data() + kLagBlockDoubles * e : nullptr;
+    if (cached != nullptr && lagTets_[e] == t && lagVolume_[e] == b.rest_.volume[e] &&
+        (F - lagF_[e]).cwiseAbs().maxCoeff() <= reuse) {
+      for (int c = 0, at = 0; c < 4; ++c)
+        for (int a = c; a < 4; ++a, at += 9) {
+          double k[3][3];
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) k[r][q] = cached[at + 3 * r + q];
+          put(c, a, k, false, t[a]);
+          if (a != c) put(a, c, k, true, t[c]);
+        }
+      return true;
+    }
+    if (cached != nullptr) {
+      lagTets_[e] = t;
+      lagVolume_[e] = b.rest_.volume[e];
+      lagF_[e] = F;
+    }
     if (corotational) {
       // Stiffness R K_e R^T: the St. Venant–Kirchhoff form with Fe = R and no geometric term.
       // Undamped, the combined form reads Fd = R too.
@@ -171,8 +208,8 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       for (int r = 0; r < 3; ++r)
         for (int q = 0; q < 3; ++q) fdT[r][q] = dPsi * (fd[r] * fd[q] + fd[3 + r] * fd[3 + q] + fd[6 + r] * fd[6 + q]);
     }
-    for (int c = 0; c < 4; ++c)
-      for (int a = c; a < 4; ++a) {
+    for (int c = 0, at = 0; c < 4; ++c)
+      for (int a = c; a < 4; ++a, at += 9) {
         const double bb = bc[a][0] * bc[c][0] + bc[a][1] * bc[c][1] + bc[a][2] * bc[c][2];
         const double geo = bc[a][0] * sb[c][0] + bc[a][1] * sb[c][1] + bc[a][2] * sb[c][2];
         double k[3][3];  // k[r][q]: the block of row corner c, column corner a
@@ -183,10 +220,14 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         if (separate)
           for (int r = 0; r < 3; ++r)
             for (int q = 0; q < 3; ++q) k[r][q] += bb * fdT[r][q] + dPsi * gd[a][r] * gd[c][q] + dPhi * gd[c][r] * gd[a][q];
+        if (cached != nullptr)
+          for (int r = 0; r < 3; ++r)
+            for (int q = 0; q < 3; ++q) cached[at + 3 * r + q] = k[r][q];
         // Block (row c, column a) is k, block (a, c) its transpose; zero in a constrained column.
         put(c, a, k, false, t[a]);
         if (a != c) put(a, c, k, true, t[c]);
       }
+    return false;
   };
   double* values = blockValues_.data();
   const std::int32_t* slot = pattern_.elementSlot.data();
@@ -203,12 +244,13 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     }
   };
   const OwnerPlan* plan = ownerPlan(b, threads_);
+  long reused = 0;
   if (plan == nullptr) {
     // Each block of element e is added straight into its slot: every slot takes one addition
     // per element, in element order, as through a block array.
     std::fill(blockValues_.begin(), blockValues_.end(), 0.0);
     for (std::size_t e = 0; e < ne; ++e)
-      element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+      reused += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
         // A constrained column's block stays zero: adding 0.0 to a sum that starts at +0.0
         // changes no bit, so the block is skipped. (Tested once here, not per entry: the
         // stores through m may alias the byte array, so the compiler reloads it each time.)
@@ -228,9 +270,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
       // Each block straight into its slot where this thread owns its row, else into the
       // row's deferred copy (a zero block in a constrained column: the gather adds it).
+      long count = 0;
       for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
         const unsigned mask = plan->deferMask[e];
-        element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+        count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
           if (!(mask & (1u << row))) {
             if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
             return;
@@ -244,7 +287,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
           }
         });
       }
-      return 0;
+      return count;
     };
     auto gather = [&](std::size_t uk) {
       for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {
@@ -253,8 +296,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
       return 0;
     };
-    ownerRegion(*plan, scatter, gather);
+    reused = ownerRegion(*plan, scatter, gather);
   }
+  blocksReused_ += reused;
+  blocksComputed_ += static_cast<long>(ne) - reused;
   // The adapters' implicit springs (FemBody::externalJacobian): h^2 K + h C per block, zero
   // where a constrained node is involved. A block between nodes that share an element (every
   // block of a node or face contact) joins the assembled matrix; the others stay a list.
@@ -348,6 +393,34 @@ std::uint64_t ImplicitSolver::coarseSignature(const FemBody& b) const {
 void ImplicitSolver::renumberNodes(const std::vector<std::int32_t>& map, Eigen::Index kept) {
   // As the body's own node arrays; the nodes the guess does not cover come out zero.
   if (havePrev_) compactColumns(dvPrev_, map, kept);
+}
+
+void ImplicitSolver::renumberElements(const std::vector<std::int32_t>& elementMap, std::size_t kept,
+                                      const std::vector<std::int32_t>& nodeMap) {
+  // In place, element e to elementMap[e] <= e as the body's own arrays: each kept element
+  // keeps its reusable blocks and the F, S+ they were made with, its cached corners renumbered
+  // with the nodes (a corner that lost its node: nothing to reuse).
+  const std::size_t ne = std::min({elementMap.size(), lagTets_.size(), lagF_.size(), fe_.size()});
+  for (std::size_t e = 0; e < ne; ++e) {
+    const std::int32_t to = elementMap[e];
+    if (to < 0) continue;
+    const auto t = static_cast<std::size_t>(to);
+    Tet corners = lagTets_[e];
+    for (std::int32_t& v : corners)
+      v = v >= 0 && static_cast<std::size_t>(v) < nodeMap.size() ? nodeMap[static_cast<std::size_t>(v)] : -1;
+    if (std::find(corners.begin(), corners.end(), -1) != corners.end()) corners = Tet{-1, -1, -1, -1};
+    lagTets_[t] = corners;
+    if (t == e) continue;
+    std::copy_n(lagBlocks_.data() + kLagBlockDoubles * e, kLagBlockDoubles, lagBlocks_.data() + kLagBlockDoubles * t);
+    lagF_[t] = lagF_[e];
+    lagVolume_[t] = lagVolume_[e];
+    fe_[t] = fe_[e];
+    fd_[t] = fd_[e];
+    sPlus_[t] = sPlus_[e];
+    guarded_[t] = guarded_[e];
+  }
+  // Entries past the kept elements describe none of them (the next growth refills them).
+  for (std::size_t e = kept; e < lagTets_.size(); ++e) lagTets_[e] = Tet{-1, -1, -1, -1};
 }
 
 void ImplicitSolver::noteSolveIterations(int iterations) {
@@ -763,6 +836,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
   b.applyConstraints(t);
   if (runParallel(ctx.threads, b.rest_.tets.size())) b.ownerPlanFor(ctx.threads);  // apply()'s split
   setCoarseReuse(settings.coarseReuse);
+  setStiffnessReuse(settings.stiffnessReuse);
   Points& x = b.nodes_.positions;
   Points& v = b.nodes_.velocities;
   const Eigen::Index n = x.cols();
@@ -808,7 +882,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
 
   ImplicitStats& stats = b.implicitStats_;
   ++stats.substeps;
-  const long builds0 = coarseBuilds_;
+  const long builds0 = coarseBuilds_, computed0 = blocksComputed_, reused0 = blocksReused_;
   // An adapter's one-sided springs (ExternalEndCheck) may be dropped at the end state; the
   // substep is then solved again from its start without them.
   for (int round = 1;; ++round) {
@@ -909,6 +983,8 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
     v = v0_;
   }
   stats.coarseBuilds += coarseBuilds_ - builds0;
+  stats.elementBlocks += blocksComputed_ - computed0;
+  stats.elementBlocksReused += blocksReused_ - reused0;
   b.nodes_.forces = force_;  // the total force at the last Newton iterate
   // The fracture pass's candidate filter reads element bounds from the last force evaluation:
   // refresh them at the new state (one force evaluation, small beside the solve).

@@ -27,6 +27,7 @@
 // The damping force also depends on positions (through F); that part of the Jacobian is
 // left out (it is not symmetric), which again only slows Newton, never changes its answer.
 
+#include <array>
 #include <cstdint>
 #include <utility>
 #include <vector>
@@ -87,6 +88,10 @@ class ImplicitSolver {
   /// Newton iterations one coarse space serves (IntegratorDef::coarseReuse; 1, the default
   /// here: prepare() rebuilds it every time).
   void setCoarseReuse(int uses) { coarseReuse_ = uses < 1 ? 1 : uses; }
+  /// Largest change of an element's F (largest entry) for which prepare() puts the element's
+  /// Newton blocks computed at an earlier F (IntegratorDef::stiffnessReuse); 0: every element
+  /// every time.
+  void setStiffnessReuse(double tolerance) { stiffnessReuse_ = tolerance > 0.0 ? tolerance : 0.0; }
   /// Coarse spaces built (assembled and factorised) so far.
   long coarseBuilds() const { return coarseBuilds_; }
   /// Tells the solver how many CG iterations the last solve took, so that a kept coarse space
@@ -97,6 +102,11 @@ class ImplicitSolver {
   /// (map[i] <= i); `kept` is the new node count. Nodes numbered after the guess (appended by
   /// fracture since it was made) start the next solve from zero.
   void renumberNodes(const std::vector<std::int32_t>& map, Eigen::Index kept);
+  /// Moves the reusable element blocks (setStiffnessReuse) with the body's elements when pieces
+  /// are taken out: element e becomes elementMap[e] (-1: taken), `kept` remain, node v becomes
+  /// nodeMap[v].
+  void renumberElements(const std::vector<std::int32_t>& elementMap, std::size_t kept,
+                        const std::vector<std::int32_t>& nodeMap);
   /// Whether the coarse correction is in use for the current Newton iteration.
   bool coarseActive() const { return coarseActive_; }
   /// Number of node aggregates of the coarse space (each carries up to 6 rigid motions).
@@ -155,6 +165,18 @@ class ImplicitSolver {
   // Per element (Newton iterate): elastic F (clamped when guarded), damping F, S+.
   std::vector<Mat3> fe_, fd_, sPlus_;
   std::vector<std::uint8_t> guarded_;
+  // Reuse of the element blocks (setStiffnessReuse): per element, its 10 blocks (row corner c
+  // <= column corner a, 9 doubles each, k[r][q] at 3 r + q) of h^2 K + h C and the corners,
+  // rest volume and F they were computed for (corners -1: none), and the step and material
+  // they hold for (lagKey_: h, lambda, mu, phi, psi, guard, corotational, damped).
+  static constexpr std::size_t kLagBlockDoubles = 90;
+  double stiffnessReuse_ = 0.0;
+  std::vector<double> lagBlocks_;
+  std::vector<Mat3> lagF_;
+  std::vector<double> lagVolume_;
+  std::vector<Tet> lagTets_;
+  std::array<double, 8> lagKey_{};
+  long blocksComputed_ = 0, blocksReused_ = 0;
   // Per node.
   std::vector<Mat3> diag_, diagInv_;
   std::vector<std::pair<std::int32_t, Eigen::Matrix<double, 6, 6>>,

@@ -191,6 +191,7 @@ ExtractedPieces FemBody::extractPieces(const std::vector<int>& pieces) {
   compactVector(rest_.originalFaces, out.elementMap, ke);
   compactVector(elementBound_, out.elementMap, ke);
   if (plastic_) compactVector(plasticStrain_, out.elementMap, ke);
+  if (implicit_) implicit_->renumberElements(out.elementMap, ke, out.nodeMap);
   // The fracture pass's per-element caches are stale (their elements moved): the stamps say
   // so, and the cached values need no zeroing. The search labels are -1 between calls.
   partsStamp_.assign(ke, 0);

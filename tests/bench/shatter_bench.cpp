@@ -25,8 +25,10 @@
 // between convex shapes too (multipointConvex), BF_NO_SUPPORTS=1 the rigid bodies' ground supports
 // in the coupling (contact.supportDamping = 0), BF_CG_TOLERANCE=x sets integrator.cg_tolerance
 // (default 1e-4), BF_IMPLICIT_DT=x integrator.implicit_dt (default 1/60 s; 0.0041667 gives
-// four FEM substeps in each 1/60 s tick), and BF_COARSE_REUSE=n integrator.coarse_reuse
-// (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration). Each line
+// four FEM substeps in each 1/60 s tick), BF_COARSE_REUSE=n integrator.coarse_reuse
+// (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration), and
+// BF_STIFFNESS_REUSE=x integrator.stiffness_reuse (default 1e-4; 0 computes every element's
+// Newton blocks every time). Each line
 // ends with the frame's minor page faults (fresh memory touched): on this machine's VM each
 // costs about 11 us when the page is first written, under 1 us when bf::populatePages maps it
 // in with others (rusage counts both alike; `perf stat -e exceptions:page_fault_user` counts
@@ -78,6 +80,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
     if (const char* tol = std::getenv("BF_CG_TOLERANCE")) sd.integrator.cgTolerance = std::atof(tol);
     if (const char* dt = std::getenv("BF_IMPLICIT_DT")) sd.integrator.implicitDt = std::atof(dt);
     if (const char* k = std::getenv("BF_COARSE_REUSE")) sd.integrator.coarseReuse = std::atoi(k);
+    if (const char* k = std::getenv("BF_STIFFNESS_REUSE")) sd.integrator.stiffnessReuse = std::atof(k);
     bf::bullet::FractureSystem system(scene.world, sd);
     bf::bullet::FractureBodyDef def = bf::bullet::defaultFractureBodyDef();
     bf::Material m = bf::materialPreset("glass_soft");
@@ -131,7 +134,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       }
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
-                   "CG/solve %.1f (%ld unconverged, %ld coarse builds), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
+                   "CG/solve %.1f (%ld unconverged, %ld coarse builds, %.0f%% blocks reused), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
                    "elastic %.3g J, page faults %ld\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
@@ -141,7 +144,11 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                        ? static_cast<double>(is.cgIterations - is0.cgIterations) /
                              static_cast<double>(is.newtonIterations - is0.newtonIterations)
                        : 0.0,
-                   is.cgUnconverged - is0.cgUnconverged, is.coarseBuilds - is0.coarseBuilds, slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
+                   is.cgUnconverged - is0.cgUnconverged, is.coarseBuilds - is0.coarseBuilds,
+                   100.0 * static_cast<double>(is.elementBlocksReused - is0.elementBlocksReused) /
+                       std::max(1.0, static_cast<double>(is.elementBlocksReused - is0.elementBlocksReused +
+                                                         is.elementBlocks - is0.elementBlocks)),
+                   slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
                    shardEnergy, shardSpin, slab.fem().elasticEnergy(), minorFaults() - faults0);
     }
     state.SetIterationTime(stepSeconds / kFrames);

@@ -179,16 +179,19 @@ inline DropOutcome dropSpinningBox(const Material& mat, int threads, IntegratorT
 /// the largest nodal residual over its weight, of a settled cantilever (settleCantilever).
 struct Cantilever {
   double tip = 0.0, compliance = 0.0, maxResidualOverWeight = 0.0;
+  long reused = 0;  ///< element blocks the Newton matrices reused (IntegratorDef::stiffnessReuse)
 };
 
 /// A cantilever L x w x w (metres) of material `mat`, nx x ny x ny cells, clamped at x = -L/2
 /// and settled under gravity by four implicit steps of 10 s: the static solution, whichever
-/// element the material names.
-inline Cantilever settleCantilever(double L, double w, const Material& mat, int nx, int ny) {
+/// element the material names; `stiffnessReuse` as IntegratorDef's.
+inline Cantilever settleCantilever(double L, double w, const Material& mat, int nx, int ny,
+                                   double stiffnessReuse = defaultWorldDef().integrator.stiffnessReuse) {
   // Backward Euler with steps far longer than the beam's periods (0.1 s) is a damped
   // quasi-static solve: each substep is a Newton step towards the static equilibrium.
   WorldDef wd = implicitWorld(10.0, 3);
   wd.integrator.cgTolerance = 1e-8;
+  wd.integrator.stiffnessReuse = stiffnessReuse;
   World world(wd);
   BodyDef def = bodyWith(mat);
   NodeConstraintDef clamp;
@@ -213,6 +216,7 @@ inline Cantilever settleCantilever(double L, double w, const Material& mat, int 
                                          b.nodes().forces.col(i).norm() / (b.nodes().mass[i] * g));
   }
   c.tip /= count;
+  c.reused = b.implicitStats().elementBlocksReused;
   return c;
 }
 

@@ -154,6 +154,8 @@ struct ImplicitStats {
   long cgIterations = 0;       ///< conjugate-gradient iterations over all solves
   long cgUnconverged = 0;      ///< solves that stopped at cg_max_iterations before the tolerance
   long coarseBuilds = 0;       ///< coarse spaces of the preconditioner assembled and factorised
+  long elementBlocks = 0;        ///< elements whose Newton-matrix blocks were computed
+  long elementBlocksReused = 0;  ///< elements whose earlier blocks were put again (IntegratorDef::stiffnessReuse)
   int lastCgIterations = 0;    ///< CG iterations of the last solve
   double lastRelativeResidual = 0.0;  ///< preconditioned relative residual the last solve reached
 };

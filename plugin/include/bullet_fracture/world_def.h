@@ -69,6 +69,14 @@ struct IntegratorDef {
   /// preconditioner, so CG meets cgTolerance as before, in a few more iterations; each use
   /// saves a rebuild (about 1.8 ms at 10k tets).
   int coarseReuse = 4;
+  /// Implicit only. Largest change of an element's deformation gradient F (its largest entry,
+  /// dimensionless, >= 0) since its Newton-matrix blocks were computed for which they are put
+  /// again instead of computed (a lagged Jacobian: the forces are always exact). The blocks
+  /// then differ from exact ones by about twice this relatively, the order of cgTolerance;
+  /// elements at rest or in translation keep theirs (on the shattered 10k-tet slab the
+  /// Newton matrix of a settled frame takes 1.4 ms instead of 4.2). 0: every element every
+  /// Newton iteration.
+  double stiffnessReuse = 1e-4;
 };
 
 /// Contact between FEM bodies and between the pieces of one body (method.md section 6): where
