@@ -630,6 +630,40 @@ TEST(Implicit, ReusedElementBlocksFollowTheirElementsWhenAPieceLeaves) {
   EXPECT_LT((bodies[0]->nodes().velocities - bodies[1]->nodes().velocities).norm(), 2 * kReuse * change);
 }
 
+TEST(Implicit, KeptRowsOfTheNewtonMatrixAreTheRowsAssembledAfresh) {
+  // With reused blocks, a row whose elements all reuse theirs is kept from the last matrix
+  // instead of summed again. The first matrix of a ClampedBox has adapter springs, the second
+  // none, and one node has moved (its elements computed afresh): the kept matrix must be,
+  // bit for bit, the one a fresh solver assembles, on one thread and on the owner split of two
+  // (rows that took a spring last time, or hold a new block, are summed again).
+  for (const int threads : {1, 2}) {
+    ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
+    FemBody& b = box.body;
+    ForceContext ctx;
+    ctx.ground = &box.ground;
+    ctx.threads = threads;
+    b.computeForces(ctx);  // on two threads this makes the body's owner plan, which prepare() uses
+    detail::ImplicitSolver kept;
+    kept.setStiffnessReuse(1e-4);
+    addExternalSprings(b);
+    kept.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    b.externalJacobian().clear();
+    const int moved = b.nodeCount() / 2;
+    b.positions()(1, moved) += 1e-3;  // a strain of about 3 % in its elements
+    kept.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    EXPECT_GT(kept.keptRows(), static_cast<std::size_t>(b.nodeCount()) / 2) << "threads " << threads;
+    EXPECT_LT(kept.keptRows(), static_cast<std::size_t>(b.nodeCount()) - 10) << "threads " << threads;
+    detail::ImplicitSolver fresh;
+    fresh.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    const Points u = test::randomField(b.nodeCount(), 77);
+    Points a(3, b.nodeCount()), f(3, b.nodeCount());
+    kept.apply(b, u.data(), a.data());
+    fresh.apply(b, u.data(), f.data());
+    EXPECT_EQ(std::memcmp(a.data(), f.data(), sizeof(double) * static_cast<std::size_t>(a.size())), 0)
+        << "threads " << threads << ": largest difference " << (a - f).cwiseAbs().maxCoeff();
+  }
+}
+
 TEST(Implicit, ClampedBeamSolvesNeedTensNotHundredsOfIterations) {
   // The bending modes of a clamped slender beam are the slowest of the block-Jacobi
   // preconditioned matrix (about 150 CG iterations per solve on this beam with rigid-body

@@ -109,9 +109,11 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   anyFixedOrGround_ = std::find(fixed_.begin(), fixed_.end(), 1) != fixed_.end();
   const bool damped = b.damped_;
   const bool corotational = mat.model == ElementModel::Corotational;
+  bool allRowsDirty = false;  // no row of blockValues_ may be kept (see rowDirty_ below)
   if (!pattern_.current(static_cast<std::size_t>(n), ne, b.topologyRevision_)) {
     pattern_.build(b.rest_.tets, b.incident_, static_cast<std::size_t>(n), b.topologyRevision_);
     growAssign(blockValues_, 9 * pattern_.blocks() + kBlockPadding, 0.0);
+    allRowsDirty = true;
   }
   const std::uint8_t* fixed = fixed_.data();
   // Element e: caches its F, S+, and writes its 16 blocks of h^2 K + h C into blk (blk[4 a + c]:
@@ -130,6 +132,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const double reuse = stiffnessReuse_;
   const std::array<double, 8> lagKey{h, mat.lambda, mat.mu, damped ? mat.phi : 0.0, damped ? mat.psi : 0.0, g,
                                      corotational ? 1.0 : 0.0, damped ? 1.0 : 0.0};
+  growResize(rowDirty_, static_cast<std::size_t>(n));
   if (reuse > 0.0) {
     if (lagKey != lagKey_) {
       lagKey_ = lagKey;
@@ -139,17 +142,44 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     growResize(lagF_, ne);
     growResize(lagVolume_, ne);
     growResize(lagTets_, ne);  // new entries {0, 0, 0, 0}: no element's corners
+    growResize(elementReuse_, ne);
+    // Which elements put their kept blocks (each element on its own: any split, same flags).
+    rowRanges(rowParts(b), ne, [&](std::size_t e0, std::size_t e1) {
+      for (std::size_t e = e0; e < e1; ++e) {
+        const Tet& t = b.rest_.tets[e];
+        bool keep = lagTets_[e] == t && lagVolume_[e] == b.rest_.volume[e];
+        if (keep) {
+          const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * b.rest_.dmInv[e];
+          keep = (F - lagF_[e]).cwiseAbs().maxCoeff() <= reuse;
+        }
+        elementReuse_[e] = keep ? 1 : 0;
+      }
+    });
+    // A row of the matrix whose elements all put their kept blocks, in a matrix of the same
+    // pattern and constraints, to which no external block was added last time, holds what
+    // adding them again would give, bit for bit (the same additions in the same order): it is
+    // kept, and only the other ("dirty") rows are zeroed and summed.
+    allRowsDirty = allRowsDirty || lastFixed_ != fixed_;
+    std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(allRowsDirty ? 1 : 0));
+    if (!allRowsDirty) {
+      for (const std::int32_t r : extRows_) rowDirty_[static_cast<std::size_t>(r)] = 1;
+      for (std::size_t e = 0; e < ne; ++e)
+        if (!elementReuse_[e])
+          for (const std::int32_t v : b.rest_.tets[e]) rowDirty_[static_cast<std::size_t>(v)] = 1;
+    }
+  } else {
+    std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(1));
   }
+  lastFixed_ = fixed_;
+  const std::uint8_t* dirty = rowDirty_.data();
   // put(row corner, column corner, k, transposed, column node) takes each block: into a block
-  // array (the owner split) or straight into the matrix (one thread). Returns whether the
-  // element's blocks were reused.
+  // array (the owner split) or straight into the matrix (one thread); only blocks of dirty
+  // rows are made. Returns whether the element's blocks were reused.
   auto element = [&](std::size_t e, auto&& put) {
     const Tet& t = b.rest_.tets[e];
-    const Mat3& dmInv = b.rest_.dmInv[e];
-    const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
+    if (!(dirty[t[0]] | dirty[t[1]] | dirty[t[2]] | dirty[t[3]])) return true;  // kept rows only: reused
     double* cached = reuse > 0.0 ? lagBlocks_.data() + kLagBlockDoubles * e : nullptr;
-    if (cached != nullptr && lagTets_[e] == t && lagVolume_[e] == b.rest_.volume[e] &&
-        (F - lagF_[e]).cwiseAbs().maxCoeff() <= reuse) {
+    if (cached != nullptr && elementReuse_[e]) {
       for (int c = 0, at = 0; c < 4; ++c)
         for (int a = c; a < 4; ++a, at += 9) {
           double k[3][3];
@@ -160,6 +190,8 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
         }
       return true;
     }
+    const Mat3& dmInv = b.rest_.dmInv[e];
+    const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
     if (cached != nullptr) {
       lagTets_[e] = t;
       lagVolume_[e] = b.rest_.volume[e];
@@ -248,14 +280,19 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   if (plan == nullptr) {
     // Each block of element e is added straight into its slot: every slot takes one addition
     // per element, in element order, as through a block array.
-    std::fill(blockValues_.begin(), blockValues_.end(), 0.0);
-    for (std::size_t e = 0; e < ne; ++e)
+    const std::int32_t* rowBegin = pattern_.rowBegin.data();
+    for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
+      if (dirty[i])
+        std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
+    for (std::size_t e = 0; e < ne; ++e) {
+      const Tet& t = b.rest_.tets[e];
       reused += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
         // A constrained column's block stays zero: adding 0.0 to a sum that starts at +0.0
         // changes no bit, so the block is skipped. (Tested once here, not per entry: the
         // stores through m may alias the byte array, so the compiler reloads it each time.)
-        if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
+        if (!fixed[node] && dirty[t[static_cast<std::size_t>(row)]]) putBlock<true>(slotOf(e, row, column), k, transposed);
       });
+    }
   } else {
     // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
     // rows there, and defers the rows of nodes an earlier thread owns; after one barrier the
@@ -266,14 +303,17 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     auto scatter = [&](std::size_t uk) {
       for (std::size_t q = plan->ownedBegin[uk]; q < plan->ownedBegin[uk + 1]; ++q) {
         const auto i = static_cast<std::size_t>(plan->ownedNodes[q]);
-        std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
+        if (dirty[i])
+          std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
       }
       // Each block straight into its slot where this thread owns its row, else into the
       // row's deferred copy (a zero block in a constrained column: the gather adds it).
       long count = 0;
       for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
         const unsigned mask = plan->deferMask[e];
+        const Tet& t = b.rest_.tets[e];
         count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+          if (!dirty[t[static_cast<std::size_t>(row)]]) return;  // a kept row (its deferred copy unread)
           if (!(mask & (1u << row))) {
             if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
             return;
@@ -291,6 +331,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     };
     auto gather = [&](std::size_t uk) {
       for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {
+        if (!dirty[static_cast<std::size_t>(plan->deferNode[q])]) continue;
         const auto sl = static_cast<std::size_t>(plan->deferSlot[q]);
         addRow(sl / 4, static_cast<int>(sl % 4), deferredRows_.data() + 36 * q);
       }
@@ -306,6 +347,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
   extJ_.resize(ext.size());
   extLoose_.clear();
+  extRows_.clear();
   for (std::size_t k = 0; k < ext.size(); ++k) {
     const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
     if (fixed_[r] || fixed_[c]) {
@@ -321,6 +363,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       continue;
     }
     Eigen::Map<Mat3>(values + 9 * static_cast<std::size_t>(at)) += extJ_[k];
+    extRows_.push_back(ext[k].row);  // not an element-only row next time
   }
   // Per node, on the body's threads (each node's block the same operations either way): the
   // assembled diagonal block, then the ground spring on the nodes in contact, stiffness m k

@@ -27,6 +27,7 @@
 // The damping force also depends on positions (through F); that part of the Jacobian is
 // left out (it is not symmetric), which again only slows Newton, never changes its answer.
 
+#include <algorithm>
 #include <array>
 #include <cstdint>
 #include <utility>
@@ -92,6 +93,11 @@ class ImplicitSolver {
   /// Newton blocks computed at an earlier F (IntegratorDef::stiffnessReuse); 0: every element
   /// every time.
   void setStiffnessReuse(double tolerance) { stiffnessReuse_ = tolerance > 0.0 ? tolerance : 0.0; }
+  /// Rows of the block matrix the last prepare() kept from the one before (all their elements'
+  /// blocks reused), for tests.
+  std::size_t keptRows() const {
+    return static_cast<std::size_t>(std::count(rowDirty_.begin(), rowDirty_.end(), std::uint8_t{0}));
+  }
   /// Coarse spaces built (assembled and factorised) so far.
   long coarseBuilds() const { return coarseBuilds_; }
   /// Tells the solver how many CG iterations the last solve took, so that a kept coarse space
@@ -177,6 +183,12 @@ class ImplicitSolver {
   std::vector<Tet> lagTets_;
   std::array<double, 8> lagKey_{};
   long blocksComputed_ = 0, blocksReused_ = 0;
+  // Per element: whether this prepare() puts its kept blocks. Per node: whether its row of
+  // blockValues_ is zeroed and summed this time (otherwise kept, being what the sum would
+  // give). The rows an external block was added to, and the constrained nodes, of the last
+  // prepare(): such a row is not an element-only sum, and a changed constraint changes rows.
+  std::vector<std::uint8_t> elementReuse_, rowDirty_, lastFixed_;
+  std::vector<std::int32_t> extRows_;
   // Per node.
   std::vector<Mat3> diag_, diagInv_;
   std::vector<std::pair<std::int32_t, Eigen::Matrix<double, 6, 6>>,
