@@ -635,7 +635,8 @@ TEST(Implicit, KeptRowsOfTheNewtonMatrixAreTheRowsAssembledAfresh) {
   // instead of summed again. The first matrix of a ClampedBox has adapter springs, the second
   // none, and one node has moved (its elements computed afresh): the kept matrix must be,
   // bit for bit, the one a fresh solver assembles, on one thread and on the owner split of two
-  // (rows that took a spring last time, or hold a new block, are summed again).
+  // (rows that hold a new block are summed again; rows that took a spring get back their sums
+  // from before it).
   for (const int threads : {1, 2}) {
     ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
     FemBody& b = box.body;
@@ -651,8 +652,15 @@ TEST(Implicit, KeptRowsOfTheNewtonMatrixAreTheRowsAssembledAfresh) {
     const int moved = b.nodeCount() / 2;
     b.positions()(1, moved) += 1e-3;  // a strain of about 3 % in its elements
     kept.prepare(b, 1.0 / 60.0, ctx, box.driven);
-    EXPECT_GT(kept.keptRows(), static_cast<std::size_t>(b.nodeCount()) / 2) << "threads " << threads;
-    EXPECT_LT(kept.keptRows(), static_cast<std::size_t>(b.nodeCount()) - 10) << "threads " << threads;
+    // Summed again: the rows of the nodes that share an element with the moved one, no more
+    // (the spring rows get back their sums from before the springs).
+    std::vector<std::uint8_t> near(static_cast<std::size_t>(b.nodeCount()), 0);
+    for (const Tet& t : b.rest().tets)
+      if (std::find(t.begin(), t.end(), moved) != t.end())
+        for (const std::int32_t v : t) near[static_cast<std::size_t>(v)] = 1;
+    const auto summed = static_cast<std::size_t>(std::count(near.begin(), near.end(), std::uint8_t{1}));
+    ASSERT_GT(summed, 4u);
+    EXPECT_EQ(kept.keptRows(), static_cast<std::size_t>(b.nodeCount()) - summed) << "threads " << threads;
     detail::ImplicitSolver fresh;
     fresh.prepare(b, 1.0 / 60.0, ctx, box.driven);
     const Points u = test::randomField(b.nodeCount(), 77);

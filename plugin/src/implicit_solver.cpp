@@ -156,16 +156,24 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
     });
     // A row of the matrix whose elements all put their kept blocks, in a matrix of the same
-    // pattern and constraints, to which no external block was added last time, holds what
-    // adding them again would give, bit for bit (the same additions in the same order): it is
-    // kept, and only the other ("dirty") rows are zeroed and summed.
+    // pattern and constraints, holds what adding them again would give, bit for bit (the same
+    // additions in the same order): it is kept, and only the other ("dirty") rows are zeroed
+    // and summed. A kept row that took adapter blocks last time gets back its element-only
+    // sum, saved before they were added.
     allRowsDirty = allRowsDirty || lastFixed_ != fixed_;
     std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(allRowsDirty ? 1 : 0));
     if (!allRowsDirty) {
-      for (const std::int32_t r : extRows_) rowDirty_[static_cast<std::size_t>(r)] = 1;
       for (std::size_t e = 0; e < ne; ++e)
         if (!elementReuse_[e])
           for (const std::int32_t v : b.rest_.tets[e]) rowDirty_[static_cast<std::size_t>(v)] = 1;
+      const std::int32_t* rowBegin = pattern_.rowBegin.data();
+      for (std::size_t k = 0; k < savedRows_.size(); ++k) {
+        const auto r = static_cast<std::size_t>(savedRows_[k]);
+        if (rowDirty_[r]) continue;
+        std::copy(savedValues_.begin() + static_cast<std::ptrdiff_t>(savedBegin_[k]),
+                  savedValues_.begin() + static_cast<std::ptrdiff_t>(savedBegin_[k + 1]),
+                  blockValues_.begin() + 9 * static_cast<std::ptrdiff_t>(rowBegin[r]));
+      }
     }
   } else {
     std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(1));
@@ -347,7 +355,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const std::vector<ExternalJacobianBlock>& ext = b.externalJacobian_;
   extJ_.resize(ext.size());
   extLoose_.clear();
-  extRows_.clear();
+  savedRows_.clear();
+  savedValues_.clear();
+  savedBegin_.assign(1, 0);
+  growAssign(rowSaved_, static_cast<std::size_t>(n), std::uint8_t{0});
   for (std::size_t k = 0; k < ext.size(); ++k) {
     const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
     if (fixed_[r] || fixed_[c]) {
@@ -362,8 +373,15 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       extLoose_.push_back(static_cast<std::int32_t>(k));
       continue;
     }
+    if (reuse > 0.0 && !rowSaved_[r]) {  // its element-only sum, for the next prepare()
+      rowSaved_[r] = 1;
+      savedRows_.push_back(ext[k].row);
+      const double* row = values + 9 * static_cast<std::size_t>(pattern_.rowBegin[r]);
+      const double* rowEnd = values + 9 * static_cast<std::size_t>(pattern_.rowBegin[r + 1]);
+      savedValues_.insert(savedValues_.end(), row, rowEnd);
+      savedBegin_.push_back(savedValues_.size());
+    }
     Eigen::Map<Mat3>(values + 9 * static_cast<std::size_t>(at)) += extJ_[k];
-    extRows_.push_back(ext[k].row);  // not an element-only row next time
   }
   // Per node, on the body's threads (each node's block the same operations either way): the
   // assembled diagonal block, then the ground spring on the nodes in contact, stiffness m k

@@ -185,10 +185,14 @@ class ImplicitSolver {
   long blocksComputed_ = 0, blocksReused_ = 0;
   // Per element: whether this prepare() puts its kept blocks. Per node: whether its row of
   // blockValues_ is zeroed and summed this time (otherwise kept, being what the sum would
-  // give). The rows an external block was added to, and the constrained nodes, of the last
-  // prepare(): such a row is not an element-only sum, and a changed constraint changes rows.
-  std::vector<std::uint8_t> elementReuse_, rowDirty_, lastFixed_;
-  std::vector<std::int32_t> extRows_;
+  // give). The constrained nodes of the last prepare() (a changed constraint changes rows).
+  // The rows adapter blocks were added to last time, with their element-only sums before
+  // that (row k's values at [savedBegin_[k], savedBegin_[k + 1]) of savedValues_), and per
+  // node whether its row is among them.
+  std::vector<std::uint8_t> elementReuse_, rowDirty_, lastFixed_, rowSaved_;
+  std::vector<std::int32_t> savedRows_;
+  std::vector<double> savedValues_;
+  std::vector<std::size_t> savedBegin_;
   // Per node.
   std::vector<Mat3> diag_, diagInv_;
   std::vector<std::pair<std::int32_t, Eigen::Matrix<double, 6, 6>>,
