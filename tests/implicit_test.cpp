@@ -32,6 +32,18 @@ using test::implicitWorld;
 using test::Cantilever;
 using test::settleCantilever;
 
+// One mesh of two bodies: `a`, then `b` moved by `offset` (its nodes and elements after a's).
+TetMesh joined(TetMesh a, const TetMesh& b, const Vec3& offset) {
+  const auto n0 = static_cast<std::int32_t>(a.nodeCount());
+  a.nodes.conservativeResize(3, n0 + b.nodeCount());
+  for (int i = 0; i < b.nodeCount(); ++i) a.nodes.col(n0 + i) = b.nodes.col(i) + offset;
+  for (Tet t : b.tets) {
+    for (std::int32_t& v : t) v += n0;
+    a.tets.push_back(t);
+  }
+  return a;
+}
+
 Points applyOperator(const detail::ImplicitSolver& s, const FemBody& b, const Points& u) {
   Points y(3, u.cols());
   s.apply(b, u.data(), y.data());
@@ -492,15 +504,9 @@ TEST(Implicit, WarmStartFollowsTheNodesWhenAPieceLeavesOrACrackAddsOne) {
   wd.gravity = Vec3::Zero();
   wd.ground.enabled = false;
   World world(wd);
-  TetMesh mesh = makeBoxMesh(Vec3(0.2, 0.1, 0.1), {6, 4, 4});
-  const TetMesh other = makeBoxMesh(Vec3(0.05, 0.05, 0.05), {2, 2, 2});
-  const auto n0 = static_cast<std::int32_t>(mesh.nodeCount());
-  mesh.nodes.conservativeResize(3, n0 + other.nodeCount());
-  for (int i = 0; i < other.nodeCount(); ++i) mesh.nodes.col(n0 + i) = other.nodes.col(i) + Vec3(1.0, 0.0, 0.0);
-  for (Tet t : other.tets) {
-    for (std::int32_t& v : t) v += n0;
-    mesh.tets.push_back(t);
-  }
+  const TetMesh box = makeBoxMesh(Vec3(0.2, 0.1, 0.1), {6, 4, 4});
+  const auto n0 = static_cast<std::int32_t>(box.nodeCount());
+  const TetMesh mesh = joined(box, makeBoxMesh(Vec3(0.05, 0.05, 0.05), {2, 2, 2}), Vec3(1.0, 0.0, 0.0));
   BodyDef def = bodyWith(damped(1e8, 0.3, 0.0, 5.0));
   def.angularVelocity = Vec3(0.0, 0.0, 2.0);
   FemBody& b = world.addBody(mesh, def);
@@ -582,15 +588,10 @@ TEST(Implicit, ReusedElementBlocksFollowTheirElementsWhenAPieceLeaves) {
   // error) times the step's velocity change. Blocks (or the F and S+ of the right-hand side's K v) left
   // at the old indices would belong to other elements, of other shapes and strains: an error
   // of per cents of the change at least.
-  TetMesh mesh = test::irregularBox(Vec3(0.05, 0.05, 0.05), {2, 2, 2}, 0.25, 5);
+  const TetMesh small = test::irregularBox(Vec3(0.05, 0.05, 0.05), {2, 2, 2}, 0.25, 5);
   const TetMesh big = test::irregularBox(Vec3(0.2, 0.1, 0.1), {6, 3, 3}, 0.25, 9);
-  const auto n0 = static_cast<std::int32_t>(mesh.nodeCount());
-  mesh.nodes.conservativeResize(3, n0 + big.nodeCount());
-  for (int i = 0; i < big.nodeCount(); ++i) mesh.nodes.col(n0 + i) = big.nodes.col(i) + Vec3(0.5, 0.0, 0.0);
-  for (Tet t : big.tets) {
-    for (std::int32_t& v : t) v += n0;
-    mesh.tets.push_back(t);
-  }
+  const auto n0 = static_cast<std::int32_t>(small.nodeCount());
+  const TetMesh mesh = joined(small, big, Vec3(0.5, 0.0, 0.0));
   constexpr double kReuse = 1e-4;
   // Soft and heavily damped (relaxation time psi / E = 10 s): in a step of 1 ms F moves by
   // about 1e-6, so every element reuses its blocks, while the damping blocks h C outweigh the
