@@ -670,6 +670,20 @@ TEST(Implicit, KeptRowsOfTheNewtonMatrixAreTheRowsAssembledAfresh) {
     fresh.apply(b, u.data(), f.data());
     EXPECT_EQ(std::memcmp(a.data(), f.data(), sizeof(double) * static_cast<std::size_t>(a.size())), 0)
         << "threads " << threads << ": largest difference " << (a - f).cwiseAbs().maxCoeff();
+    // Reuse turned off for one matrix (made at another state) and on again back at this
+    // state: nothing kept from before may be used, though every F is again what it was.
+    addExternalSprings(b);
+    kept.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    b.positions()(1, moved) += 1e-3;
+    kept.setStiffnessReuse(0.0);
+    kept.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    b.positions()(1, moved) -= 1e-3;
+    b.externalJacobian().clear();
+    kept.setStiffnessReuse(1e-4);
+    kept.prepare(b, 1.0 / 60.0, ctx, box.driven);
+    kept.apply(b, u.data(), a.data());
+    EXPECT_EQ(std::memcmp(a.data(), f.data(), sizeof(double) * static_cast<std::size_t>(a.size())), 0)
+        << "threads " << threads << " after reuse off and on: largest difference " << (a - f).cwiseAbs().maxCoeff();
   }
 }
 

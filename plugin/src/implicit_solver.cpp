@@ -176,7 +176,11 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
     }
   } else {
+    // Off: everything is made afresh, and so is the cache when reuse comes back on (this
+    // prepare() overwrites fe_, fd_ and sPlus_ without keeping the blocks they go with).
     std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(1));
+    std::fill(lagTets_.begin(), lagTets_.end(), Tet{-1, -1, -1, -1});
+    savedRows_.clear();
   }
   lastFixed_ = fixed_;
   const std::uint8_t* dirty = rowDirty_.data();
