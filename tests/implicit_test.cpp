@@ -565,14 +565,35 @@ TEST(Implicit, ElementBlocksAreReusedForABodyInTranslationAndNotForARotatingOne)
   }
 }
 
+TEST(Implicit, ABodyThatStopsTurningReusesItsBlocksAgain) {
+  // A turning body is assembled as without reuse and looked at only every eighth matrix
+  // (kLagProbeEvery): put back at rest, within that many steps and two more it puts every
+  // element's kept blocks again.
+  WorldDef wd = implicitWorld(1.0 / 60.0);
+  wd.gravity = Vec3::Zero();
+  World world(wd);
+  BodyDef def = bodyWith(damped(1e6, 0.3, 0.0, 10.0));
+  def.angularVelocity = Vec3(0.0, 0.0, 2.0);
+  FemBody& b = world.addBody(test::irregularBox(Vec3(0.2, 0.1, 0.1), {4, 2, 2}, 0.25, 3), def);
+  for (int s = 0; s < 10; ++s) world.step(1.0 / 60.0);
+  EXPECT_EQ(b.implicitStats().elementBlocksReused, 0);
+  b.positions() = b.nodes().restPositions;  // at rest, unstrained: F stays the identity
+  b.velocities().setZero();
+  for (int s = 0; s < 10; ++s) world.step(1.0 / 60.0);
+  const long before = b.implicitStats().elementBlocksReused;
+  for (int s = 0; s < 10; ++s) world.step(1.0 / 60.0);
+  EXPECT_EQ(b.implicitStats().elementBlocksReused - before, 10L * b.elementCount());
+}
+
 TEST(Implicit, ReusedElementBlocksLeaveTheStaticDeflectionUnchanged) {
-  // A lagged Jacobian changes the Newton path, not its fixed point (the forces are exact): the
-  // settled cantilever's tip with reused blocks is the one computed afresh, to the static
-  // solve's own residual (1e-4 of the weight per node, the fine beam's tip error 1e-4
-  // relative and more), and blocks were reused on the way.
-  const Material mat = damped(1e8, 0.3, 0.0, 0.0);
+  // A lagged Jacobian changes the Newton path, not its fixed point (the forces are exact): a
+  // damped cantilever that sags and comes to rest in 300 steps of 1/60 s with reused blocks
+  // ends where the quasi-static settle (four steps of 10 s) computed afresh puts it, to the
+  // static solve's own residual (1e-4 of the weight per node, the tip to 1e-3 of itself), and
+  // blocks were reused on the way.
+  const Material mat = damped(1e8, 0.3, 0.0, 2e4);
   const test::Cantilever fresh = settleCantilever(0.5, 0.05, mat, 20, 2, 0.0);
-  const test::Cantilever lagged = settleCantilever(0.5, 0.05, mat, 20, 2, 1e-4);
+  const test::Cantilever lagged = settleCantilever(0.5, 0.05, mat, 20, 2, 1e-4, 300, 1.0 / 60.0);
   EXPECT_EQ(fresh.reused, 0);
   EXPECT_GT(lagged.reused, 0);
   EXPECT_LT(lagged.maxResidualOverWeight, 1e-4);

@@ -52,6 +52,12 @@ void putBlock(double* m, const double (&k)[3][3], bool transposed) {
     }
 }
 
+// Whether two elements have the same corners in the same order (std::array's == compiles to
+// a call of memcmp, once per element of every Newton matrix).
+inline bool sameCorners(const Tet& a, const Tet& b) {
+  return a[0] == b[0] && a[1] == b[1] && a[2] == b[2] && a[3] == b[3];
+}
+
 }  // namespace
 
 void ImplicitSolver::resize(Eigen::Index nodes, std::size_t elements) {
@@ -133,26 +139,40 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   const std::array<double, 8> lagKey{h, mat.lambda, mat.mu, damped ? mat.phi : 0.0, damped ? mat.psi : 0.0, g,
                                      corotational ? 1.0 : 0.0, damped ? 1.0 : 0.0};
   growResize(rowDirty_, static_cast<std::size_t>(n));
+  // A body that keeps moving (the last look found under an eighth of its elements within the
+  // tolerance of their F before) is assembled as without reuse, and looked at again every
+  // kLagProbeEvery matrices: keeping and checking blocks costs a tenth of a matrix, which
+  // it would pay for nothing (a spinning box took 11 % longer a step).
+  bool bookkeeping = false;
   if (reuse > 0.0) {
     if (lagKey != lagKey_) {
       lagKey_ = lagKey;
       std::fill(lagTets_.begin(), lagTets_.end(), Tet{-1, -1, -1, -1});
+      lagMoving_ = false;
     }
+    // A look at a moving body is two matrices in a row: the first takes each element's F, the
+    // second measures the motion over one step from it.
+    bookkeeping = !lagMoving_ || ++lagSkipped_ >= kLagProbeEvery - 1;
+  }
+  if (bookkeeping) {
     growResize(lagBlocks_, kLagBlockDoubles * ne);
     growResize(lagF_, ne);
     growResize(lagVolume_, ne);
     growResize(lagTets_, ne);  // new entries {0, 0, 0, 0}: no element's corners
-    growResize(elementReuse_, ne);
+    growResize(lagHasBlocks_, ne);
+    growResize(lagState_, ne);
     // Which elements put their kept blocks (each element on its own: any split, same flags).
+    // After a body was found moving, this first look again only measures.
+    const bool check = !lagMoving_;
     rowRanges(rowParts(b), ne, [&](std::size_t e0, std::size_t e1) {
       for (std::size_t e = e0; e < e1; ++e) {
+        std::uint8_t state = 0;
         const Tet& t = b.rest_.tets[e];
-        bool keep = lagTets_[e] == t && lagVolume_[e] == b.rest_.volume[e];
-        if (keep) {
+        if (check && lagHasBlocks_[e] && sameCorners(lagTets_[e], t) && lagVolume_[e] == b.rest_.volume[e]) {
           const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * b.rest_.dmInv[e];
-          keep = (F - lagF_[e]).cwiseAbs().maxCoeff() <= reuse;
+          if ((F - lagF_[e]).cwiseAbs().maxCoeff() <= reuse) state = kLagComparable | kLagWithin | kLagReused;
         }
-        elementReuse_[e] = keep ? 1 : 0;
+        lagState_[e] = state;
       }
     });
     // A row of the matrix whose elements all put their kept blocks, in a matrix of the same
@@ -164,7 +184,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(allRowsDirty ? 1 : 0));
     if (!allRowsDirty) {
       for (std::size_t e = 0; e < ne; ++e)
-        if (!elementReuse_[e])
+        if (!(lagState_[e] & kLagReused))
           for (const std::int32_t v : b.rest_.tets[e]) rowDirty_[static_cast<std::size_t>(v)] = 1;
       const std::int32_t* rowBegin = pattern_.rowBegin.data();
       for (std::size_t k = 0; k < savedRows_.size(); ++k) {
@@ -176,10 +196,16 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
     }
   } else {
-    // Off: everything is made afresh, and so is the cache when reuse comes back on (this
-    // prepare() overwrites fe_, fd_ and sPlus_ without keeping the blocks they go with).
+    // Made afresh, and fe_, fd_, sPlus_ overwritten without keeping the blocks they go with:
+    // no kept block is valid afterwards. (With reuse off nothing is kept; a moving body keeps
+    // its elements' last F, which the next look measures the motion from.)
     std::fill(rowDirty_.begin(), rowDirty_.end(), static_cast<std::uint8_t>(1));
-    std::fill(lagTets_.begin(), lagTets_.end(), Tet{-1, -1, -1, -1});
+    if (reuse > 0.0) {
+      std::fill(lagHasBlocks_.begin(), lagHasBlocks_.end(), std::uint8_t{0});
+    } else {
+      std::fill(lagTets_.begin(), lagTets_.end(), Tet{-1, -1, -1, -1});
+      lagMoving_ = false;
+    }
     savedRows_.clear();
   }
   lastFixed_ = fixed_;
@@ -190,8 +216,8 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   auto element = [&](std::size_t e, auto&& put) {
     const Tet& t = b.rest_.tets[e];
     if (!(dirty[t[0]] | dirty[t[1]] | dirty[t[2]] | dirty[t[3]])) return true;  // kept rows only: reused
-    double* cached = reuse > 0.0 ? lagBlocks_.data() + kLagBlockDoubles * e : nullptr;
-    if (cached != nullptr && elementReuse_[e]) {
+    double* cached = bookkeeping ? lagBlocks_.data() + kLagBlockDoubles * e : nullptr;
+    if (cached != nullptr && (lagState_[e] & kLagReused)) {
       for (int c = 0, at = 0; c < 4; ++c)
         for (int a = c; a < 4; ++a, at += 9) {
           double k[3][3];
@@ -205,6 +231,16 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     const Mat3& dmInv = b.rest_.dmInv[e];
     const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * dmInv;
     if (cached != nullptr) {
+      // How far F moved since the element's last blocks (for the next matrix's choice of
+      // whether to look), and whether to keep these: only where F has moved by at most
+      // kLagStoreFactor times the tolerance since then (or where the element is new), so that
+      // an element that keeps moving does not store 720 bytes every time for nothing.
+      const bool comparable = sameCorners(lagTets_[e], t) && lagVolume_[e] == b.rest_.volume[e];
+      const double moved = comparable ? (F - lagF_[e]).cwiseAbs().maxCoeff() : 0.0;
+      const bool within = comparable && moved <= reuse;
+      lagState_[e] = static_cast<std::uint8_t>((comparable ? kLagComparable : 0) | (within ? kLagWithin : 0));
+      lagHasBlocks_[e] = !comparable || moved <= kLagStoreFactor * reuse ? 1 : 0;
+      if (!lagHasBlocks_[e]) cached = nullptr;
       lagTets_[e] = t;
       lagVolume_[e] = b.rest_.volume[e];
       lagF_[e] = F;
@@ -353,6 +389,19 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   }
   blocksReused_ += reused;
   blocksComputed_ += static_cast<long>(ne) - reused;
+  if (bookkeeping) {
+    long comparable = 0, within = 0;
+    for (std::size_t e = 0; e < ne; ++e) {
+      comparable += (lagState_[e] & kLagComparable) ? 1 : 0;
+      within += (lagState_[e] & kLagWithin) ? 1 : 0;
+    }
+    // Moving: most elements could be compared, and under an eighth were within the tolerance
+    // (the first matrix of a look at a moving body decides nothing).
+    if (!(lagMoving_ && lagSkipped_ == kLagProbeEvery - 1)) {
+      lagMoving_ = comparable * 8 >= static_cast<long>(ne) && within * 8 < static_cast<long>(ne);
+      lagSkipped_ = 0;
+    }
+  }
   // The adapters' implicit springs (FemBody::externalJacobian): h^2 K + h C per block, zero
   // where a constrained node is involved. A block between nodes that share an element (every
   // block of a node or face contact) joins the assembled matrix; the others stay a list.
@@ -377,7 +426,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       extLoose_.push_back(static_cast<std::int32_t>(k));
       continue;
     }
-    if (reuse > 0.0 && !rowSaved_[r]) {  // its element-only sum, for the next prepare()
+    if (bookkeeping && !rowSaved_[r]) {  // its element-only sum, for the next prepare()
       rowSaved_[r] = 1;
       savedRows_.push_back(ext[k].row);
       const double* row = values + 9 * static_cast<std::size_t>(pattern_.rowBegin[r]);
@@ -465,7 +514,7 @@ void ImplicitSolver::renumberElements(const std::vector<std::int32_t>& elementMa
   // In place, element e to elementMap[e] <= e as the body's own arrays: each kept element
   // keeps its reusable blocks and the F, S+ they were made with, its cached corners renumbered
   // with the nodes (a corner that lost its node: nothing to reuse).
-  const std::size_t ne = std::min({elementMap.size(), lagTets_.size(), lagF_.size(), fe_.size()});
+  const std::size_t ne = std::min({elementMap.size(), lagTets_.size(), lagF_.size(), lagHasBlocks_.size(), fe_.size()});
   for (std::size_t e = 0; e < ne; ++e) {
     const std::int32_t to = elementMap[e];
     if (to < 0) continue;
@@ -479,6 +528,7 @@ void ImplicitSolver::renumberElements(const std::vector<std::int32_t>& elementMa
     std::copy_n(lagBlocks_.data() + kLagBlockDoubles * e, kLagBlockDoubles, lagBlocks_.data() + kLagBlockDoubles * t);
     lagF_[t] = lagF_[e];
     lagVolume_[t] = lagVolume_[e];
+    lagHasBlocks_[t] = lagHasBlocks_[e];
     fe_[t] = fe_[e];
     fd_[t] = fd_[e];
     sPlus_[t] = sPlus_[e];

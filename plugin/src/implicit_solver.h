@@ -189,7 +189,18 @@ class ImplicitSolver {
   // The rows adapter blocks were added to last time, with their element-only sums before
   // that (row k's values at [savedBegin_[k], savedBegin_[k + 1]) of savedValues_), and per
   // node whether its row is among them.
-  std::vector<std::uint8_t> elementReuse_, rowDirty_, lastFixed_, rowSaved_;
+  std::vector<std::uint8_t> rowDirty_, lastFixed_, rowSaved_;
+  // Per element: whether lagBlocks_ holds blocks for lagF_ (an element that moved more than
+  // kLagStoreFactor times the tolerance since its last blocks keeps only its F), and this
+  // prepare()'s findings (kLag* bits): its cache describes it, its F is within the tolerance
+  // of lagF_, it puts its kept blocks. Whether the last look found the body moving (then
+  // only every kLagProbeEvery-th matrix looks), and the matrices since that look.
+  static constexpr std::uint8_t kLagComparable = 1, kLagWithin = 2, kLagReused = 4;
+  static constexpr double kLagStoreFactor = 8.0;
+  static constexpr int kLagProbeEvery = 8;
+  std::vector<std::uint8_t> lagHasBlocks_, lagState_;
+  bool lagMoving_ = false;
+  int lagSkipped_ = 0;
   std::vector<std::int32_t> savedRows_;
   std::vector<double> savedValues_;
   std::vector<std::size_t> savedBegin_;

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <vector>
 
 #include "bullet_fracture/world.h"
@@ -14,7 +15,8 @@
 namespace {
 
 // A world with one damped, breakable-in-principle box of about `tets` tetrahedra falling onto
-// the ground and spinning, on `threads` threads.
+// the ground and spinning, on `threads` threads. BF_STIFFNESS_REUSE=x sets
+// integrator.stiffness_reuse (the spinning box reuses no element blocks either way).
 bf::FemBody& addBox(bf::World& world, long tets) {
   const int cells = static_cast<int>(std::lround(std::cbrt(static_cast<double>(tets) / 6.0)));
   bf::BodyDef def = bf::defaultBodyDef();
@@ -33,6 +35,7 @@ bf::WorldDef boxWorldDef(int threads, bf::IntegratorType type) {
   wd.threads = threads;
   wd.integrator.type = type;
   wd.integrator.implicitDt = 1e-3;
+  if (const char* k = std::getenv("BF_STIFFNESS_REUSE")) wd.integrator.stiffnessReuse = std::atof(k);
   return wd;
 }
 

@@ -183,13 +183,15 @@ struct Cantilever {
 };
 
 /// A cantilever L x w x w (metres) of material `mat`, nx x ny x ny cells, clamped at x = -L/2
-/// and settled under gravity by four implicit steps of 10 s: the static solution, whichever
-/// element the material names; `stiffnessReuse` as IntegratorDef's.
+/// and settled under gravity by `steps` implicit steps of `h` seconds (by default four of 10 s):
+/// the static solution, whichever element the material names; `stiffnessReuse` as
+/// IntegratorDef's.
 inline Cantilever settleCantilever(double L, double w, const Material& mat, int nx, int ny,
-                                   double stiffnessReuse = defaultWorldDef().integrator.stiffnessReuse) {
+                                   double stiffnessReuse = defaultWorldDef().integrator.stiffnessReuse,
+                                   int steps = 4, double h = 10.0) {
   // Backward Euler with steps far longer than the beam's periods (0.1 s) is a damped
   // quasi-static solve: each substep is a Newton step towards the static equilibrium.
-  WorldDef wd = implicitWorld(10.0, 3);
+  WorldDef wd = implicitWorld(h, 3);
   wd.integrator.cgTolerance = 1e-8;
   wd.integrator.stiffnessReuse = stiffnessReuse;
   World world(wd);
@@ -199,7 +201,7 @@ inline Cantilever settleCantilever(double L, double w, const Material& mat, int 
   clamp.regionMax = Vec3(-L / 2 + 1e-9, 1, 1);
   def.constraints.push_back(clamp);
   FemBody& b = world.addBody(makeBoxMesh(Vec3(L, w, w), {nx, ny, ny}), def);
-  for (int s = 0; s < 4; ++s) world.step(10.0);
+  for (int s = 0; s < steps; ++s) world.step(h);
   Cantilever c;
   int count = 0;
   const double g = -wd.gravity.y();
