@@ -144,6 +144,10 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   // kLagProbeEvery matrices: keeping and checking blocks costs a tenth of a matrix, which
   // it would pay for nothing (a spinning box took 11 % longer a step).
   bool bookkeeping = false;
+  // Whether element e's cache entry is this element's (the same corners and rest volume).
+  const auto cacheDescribes = [&](std::size_t e, const Tet& t) {
+    return sameCorners(lagTets_[e], t) && lagVolume_[e] == b.rest_.volume[e];
+  };
   if (reuse > 0.0) {
     if (lagKey != lagKey_) {
       lagKey_ = lagKey;
@@ -168,7 +172,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       for (std::size_t e = e0; e < e1; ++e) {
         std::uint8_t state = 0;
         const Tet& t = b.rest_.tets[e];
-        if (check && lagHasBlocks_[e] && sameCorners(lagTets_[e], t) && lagVolume_[e] == b.rest_.volume[e]) {
+        if (check && lagHasBlocks_[e] && cacheDescribes(e, t)) {
           const Mat3 F = kernels::edgeMatrix(x.col(t[0]), x.col(t[1]), x.col(t[2]), x.col(t[3])) * b.rest_.dmInv[e];
           if ((F - lagF_[e]).cwiseAbs().maxCoeff() <= reuse) state = kLagComparable | kLagWithin | kLagReused;
         }
@@ -235,7 +239,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       // whether to look), and whether to keep these: only where F has moved by at most
       // kLagStoreFactor times the tolerance since then (or where the element is new), so that
       // an element that keeps moving does not store 720 bytes every time for nothing.
-      const bool comparable = sameCorners(lagTets_[e], t) && lagVolume_[e] == b.rest_.volume[e];
+      const bool comparable = cacheDescribes(e, t);
       const double moved = comparable ? (F - lagF_[e]).cwiseAbs().maxCoeff() : 0.0;
       const bool within = comparable && moved <= reuse;
       lagState_[e] = static_cast<std::uint8_t>((comparable ? kLagComparable : 0) | (within ? kLagWithin : 0));
@@ -411,7 +415,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
   savedRows_.clear();
   savedValues_.clear();
   savedBegin_.assign(1, 0);
-  growAssign(rowSaved_, static_cast<std::size_t>(n), std::uint8_t{0});
+  growResize(rowSaved_, static_cast<std::size_t>(n));  // all 0 between calls (cleared below)
   for (std::size_t k = 0; k < ext.size(); ++k) {
     const auto r = static_cast<std::size_t>(ext[k].row), c = static_cast<std::size_t>(ext[k].col);
     if (fixed_[r] || fixed_[c]) {
@@ -436,6 +440,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
     }
     Eigen::Map<Mat3>(values + 9 * static_cast<std::size_t>(at)) += extJ_[k];
   }
+  for (const std::int32_t r : savedRows_) rowSaved_[static_cast<std::size_t>(r)] = 0;
   // Per node, on the body's threads (each node's block the same operations either way): the
   // assembled diagonal block, then the ground spring on the nodes in contact, stiffness m k
   // and damping m c along the normal.
