@@ -44,9 +44,12 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
     for (std::int32_t k = p.rowBegin[i]; k < p.rowBegin[i + 1]; ++k) {
       const double* b = p.values + 9 * static_cast<std::size_t>(k);
       const double* uj = u + 3 * static_cast<std::size_t>(p.col[k]);
-      const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(b), _mm256_set1_pd(uj[0]));
-      const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(b + 3), _mm256_set1_pd(uj[1]));
-      const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(b + 6), _mm256_set1_pd(uj[2]));
+      // u_j loaded once (two loads, none past its three values) and spread by permutes: the
+      // loop is bound by loads, and three broadcasts from memory cost one each.
+      const __m256d uv = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(uj)), _mm_load_sd(uj + 2), 1);
+      const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(b), _mm256_permute4x64_pd(uv, 0x00));
+      const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(b + 3), _mm256_permute4x64_pd(uv, 0x55));
+      const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(b + 6), _mm256_permute4x64_pd(uv, 0xAA));
       acc = _mm256_add_pd(acc, _mm256_add_pd(_mm256_add_pd(t0, t1), t2));
     }
     alignas(32) double s[4];
