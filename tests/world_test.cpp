@@ -51,6 +51,65 @@ TEST(World, SubstepsFollowTheStabilityLimitAndSafety) {
   EXPECT_EQ(w2.substepCount(), 100);
 }
 
+// A listener that does a little work, so that its part of the profile is measurable.
+class BusyListener : public SubstepListener {
+ public:
+  void beforeSubstep(World&, double, double) override { spin(); }
+  void afterSubstep(World&, double, double) override { spin(); }
+
+ private:
+  void spin() {
+    for (int i = 0; i < 2000; ++i) sink_ = sink_ * 1.0000001 + 1e-9;
+  }
+  volatile double sink_ = 1.0;
+};
+
+TEST(World, TheProfileShowsWhereAStepWentAndOnlyThePartsItUses) {
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e6, 0.3);
+  def.position = Vec3(0, 0.1, 0);
+  // Explicit, unbreakable: no fracture pass, no Newton matrix, no solve, exactly.
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  World world(wd);
+  world.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {3, 3, 3}), def);
+  world.step(1.0 / 60.0);
+  StepProfile p = world.lastProfile();
+  EXPECT_GT(p.step, 0.0);
+  EXPECT_GT(p.bodies, 0.0);
+  EXPECT_EQ(p.fracture, 0.0);
+  EXPECT_EQ(p.assembly, 0.0);
+  EXPECT_EQ(p.solve, 0.0);
+  EXPECT_EQ(p.listener, 0.0);  // none coupled
+  // Each part is timed inside the step, the bodies' own parts inside `bodies`.
+  EXPECT_LE(p.listener + p.contact + p.bodies, p.step);
+  // Implicit and breakable, with a listener: every part is there.
+  WorldDef wi = wd;
+  wi.integrator.type = IntegratorType::Implicit;
+  World implicitWorld(wi);
+  def.material.toughness = 50.0;
+  implicitWorld.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {3, 3, 3}), def);
+  BusyListener listener;
+  implicitWorld.setSubstepListener(&listener);
+  implicitWorld.step(1.0 / 60.0);
+  p = implicitWorld.lastProfile();
+  EXPECT_GT(p.listener, 0.0);
+  EXPECT_GT(p.fracture, 0.0);
+  EXPECT_GT(p.assembly, 0.0);
+  EXPECT_GT(p.solve, 0.0);
+  EXPECT_LE(p.fracture + p.assembly + p.solve, p.bodies * (1.0 + 1e-12));
+  EXPECT_LE(p.listener + p.contact + p.bodies, p.step);
+  // The body's running totals hold the same seconds as the step's parts.
+  const FemBody& b = *implicitWorld.bodies()[0];
+  EXPECT_NEAR(b.implicitStats().assemblySeconds, p.assembly, 1e-12);
+  EXPECT_NEAR(b.implicitStats().solveSeconds, p.solve, 1e-12);
+  EXPECT_NEAR(b.fractureStats().seconds, p.fracture, 1e-12);
+  // A step of an empty world profiles nothing.
+  World empty(wd);
+  empty.step(0.01);
+  EXPECT_EQ(empty.lastProfile().step, 0.0);
+}
+
 TEST(World, DampingShortensTheStableStep) {
   BodyDef def = defaultBodyDef();
   def.material = materialFromYoung(1000, 1e6, 0.3, 0.0, 0.0);

@@ -1,6 +1,7 @@
 #include "bullet_fracture/bullet/fracture_system.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <sstream>
@@ -146,19 +147,30 @@ void FractureSystem::substep(double dt) noexcept {
 }
 
 void FractureSystem::step(double dt) {
+  using Clock = std::chrono::steady_clock;
+  const auto seconds = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
+  const Clock::time_point t0 = Clock::now();
   fem_.setGravity(toEigen(world_.getGravity()));
   handOffMarked();
+  const Clock::time_point t1 = Clock::now();
   coupling_->gather(bodies_, dt, fem_.def().gravity);
   stats_.rigidInContact = coupling_->proxyCount();
   stats_.candidates = coupling_->candidateCount();
+  const Clock::time_point t2 = Clock::now();
   const std::int64_t before = fem_.substepCount();
   fem_.step(dt);
   stats_.femSubsteps = static_cast<int>(fem_.substepCount() - before);
   stats_.activeContacts = coupling_->activeCount();
+  const Clock::time_point t3 = Clock::now();
   coupling_->finish(dt);
   for (const auto& b : bodies_) b->updateBounds();
   reportPieces();
   markShards(dt);
+  const Clock::time_point t4 = Clock::now();
+  stats_.handOffSeconds = seconds(t0, t1);
+  stats_.gatherSeconds = seconds(t1, t2);
+  stats_.femSeconds = seconds(t2, t3);
+  stats_.finishSeconds = seconds(t3, t4);
 }
 
 void FractureSystem::reportPieces() {

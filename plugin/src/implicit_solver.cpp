@@ -16,6 +16,7 @@
 #include "force_loop.h"
 #include "grow.h"
 #include "parallel.h"
+#include "scoped_timer.h"
 
 #ifdef _OPENMP
 #include <omp.h>
@@ -1040,6 +1041,7 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
       force_ += friction_;
       if (ground) addGroundNormal(b, *ctx.ground, it == 0 ? q_ : x, force_.data());
       if (it == 0) {
+        const ScopedTimer timer(stats.assemblySeconds);
         prepare(b, h, ctx, b.driven_, true);
         elasticTimes(b, v0_.data(), r_.data());  // h^2 K v0
         for (const ExternalJacobianBlock& blk : ext)  // and the implicit springs' h^2 K v0
@@ -1059,7 +1061,10 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
       norm = std::sqrt(norm);
       if (it == 0) norm0 = norm;
       if (!(norm > 0.0) || (it > 0 && norm <= settings.cgTolerance * norm0)) break;
-      if (it > 0) prepare(b, h, ctx, b.driven_, true);
+      if (it > 0) {
+        const ScopedTimer timer(stats.assemblySeconds);
+        prepare(b, h, ctx, b.driven_, true);
+      }
       bool converged = false;
       double rel = 0.0;
       // The first solve starts from the previous substep's velocity change (slowly varying
@@ -1071,8 +1076,11 @@ void ImplicitSolver::step(FemBody& b, double t, double h, const IntegratorDef& s
         dv_.leftCols(dvPrev_.cols()) = dvPrev_;
         dv_.rightCols(n - dvPrev_.cols()).setZero();
       }
-      const int cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations,
-                           converged, rel, warm);
+      int cg = 0;
+      {
+        const ScopedTimer timer(stats.solveSeconds);
+        cg = solve(b, rhs_.data(), dv_.data(), settings.cgTolerance, settings.cgMaxIterations, converged, rel, warm);
+      }
       noteSolveIterations(cg);
       // The rigid translation is an exact eigenvector of a matrix without ground or
       // constraint terms (element matrices annihilate it): put the CG's momentum error back,

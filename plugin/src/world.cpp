@@ -7,6 +7,7 @@
 
 #include "bullet_fracture/error.h"
 #include "fem_contact.h"
+#include "scoped_timer.h"
 
 namespace bf {
 
@@ -94,6 +95,7 @@ int World::sleepingBodyCount() const {
 }
 
 void World::stepImplicit(double dt, ForceContext& ctx) {
+  const double tEnd = time_ + dt;
   const double hMax = substep();
   const double count = std::ceil(dt / hMax * (1.0 - 1e-12));
   if (!(count <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
@@ -107,16 +109,29 @@ void World::stepImplicit(double dt, ForceContext& ctx) {
   ctx.dt = hs;
   for (long i = 0; i < n; ++i) {
     const double t = time_ + static_cast<double>(i) * hs;
-    if (listener_ != nullptr) listener_->beforeSubstep(*this, t, hs);
-    contact_->apply(bodies_, def_.contact, hs, contactStats_);
-    for (auto& b : bodies_)
-      if (awake(*b, t)) {
-        b->implicitStep(t, hs, def_.integrator, ctx);
-        b->updateSleep(t, hs);
-      }
-    if (listener_ != nullptr) listener_->afterSubstep(*this, t, hs);
+    if (listener_ != nullptr) {
+      const detail::ScopedTimer timer(profile_.listener);
+      listener_->beforeSubstep(*this, t, hs);
+    }
+    {
+      const detail::ScopedTimer timer(profile_.contact);
+      contact_->apply(bodies_, def_.contact, hs, contactStats_);
+    }
+    {
+      const detail::ScopedTimer timer(profile_.bodies);
+      for (auto& b : bodies_)
+        if (awake(*b, t)) {
+          b->implicitStep(t, hs, def_.integrator, ctx);
+          b->updateSleep(t, hs);
+        }
+    }
+    if (listener_ != nullptr) {
+      const detail::ScopedTimer timer(profile_.listener);
+      listener_->afterSubstep(*this, t, hs);
+    }
     ++substeps_;
   }
+  time_ = tEnd;
 }
 
 void World::step(double dt) {
@@ -125,6 +140,7 @@ void World::step(double dt) {
     s << "World::step: dt must be a positive finite time in seconds (got " << dt << ")";
     throw Error(s.str());
   }
+  profile_ = StepProfile{};
   if (bodies_.empty() && listener_ == nullptr) {
     time_ += dt;
     return;
@@ -134,12 +150,31 @@ void World::step(double dt) {
   ctx.ground = &def_.ground;
   ctx.guardSingularValue = def_.guardSingularValue;
   ctx.threads = def_.threads;
-  const double tEnd = time_ + dt;
-  if (def_.integrator.type == IntegratorType::Implicit) {
-    stepImplicit(dt, ctx);
-    time_ = tEnd;
-    return;
+  const StepProfile before = bodyTotals();
+  {
+    const detail::ScopedTimer timer(profile_.step);
+    if (def_.integrator.type == IntegratorType::Implicit) stepImplicit(dt, ctx);
+    else stepExplicit(dt, ctx);
   }
+  // (A step that throws leaves the profile of the substeps it took, without the bodies' parts.)
+  const StepProfile after = bodyTotals();
+  profile_.fracture = after.fracture - before.fracture;
+  profile_.assembly = after.assembly - before.assembly;
+  profile_.solve = after.solve - before.solve;
+}
+
+StepProfile World::bodyTotals() const {
+  StepProfile p;
+  for (const auto& b : bodies_) {
+    p.fracture += b->fractureStats().seconds;
+    p.assembly += b->implicitStats().assemblySeconds;
+    p.solve += b->implicitStats().solveSeconds;
+  }
+  return p;
+}
+
+void World::stepExplicit(double dt, ForceContext& ctx) {
+  const double tEnd = time_ + dt;
   const bool fixed = def_.integrator.fixedDt > 0.0;
   double start = time_, remaining = dt;
   long taken = 0;
@@ -165,14 +200,26 @@ void World::step(double dt) {
     while (i < n && !replan) {
       const double t = start + static_cast<double>(i) * hs;
       bool changed = false;
-      if (listener_ != nullptr) listener_->beforeSubstep(*this, t, hs);
-      contact_->apply(bodies_, def_.contact, hs, contactStats_);
-      for (auto& b : bodies_)
-        if (awake(*b, t)) {
-          changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
-          b->updateSleep(t, hs);
-        }
-      if (listener_ != nullptr) listener_->afterSubstep(*this, t, hs);
+      if (listener_ != nullptr) {
+        const detail::ScopedTimer timer(profile_.listener);
+        listener_->beforeSubstep(*this, t, hs);
+      }
+      {
+        const detail::ScopedTimer timer(profile_.contact);
+        contact_->apply(bodies_, def_.contact, hs, contactStats_);
+      }
+      {
+        const detail::ScopedTimer timer(profile_.bodies);
+        for (auto& b : bodies_)
+          if (awake(*b, t)) {
+            changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
+            b->updateSleep(t, hs);
+          }
+      }
+      if (listener_ != nullptr) {
+        const detail::ScopedTimer timer(profile_.listener);
+        listener_->afterSubstep(*this, t, hs);
+      }
       ++i;
       if (fixed && changed && i < n) {
         try {

@@ -51,6 +51,28 @@
 
 namespace {
 
+// Where a frame's time went, summed over its Bullet ticks (FractureSystem::lastStep() and the
+// FEM world's lastProfile() after each tick, from Bullet's post-tick callback), seconds.
+struct FrameParts {
+  const bf::bullet::FractureSystem* system = nullptr;
+  double handOff = 0, gather = 0, coupling = 0, finish = 0, contact = 0, fracture = 0, assembly = 0, solve = 0,
+         bodies = 0;
+  static void tick(btDynamicsWorld* world, btScalar) {
+    auto* p = static_cast<FrameParts*>(world->getWorldUserInfo());
+    const bf::bullet::StepStats& st = p->system->lastStep();
+    const bf::StepProfile& fp = p->system->femWorld().lastProfile();
+    p->handOff += st.handOffSeconds;
+    p->gather += st.gatherSeconds;
+    p->finish += st.finishSeconds;
+    p->coupling += fp.listener;
+    p->contact += fp.contact;
+    p->bodies += fp.bodies;
+    p->fracture += fp.fracture;
+    p->assembly += fp.assembly;
+    p->solve += fp.solve;
+  }
+};
+
 // Minor page faults of the process so far: a frame that touches fresh memory pays for each (a
 // few microseconds apiece on a virtual machine).
 long minorFaults() {
@@ -113,7 +135,12 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
     const std::int64_t subBefore = system.femWorld().substepCount();
     const long faultsBefore = minorFaults();
     double stepSeconds = 0.0;  // in stepSimulation only, not in the progress line's sums
+    FrameParts parts;
+    parts.system = &system;
+    scene.world.setInternalTickCallback(&FrameParts::tick, &parts, false);
     for (int f = 0; f < kFrames; ++f) {
+      parts = FrameParts{};
+      parts.system = &system;
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
       const bf::ImplicitStats is0 = slab.fem().implicitStats();
@@ -135,7 +162,8 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
                    "CG/solve %.1f (%ld unconverged, %ld coarse builds, %.0f%% blocks reused), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
-                   "elastic %.3g J, page faults %ld\n",
+                   "elastic %.3g J, page faults %ld; ms: shards made %.1f, gather %.1f, coupling %.1f, finish %.1f, "
+                   "FEM contact %.1f, bodies %.1f (fracture %.1f, assembly %.1f, CG %.1f)\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
                    system.rigidShardCount(), asleep, static_cast<double>(ball->getCenterOfMassPosition().y()),
@@ -149,7 +177,9 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                        std::max(1.0, static_cast<double>(is.elementBlocksReused - is0.elementBlocksReused +
                                                          is.elementBlocks - is0.elementBlocks)),
                    slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
-                   shardEnergy, shardSpin, slab.fem().elasticEnergy(), minorFaults() - faults0);
+                   shardEnergy, shardSpin, slab.fem().elasticEnergy(), minorFaults() - faults0, 1e3 * parts.handOff,
+                   1e3 * parts.gather, 1e3 * parts.coupling, 1e3 * parts.finish, 1e3 * parts.contact, 1e3 * parts.bodies,
+                   1e3 * parts.fracture, 1e3 * parts.assembly, 1e3 * parts.solve);
     }
     state.SetIterationTime(stepSeconds / kFrames);
     femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;

@@ -94,6 +94,13 @@ TEST(FractureSystem, BodyFallsWithTheWorldsGravityAndItsBoundsFollowIt) {
   s.broadphase.getAabb(b.collisionObject()->getBroadphaseHandle(), blo, bhi);
   EXPECT_LE(blo.y(), lo.y() + 1e-5);
   EXPECT_GE(blo.y(), lo.y() - 0.1);  // within Bullet's contact-threshold padding
+  // The substep's parts are timed: the FEM's step inside its own part.
+  const StepStats& st = system.lastStep();
+  EXPECT_GE(st.handOffSeconds, 0.0);
+  EXPECT_GE(st.gatherSeconds, 0.0);
+  EXPECT_GE(st.finishSeconds, 0.0);
+  EXPECT_GT(system.femWorld().lastProfile().step, 0.0);
+  EXPECT_GE(st.femSeconds, system.femWorld().lastProfile().step);
 }
 
 // Two fracture bodies in one Bullet world collide through the FEM-FEM contact: they bounce

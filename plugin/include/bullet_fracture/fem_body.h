@@ -53,6 +53,9 @@ struct FractureStats {
   long rejected = 0;        ///< splits not made because they would create a poor element
   long passes = 0;          ///< fracture passes run (substeps that checked for fracture)
   long candidates = 0;      ///< nodes whose separation tensor the passes evaluated
+  /// Wall-clock time spent in the passes, seconds (World::lastProfile; 0 for a body that
+  /// cannot break, which runs none).
+  double seconds = 0.0;
 };
 
 /// One connected piece of a body (a shard once it has broken off).
@@ -158,6 +161,11 @@ struct ImplicitStats {
   long elementBlocksReused = 0;  ///< elements whose earlier blocks were put again (IntegratorDef::stiffnessReuse)
   int lastCgIterations = 0;    ///< CG iterations of the last solve
   double lastRelativeResidual = 0.0;  ///< preconditioned relative residual the last solve reached
+  /// Wall-clock seconds making the Newton matrices and right-hand sides (element blocks, the
+  /// coarse space's set-up when the matrix asks for it).
+  double assemblySeconds = 0.0;
+  /// Wall-clock seconds in the conjugate-gradient solves (with a coarse set-up one of them starts).
+  double solveSeconds = 0.0;
 };
 
 namespace detail {

@@ -30,6 +30,20 @@ struct FemContactStats {
   double lastMaxOverlapRatio = 0.0;
 };
 
+/// Wall-clock time of the last World::step by part, seconds (as Box2D's b2Profile): where a
+/// frame goes, for choosing settings. Only timing: nothing in the simulation reads it, so the
+/// results are the same bit for bit. A part a scene does not use stays exactly 0 (no fracture
+/// pass for bodies that cannot break, no assembly or solve for explicit ones).
+struct StepProfile {
+  double step = 0.0;      ///< the whole call
+  double listener = 0.0;  ///< the SubstepListener around each substep (an adapter's coupling)
+  double contact = 0.0;   ///< contact between FEM bodies and pieces
+  double bodies = 0.0;    ///< the bodies' own substeps: the parts below, forces, integration, sleep
+  double fracture = 0.0;  ///< of `bodies`: fracture passes (separation, splits, remeshing, pieces)
+  double assembly = 0.0;  ///< of `bodies`, implicit: Newton matrices, right-hand sides, coarse spaces
+  double solve = 0.0;     ///< of `bodies`, implicit: conjugate-gradient solves
+};
+
 /// Something coupled to the world substep by substep: an adapter that puts contact forces from
 /// another engine's bodies on the FEM nodes and moves those bodies under the reaction. The
 /// world calls it around every substep; it does not own it.
@@ -102,19 +116,25 @@ class World {
   const WorldDef& def() const { return def_; }
   /// Running totals of the FEM-FEM contact.
   const FemContactStats& contactStats() const { return contactStats_; }
+  /// Where the last step's time went.
+  const StepProfile& lastProfile() const { return profile_; }
   /// Bodies, in the order they were added.
   const std::vector<std::unique_ptr<FemBody>>& bodies() const { return bodies_; }
 
  private:
   void requireStableFixedStep(double h) const;
   void stepImplicit(double dt, ForceContext& ctx);
+  void stepExplicit(double dt, ForceContext& ctx);
   bool awake(FemBody& b, double t);
+  // The bodies' running totals of fracture, assembly and solve seconds.
+  StepProfile bodyTotals() const;
 
   WorldDef def_;
   std::vector<std::unique_ptr<FemBody>> bodies_;
   SubstepListener* listener_ = nullptr;
   std::unique_ptr<detail::FemContact> contact_;
   FemContactStats contactStats_;
+  StepProfile profile_;
   double time_ = 0.0;
   std::int64_t substeps_ = 0;
   std::int64_t skippedBodySubsteps_ = 0;

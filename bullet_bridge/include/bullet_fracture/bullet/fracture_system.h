@@ -159,6 +159,14 @@ struct StepStats {
   int rigidInContact = 0;  ///< rigid bodies with at least one candidate node
   int candidates = 0;      ///< node-rigid candidate pairs
   int activeContacts = 0;  ///< pairs in contact at the last FEM substep
+  /// Wall-clock seconds of this substep's parts (timing only, as bf::StepProfile): pieces
+  /// marked at the previous substep made into rigid shards,
+  double handOffSeconds = 0.0;
+  double gatherSeconds = 0.0;  ///< the rigid bodies near each body and their candidate contacts
+  /// the FEM's step with the contact forces (femWorld().lastProfile() splits it: its
+  /// `listener` part is the coupling's contact forces and rigid bodies' sub-cycling),
+  double femSeconds = 0.0;
+  double finishSeconds = 0.0;  ///< the rigid bodies' impulses, bounds, piece events, shard marking
 };
 
 /// Fracture bodies coupled to one btDiscreteDynamicsWorld. Destroy it before the world.
