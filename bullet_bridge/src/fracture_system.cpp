@@ -153,7 +153,9 @@ void FractureSystem::step(double dt) {
   fem_.setGravity(toEigen(world_.getGravity()));
   handOffMarked();
   const Clock::time_point t1 = Clock::now();
-  coupling_->gather(bodies_, dt, fem_.def().gravity);
+  // One implicit FEM substep for this Bullet substep (World::step's count).
+  const bool single = def_.integrator.type == bf::IntegratorType::Implicit && dt / fem_.substep() * (1.0 - 1e-12) <= 1.0;
+  coupling_->gather(bodies_, dt, fem_.def().gravity, single);
   stats_.rigidInContact = coupling_->proxyCount();
   stats_.candidates = coupling_->candidateCount();
   const Clock::time_point t2 = Clock::now();

@@ -45,8 +45,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   ~RigidCoupling() override;
 
   // Before the FEM advances by `dt`: the rigid bodies near each body and the candidate nodes.
+  // singleSubstep: the FEM takes this Bullet substep in one implicit substep, so the face
+  // contacts are tested at the state gathered here and nothing moves before that.
   void gather(const std::vector<std::unique_ptr<FractureBody>>& bodies, double dt,
-              const bf::Vec3& gravity);
+              const bf::Vec3& gravity, bool singleSubstep = false);
   void beforeSubstep(bf::World& world, double t, double h) override;
   void afterSubstep(bf::World& world, double t, double h) override;
   // Implicit: after a solve of `body`'s substep, the look-ahead contacts that would pull at its

@@ -102,7 +102,7 @@ bool exactBodyBox(const std::vector<Primitive>& prims, Vec3& lo, Vec3& hi) {
 }  // namespace
 
 void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bodies, double dt,
-                           const Vec3& gravity) {
+                           const Vec3& gravity, bool singleSubstep) {
   proxies_.clear();
   proxyIndex_.clear();
   hulls_.prune();  // the hulls of shapes the last substep did not flatten
@@ -143,6 +143,9 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   }
   const double margin = def_.contact.margin;
   const double fall = gravity.norm() * dt * dt;
+  // Whether the face probes' reach includes the motion within this Bullet substep (explicit
+  // sub-cycling, or several implicit substeps), or only the state gathered (one implicit one).
+  const double faceMotion = singleSubstep && implicitMode() ? 0.0 : 1.0;
   // Faces carry only the explicit coupling's allowances: the implicit one keeps no face entries
   // (memory_ then holds friction anchors alone), so its faces skip the lookups.
   const bool faceMemory = !implicitMode();
@@ -419,8 +422,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           const Vec3& midLocal = faceMidLocal_[i];
           const double base = g.speed + qSpeed;
           // The whole face first: no probe is nearer its centre than the probes' bounds
-          // (the margin covers rounding; the test per probe decides the rest).
-          const double reachMax = 2.0 * (base + spinMax) * dt + margin + fall + g.depthLimit;
+          // (the margin covers rounding; the test per probe decides the rest). In a single
+          // implicit substep the face contacts are tested at this very state (faceHit: a probe
+          // below the face, no deeper than depthLimit): nothing moves, no margin.
+          const double reachMax = faceMotion * (2.0 * (base + spinMax) * dt + margin + fall) + g.depthLimit;
           const double gap =
               std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
                        (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).norm()) -
@@ -430,7 +435,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           for (std::size_t pr = 0; pr < np; ++pr) {
             if (!prim.probeRepeats.empty() && prim.probeRepeats[pr]) continue;  // an earlier part's corner
             const Vec3& point = probeWorld_[pr];
-            const double probeReach = 2.0 * (base + probeSpin_[pr]) * dt + margin + fall + g.depthLimit;
+            const double probeReach = faceMotion * (2.0 * (base + probeSpin_[pr]) * dt + margin + fall) + g.depthLimit;
             // The plane's distance first: it needs no square root, and drops most probes.
             if (std::abs(g.n.dot(point - g.a)) > probeReach || (point - g.mid).norm() - g.radius > probeReach)
               continue;

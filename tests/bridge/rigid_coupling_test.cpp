@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -181,6 +182,40 @@ TEST(RigidCoupling, ACornerSharedByThePartsOfACompoundTouchesAFaceOnce) {
   const int doubled = faceCandidates(std::move(twice));
   ASSERT_GT(single, 0);
   EXPECT_EQ(doubled, single);
+}
+
+// When the FEM takes a Bullet substep in one implicit substep, the face contacts are tested at
+// the gathered state, so gather keeps only the faces a probe is under right then: the same
+// contacts as the cull that allows for the motion within the substep, from far fewer
+// candidates. Boxes moving and spinning, some overlapping the slab's top, some just above.
+TEST(RigidCoupling, OneImplicitSubstepCullsFacesToTheContactsItFinds) {
+  test::BulletScene s(btVector3(0, btScalar(-9.81), 0));
+  FractureSystemDef sd = systemDef(true);
+  FractureSystem system(s.world, sd);
+  system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {8, 2, 8}), slabDef(2e6, 0.025, 200.0));
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int k = 0; k < 12; ++k) {
+    const double half = 0.01 + 0.005 * (u(rng) + 1.0);
+    const btVector3 at(btScalar(0.15 * u(rng)), btScalar(0.05 + half - 0.003 * (u(rng) + 1.0)), btScalar(0.15 * u(rng)));
+    btRigidBody* b = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))), 0.05, at);
+    b->setWorldTransform(btTransform(btQuaternion(btScalar(u(rng)), btScalar(u(rng)), btScalar(u(rng)), 1).normalized(), at));
+    b->setLinearVelocity(btVector3(btScalar(0.5 * u(rng)), btScalar(0.5 * u(rng)), btScalar(0.5 * u(rng))));
+    b->setAngularVelocity(btVector3(btScalar(20 * u(rng)), btScalar(20 * u(rng)), btScalar(20 * u(rng))));
+  }
+  World unused;
+  const auto contacts = [&](bool single, int& faces) {
+    RigidCoupling coupling(s.world, sd);
+    coupling.gather(system.bodies(), kFrame, Vec3(0, -9.81, 0), single);
+    faces = coupling.faceCandidateCount();
+    coupling.beforeSubstep(unused, 0.0, kFrame);
+    return coupling.activeCount();
+  };
+  int facesMoving = 0, facesSingle = 0;
+  const int moving = contacts(false, facesMoving), single = contacts(true, facesSingle);
+  ASSERT_GT(moving, 12);  // face and node contacts
+  EXPECT_EQ(single, moving);
+  EXPECT_LT(facesSingle, facesMoving);
 }
 
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {
