@@ -80,6 +80,47 @@ TEST(Implicit, NewtonMatrixTimesVectorMatchesForceDifferences) {
   }
 }
 
+// The preconditioner's AVX2 rows do the scalar rows' operations lane by lane: the same bits,
+// with and without the coarse correction, on fixed nodes, and up to the last node (which the
+// kernel leaves to the scalar loop: its block's last load would read past the array).
+TEST(Implicit, PreconditionerRowsAreTheSameBitsWithAndWithoutAvx2) {
+  constexpr std::size_t n = 37, aggregates = 5;
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Mat3> diagInv(n);
+  std::vector<Vec3> coarseD(n);
+  std::vector<std::int32_t> aggregate(n);
+  std::vector<std::uint8_t> fixed(n);
+  std::vector<double> r(3 * n), y(6 * aggregates);
+  for (std::size_t i = 0; i < n; ++i) {
+    for (int k = 0; k < 9; ++k) diagInv[i](k % 3, k / 3) = u(rng) * std::pow(10.0, 3.0 * u(rng));
+    coarseD[i] = Vec3(u(rng), u(rng), u(rng));
+    aggregate[i] = static_cast<std::int32_t>(rng() % aggregates);
+    fixed[i] = rng() % 5 == 0 ? 1 : 0;
+  }
+  for (double& v : r) v = u(rng) * std::pow(10.0, 2.0 * u(rng));
+  for (double& v : y) v = u(rng);
+  for (const double* coarse : {static_cast<const double*>(nullptr), static_cast<const double*>(y.data())}) {
+    std::vector<double> plain(3 * n, -7.0), vector(3 * n, -7.0);
+    ASSERT_TRUE(detail::preconditionRows(false, diagInv.data(), r.data(), coarseD.data(), aggregate.data(), fixed.data(),
+                                         coarse, plain.data(), 0, n, n));
+    // Two ranges, as two threads split the rows.
+    if (!detail::preconditionRows(true, diagInv.data(), r.data(), coarseD.data(), aggregate.data(), fixed.data(), coarse,
+                                  vector.data(), 0, 20, n))
+      GTEST_SKIP() << "no AVX2 on this CPU";
+    detail::preconditionRows(true, diagInv.data(), r.data(), coarseD.data(), aggregate.data(), fixed.data(), coarse,
+                             vector.data(), 20, n, n);
+    EXPECT_EQ(std::memcmp(plain.data(), vector.data(), plain.size() * sizeof(double)), 0);
+    // Not a trivial agreement: the rows differ from plain Jacobi where the coarse part acts.
+    if (coarse != nullptr) {
+      std::vector<double> jacobi(3 * n);
+      detail::preconditionRows(false, diagInv.data(), r.data(), coarseD.data(), aggregate.data(), fixed.data(), nullptr,
+                               jacobi.data(), 0, n, n);
+      EXPECT_NE(std::memcmp(plain.data(), jacobi.data(), plain.size() * sizeof(double)), 0);
+    }
+  }
+}
+
 TEST(Implicit, ProjectedStiffnessStaysDefiniteUnderCompression) {
   // Compressed 30 % along y (no lateral strain): every principal stress is compressive. Along
   // an infinitesimal rigid rotation u = w x the material term of the true tangent vanishes

@@ -18,6 +18,9 @@
 #ifdef _OPENMP
 #include <omp.h>
 #endif
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
 
 namespace bf::detail {
 
@@ -339,22 +342,88 @@ void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
   }
 }
 
+namespace {
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// Rows [i0, i1) of z = D^-1 r (+ Z y with `coarse`), i1 below the last node (the 3 x 3 loads
+// read one double past a node's block): the scalar loop's operations lane by lane, in its
+// order and without fused multiply-adds, so the same bits.
+__attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, const double* in, const Vec3* coarseD,
+                                                          const std::int32_t* aggregate, const std::uint8_t* fixed,
+                                                          const double* y, bool coarse, double* out, std::size_t i0,
+                                                          std::size_t i1) {
+  for (std::size_t i = i0; i < i1; ++i) {
+    const double* d = diagInv[i].data();
+    const double* ri = in + 3 * i;
+    const __m256d rv = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(ri)), _mm_load_sd(ri + 2), 1);
+    const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(d), _mm256_permute4x64_pd(rv, 0x00));
+    const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(d + 3), _mm256_permute4x64_pd(rv, 0x55));
+    const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(d + 6), _mm256_permute4x64_pd(rv, 0xAA));
+    __m256d z = _mm256_add_pd(_mm256_add_pd(t0, t1), t2);
+    if (coarse && !fixed[i]) {
+      const double* c = coarseD[i].data();
+      const double* yg = y + 6 * static_cast<std::size_t>(aggregate[i]);
+      const __m256d dv = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(c)), _mm_load_sd(c + 2), 1);
+      const __m256d a = _mm256_loadu_pd(yg);      // (y0, y1, y2, -)
+      const __m256d hi = _mm256_loadu_pd(yg + 2); // (y2, y3, y4, y5)
+      const __m256d bv = _mm256_permute4x64_pd(hi, 0x1E);  // (y4, y5, y3, -)
+      const __m256d dd = _mm256_permute4x64_pd(hi, 0x27);  // (y5, y3, y4, -)
+      const __m256d cv = _mm256_permute4x64_pd(dv, 0x12);  // (d2, d0, d1, -)
+      const __m256d ev = _mm256_permute4x64_pd(dv, 0x09);  // (d1, d2, d0, -)
+      z = _mm256_add_pd(z, _mm256_add_pd(a, _mm256_sub_pd(_mm256_mul_pd(bv, cv), _mm256_mul_pd(dd, ev))));
+    }
+    double* zi = out + 3 * i;
+    _mm_storeu_pd(zi, _mm256_castpd256_pd128(z));
+    _mm_store_sd(zi + 2, _mm256_extractf128_pd(z, 1));
+  }
+}
+#endif
+
+}  // namespace
+
+bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec3* coarseD,
+                      const std::int32_t* aggregate, const std::uint8_t* fixed, const double* y, double* z,
+                      std::size_t i0, std::size_t i1, std::size_t nodes) {
+  std::size_t i = i0;
+  bool vectorised = false;
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const bool cpu = __builtin_cpu_supports("avx2");
+  if (avx2 && cpu) {
+    // Up to the last node, whose block's last load would read past the array.
+    const std::size_t vectorEnd = std::min(i1, nodes - 1);
+    if (vectorEnd > i0) preconditionRowsAvx2(diagInv, r, coarseD, aggregate, fixed, y, y != nullptr, z, i0, vectorEnd);
+    i = std::max(i0, vectorEnd);
+    vectorised = true;
+  }
+#endif
+  for (; i < i1; ++i) {
+    const double* d = diagInv[i].data();
+    const double* ri = r + 3 * i;
+    double* zi = z + 3 * i;
+    zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
+    zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
+    zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+    if (y == nullptr || fixed[i]) continue;
+    const Vec3& c = coarseD[i];
+    const double* yg = y + 6 * static_cast<std::size_t>(aggregate[i]);
+    zi[0] += yg[0] + (yg[4] * c[2] - yg[5] * c[1]);
+    zi[1] += yg[1] + (yg[5] * c[0] - yg[3] * c[2]);
+    zi[2] += yg[2] + (yg[3] * c[1] - yg[4] * c[0]);
+  }
+  return vectorised || !avx2;
+}
+
 void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, double* out) const {
   const Eigen::Index n = b.nodes_.positions.cols();
   const auto N = static_cast<std::size_t>(n);
   const int parts = rowParts(b);
-  // Block Jacobi, z_i = D_i^-1 r_i.
-  const auto jacobi = [&](std::size_t i, double* zi) {
-    const double* d = diagInv_[i].data();
-    const double* ri = in + 3 * i;
-    zi[0] = d[0] * ri[0] + d[3] * ri[1] + d[6] * ri[2];
-    zi[1] = d[1] * ri[0] + d[4] * ri[1] + d[7] * ri[2];
-    zi[2] = d[2] * ri[0] + d[5] * ri[1] + d[8] * ri[2];
+  // Block Jacobi, z_i = D_i^-1 r_i, with the coarse correction Z_i y added where there is one
+  // (preconditionRows, AVX2 where the CPU has it).
+  const auto rows = [&](std::size_t i0, std::size_t i1, const double* y) {
+    preconditionRows(true, diagInv_.data(), in, coarseD_.data(), aggregate_.data(), fixed_.data(), y, out, i0, i1, N);
   };
   if (!coarseActive_) {
-    rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
-      for (std::size_t i = i0; i < i1; ++i) jacobi(i, out + 3 * i);
-    });
+    rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) { rows(i0, i1, nullptr); });
     return;
   }
   // Z_i = [I | -[d_i]x] (d_i zero without rotations): Z_i^T r = (r, d_i x r) and
@@ -380,18 +449,7 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
     }
   });
   coarseChol_.solveInPlace(coarseY_);
-  rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) {
-    for (std::size_t i = i0; i < i1; ++i) {
-      double* zi = out + 3 * i;
-      jacobi(i, zi);
-      if (fixed_[i]) continue;
-      const Vec3& d = coarseD_[i];
-      const double* yg = y + 6 * static_cast<std::size_t>(aggregate_[i]);
-      zi[0] += yg[0] + (yg[4] * d[2] - yg[5] * d[1]);
-      zi[1] += yg[1] + (yg[5] * d[0] - yg[3] * d[2]);
-      zi[2] += yg[2] + (yg[3] * d[1] - yg[4] * d[0]);
-    }
-  });
+  rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) { rows(i0, i1, y); });
 }
 
 }  // namespace bf::detail

@@ -42,6 +42,15 @@
 
 namespace bf::detail {
 
+/// Rows [i0, i1) of the preconditioner's z = D^-1 r (+ Z y where y is not null: Z_i y =
+/// y_t + y_r x d_i for node i's aggregate, nothing on a fixed node), for `nodes` nodes:
+/// diagInv 3 x 3 per node, r and z 3 per node, coarseD 3 per node, aggregate per node, y 6 per
+/// aggregate. With avx2 the AVX2 kernel where the CPU has it (false if it has not), the scalar
+/// loop's operations lane by lane in its order: the same bits.
+bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec3* coarseD,
+                      const std::int32_t* aggregate, const std::uint8_t* fixed, const double* y, double* z,
+                      std::size_t i0, std::size_t i1, std::size_t nodes);
+
 /// Workspace and algorithm of the implicit substep; owned by its FemBody, buffers reused
 /// from substep to substep (they grow only when fracture adds nodes or elements).
 class ImplicitSolver {
