@@ -217,7 +217,9 @@ void FractureSystem::markShards(double dt) {
     }
     std::vector<double> energy;
     std::vector<bf::PieceInfo> info;
-    if (sd.settleEnergy > 0.0) {
+    // The settle rule looks at the pieces besides the largest: a body in one piece (its shards
+    // gone) needs no energies (a pass over every element each substep).
+    if (sd.settleEnergy > 0.0 && np > 1) {
       energy = fem.pieceElasticEnergies();
       info = fem.pieces();
     }
