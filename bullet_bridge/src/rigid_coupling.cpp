@@ -313,7 +313,15 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     if (implicit) {
       // Implicit: also the nodes that the substep's motion would carry in, within the margin
       // or (look-ahead) anywhere gather found them.
-      if (!distance(c, p, x, d, n) || (!def_.contact.lookAhead && d > def_.contact.margin) ||
+      bool found;
+      if (c.known && gatheredState_) {
+        d = c.distance;
+        n = c.normal;
+        found = true;
+      } else {
+        found = distance(c, p, x, d, n);
+      }
+      if (!found || (!def_.contact.lookAhead && d > def_.contact.margin) ||
           !implicitNode(static_cast<int>(ci), p, n, d, h, kinetic)) {
         c.anchored = false;
         continue;
@@ -402,6 +410,7 @@ bool RigidCoupling::stickFriction(Candidate& c, const Proxy& p, const Vec3& x, c
 
 
 void RigidCoupling::afterSubstep(bf::World&, double, double h) {
+  gatheredState_ = false;  // a later substep starts from another state
   // Implicit: the rigid bodies take the reaction to the contact forces the FEM's substep
   // ended with (equal and opposite: momentum is exchanged exactly).
   if (!implicit_.empty()) {

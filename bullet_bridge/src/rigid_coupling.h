@@ -105,6 +105,12 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bool anchored = false;
     bf::Vec3 anchor{0, 0, 0};  // friction anchor in the rigid body's frame
     double allowance = -1.0;   // explicit: depth the spring leaves out, m (< 0: not yet seen)
+    // The exact distance (m) and normal gather found, at the state the first substep starts
+    // from when it is the only one (gatheredState_): beforeSubstep takes them instead of
+    // computing the same again.
+    bool known = false;
+    double distance = 0.0;
+    bf::Vec3 normal{0, 0, 0};
   };
   // A surface triangle against one convex primitive: the primitive's deepest point below the
   // face (its support point along the inward normal) is what a node-only test would miss.
@@ -375,7 +381,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<std::int32_t> slot_;  // per node: its block in the link being written, -1 none
   std::map<const FractureBody*, double> explicitStep_;  // lookup only: longest explicit substep seen, s
   int active_ = 0;
-  double hStiffness_ = 0.0;  // longest substep seen: sets the contact springs (see beforeSubstep)
+  double hStiffness_ = 0.0;
+  // Until the first substep after gather() has run: the FEM takes the Bullet substep in one
+  // implicit substep, so its start state is the gathered one (Candidate::known).
+  bool gatheredState_ = false;  // longest substep seen: sets the contact springs (see beforeSubstep)
 };
 
 BF_BULLET_END

@@ -146,6 +146,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   // Whether the face probes' reach includes the motion within this Bullet substep (explicit
   // sub-cycling, or several implicit substeps), or only the state gathered (one implicit one).
   const double faceMotion = singleSubstep && implicitMode() ? 0.0 : 1.0;
+  gatheredState_ = singleSubstep && implicitMode();
   // Faces carry only the explicit coupling's allowances: the implicit one keeps no face entries
   // (memory_ then holds friction anchors alone), so its faces skip the lookups.
   const bool faceMemory = !implicitMode();
@@ -318,6 +319,9 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           tris_.resize(static_cast<std::size_t>(c.triBegin));
           continue;
         }
+        c.known = gatheredState_;
+        c.distance = d;
+        c.normal = n;
         const auto m = memory_.find(nodeKey(&body, node, object));
         if (m != memory_.end()) {
           c.anchored = m->second.anchored;
