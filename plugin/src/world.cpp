@@ -94,6 +94,32 @@ int World::sleepingBodyCount() const {
   return n;
 }
 
+template <class Step>
+bool World::substepBodies(double t, double h, Step&& step) {
+  if (listener_ != nullptr) {
+    const detail::ScopedTimer timer(profile_.listener);
+    listener_->beforeSubstep(*this, t, h);
+  }
+  {
+    const detail::ScopedTimer timer(profile_.contact);
+    contact_->apply(bodies_, def_.contact, h, contactStats_);
+  }
+  bool changed = false;
+  {
+    const detail::ScopedTimer timer(profile_.bodies);
+    for (auto& b : bodies_)
+      if (awake(*b, t)) {
+        changed = step(*b) || changed;
+        b->updateSleep(t, h);
+      }
+  }
+  if (listener_ != nullptr) {
+    const detail::ScopedTimer timer(profile_.listener);
+    listener_->afterSubstep(*this, t, h);
+  }
+  return changed;
+}
+
 void World::stepImplicit(double dt, ForceContext& ctx) {
   const double tEnd = time_ + dt;
   const double hMax = substep();
@@ -109,26 +135,10 @@ void World::stepImplicit(double dt, ForceContext& ctx) {
   ctx.dt = hs;
   for (long i = 0; i < n; ++i) {
     const double t = time_ + static_cast<double>(i) * hs;
-    if (listener_ != nullptr) {
-      const detail::ScopedTimer timer(profile_.listener);
-      listener_->beforeSubstep(*this, t, hs);
-    }
-    {
-      const detail::ScopedTimer timer(profile_.contact);
-      contact_->apply(bodies_, def_.contact, hs, contactStats_);
-    }
-    {
-      const detail::ScopedTimer timer(profile_.bodies);
-      for (auto& b : bodies_)
-        if (awake(*b, t)) {
-          b->implicitStep(t, hs, def_.integrator, ctx);
-          b->updateSleep(t, hs);
-        }
-    }
-    if (listener_ != nullptr) {
-      const detail::ScopedTimer timer(profile_.listener);
-      listener_->afterSubstep(*this, t, hs);
-    }
+    substepBodies(t, hs, [&](FemBody& b) {
+      b.implicitStep(t, hs, def_.integrator, ctx);
+      return false;
+    });
     ++substeps_;
   }
   time_ = tEnd;
@@ -199,27 +209,8 @@ void World::stepExplicit(double dt, ForceContext& ctx) {
     bool replan = false;
     while (i < n && !replan) {
       const double t = start + static_cast<double>(i) * hs;
-      bool changed = false;
-      if (listener_ != nullptr) {
-        const detail::ScopedTimer timer(profile_.listener);
-        listener_->beforeSubstep(*this, t, hs);
-      }
-      {
-        const detail::ScopedTimer timer(profile_.contact);
-        contact_->apply(bodies_, def_.contact, hs, contactStats_);
-      }
-      {
-        const detail::ScopedTimer timer(profile_.bodies);
-        for (auto& b : bodies_)
-          if (awake(*b, t)) {
-            changed = b->substep(t, hs, def_.integrator.scheme, ctx) || changed;
-            b->updateSleep(t, hs);
-          }
-      }
-      if (listener_ != nullptr) {
-        const detail::ScopedTimer timer(profile_.listener);
-        listener_->afterSubstep(*this, t, hs);
-      }
+      const bool changed =
+          substepBodies(t, hs, [&](FemBody& b) { return b.substep(t, hs, def_.integrator.scheme, ctx); });
       ++i;
       if (fixed && changed && i < n) {
         try {

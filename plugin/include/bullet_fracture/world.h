@@ -125,6 +125,11 @@ class World {
   void requireStableFixedStep(double h) const;
   void stepImplicit(double dt, ForceContext& ctx);
   void stepExplicit(double dt, ForceContext& ctx);
+  // One substep of every awake body from time t by h (s): the listener before and after, the
+  // FEM-FEM contact, step(body) (true where it changed a mesh) and the sleep update, each timed
+  // into the profile. True if any body changed its mesh.
+  template <class Step>
+  bool substepBodies(double t, double h, Step&& step);
   bool awake(FemBody& b, double t);
   // The bodies' running totals of fracture, assembly and solve seconds.
   StepProfile bodyTotals() const;
