@@ -153,8 +153,9 @@ void FractureSystem::step(double dt) {
   fem_.setGravity(toEigen(world_.getGravity()));
   handOffMarked();
   const Clock::time_point t1 = Clock::now();
-  // One implicit FEM substep for this Bullet substep (World::step's count).
-  const bool single = def_.integrator.type == bf::IntegratorType::Implicit && dt / fem_.substep() * (1.0 - 1e-12) <= 1.0;
+  // One implicit FEM substep for this Bullet substep (the count World::step takes; the
+  // coupling sets no substep limit of its own, so gathering does not change it).
+  const bool single = def_.integrator.type == bf::IntegratorType::Implicit && fem_.implicitSubsteps(dt) == 1.0;
   coupling_->gather(bodies_, dt, fem_.def().gravity, single);
   stats_.rigidInContact = coupling_->proxyCount();
   stats_.candidates = coupling_->candidateCount();

@@ -314,7 +314,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
       // Implicit: also the nodes that the substep's motion would carry in, within the margin
       // or (look-ahead) anywhere gather found them.
       bool found;
-      if (c.known && gatheredState_) {
+      if (gatheredState_) {
         d = c.distance;
         n = c.normal;
         found = true;

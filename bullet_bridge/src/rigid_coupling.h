@@ -105,10 +105,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bool anchored = false;
     bf::Vec3 anchor{0, 0, 0};  // friction anchor in the rigid body's frame
     double allowance = -1.0;   // explicit: depth the spring leaves out, m (< 0: not yet seen)
-    // The exact distance (m) and normal gather found, at the state the first substep starts
-    // from when it is the only one (gatheredState_): beforeSubstep takes them instead of
-    // computing the same again.
-    bool known = false;
+    // The exact distance (m) and normal gather found: the first substep's own while it starts
+    // from the gathered state (gatheredState_), so beforeSubstep takes them then.
     double distance = 0.0;
     bf::Vec3 normal{0, 0, 0};
   };
@@ -383,7 +381,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   int active_ = 0;
   double hStiffness_ = 0.0;
   // Until the first substep after gather() has run: the FEM takes the Bullet substep in one
-  // implicit substep, so its start state is the gathered one (Candidate::known).
+  // implicit substep, so its start state is the gathered one (Candidate::distance).
   bool gatheredState_ = false;  // longest substep seen: sets the contact springs (see beforeSubstep)
 };
 

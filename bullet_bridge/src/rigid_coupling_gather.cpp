@@ -319,7 +319,6 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           tris_.resize(static_cast<std::size_t>(c.triBegin));
           continue;
         }
-        c.known = gatheredState_;
         c.distance = d;
         c.normal = n;
         const auto m = memory_.find(nodeKey(&body, node, object));

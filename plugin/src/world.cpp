@@ -120,10 +120,15 @@ bool World::substepBodies(double t, double h, Step&& step) {
   return changed;
 }
 
+double World::implicitSubsteps(double dt) const {
+  // The small tolerance keeps an exact multiple of the limit from taking one extra substep.
+  return std::max(1.0, std::ceil(dt / substep() * (1.0 - 1e-12)));
+}
+
 void World::stepImplicit(double dt, ForceContext& ctx) {
   const double tEnd = time_ + dt;
   const double hMax = substep();
-  const double count = std::ceil(dt / hMax * (1.0 - 1e-12));
+  const double count = implicitSubsteps(dt);
   if (!(count <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
     std::ostringstream s;
     s << "World::step: " << count << " implicit substeps of at most " << hMax << " s needed for "

@@ -103,6 +103,10 @@ class World {
   /// smallest body stability limit (and no longer than the listener allows). Implicit: the
   /// longest substep, IntegratorDef::implicitDt or the listener's limit if shorter.
   double substep() const;
+  /// Implicit integrator: how many equal substeps no longer than substep() step(dt) takes for
+  /// dt seconds (> 0): at least 1, a whole number (a double: a tiny limit can ask for more than
+  /// any integer holds, which step() refuses).
+  double implicitSubsteps(double dt) const;
   /// Simulated time, seconds.
   double time() const { return time_; }
   /// Substeps taken so far.
