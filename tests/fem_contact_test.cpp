@@ -3,9 +3,13 @@
 // between the pieces of one body, and the switches.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/geometry/aabb_tree.h"
+#include "bullet_fracture/geometry/overlap.h"
 #include "bullet_fracture/world.h"
 #include "fem_contact.h"
 #include "support/helpers.h"
@@ -220,6 +224,80 @@ TEST(FemContact, PiecesOfOneBodyCollideUnlessSwitchedOff) {
   EXPECT_GT(passes, 0);
   EXPECT_EQ(passesOff, 0);  // one body without self-contact: nothing to test
   EXPECT_EQ(passesDisabled, 0);
+}
+
+// A body of several pieces, some of them cut apart by splits (crack faces) and one box pushed
+// into another (boundaries that are no crack), with every node jostled: the candidate search
+// (crack tets among themselves, the fragments against the largest piece) finds exactly the
+// overlapping pairs of a test of every pair of contact tets by the rule of fem_contact.h
+// (no shared node; in one piece only two crack tets).
+TEST(FemContact, PiecesOfACrackedBodyMissNoOverlappingPair) {
+  TetMesh two = test::irregularBox(Vec3(0.1, 0.1, 0.1), {3, 3, 3}, 0.2, 11);
+  const int n = two.nodeCount();
+  TetMesh right = two;
+  right.nodes.row(0).array() += 0.085;  // 15 mm into the left box
+  right.nodes.row(1).array() += 0.02;
+  two.nodes.conservativeResize(3, 2 * n);
+  two.nodes.rightCols(n) = right.nodes;
+  for (const Tet& t : right.tets) two.tets.push_back({t[0] + n, t[1] + n, t[2] + n, t[3] + n});
+  WorldDef wd = zeroGravity();
+  wd.contact.enabled = false;
+  World world(wd);
+  FemBody& body = world.addBody(two, cubeDef("cracked", Vec3::Zero(), Vec3::Zero()));
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  for (int tried = 0; tried < 4000 && body.pieceCount() < 5; ++tried) {
+    const int node = std::uniform_int_distribution<int>(0, body.nodeCount() - 1)(rng);
+    body.splitNode(node, Vec3(u(rng), u(rng), u(rng)).normalized());
+  }
+  ASSERT_GE(body.pieceCount(), 4);
+  FemContactDef def = world.def().contact;
+  def.enabled = true;
+  long total = 0, crackPairs = 0, crossPairs = 0;
+  for (int round = 0; round < 6; ++round) {
+    for (int i = 0; i < body.nodeCount(); ++i)
+      for (int a = 0; a < 3; ++a) body.positions()(a, i) += 0.004 * u(rng);  // a tenth of a cell
+    detail::FemContact contact;
+    FemContactStats stats;
+    contact.apply(world.bodies(), def, 1e-4, stats);
+    // Every pair of contact tets (a node on the boundary), by the rule.
+    const auto& tets = body.rest().tets;
+    std::vector<std::uint8_t> onBoundary(static_cast<std::size_t>(body.nodeCount()), 0);
+    std::vector<std::uint8_t> crack(tets.size(), 0);
+    for (std::size_t f = 0; f < body.surface().size(); ++f) {
+      for (std::int32_t v : body.surface()[f]) onBoundary[static_cast<std::size_t>(v)] = 1;
+      if (body.surfaceIsCrack()[f]) crack[static_cast<std::size_t>(body.surfaceElement()[f])] = 1;
+    }
+    std::vector<std::size_t> contactTets;
+    for (std::size_t e = 0; e < tets.size(); ++e)
+      if (std::any_of(tets[e].begin(), tets[e].end(), [&](std::int32_t v) { return onBoundary[static_cast<std::size_t>(v)] != 0; }))
+        contactTets.push_back(e);
+    const auto corners = [&](std::size_t e) {
+      Mat34 x;
+      for (int k = 0; k < 4; ++k) x.col(k) = body.nodes().positions.col(tets[e][static_cast<std::size_t>(k)]);
+      return x;
+    };
+    long expected = 0;
+    for (std::size_t p = 0; p < contactTets.size(); ++p)
+      for (std::size_t q = p + 1; q < contactTets.size(); ++q) {
+        const std::size_t ep = contactTets[p], eq = contactTets[q];
+        const bool samePiece = body.pieceOf()[ep] == body.pieceOf()[eq];
+        if (samePiece && !(crack[ep] && crack[eq])) continue;
+        bool share = false;
+        for (std::int32_t v : tets[ep]) share = share || std::find(tets[eq].begin(), tets[eq].end(), v) != tets[eq].end();
+        if (share) continue;
+        const Mat34 xp = corners(ep), xq = corners(eq);
+        if (!geometry::aabbOf(xp).overlaps(geometry::aabbOf(xq))) continue;
+        if (!(geometry::tetTetOverlap(xp, xq).volume > 0.0)) continue;
+        ++expected;
+        (crack[ep] && crack[eq] ? crackPairs : crossPairs) += 1;
+      }
+    ASSERT_EQ(stats.contacts, expected) << "round " << round;
+    total += expected;
+  }
+  // Both kinds were there to find: crack faces against each other, and pieces elsewhere.
+  EXPECT_GT(crackPairs, 20);
+  EXPECT_GT(crossPairs, 20);
 }
 
 // A block asleep on the ground is woken by a block dropped on it, holds it up, and the stack

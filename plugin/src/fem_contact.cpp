@@ -121,6 +121,7 @@ void FemContact::refresh(BodyCache& c, const FemBody& body) {
   }
   growResize(c.crackBoxes, c.crackLeaves.size());
   c.crackBuilt = false;
+  c.smallBuilt = false;
   growResize(c.boxes, c.tets.size());
   growResize(c.planes, c.tets.size());
   // The candidate lists' margin: a quarter of the mean smallest altitude of the contact tets,
@@ -154,10 +155,12 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
     c.anchor = b.nodes().positions;  // same size after the first time: no allocation
     c.isActive.assign(c.tets.size(), 0);
     for (std::size_t k = 0; k < c.tets.size(); ++k) c.planes[k] = facePlanes(corners(b, c.tets[k]));
-    // A lone body of one piece needs only the tree of its crack tets (below).
+    // A lone body of one piece needs only the tree of its crack tets; of several pieces, that
+    // and the boxes of its contact tets (below).
     if (nb == 1 && b.pieceCount() == 1) continue;
     for (std::size_t k = 0; k < c.tets.size(); ++k)
       c.boxes[k] = geometry::aabbOf(corners(b, c.tets[k])).inflated(c.margin);
+    if (nb == 1) continue;
     if (c.built) {
       c.tree.refit(c.boxes);
     } else {
@@ -210,9 +213,10 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
     if (self_[i] == 0) continue;
     const auto& tets = a.rest().tets;
     PairList& l = newList(i, i);
-    if (a.pieceCount() == 1) {
-      // One piece: only the two sides of a crack can meet (its own folding is not looked
-      // for), so only the tets at cracks are tested, in a tree of their own.
+    {
+      // Within a piece only the two sides of a crack can meet (its own folding is not looked
+      // for), so only the tets at cracks are tested among themselves, in a tree of their own;
+      // pieces meet anywhere (below).
       for (std::size_t k = 0; k < ca.crackLeaves.size(); ++k) {
         const auto leaf = static_cast<std::size_t>(ca.crackLeaves[k]);
         ca.crackBoxes[k] = geometry::aabbOf(corners(a, ca.tets[leaf])).inflated(ca.margin);
@@ -236,20 +240,8 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
             return !shareNode(tets[static_cast<std::size_t>(element(p))],
                               tets[static_cast<std::size_t>(element(q))]);
           });
-    } else {
-      const auto& pieceOf = a.pieceOf();
-      ca.tree.selfPairs(l.pairs, [&](std::int32_t p, std::int32_t q) {
-        // Within one piece only the two sides of a crack can meet; pieces meet anywhere.
-        // Neighbours (a shared node) never.
-        const auto ep = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(p)]);
-        const auto eq = static_cast<std::size_t>(ca.tets[static_cast<std::size_t>(q)]);
-        if (pieceOf[ep] == pieceOf[eq] &&
-            (ca.nearCrack[static_cast<std::size_t>(p)] == 0 ||
-             ca.nearCrack[static_cast<std::size_t>(q)] == 0))
-          return false;
-        return !shareNode(tets[ep], tets[eq]);
-      });
     }
+    if (a.pieceCount() > 1) crossPiecePairs(a, ca, l.pairs, stats);
     prune(l);
     for (const auto& pq : l.pairs) {
       ca.isActive[static_cast<std::size_t>(pq.first)] = 1;
@@ -265,6 +257,56 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
   listSelf_ = self_;
   listsValid_ = true;
   ++stats.listBuilds;
+}
+
+void FemContact::crossPiecePairs(const FemBody& a, BodyCache& ca, std::vector<geometry::LeafPair>& out,
+                                 FemContactStats& stats) {
+  // The pairs of contact tets in different pieces that are not both at a crack (those came
+  // from the crack tree), each once with the lower contact-tet index first. One tree over the
+  // tets outside the piece with the most contact tets (the slab, not its fragments); each of
+  // that piece's tets is looked up in it: a whole-body tree's self query met every pair of
+  // neighbouring tets of the slab only to drop them (270k pairs for 20k kept).
+  const auto& pieceOf = a.pieceOf();
+  const std::size_t nt = ca.tets.size();
+  if (!ca.smallBuilt) {
+    std::vector<std::int32_t>& count = ca.smallLeaves;  // (as scratch first)
+    count.assign(static_cast<std::size_t>(a.pieceCount()), 0);
+    for (std::size_t k = 0; k < nt; ++k) ++count[static_cast<std::size_t>(pieceOf[static_cast<std::size_t>(ca.tets[k])])];
+    ca.largestPiece = static_cast<std::int32_t>(std::max_element(count.begin(), count.end()) - count.begin());
+    ca.smallLeaves.clear();
+    for (std::size_t k = 0; k < nt; ++k)
+      if (pieceOf[static_cast<std::size_t>(ca.tets[k])] != ca.largestPiece) ca.smallLeaves.push_back(static_cast<std::int32_t>(k));
+  }
+  if (ca.smallLeaves.empty()) return;
+  growResize(ca.smallBoxes, ca.smallLeaves.size());
+  for (std::size_t s = 0; s < ca.smallLeaves.size(); ++s) ca.smallBoxes[s] = ca.boxes[static_cast<std::size_t>(ca.smallLeaves[s])];
+  if (ca.smallBuilt) {
+    ca.smallTree.refit(ca.smallBoxes);
+  } else {
+    ca.smallTree.build(ca.smallBoxes);
+    ca.smallBuilt = true;
+    ++stats.treeBuilds;
+  }
+  const auto bothAtCrack = [&ca](std::size_t p, std::size_t q) { return ca.nearCrack[p] != 0 && ca.nearCrack[q] != 0; };
+  // Among the fragments (ascending leaves keep the lower index first).
+  ca.smallTree.selfPairs(
+      [&](std::int32_t p, std::int32_t q) { out.emplace_back(ca.smallLeaves[static_cast<std::size_t>(p)], ca.smallLeaves[static_cast<std::size_t>(q)]); },
+      [&](std::int32_t p, std::int32_t q) {
+        const auto kp = static_cast<std::size_t>(ca.smallLeaves[static_cast<std::size_t>(p)]);
+        const auto kq = static_cast<std::size_t>(ca.smallLeaves[static_cast<std::size_t>(q)]);
+        return pieceOf[static_cast<std::size_t>(ca.tets[kp])] != pieceOf[static_cast<std::size_t>(ca.tets[kq])] && !bothAtCrack(kp, kq);
+      });
+  // The largest piece against them.
+  const geometry::Aabb reach = ca.smallTree.bounds();
+  for (std::size_t k = 0; k < nt; ++k) {
+    if (pieceOf[static_cast<std::size_t>(ca.tets[k])] != ca.largestPiece || !ca.boxes[k].overlaps(reach)) continue;
+    ca.smallTree.query(ca.boxes[k], [&](std::int32_t s) {
+      const auto q = static_cast<std::size_t>(ca.smallLeaves[static_cast<std::size_t>(s)]);
+      if (bothAtCrack(k, q)) return;
+      const auto lo = static_cast<std::int32_t>(std::min(k, q)), hi = static_cast<std::int32_t>(std::max(k, q));
+      out.emplace_back(lo, hi);
+    });
+  }
 }
 
 void FemContact::reserveAhead(const std::vector<std::unique_ptr<FemBody>>& bodies) {

@@ -81,6 +81,13 @@ class FemContact {
     std::vector<geometry::Aabb> crackBoxes;
     geometry::AabbTree crackTree;
     bool crackBuilt = false;
+    // Of a body of several pieces: the contact tets outside the piece with the most of them
+    // (indices into tets) and their tree, which the other piece's tets are looked up in.
+    std::vector<std::int32_t> smallLeaves;
+    std::vector<geometry::Aabb> smallBoxes;
+    geometry::AabbTree smallTree;
+    std::int32_t largestPiece = 0;
+    bool smallBuilt = false;
     double margin = 0.0;     // box inflation, metres (rest data: from the contact tets)
     Points anchor;           // node positions when the candidate lists were made
     std::vector<std::int32_t> active;   // contact tets in some candidate pair (ascending)
@@ -107,6 +114,9 @@ class FemContact {
   };
 
   void refresh(BodyCache& c, const FemBody& body);
+  // Appends to `out` the self-contact candidates of body a (several pieces) between pieces,
+  // other than those of two crack tets.
+  void crossPiecePairs(const FemBody& a, BodyCache& ca, std::vector<geometry::LeafPair>& out, FemContactStats& stats);
   // Gives every body that may crack and touch itself room in its cache for all its elements.
   void reserveAhead(const std::vector<std::unique_ptr<FemBody>>& bodies);
   // Remakes every candidate list from the current positions.

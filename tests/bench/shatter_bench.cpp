@@ -144,12 +144,14 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       const auto a = std::chrono::steady_clock::now();
       const std::int64_t s0 = system.femWorld().substepCount();
       const bf::ImplicitStats is0 = slab.fem().implicitStats();
+      const bf::FemContactStats cs0 = system.femWorld().contactStats();
       const long faults0 = minorFaults();
       scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / ticks));
       const double frameSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
       stepSeconds += frameSeconds;
       // Progress on stderr: a frame can take seconds.
       const bf::ImplicitStats& is = slab.fem().implicitStats();
+      const bf::FemContactStats& cs = system.femWorld().contactStats();
       // The rigid shards' kinetic energy (translation and rotation) and fastest spin: a shard
       // left in the crater should come to rest, not spin up (README, "Still to come").
       double shardEnergy = 0.0, shardSpin = 0.0;
@@ -163,7 +165,8 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
                    "CG/solve %.1f (%ld unconverged, %ld coarse builds, %.0f%% blocks reused), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
                    "elastic %.3g J, page faults %ld; ms: shards made %.1f, gather %.1f, coupling %.1f, finish %.1f, "
-                   "FEM contact %.1f, bodies %.1f (fracture %.1f, assembly %.1f, CG %.1f)\n",
+                   "FEM contact %.1f (%ld pairs tested, %ld overlapping, %ld lists, %ld trees), bodies %.1f (fracture %.1f, "
+                   "assembly %.1f, CG %.1f)\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
                    system.rigidShardCount(), asleep, static_cast<double>(ball->getCenterOfMassPosition().y()),
@@ -178,7 +181,9 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                                                          is.elementBlocks - is0.elementBlocks)),
                    slab.fem().kineticEnergy(), 0.5 * 4.11 * static_cast<double>(ball->getLinearVelocity().length2()),
                    shardEnergy, shardSpin, slab.fem().elasticEnergy(), minorFaults() - faults0, 1e3 * parts.handOff,
-                   1e3 * parts.gather, 1e3 * parts.coupling, 1e3 * parts.finish, 1e3 * parts.contact, 1e3 * parts.bodies,
+                   1e3 * parts.gather, 1e3 * parts.coupling, 1e3 * parts.finish, 1e3 * parts.contact,
+                   cs.pairsTested - cs0.pairsTested, cs.contacts - cs0.contacts, cs.listBuilds - cs0.listBuilds,
+                   cs.treeBuilds - cs0.treeBuilds, 1e3 * parts.bodies,
                    1e3 * parts.fracture, 1e3 * parts.assembly, 1e3 * parts.solve);
     }
     state.SetIterationTime(stepSeconds / kFrames);
