@@ -498,6 +498,90 @@ TEST(Implicit, AggregatesDoNotSpanACrack) {
   EXPECT_TRUE(crackSplitsACell);  // the test reaches the case it is about
 }
 
+// The nodes of each coarse aggregate (its x-translation column), and whether they are
+// connected through edges of elements whose both ends are in it.
+std::vector<int> aggregateNodes(const detail::ImplicitSolver& s, const FemBody& b, int g, bool& connected) {
+  const int n = b.nodeCount();
+  Points z(3, n);
+  s.coarseColumn(6 * g, z.data());
+  std::vector<int> members, root(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) root[static_cast<std::size_t>(i)] = i;
+  const auto find = [&](int i) {
+    while (root[static_cast<std::size_t>(i)] != i) i = root[static_cast<std::size_t>(i)];
+    return i;
+  };
+  const auto in = [&](int i) { return z(0, i) != 0.0; };
+  for (const Tet& t : b.rest().tets)
+    for (int a = 0; a < 4; ++a)
+      for (int c = a + 1; c < 4; ++c)
+        if (in(t[a]) && in(t[c])) root[static_cast<std::size_t>(find(t[a]))] = find(t[c]);
+  int parts = 0;
+  for (int i = 0; i < n; ++i)
+    if (in(i)) {
+      members.push_back(i);
+      if (find(i) == i) ++parts;
+    }
+  connected = parts == 1;
+  return members;
+}
+
+// A block cut up by random splits (many cracks, some nodes left alone in their cell on their
+// side): no aggregate is a lone node, and each is still connected through its own elements
+// (on one side of every crack).
+TEST(Implicit, ANodeAloneInItsCellJoinsANeighbouringAggregate) {
+  FemBody b(test::irregularBox(Vec3(0.3, 0.1, 0.3), {9, 3, 9}, 0.2, 21), bodyWith(damped(1e6, 0.3, 0.0, 0.0)));
+  std::mt19937 rng(22);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  int splits = 0;
+  for (int tried = 0; tried < 4000 && splits < 300; ++tried)
+    splits += b.splitNode(std::uniform_int_distribution<int>(0, b.nodeCount() - 1)(rng), Vec3(u(rng), u(rng), u(rng))) ? 1 : 0;
+  ASSERT_EQ(splits, 300);
+  detail::ImplicitSolver s;
+  s.forceCoarse();
+  s.prepare(b, 1.0 / 60.0, ForceContext{}, {});
+  ASSERT_TRUE(s.coarseActive());
+  std::size_t smallest = static_cast<std::size_t>(b.nodeCount());
+  for (int g = 0; g < s.aggregateCount(); ++g) {
+    bool connected = false;
+    const std::vector<int> members = aggregateNodes(s, b, g, connected);
+    smallest = std::min(smallest, members.size());
+    EXPECT_TRUE(connected) << "aggregate " << g << " of " << members.size() << " nodes";
+  }
+  EXPECT_GE(smallest, 2u);
+}
+
+// A bar whose nodes are numbered at random: its aggregates (slices along it) are numbered
+// along it, so the coarse matrix couples each only with the next and the one before (a block
+// tridiagonal envelope) whatever the node order.
+TEST(Implicit, AggregatesOfABarAreNumberedAlongItWhateverTheNodeOrder) {
+  TetMesh mesh = makeBoxMesh(Vec3(1.2, 0.05, 0.05), {48, 2, 2});
+  const int n = mesh.nodeCount();
+  std::vector<int> perm(static_cast<std::size_t>(n));
+  for (int i = 0; i < n; ++i) perm[static_cast<std::size_t>(i)] = i;
+  std::shuffle(perm.begin(), perm.end(), std::mt19937(23));
+  Points nodes(3, n);
+  for (int i = 0; i < n; ++i) nodes.col(perm[static_cast<std::size_t>(i)]) = mesh.nodes.col(i);
+  mesh.nodes = nodes;
+  for (Tet& t : mesh.tets)
+    for (auto& v : t) v = perm[static_cast<std::size_t>(v)];
+  FemBody b(mesh, bodyWith(damped(1e6, 0.3, 0.0, 0.0)));
+  detail::ImplicitSolver s;
+  s.forceCoarse();
+  s.prepare(b, 1.0 / 60.0, ForceContext{}, {});
+  ASSERT_TRUE(s.coarseActive());
+  const int g = s.aggregateCount();
+  ASSERT_GE(g, 6);
+  const Eigen::MatrixXd c = s.coarseMatrix();
+  int coupled = 0;
+  for (int i = 0; i < g; ++i)
+    for (int j = 0; j < i; ++j) {
+      if (c.block(6 * i, 6 * j, 6, 6).isZero(0.0)) continue;
+      ++coupled;
+      EXPECT_EQ(i - j, 1) << "aggregates " << i << " and " << j;
+    }
+  EXPECT_EQ(coupled, g - 1);  // a chain: every slice touches the next
+}
+
 TEST(Implicit, WarmStartedSolveMeetsTheToleranceRelativeToTheRightHandSide) {
   const Material mat = damped(1e7, 0.45, 0.0, 100.0);
   FemBody b(test::irregularBox(Vec3(0.2, 0.1, 0.1), {6, 3, 3}, 0.3, 5), bodyWith(mat));

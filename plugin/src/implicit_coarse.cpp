@@ -77,7 +77,7 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   // It never spans a crack (nor two pieces): the rigid motion of a cell cut by a crack is not
   // a slow motion of either side, while the sides' own rigid motions are the slow modes a
   // crack adds. Union-find over the nodes, then ids in order of first appearance over the
-  // nodes (deterministic).
+  // nodes, renumbered by orderAggregates (deterministic).
   std::vector<std::int32_t>& root = aggRoot_;
   root.resize(static_cast<std::size_t>(n));
   for (Eigen::Index i = 0; i < n; ++i) root[static_cast<std::size_t>(i)] = static_cast<std::int32_t>(i);
@@ -85,6 +85,41 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
     for (int a = 0; a < 4; ++a)
       for (int c = a + 1; c < 4; ++c)
         if (cellOf[static_cast<std::size_t>(t[a])] == cellOf[static_cast<std::size_t>(t[c])]) unite(root, t[a], t[c]);
+  // A node alone in its part of a cell (a crack cut it off from the cell's other nodes on
+  // its side) joins the largest part of a neighbouring cell it shares an element with: the
+  // same side of the crack, so the aggregate's rigid motion is still a slow one. Alone it
+  // would be an aggregate of three translations a Jacobi block already inverts, and the
+  // shattered slab grew 30-60 of them, which widened the coarse factor's envelope by half
+  // again to twice for no fewer CG iterations.
+  {
+    std::vector<std::int32_t>& size = aggSize_;
+    std::vector<std::int32_t>& best = aggBest_;
+    size.assign(static_cast<std::size_t>(n), 0);
+    best.assign(static_cast<std::size_t>(n), -1);
+    for (Eigen::Index i = 0; i < n; ++i) ++size[static_cast<std::size_t>(findRoot(root, static_cast<std::int32_t>(i)))];
+    // Deterministic: the largest neighbouring part, ties to the lower root.
+    const auto offer = [&](std::int32_t r, std::int32_t c) {
+      if (size[static_cast<std::size_t>(r)] != 1) return;
+      std::int32_t& bst = best[static_cast<std::size_t>(r)];
+      if (bst < 0 || size[static_cast<std::size_t>(c)] > size[static_cast<std::size_t>(bst)] ||
+          (size[static_cast<std::size_t>(c)] == size[static_cast<std::size_t>(bst)] && c < bst))
+        bst = c;
+    };
+    for (const Tet& t : b.rest_.tets)
+      for (int a = 0; a < 4; ++a)
+        for (int c = a + 1; c < 4; ++c) {
+          const std::int32_t ra = findRoot(root, t[a]), rc = findRoot(root, t[c]);
+          if (ra == rc) continue;
+          offer(ra, rc);
+          offer(rc, ra);
+        }
+    // Every lone node joins the part it chose as that part was (two lone neighbours that
+    // chose each other end up together, still connected).
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto s = static_cast<std::size_t>(i);
+      if (best[s] >= 0) unite(root, static_cast<std::int32_t>(i), best[s]);
+    }
+  }
   std::vector<std::int32_t>& idOf = aggId_;
   idOf.assign(static_cast<std::size_t>(n), -1);
   int count = 0;
@@ -94,6 +129,7 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
     aggregate_[static_cast<std::size_t>(i)] = idOf[r];
   }
   aggregates_ = std::max(1, count);
+  orderAggregates(b);
   const auto g = static_cast<std::size_t>(aggregates_);
   aggCentre_.resize(g);
   aggMoment_.resize(g);
@@ -103,6 +139,94 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   growResize(coarseD_, static_cast<std::size_t>(n));
   coarseDim_ = 6 * aggregates_;
   coarseY_.resize(6 * aggregates_);
+}
+
+void ImplicitSolver::orderAggregates(const FemBody& b) {
+  // Reverse Cuthill-McKee over the aggregates that share a block of the Newton matrix: the
+  // coarse factor's envelope (skyline_cholesky.h) is each row's reach back to its first
+  // coupled aggregate, and a breadth-first numbering keeps that within about one level of
+  // the search. Numbered in order of first appearance, the aggregates a crack cuts off (whose
+  // nodes fracture appended at the end) came last and reached back across the whole body.
+  const auto G = static_cast<std::size_t>(aggregates_);
+  if (G < 3) return;
+  std::vector<std::int32_t>& adjBegin = aggAdjBegin_;
+  std::vector<std::int32_t>& adj = aggAdj_;
+  const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
+  std::vector<std::int32_t>& nodeBegin = aggOrder_;
+  std::vector<std::int32_t>& nodes = aggTrial_;
+  std::vector<std::int32_t>& stamp = aggLevel_;
+  nodeBegin.assign(G + 1, 0);
+  for (std::size_t i = 0; i < n; ++i) ++nodeBegin[static_cast<std::size_t>(aggregate_[i]) + 1];
+  for (std::size_t g = 0; g < G; ++g) nodeBegin[g + 1] += nodeBegin[g];
+  nodes.resize(n);
+  stamp.assign(nodeBegin.begin(), nodeBegin.end() - 1);
+  for (std::size_t i = 0; i < n; ++i) nodes[static_cast<std::size_t>(stamp[static_cast<std::size_t>(aggregate_[i])]++)] = static_cast<std::int32_t>(i);
+  stamp.assign(G, -1);
+  adjBegin.assign(G + 1, 0);
+  adj.clear();
+  // Each aggregate's neighbours through its nodes' rows of the block pattern (a counting sort
+  // of the nodes by aggregate first), each stamped once.
+  const std::int32_t* rowBegin = pattern_.rowBegin.data();
+  const std::int32_t* col = pattern_.col.data();
+  for (std::size_t g = 0; g < G; ++g) {
+    stamp[g] = static_cast<std::int32_t>(g);
+    for (std::int32_t k = nodeBegin[g]; k < nodeBegin[g + 1]; ++k) {
+      const auto i = static_cast<std::size_t>(nodes[static_cast<std::size_t>(k)]);
+      for (std::int32_t q = rowBegin[i]; q < rowBegin[i + 1]; ++q) {
+        const std::int32_t c = aggregate_[static_cast<std::size_t>(col[q])];
+        if (stamp[static_cast<std::size_t>(c)] == static_cast<std::int32_t>(g)) continue;
+        stamp[static_cast<std::size_t>(c)] = static_cast<std::int32_t>(g);
+        adj.push_back(c);
+      }
+    }
+    adjBegin[g + 1] = static_cast<std::int32_t>(adj.size());
+    std::sort(adj.begin() + adjBegin[g], adj.end());
+  }
+  const auto degree = [&](std::int32_t g) { return adjBegin[static_cast<std::size_t>(g) + 1] - adjBegin[static_cast<std::size_t>(g)]; };
+  std::vector<std::int32_t>& order = aggOrder_;
+  std::vector<std::int32_t>& level = aggLevel_;
+  order.clear();
+  level.assign(G, -1);
+  // Breadth-first from `start` over the aggregates not yet numbered (level -1), each level's
+  // aggregates by ascending degree (stable: then by number); appends to `out` and returns the
+  // last one reached (on the deepest level).
+  const auto bfs = [&](std::int32_t start, std::vector<std::int32_t>& out) {
+    const std::size_t head0 = out.size();
+    out.push_back(start);
+    level[static_cast<std::size_t>(start)] = 0;
+    for (std::size_t head = head0; head < out.size(); ++head) {
+      const std::int32_t g = out[head];
+      const std::size_t from = out.size();
+      for (std::int32_t k = adjBegin[static_cast<std::size_t>(g)]; k < adjBegin[static_cast<std::size_t>(g) + 1]; ++k) {
+        const std::int32_t c = adj[static_cast<std::size_t>(k)];
+        if (level[static_cast<std::size_t>(c)] >= 0) continue;
+        level[static_cast<std::size_t>(c)] = level[static_cast<std::size_t>(g)] + 1;
+        out.push_back(c);
+      }
+      std::stable_sort(out.begin() + static_cast<std::ptrdiff_t>(from), out.end(),
+                       [&](std::int32_t x, std::int32_t y) { return degree(x) < degree(y); });
+    }
+    return out.back();
+  };
+  std::vector<std::int32_t>& trial = aggSize_;  // (free again: the merge above is done)
+  for (std::size_t g0 = 0; g0 < G; ++g0) {
+    if (level[g0] >= 0) continue;
+    // A pseudo-peripheral start for each component (piece): the far end of a search from its
+    // first aggregate, twice.
+    std::int32_t start = static_cast<std::int32_t>(g0);
+    for (int sweep = 0; sweep < 2; ++sweep) {
+      trial.clear();
+      const std::int32_t far = bfs(start, trial);
+      for (std::int32_t g : trial) level[static_cast<std::size_t>(g)] = -1;
+      start = far;
+    }
+    bfs(start, order);
+  }
+  // Reversed, as old number -> new.
+  std::vector<std::int32_t>& newId = aggTrial_;
+  newId.assign(G, 0);
+  for (std::size_t k = 0; k < G; ++k) newId[static_cast<std::size_t>(order[k])] = static_cast<std::int32_t>(G - 1 - k);
+  for (std::int32_t& a : aggregate_) a = newId[static_cast<std::size_t>(a)];
 }
 
 void ImplicitSolver::prepareCoarse(const FemBody& b) {

@@ -240,6 +240,11 @@ class ImplicitSolver {
   using Mat66 = Eigen::Matrix<double, 6, 6>;
   std::vector<std::int32_t> aggregate_;
   std::vector<std::int32_t> aggRoot_, aggId_;  // scratch: buildAggregates' union-find, prepareCoarse's list fill
+  // buildAggregates' scratch for the merge of lone nodes (part sizes, chosen neighbours) and
+  // orderAggregates' (the aggregates' adjacency, the search's order, levels, trials).
+  std::vector<std::int32_t> aggSize_, aggBest_, aggAdjBegin_, aggAdj_, aggOrder_, aggLevel_, aggTrial_;
+  // Renumbers the aggregates in reverse Cuthill-McKee order (the coarse factor's envelope).
+  void orderAggregates(const FemBody& b);
   int aggregates_ = 0;
   std::size_t aggNodes_ = 0, aggElements_ = 0;  // the counts the aggregates were built for
   std::vector<Mat36, Eigen::aligned_allocator<Mat36>> coarseZ_;

@@ -163,7 +163,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       }
       std::fprintf(stderr,
                    "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
-                   "CG/solve %.1f (%ld unconverged, %ld coarse builds, %.0f%% blocks reused), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
+                   "CG/solve %.1f (%ld solves, %ld unconverged, %ld coarse builds, %.0f%% blocks reused), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
                    "elastic %.3g J, page faults %ld; ms: shards made %.1f, gather %.1f, coupling %.1f, finish %.1f, "
                    "FEM contact %.1f (%ld pairs tested, %ld overlapping, %ld lists, %ld trees), bodies %.1f (fracture %.1f, "
                    "assembly %.1f, CG %.1f)\n",
@@ -175,7 +175,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                        ? static_cast<double>(is.cgIterations - is0.cgIterations) /
                              static_cast<double>(is.newtonIterations - is0.newtonIterations)
                        : 0.0,
-                   is.cgUnconverged - is0.cgUnconverged, is.coarseBuilds - is0.coarseBuilds,
+                   is.newtonIterations - is0.newtonIterations, is.cgUnconverged - is0.cgUnconverged, is.coarseBuilds - is0.coarseBuilds,
                    100.0 * static_cast<double>(is.elementBlocksReused - is0.elementBlocksReused) /
                        std::max(1.0, static_cast<double>(is.elementBlocksReused - is0.elementBlocksReused +
                                                          is.elementBlocks - is0.elementBlocks)),
