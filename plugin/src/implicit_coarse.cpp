@@ -7,6 +7,8 @@
 #include <cmath>
 #include <cstdint>
 #include <vector>
+#include <cstdio>
+#include <cstdlib>
 
 #include <Eigen/Eigenvalues>
 
@@ -105,14 +107,14 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
           (size[static_cast<std::size_t>(c)] == size[static_cast<std::size_t>(bst)] && c < bst))
         bst = c;
     };
-    for (const Tet& t : b.rest_.tets)
-      for (int a = 0; a < 4; ++a)
-        for (int c = a + 1; c < 4; ++c) {
-          const std::int32_t ra = findRoot(root, t[a]), rc = findRoot(root, t[c]);
-          if (ra == rc) continue;
-          offer(ra, rc);
-          offer(rc, ra);
-        }
+    // Only the lone nodes' own elements (a few dozen nodes of thousands).
+    for (Eigen::Index i = 0; i < n; ++i) {
+      const auto s = static_cast<std::size_t>(i);
+      if (size[s] != 1 || root[s] != static_cast<std::int32_t>(i)) continue;
+      for (const std::int32_t e : b.incident_[s])
+        for (const std::int32_t v : b.rest_.tets[static_cast<std::size_t>(e)])
+          if (v != static_cast<std::int32_t>(i)) offer(static_cast<std::int32_t>(i), findRoot(root, v));
+    }
     // Every lone node joins the part it chose as that part was (two lone neighbours that
     // chose each other end up together, still connected).
     for (Eigen::Index i = 0; i < n; ++i) {
@@ -443,6 +445,7 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     if (coarse.at(j, j) == 0.0) coarse.at(j, j) = 1.0;
   // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
   coarseActive_ = coarse.factor();
+  if (std::getenv("BF_ENV")) std::fprintf(stderr, "coarse agg %d dim %ld env %zu dense %ld\n", aggregates_, (long)coarseDim_, coarse.envelopeSize(), (long)(coarseDim_*(coarseDim_+1)/2));
   coarseSig_ = coarseSignature(b);
   coarseUses_ = 1;
   coarseStale_ = false;
