@@ -27,6 +27,11 @@ namespace bf::detail {
 /// the candidates (a separating face plane, then clipping). The lists are remade when a node
 /// has moved past the margin, when a body's topology or self-contact changed, and when the
 /// body list changed; the trees are refitted then, and rebuilt only on topology changes.
+/// Self-contact: within a piece only the two sides of a crack can meet, so the tets at cracks
+/// are paired among themselves in a tree of their own; a body of several pieces also pairs the
+/// tets outside its largest piece (the fragments, in a third tree) with each other and with
+/// the largest piece's tets, each looked up in that tree. (A self query of one tree over every
+/// contact tet met each pair of neighbouring tets of the slab only to drop it.)
 ///
 /// The force of a pair (tet a of body A, tet b of body B) with overlap volume V:
 ///   n   = sum of the overlap's area vectors on a's faces that lie on A's boundary, minus

@@ -1,6 +1,7 @@
 #include "bullet_fracture/tet_mesh.h"
 
 #include <algorithm>
+#include <utility>
 #include <array>
 #include <cmath>
 #include <sstream>
@@ -80,13 +81,16 @@ void boundaryFacesOwned(const std::vector<Tet>& tets, BoundaryFaceScratch& scrat
     for (std::int32_t v : t) nodes = std::max(nodes, v + 1);
   std::vector<std::int32_t>& start = scratch.start;
   start.assign(static_cast<std::size_t>(nodes) + 1, 0);
+  // Three nodes in ascending order, by a sorting network (std::sort's set-up dominated it).
   const auto sorted = [](const Tri& tri) {
-    std::array<std::int32_t, 3> key = tri;
-    std::sort(key.begin(), key.end());
-    return key;
+    std::int32_t a = tri[0], b = tri[1], c = tri[2];
+    if (a > b) std::swap(a, b);
+    if (b > c) std::swap(b, c);
+    if (a > b) std::swap(a, b);
+    return std::array<std::int32_t, 3>{a, b, c};
   };
   for (const Tet& t : tets)
-    for (const auto& f : kFace) ++start[static_cast<std::size_t>(std::min({t[f[0]], t[f[1]], t[f[2]]})) + 1];
+    for (const auto& f : kFace) ++start[static_cast<std::size_t>(std::min(t[f[0]], std::min(t[f[1]], t[f[2]]))) + 1];
   for (std::size_t v = 0; v < static_cast<std::size_t>(nodes); ++v) start[v + 1] += start[v];
   std::vector<Entry>& all = scratch.all;
   growAssign(all, tets.size() * 4, Entry{});  // every entry is written below
