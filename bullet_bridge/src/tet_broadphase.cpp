@@ -21,6 +21,8 @@ struct TetBroadphase::Impl {
   std::vector<std::int32_t> hits;        // leaves found by the last query
   std::vector<std::uint8_t> mark;        // gatherRanges' scratch, all zero between queries
   std::vector<std::uint8_t> surfaceFaces;  // per element: bit k, the face opposite corner k is on the surface
+  std::shared_ptr<fcl::Boxd> probeBox;     // query()'s probe, made at its first use
+  std::unique_ptr<fcl::CollisionObjectd> probe;
   int elementCount = -1;
   std::size_t registered = 0;  // leaves in the manager: the first `registered` of `leaves`
   int nodeCount = -1;
@@ -136,15 +138,21 @@ void TetBroadphase::update(const bf::FemBody& body, double inflate) {
 }
 
 void TetBroadphase::Impl::query(const bf::Vec3& lo, const bf::Vec3& hi) {
-  auto box = std::make_shared<fcl::Boxd>(hi - lo);
-  fcl::CollisionObjectd probe(box);
-  probe.setUserData(nullptr);  // leaves carry their index + 1 (FCL leaves it uninitialised)
-  probe.setTranslation(0.5 * (lo + hi));
-  probe.computeAABB();
+  // One probe object kept for every query (a gather queries once per rigid body in reach):
+  // only its box's size and its place change.
+  if (!probe) {
+    probeBox = std::make_shared<fcl::Boxd>(1.0, 1.0, 1.0);
+    probe = std::make_unique<fcl::CollisionObjectd>(probeBox);
+    probe->setUserData(nullptr);  // leaves carry their index + 1 (FCL leaves it uninitialised)
+  }
+  probeBox->side = hi - lo;
+  probeBox->computeLocalAABB();
+  probe->setTranslation(0.5 * (lo + hi));
+  probe->computeAABB();
   hits.clear();
   // The manager reports every leaf whose box overlaps the probe's; the exact distances at the
   // nodes and faces are the narrow phase.
-  manager.collide(&probe, this, [](fcl::CollisionObjectd* a, fcl::CollisionObjectd* b, void* data) {
+  manager.collide(probe.get(), this, [](fcl::CollisionObjectd* a, fcl::CollisionObjectd* b, void* data) {
     auto* self = static_cast<Impl*>(data);
     const std::intptr_t tag = reinterpret_cast<std::intptr_t>(a->getUserData()) +
                               reinterpret_cast<std::intptr_t>(b->getUserData());
@@ -154,20 +162,33 @@ void TetBroadphase::Impl::query(const bf::Vec3& lo, const bf::Vec3& hi) {
 }
 
 namespace {
-// Appends the ids of the hit leaves' ranges of `list`, ascending and once each: marked, then
-// collected over the span of ids marked (linear in the hits and that span, where sorting the
-// ranges cost n log n; the ball's query over the crater gathers a few thousand faces).
+// Appends the ids of the hit leaves' ranges of `list`, ascending and once each: each id is
+// appended when first marked, then the new ids are put in order, by sorting them when they are
+// few against their span (a shard's query: tens of ids spread over the body's numbering) or by
+// a pass over the span's marks when they fill it (the ball's query over the crater gathers a
+// few thousand faces).
 void gatherRanges(const std::vector<std::int32_t>& hits, const std::vector<std::int32_t>& start,
                   const std::vector<std::int32_t>& list, std::vector<std::uint8_t>& mark,
                   std::vector<std::int32_t>& out) {
+  const std::size_t first = out.size();
   std::int32_t lo = std::numeric_limits<std::int32_t>::max(), hi = -1;
   for (std::int32_t l : hits)
     for (std::int32_t k = start[static_cast<std::size_t>(l)]; k < start[static_cast<std::size_t>(l) + 1]; ++k) {
       const std::int32_t id = list[static_cast<std::size_t>(k)];
+      if (mark[static_cast<std::size_t>(id)]) continue;
       mark[static_cast<std::size_t>(id)] = 1;
+      out.push_back(id);
       lo = std::min(lo, id);
       hi = std::max(hi, id);
     }
+  const auto found = static_cast<std::ptrdiff_t>(out.size() - first);
+  if (found == 0) return;
+  if (static_cast<std::ptrdiff_t>(hi - lo) > 16 * found) {
+    std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
+    for (auto it = out.begin() + static_cast<std::ptrdiff_t>(first); it != out.end(); ++it) mark[static_cast<std::size_t>(*it)] = 0;
+    return;
+  }
+  out.resize(first);
   for (std::int32_t id = lo; id <= hi; ++id)
     if (mark[static_cast<std::size_t>(id)]) {
       mark[static_cast<std::size_t>(id)] = 0;

@@ -28,7 +28,7 @@ void elementBox(const FemBody& b, std::int32_t e, double inflate, Vec3& lo, Vec3
   hi.array() += inflate;
 }
 
-// Random query boxes over the body's bounds; for each, the faces (and corners) the query
+// Random query boxes over the body's bounds, large and small; for each, the faces (and corners) the query
 // returns are those of the boundary tets whose grown box meets the query box. Faces whose box
 // is within 1e-9 m of touching it are not judged (the tree's boxes are stored as centre and
 // extent, which rounds differently).
@@ -38,12 +38,14 @@ void expectQueriesMatchBruteForce(TetBroadphase& tree, const FemBody& b, double 
   const Vec3 lo = b.nodes().positions.rowwise().minCoeff(), hi = b.nodes().positions.rowwise().maxCoeff();
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
-  for (int q = 0; q < 40; ++q) {
+  for (int q = 0; q < 60; ++q) {
     Vec3 a, c;
     for (int k = 0; k < 3; ++k) {
       const double x = lo[k] + u(rng) * (hi[k] - lo[k]), y = lo[k] + u(rng) * (hi[k] - lo[k]);
-      a[k] = std::min(x, y) - 0.02;
-      c[k] = std::max(x, y) + 0.02;
+      // The last third small (a shard's reach: a few faces whose numbers lie far apart), the
+      // others large (the ball's reach over the crater).
+      a[k] = q < 40 ? std::min(x, y) - 0.02 : x - 0.005;
+      c[k] = q < 40 ? std::max(x, y) + 0.02 : x + 0.005;
     }
     std::vector<std::int32_t> faces, nodes;
     tree.queryFacesAndNodes(a, c, faces, nodes);
