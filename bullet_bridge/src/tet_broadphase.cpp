@@ -162,33 +162,22 @@ void TetBroadphase::Impl::query(const bf::Vec3& lo, const bf::Vec3& hi) {
 }
 
 namespace {
-// Appends the ids of the hit leaves' ranges of `list`, ascending and once each: each id is
-// appended when first marked, then the new ids are put in order, by sorting them when they are
-// few against their span (a shard's query: tens of ids spread over the body's numbering) or by
-// a pass over the span's marks when they fill it (the ball's query over the crater gathers a
-// few thousand faces).
+// Appends the ids of the hit leaves' ranges of `list`, ascending and once each: marked, then
+// collected over the span of ids marked (linear in the hits and that span, where sorting the
+// ranges cost n log n; the ball's query over the crater gathers a few thousand faces). Sorting
+// the ids found instead when they are few against their span cost more in the shatter
+// benchmark at any threshold tried (4 and 16 times their number).
 void gatherRanges(const std::vector<std::int32_t>& hits, const std::vector<std::int32_t>& start,
                   const std::vector<std::int32_t>& list, std::vector<std::uint8_t>& mark,
                   std::vector<std::int32_t>& out) {
-  const std::size_t first = out.size();
   std::int32_t lo = std::numeric_limits<std::int32_t>::max(), hi = -1;
   for (std::int32_t l : hits)
     for (std::int32_t k = start[static_cast<std::size_t>(l)]; k < start[static_cast<std::size_t>(l) + 1]; ++k) {
       const std::int32_t id = list[static_cast<std::size_t>(k)];
-      if (mark[static_cast<std::size_t>(id)]) continue;
       mark[static_cast<std::size_t>(id)] = 1;
-      out.push_back(id);
       lo = std::min(lo, id);
       hi = std::max(hi, id);
     }
-  const auto found = static_cast<std::ptrdiff_t>(out.size() - first);
-  if (found == 0) return;
-  if (static_cast<std::ptrdiff_t>(hi - lo) > 16 * found) {
-    std::sort(out.begin() + static_cast<std::ptrdiff_t>(first), out.end());
-    for (auto it = out.begin() + static_cast<std::ptrdiff_t>(first); it != out.end(); ++it) mark[static_cast<std::size_t>(*it)] = 0;
-    return;
-  }
-  out.resize(first);
   for (std::int32_t id = lo; id <= hi; ++id)
     if (mark[static_cast<std::size_t>(id)]) {
       mark[static_cast<std::size_t>(id)] = 0;
