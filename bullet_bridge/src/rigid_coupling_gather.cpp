@@ -429,19 +429,22 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
           // implicit substep the face contacts are tested at this very state (faceHit: a probe
           // below the face, no deeper than depthLimit): nothing moves, no margin.
           const double reachMax = faceMotion * (2.0 * (base + spinMax) * dt + margin + fall) + g.depthLimit;
-          const double gap =
-              std::max((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).norm(),
-                       (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).norm()) -
-              g.radius;
-          if (gap > reachMax + kCullSlack) continue;
+          // Squared, without the square roots: a box distance d - radius > reach + slack is
+          // d^2 > (reach + slack + radius)^2, both sides non-negative.
+          const double keepWithin = reachMax + kCullSlack + g.radius;
+          const double keep2 = keepWithin * keepWithin;
+          if ((probeLo - g.mid).cwiseMax(g.mid - probeHi).cwiseMax(0.0).squaredNorm() > keep2 ||
+              (localLo - midLocal).cwiseMax(midLocal - localHi).cwiseMax(0.0).squaredNorm() > keep2)
+            continue;
           const auto begin = static_cast<int>(faceProbes_.size());
           for (std::size_t pr = 0; pr < np; ++pr) {
             if (!prim.probeRepeats.empty() && prim.probeRepeats[pr]) continue;  // an earlier part's corner
             const Vec3& point = probeWorld_[pr];
             const double probeReach = faceMotion * (2.0 * (base + probeSpin_[pr]) * dt + margin + fall) + g.depthLimit;
             // The plane's distance first: it needs no square root, and drops most probes.
-            if (std::abs(g.n.dot(point - g.a)) > probeReach || (point - g.mid).norm() - g.radius > probeReach)
-              continue;
+            if (std::abs(g.n.dot(point - g.a)) > probeReach) continue;
+            const double within = probeReach + g.radius + kCullSlack;  // (squared, as above)
+            if ((point - g.mid).squaredNorm() > within * within) continue;
             faceProbes_.push_back(static_cast<std::int32_t>(pr));
           }
           const auto end = static_cast<int>(faceProbes_.size());
