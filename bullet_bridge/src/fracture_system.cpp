@@ -1,7 +1,6 @@
 #include "bullet_fracture/bullet/fracture_system.h"
 
 #include <algorithm>
-#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <sstream>
@@ -10,6 +9,7 @@
 #include <BulletDynamics/Dynamics/btDiscreteDynamicsWorld.h>
 
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/scoped_timer.h"
 #include "bullet_math.h"
 #include "multipoint_contact.h"
 #include "rigid_coupling.h"
@@ -147,33 +147,33 @@ void FractureSystem::substep(double dt) noexcept {
 }
 
 void FractureSystem::step(double dt) {
-  using Clock = std::chrono::steady_clock;
-  const auto seconds = [](Clock::time_point a, Clock::time_point b) { return std::chrono::duration<double>(b - a).count(); };
-  const Clock::time_point t0 = Clock::now();
-  fem_.setGravity(toEigen(world_.getGravity()));
-  handOffMarked();
-  const Clock::time_point t1 = Clock::now();
-  // One implicit FEM substep for this Bullet substep (the count World::step takes; the
-  // coupling sets no substep limit of its own, so gathering does not change it).
-  const bool single = def_.integrator.type == bf::IntegratorType::Implicit && fem_.implicitSubsteps(dt) == 1.0;
-  coupling_->gather(bodies_, dt, fem_.def().gravity, single);
-  stats_.rigidInContact = coupling_->proxyCount();
-  stats_.candidates = coupling_->candidateCount();
-  const Clock::time_point t2 = Clock::now();
-  const std::int64_t before = fem_.substepCount();
-  fem_.step(dt);
-  stats_.femSubsteps = static_cast<int>(fem_.substepCount() - before);
-  stats_.activeContacts = coupling_->activeCount();
-  const Clock::time_point t3 = Clock::now();
+  stats_.handOffSeconds = stats_.gatherSeconds = stats_.femSeconds = stats_.finishSeconds = 0.0;
+  {
+    const bf::ScopedTimer timer(stats_.handOffSeconds);
+    fem_.setGravity(toEigen(world_.getGravity()));
+    handOffMarked();
+  }
+  {
+    const bf::ScopedTimer timer(stats_.gatherSeconds);
+    // One implicit FEM substep for this Bullet substep (the count World::step takes; the
+    // coupling sets no substep limit of its own, so gathering does not change it).
+    const bool single = def_.integrator.type == bf::IntegratorType::Implicit && fem_.implicitSubsteps(dt) == 1.0;
+    coupling_->gather(bodies_, dt, fem_.def().gravity, single);
+    stats_.rigidInContact = coupling_->proxyCount();
+    stats_.candidates = coupling_->candidateCount();
+  }
+  {
+    const bf::ScopedTimer timer(stats_.femSeconds);
+    const std::int64_t before = fem_.substepCount();
+    fem_.step(dt);
+    stats_.femSubsteps = static_cast<int>(fem_.substepCount() - before);
+    stats_.activeContacts = coupling_->activeCount();
+  }
+  const bf::ScopedTimer timer(stats_.finishSeconds);
   coupling_->finish(dt);
   for (const auto& b : bodies_) b->updateBounds();
   reportPieces();
   markShards(dt);
-  const Clock::time_point t4 = Clock::now();
-  stats_.handOffSeconds = seconds(t0, t1);
-  stats_.gatherSeconds = seconds(t1, t2);
-  stats_.femSeconds = seconds(t2, t3);
-  stats_.finishSeconds = seconds(t3, t4);
 }
 
 void FractureSystem::reportPieces() {

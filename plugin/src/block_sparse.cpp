@@ -7,6 +7,8 @@
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
+
+#include "avx2_util.h"
 #define BF_HAVE_AVX2_KERNEL 1
 #endif
 
@@ -46,7 +48,7 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
       const double* uj = u + 3 * static_cast<std::size_t>(p.col[k]);
       // u_j loaded once (two loads, none past its three values) and spread by permutes: the
       // loop is bound by loads, and three broadcasts from memory cost one each.
-      const __m256d uv = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(uj)), _mm_load_sd(uj + 2), 1);
+      const __m256d uv = loadThree(uj);
       const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(b), _mm256_permute4x64_pd(uv, 0x00));
       const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(b + 3), _mm256_permute4x64_pd(uv, 0x55));
       const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(b + 6), _mm256_permute4x64_pd(uv, 0xAA));

@@ -9,9 +9,9 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/separation.h"
+#include "bullet_fracture/scoped_timer.h"
 #include "boundary_faces.h"
 #include "remesher.h"
-#include "scoped_timer.h"
 #include "union_find.h"
 
 namespace bf {
@@ -210,7 +210,7 @@ void FemBody::filterCandidates(std::size_t begin, std::size_t end, long pass, st
 int FemBody::fracturePass() {
   change_ = MeshChange{};
   if (!fractureActive_) return 0;
-  const detail::ScopedTimer timer(stats_.seconds);
+  const ScopedTimer timer(stats_.seconds);
   ++stats_.passes;
   ++passStamp_;
   partsStamp_.resize(rest_.tets.size(), 0);

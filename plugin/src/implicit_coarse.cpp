@@ -22,6 +22,8 @@
 #endif
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
+
+#include "avx2_util.h"
 #endif
 
 namespace bf::detail {
@@ -472,25 +474,24 @@ void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
 namespace {
 
 #if defined(__x86_64__) && defined(__GNUC__)
-// Rows [i0, i1) of z = D^-1 r (+ Z y with `coarse`), i1 below the last node (the 3 x 3 loads
+// Rows [i0, i1) of z = D^-1 r (+ Z y when y is given), i1 below the last node (the 3 x 3 loads
 // read one double past a node's block): the scalar loop's operations lane by lane, in its
 // order and without fused multiply-adds, so the same bits.
 __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, const double* in, const Vec3* coarseD,
                                                           const std::int32_t* aggregate, const std::uint8_t* fixed,
-                                                          const double* y, bool coarse, double* out, std::size_t i0,
-                                                          std::size_t i1) {
+                                                          const double* y, double* out, std::size_t i0, std::size_t i1) {
   for (std::size_t i = i0; i < i1; ++i) {
     const double* d = diagInv[i].data();
     const double* ri = in + 3 * i;
-    const __m256d rv = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(ri)), _mm_load_sd(ri + 2), 1);
+    const __m256d rv = loadThree(ri);
     const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(d), _mm256_permute4x64_pd(rv, 0x00));
     const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(d + 3), _mm256_permute4x64_pd(rv, 0x55));
     const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(d + 6), _mm256_permute4x64_pd(rv, 0xAA));
     __m256d z = _mm256_add_pd(_mm256_add_pd(t0, t1), t2);
-    if (coarse && !fixed[i]) {
+    if (y != nullptr && !fixed[i]) {
       const double* c = coarseD[i].data();
       const double* yg = y + 6 * static_cast<std::size_t>(aggregate[i]);
-      const __m256d dv = _mm256_insertf128_pd(_mm256_castpd128_pd256(_mm_loadu_pd(c)), _mm_load_sd(c + 2), 1);
+      const __m256d dv = loadThree(c);
       const __m256d a = _mm256_loadu_pd(yg);      // (y0, y1, y2, -)
       const __m256d hi = _mm256_loadu_pd(yg + 2); // (y2, y3, y4, y5)
       const __m256d bv = _mm256_permute4x64_pd(hi, 0x1E);  // (y4, y5, y3, -)
@@ -499,9 +500,7 @@ __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, c
       const __m256d ev = _mm256_permute4x64_pd(dv, 0x09);  // (d1, d2, d0, -)
       z = _mm256_add_pd(z, _mm256_add_pd(a, _mm256_sub_pd(_mm256_mul_pd(bv, cv), _mm256_mul_pd(dd, ev))));
     }
-    double* zi = out + 3 * i;
-    _mm_storeu_pd(zi, _mm256_castpd256_pd128(z));
-    _mm_store_sd(zi + 2, _mm256_extractf128_pd(z, 1));
+    storeThree(out + 3 * i, z);
   }
 }
 #endif
@@ -518,7 +517,7 @@ bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec
   if (avx2 && cpu) {
     // Up to the last node, whose block's last load would read past the array.
     const std::size_t vectorEnd = std::min(i1, nodes - 1);
-    if (vectorEnd > i0) preconditionRowsAvx2(diagInv, r, coarseD, aggregate, fixed, y, y != nullptr, z, i0, vectorEnd);
+    if (vectorEnd > i0) preconditionRowsAvx2(diagInv, r, coarseD, aggregate, fixed, y, z, i0, vectorEnd);
     i = std::max(i0, vectorEnd);
     vectorised = true;
   }

@@ -12,11 +12,11 @@
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/hash.h"
+#include "bullet_fracture/scoped_timer.h"
 #include "compact.h"
 #include "force_loop.h"
 #include "grow.h"
 #include "parallel.h"
-#include "scoped_timer.h"
 
 #ifdef _OPENMP
 #include <omp.h>

@@ -6,8 +6,8 @@
 #include <sstream>
 
 #include "bullet_fracture/error.h"
+#include "bullet_fracture/scoped_timer.h"
 #include "fem_contact.h"
-#include "scoped_timer.h"
 
 namespace bf {
 
@@ -97,16 +97,16 @@ int World::sleepingBodyCount() const {
 template <class Step>
 bool World::substepBodies(double t, double h, Step&& step) {
   if (listener_ != nullptr) {
-    const detail::ScopedTimer timer(profile_.listener);
+    const ScopedTimer timer(profile_.listener);
     listener_->beforeSubstep(*this, t, h);
   }
   {
-    const detail::ScopedTimer timer(profile_.contact);
+    const ScopedTimer timer(profile_.contact);
     contact_->apply(bodies_, def_.contact, h, contactStats_);
   }
   bool changed = false;
   {
-    const detail::ScopedTimer timer(profile_.bodies);
+    const ScopedTimer timer(profile_.bodies);
     for (auto& b : bodies_)
       if (awake(*b, t)) {
         changed = step(*b) || changed;
@@ -114,7 +114,7 @@ bool World::substepBodies(double t, double h, Step&& step) {
       }
   }
   if (listener_ != nullptr) {
-    const detail::ScopedTimer timer(profile_.listener);
+    const ScopedTimer timer(profile_.listener);
     listener_->afterSubstep(*this, t, h);
   }
   return changed;
@@ -167,7 +167,7 @@ void World::step(double dt) {
   ctx.threads = def_.threads;
   const StepProfile before = bodyTotals();
   {
-    const detail::ScopedTimer timer(profile_.step);
+    const ScopedTimer timer(profile_.step);
     if (def_.integrator.type == IntegratorType::Implicit) stepImplicit(dt, ctx);
     else stepExplicit(dt, ctx);
   }
