@@ -121,6 +121,44 @@ TEST(Implicit, PreconditionerRowsAreTheSameBitsWithAndWithoutAvx2) {
   }
 }
 
+// The restriction y = Z^T r in AVX2 does the scalar loop's additions lane by lane: the same
+// bits, over aggregates of several sizes (one empty) in two ranges, as two threads split them.
+TEST(Implicit, CoarseRestrictionIsTheSameBitsWithAndWithoutAvx2) {
+  constexpr std::size_t n = 41, aggregates = 6;
+  std::mt19937 rng(13);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<Vec3> coarseD(n);
+  std::vector<double> r(3 * n);
+  for (std::size_t i = 0; i < n; ++i) coarseD[i] = Vec3(u(rng), u(rng), u(rng));
+  for (double& v : r) v = u(rng) * std::pow(10.0, 3.0 * u(rng));
+  // Free nodes listed per aggregate, ascending (as prepareCoarse lists them); aggregate 3 empty.
+  std::vector<std::int32_t> list, begin{0};
+  for (std::size_t g = 0; g < aggregates; ++g) {
+    for (std::size_t i = 0; i < n; ++i)
+      if (g != 3 && (i * 7 + g) % aggregates == 0 && rng() % 4 != 0) list.push_back(static_cast<std::int32_t>(i));
+    begin.push_back(static_cast<std::int32_t>(list.size()));
+  }
+  std::vector<double> plain(6 * aggregates, -7.0), vector(6 * aggregates, -7.0);
+  ASSERT_TRUE(detail::restrictRows(false, r.data(), coarseD.data(), list.data(), begin.data(), plain.data(), 0, aggregates));
+  if (!detail::restrictRows(true, r.data(), coarseD.data(), list.data(), begin.data(), vector.data(), 0, 2))
+    GTEST_SKIP() << "no AVX2 on this CPU";
+  detail::restrictRows(true, r.data(), coarseD.data(), list.data(), begin.data(), vector.data(), 2, aggregates);
+  EXPECT_EQ(std::memcmp(plain.data(), vector.data(), plain.size() * sizeof(double)), 0);
+  // The sums themselves: aggregate 0's translation part is the sum of its nodes' r.
+  Vec3 sum = Vec3::Zero(), moment = Vec3::Zero();
+  for (std::int32_t k = begin[0]; k < begin[1]; ++k) {
+    const Vec3 ri(r[3 * static_cast<std::size_t>(list[static_cast<std::size_t>(k)])], r[3 * static_cast<std::size_t>(list[static_cast<std::size_t>(k)]) + 1],
+                  r[3 * static_cast<std::size_t>(list[static_cast<std::size_t>(k)]) + 2]);
+    sum += ri;
+    moment += coarseD[static_cast<std::size_t>(list[static_cast<std::size_t>(k)])].cross(ri);
+  }
+  for (int c = 0; c < 3; ++c) {
+    EXPECT_NEAR(plain[static_cast<std::size_t>(c)], sum[c], 1e-12 * (1.0 + std::abs(sum[c])) * 1e3);
+    EXPECT_NEAR(plain[static_cast<std::size_t>(3 + c)], moment[c], 1e-12 * (1.0 + std::abs(moment[c])) * 1e3);
+  }
+  for (int c = 0; c < 6; ++c) EXPECT_EQ(plain[18 + static_cast<std::size_t>(c)], 0.0);  // the empty aggregate
+}
+
 TEST(Implicit, ProjectedStiffnessStaysDefiniteUnderCompression) {
   // Compressed 30 % along y (no lateral strain): every principal stress is compressive. Along
   // an infinitesimal rigid rotation u = w x the material term of the true tangent vanishes

@@ -503,9 +503,58 @@ __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, c
     storeThree(out + 3 * i, z);
   }
 }
+
+// Aggregates [g0, g1) of y = Z^T r (restrictRows): the scalar loop's sums in two registers,
+// (s0, s1, s2, s3) and (s4, s5, -, -), each lane the same additions in the same order.
+__attribute__((target("avx2"))) void restrictRowsAvx2(const double* in, const Vec3* coarseD, const std::int32_t* aggList,
+                                                      const std::int32_t* aggBegin, double* y, std::size_t g0,
+                                                      std::size_t g1) {
+  for (std::size_t g = g0; g < g1; ++g) {
+    __m256d a = _mm256_setzero_pd(), b = _mm256_setzero_pd();
+    for (std::int32_t k = aggBegin[g]; k < aggBegin[g + 1]; ++k) {
+      const auto i = static_cast<std::size_t>(aggList[static_cast<std::size_t>(k)]);
+      const __m256d r = loadThree(in + 3 * i), d = loadThree(coarseD[i].data());
+      // d x r = (d1 r2 - d2 r1, d2 r0 - d0 r2, d0 r1 - d1 r0, 0): (d1, d2, d0) (r2, r0, r1)
+      // minus (d2, d0, d1) (r1, r2, r0).
+      const __m256d cross = _mm256_sub_pd(_mm256_mul_pd(_mm256_permute4x64_pd(d, 0xC9), _mm256_permute4x64_pd(r, 0xD2)),
+                                          _mm256_mul_pd(_mm256_permute4x64_pd(d, 0xD2), _mm256_permute4x64_pd(r, 0xC9)));
+      a = _mm256_add_pd(a, _mm256_blend_pd(r, _mm256_permute4x64_pd(cross, 0x00), 0x8));  // (r0, r1, r2, c0)
+      b = _mm256_add_pd(b, _mm256_permute4x64_pd(cross, 0xF9));                          // (c1, c2, 0, 0)
+    }
+    double* yg = y + 6 * g;
+    _mm256_storeu_pd(yg, a);
+    _mm_storeu_pd(yg + 4, _mm256_castpd256_pd128(b));
+  }
+}
 #endif
 
 }  // namespace
+
+bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::int32_t* aggList,
+                  const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const bool cpu = __builtin_cpu_supports("avx2");
+  if (avx2 && cpu) {
+    restrictRowsAvx2(r, coarseD, aggList, aggBegin, y, g0, g1);
+    return true;
+  }
+#endif
+  for (std::size_t g = g0; g < g1; ++g) {
+    double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, s4 = 0.0, s5 = 0.0;
+    for (std::int32_t k = aggBegin[g]; k < aggBegin[g + 1]; ++k) {
+      const auto i = static_cast<std::size_t>(aggList[static_cast<std::size_t>(k)]);
+      const double* ri = r + 3 * i;
+      const Vec3& d = coarseD[i];
+      s0 += ri[0], s1 += ri[1], s2 += ri[2];
+      s3 += d[1] * ri[2] - d[2] * ri[1];
+      s4 += d[2] * ri[0] - d[0] * ri[2];
+      s5 += d[0] * ri[1] - d[1] * ri[0];
+    }
+    double* yg = y + 6 * g;
+    yg[0] = s0, yg[1] = s1, yg[2] = s2, yg[3] = s3, yg[4] = s4, yg[5] = s5;
+  }
+  return !avx2;
+}
 
 bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec3* coarseD,
                       const std::int32_t* aggregate, const std::uint8_t* fixed, const double* y, double* z,
@@ -559,20 +608,7 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
   // pass over the nodes, in the same order, but in registers, and on the body's threads.
   double* y = coarseY_.data();
   rowRanges(parts, static_cast<std::size_t>(aggregates_), [&](std::size_t g0, std::size_t g1) {
-    for (std::size_t g = g0; g < g1; ++g) {
-      double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0, s4 = 0.0, s5 = 0.0;
-      for (std::int32_t k = aggListBegin_[g]; k < aggListBegin_[g + 1]; ++k) {
-        const auto i = static_cast<std::size_t>(aggList_[static_cast<std::size_t>(k)]);
-        const double* ri = in + 3 * i;
-        const Vec3& d = coarseD_[i];
-        s0 += ri[0], s1 += ri[1], s2 += ri[2];
-        s3 += d[1] * ri[2] - d[2] * ri[1];
-        s4 += d[2] * ri[0] - d[0] * ri[2];
-        s5 += d[0] * ri[1] - d[1] * ri[0];
-      }
-      double* yg = y + 6 * g;
-      yg[0] = s0, yg[1] = s1, yg[2] = s2, yg[3] = s3, yg[4] = s4, yg[5] = s5;
-    }
+    restrictRows(true, in, coarseD_.data(), aggList_.data(), aggListBegin_.data(), y, g0, g1);
   });
   coarseChol_.solveInPlace(coarseY_);
   rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) { rows(i0, i1, y); });
