@@ -159,6 +159,29 @@ TEST(Implicit, CoarseRestrictionIsTheSameBitsWithAndWithoutAvx2) {
   for (int c = 0; c < 6; ++c) EXPECT_EQ(plain[18 + static_cast<std::size_t>(c)], 0.0);  // the empty aggregate
 }
 
+// CG's updates in AVX2 are the scalar product-then-sum entry by entry: the same bits, over
+// two ranges that do not fall on a multiple of four (the loops' scalar tails).
+TEST(Implicit, CgUpdatesAreTheSameBitsWithAndWithoutAvx2) {
+  constexpr std::size_t n = 3 * 23;
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<double> x(n), y0(n);
+  for (std::size_t i = 0; i < n; ++i) x[i] = u(rng) * std::pow(10.0, 3.0 * u(rng)), y0[i] = u(rng) * std::pow(10.0, 3.0 * u(rng));
+  const double a = 0.1 * std::sqrt(2.0);
+  std::vector<double> plain = y0, vector = y0;
+  ASSERT_TRUE(detail::axpyRows(false, a, x.data(), plain.data(), 0, n));
+  if (!detail::axpyRows(true, a, x.data(), vector.data(), 0, 31)) GTEST_SKIP() << "no AVX2 on this CPU";
+  detail::axpyRows(true, a, x.data(), vector.data(), 31, n);
+  EXPECT_EQ(std::memcmp(plain.data(), vector.data(), n * sizeof(double)), 0);
+  for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(plain[i], y0[i] + a * x[i]);  // the formula, not a no-op
+  plain = y0, vector = y0;
+  ASSERT_TRUE(detail::xpbyRows(false, x.data(), -a, plain.data(), 0, n));
+  detail::xpbyRows(true, x.data(), -a, vector.data(), 0, 18);
+  detail::xpbyRows(true, x.data(), -a, vector.data(), 18, n);
+  EXPECT_EQ(std::memcmp(plain.data(), vector.data(), n * sizeof(double)), 0);
+  for (std::size_t i = 0; i < n; ++i) ASSERT_EQ(plain[i], x[i] + (-a) * y0[i]);
+}
+
 TEST(Implicit, ProjectedStiffnessStaysDefiniteUnderCompression) {
   // Compressed 30 % along y (no lateral strain): every principal stress is compressive. Along
   // an infinitesimal rigid rotation u = w x the material term of the true tangent vanishes

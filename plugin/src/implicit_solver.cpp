@@ -1,5 +1,9 @@
 #include "implicit_solver.h"
 
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
+#endif
+
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -776,6 +780,51 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
               });
 }
 
+namespace {
+#if defined(__x86_64__) && defined(__GNUC__)
+__attribute__((target("avx2"))) void axpyAvx2(double a, const double* x, double* y, std::size_t i0, std::size_t i1) {
+  const __m256d av = _mm256_set1_pd(a);
+  std::size_t i = i0;
+  for (; i + 4 <= i1; i += 4)
+    _mm256_storeu_pd(y + i, _mm256_add_pd(_mm256_loadu_pd(y + i), _mm256_mul_pd(av, _mm256_loadu_pd(x + i))));
+  for (; i < i1; ++i) y[i] += a * x[i];
+}
+__attribute__((target("avx2"))) void xpbyAvx2(const double* z, double b, double* p, std::size_t i0, std::size_t i1) {
+  const __m256d bv = _mm256_set1_pd(b);
+  std::size_t i = i0;
+  for (; i + 4 <= i1; i += 4)
+    _mm256_storeu_pd(p + i, _mm256_add_pd(_mm256_loadu_pd(z + i), _mm256_mul_pd(bv, _mm256_loadu_pd(p + i))));
+  for (; i < i1; ++i) p[i] = z[i] + b * p[i];
+}
+bool cpuAvx2() {
+  static const bool cpu = __builtin_cpu_supports("avx2");
+  return cpu;
+}
+#endif
+}  // namespace
+
+bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, std::size_t i1) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (avx2 && cpuAvx2()) {
+    axpyAvx2(a, x, y, i0, i1);
+    return true;
+  }
+#endif
+  for (std::size_t i = i0; i < i1; ++i) y[i] += a * x[i];
+  return !avx2;
+}
+
+bool xpbyRows(bool avx2, const double* z, double b, double* p, std::size_t i0, std::size_t i1) {
+#if defined(__x86_64__) && defined(__GNUC__)
+  if (avx2 && cpuAvx2()) {
+    xpbyAvx2(z, b, p, i0, i1);
+    return true;
+  }
+#endif
+  for (std::size_t i = i0; i < i1; ++i) p[i] = z[i] + b * p[i];
+  return !avx2;
+}
+
 int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double tolerance,
                           int maxIterations, bool& converged, double& relativeResidual,
                           bool warmStart) {
@@ -863,19 +912,15 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
     const double alpha = rz / pq;
     // Entry-wise updates on the body's threads (each entry the same operations either way).
     rowRanges(parts, nn, [&](std::size_t i0, std::size_t i1) {
-      const auto c0 = static_cast<Eigen::Index>(i0), c = static_cast<Eigen::Index>(i1 - i0);
-      xv.middleCols(c0, c) += alpha * p_.middleCols(c0, c);
-      r_.middleCols(c0, c) -= alpha * q_.middleCols(c0, c);
+      axpyRows(true, alpha, p_.data(), x, 3 * i0, 3 * i1);
+      axpyRows(true, -alpha, q_.data(), r_.data(), 3 * i0, 3 * i1);
     });
     precondition();
     const double rzNew = r_.cwiseProduct(z_).sum();
     relativeResidual = std::sqrt(std::max(rzNew, 0.0) * (tolerance * tolerance) / stop);
     if (rzNew <= stop) return it;
     const double beta = rzNew / rz;
-    rowRanges(parts, nn, [&](std::size_t i0, std::size_t i1) {
-      const auto c0 = static_cast<Eigen::Index>(i0), c = static_cast<Eigen::Index>(i1 - i0);
-      p_.middleCols(c0, c) = z_.middleCols(c0, c) + beta * p_.middleCols(c0, c);
-    });
+    rowRanges(parts, nn, [&](std::size_t i0, std::size_t i1) { xpbyRows(true, z_.data(), beta, p_.data(), 3 * i0, 3 * i1); });
     rz = rzNew;
   }
   converged = false;

@@ -58,6 +58,12 @@ bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec
 bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::int32_t* aggList,
                   const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1);
 
+/// Entries [i0, i1) of CG's updates: y += a x (axpy) and p = z + b p (xpby), each entry the
+/// product then the sum, no fused multiply-add. With avx2 the AVX2 loop where the CPU has it
+/// (false if it has not), the same operations four entries at a time: the same bits.
+bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, std::size_t i1);
+bool xpbyRows(bool avx2, const double* z, double b, double* p, std::size_t i0, std::size_t i1);
+
 /// Workspace and algorithm of the implicit substep; owned by its FemBody, buffers reused
 /// from substep to substep (they grow only when fracture adds nodes or elements).
 class ImplicitSolver {
