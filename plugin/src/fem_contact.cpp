@@ -13,6 +13,18 @@
 namespace bf::detail {
 namespace {
 
+// Refits `tree` to `boxes`, or builds it (counted) when a topology change has cleared `built`.
+void refitOrBuild(geometry::AabbTree& tree, const std::vector<geometry::Aabb>& boxes, bool& built,
+                  FemContactStats& stats) {
+  if (built) {
+    tree.refit(boxes);
+    return;
+  }
+  tree.build(boxes);
+  built = true;
+  ++stats.treeBuilds;
+}
+
 Mat34 corners(const FemBody& b, std::int32_t e) {
   const Tet& t = b.rest().tets[static_cast<std::size_t>(e)];
   Mat34 x;
@@ -161,13 +173,7 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
     for (std::size_t k = 0; k < c.tets.size(); ++k)
       c.boxes[k] = geometry::aabbOf(corners(b, c.tets[k])).inflated(c.margin);
     if (nb == 1) continue;
-    if (c.built) {
-      c.tree.refit(c.boxes);
-    } else {
-      c.tree.build(c.boxes);
-      c.built = true;
-      ++stats.treeBuilds;
-    }
+    refitOrBuild(c.tree, c.boxes, c.built, stats);
   }
   listCount_ = 0;
   // Drops the pairs a face plane separates by more than the two margins: while no node has
@@ -221,13 +227,7 @@ void FemContact::remakeCandidates(const std::vector<std::unique_ptr<FemBody>>& b
         const auto leaf = static_cast<std::size_t>(ca.crackLeaves[k]);
         ca.crackBoxes[k] = geometry::aabbOf(corners(a, ca.tets[leaf])).inflated(ca.margin);
       }
-      if (ca.crackBuilt) {
-        ca.crackTree.refit(ca.crackBoxes);
-      } else {
-        ca.crackTree.build(ca.crackBoxes);
-        ca.crackBuilt = true;
-        ++stats.treeBuilds;
-      }
+      refitOrBuild(ca.crackTree, ca.crackBoxes, ca.crackBuilt, stats);
       const auto element = [&ca](std::int32_t leaf) {
         return ca.tets[static_cast<std::size_t>(ca.crackLeaves[static_cast<std::size_t>(leaf)])];
       };
@@ -280,13 +280,7 @@ void FemContact::crossPiecePairs(const FemBody& a, BodyCache& ca, std::vector<ge
   if (ca.smallLeaves.empty()) return;
   growResize(ca.smallBoxes, ca.smallLeaves.size());
   for (std::size_t s = 0; s < ca.smallLeaves.size(); ++s) ca.smallBoxes[s] = ca.boxes[static_cast<std::size_t>(ca.smallLeaves[s])];
-  if (ca.smallBuilt) {
-    ca.smallTree.refit(ca.smallBoxes);
-  } else {
-    ca.smallTree.build(ca.smallBoxes);
-    ca.smallBuilt = true;
-    ++stats.treeBuilds;
-  }
+  refitOrBuild(ca.smallTree, ca.smallBoxes, ca.smallBuilt, stats);
   const auto bothAtCrack = [&ca](std::size_t p, std::size_t q) { return ca.nearCrack[p] != 0 && ca.nearCrack[q] != 0; };
   // Among the fragments (ascending leaves keep the lower index first).
   ca.smallTree.selfPairs(
