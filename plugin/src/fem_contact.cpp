@@ -269,7 +269,7 @@ void FemContact::crossPiecePairs(const FemBody& a, BodyCache& ca, std::vector<ge
   const auto& pieceOf = a.pieceOf();
   const std::size_t nt = ca.tets.size();
   if (!ca.smallBuilt) {
-    std::vector<std::int32_t>& count = ca.smallLeaves;  // (as scratch first)
+    std::vector<std::int32_t>& count = pieceTets_;
     count.assign(static_cast<std::size_t>(a.pieceCount()), 0);
     for (std::size_t k = 0; k < nt; ++k) ++count[static_cast<std::size_t>(pieceOf[static_cast<std::size_t>(ca.tets[k])])];
     ca.largestPiece = static_cast<std::int32_t>(std::max_element(count.begin(), count.end()) - count.begin());

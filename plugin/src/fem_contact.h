@@ -142,6 +142,7 @@ class FemContact {
   std::vector<double> load_[2];    // per node of the two bodies: sum of w^2 m_eff, kg
   std::vector<std::uint8_t> self_;  // per body: self-contact on this pass
   std::vector<std::uint8_t> onBoundary_, ownsCrack_;  // refresh()'s scratch (per node, element)
+  std::vector<std::int32_t> pieceTets_;  // crossPiecePairs()' scratch: contact tets per piece
   std::vector<std::uint8_t> listSelf_;  // self_ when the candidate lists were made
   std::vector<PairList> lists_;         // candidate pairs, in body-pair order (reused)
   std::size_t listCount_ = 0;           // lists_ in use

@@ -7,8 +7,6 @@
 #include <cmath>
 #include <cstdint>
 #include <vector>
-#include <cstdio>
-#include <cstdlib>
 
 #include <Eigen/Eigenvalues>
 
@@ -45,6 +43,21 @@ constexpr int kMaxAggregates = 110;
 // Distinct aggregates gathered at once along one node's row of blocks (prepareCoarse): a row
 // reaching more is added in several rounds, which changes nothing but the order of additions.
 constexpr int kMaxRowAggregates = 8;
+// The nodes i with keep(i), listed by aggregate and ascending within each (a counting sort):
+// aggregate g's are list[begin[g] .. begin[g + 1]). `fill` is scratch.
+template <class Keep>
+void listByAggregate(const std::vector<std::int32_t>& aggregate, std::size_t aggregates, Keep keep,
+                     std::vector<std::int32_t>& begin, std::vector<std::int32_t>& list, std::vector<std::int32_t>& fill) {
+  const std::size_t n = aggregate.size();
+  begin.assign(aggregates + 1, 0);
+  for (std::size_t i = 0; i < n; ++i)
+    if (keep(i)) ++begin[static_cast<std::size_t>(aggregate[i]) + 1];
+  for (std::size_t g = 0; g < aggregates; ++g) begin[g + 1] += begin[g];
+  growResize(list, static_cast<std::size_t>(begin[aggregates]));
+  fill.assign(begin.begin(), begin.end() - 1);
+  for (std::size_t i = 0; i < n; ++i)
+    if (keep(i)) list[static_cast<std::size_t>(fill[static_cast<std::size_t>(aggregate[i])]++)] = static_cast<std::int32_t>(i);
+}
 }  // namespace
 
 void ImplicitSolver::buildAggregates(const FemBody& b) {
@@ -133,7 +146,7 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
     aggregate_[static_cast<std::size_t>(i)] = idOf[r];
   }
   aggregates_ = std::max(1, count);
-  orderAggregates(b);
+  orderAggregates();
   const auto g = static_cast<std::size_t>(aggregates_);
   aggCentre_.resize(g);
   aggMoment_.resize(g);
@@ -145,7 +158,7 @@ void ImplicitSolver::buildAggregates(const FemBody& b) {
   coarseY_.resize(6 * aggregates_);
 }
 
-void ImplicitSolver::orderAggregates(const FemBody& b) {
+void ImplicitSolver::orderAggregates() {
   // Reverse Cuthill-McKee over the aggregates that share a block of the Newton matrix: the
   // coarse factor's envelope (skyline_cholesky.h) is each row's reach back to its first
   // coupled aggregate, and a breadth-first numbering keeps that within about one level of
@@ -155,16 +168,10 @@ void ImplicitSolver::orderAggregates(const FemBody& b) {
   if (G < 3) return;
   std::vector<std::int32_t>& adjBegin = aggAdjBegin_;
   std::vector<std::int32_t>& adj = aggAdj_;
-  const auto n = static_cast<std::size_t>(b.nodes_.positions.cols());
   std::vector<std::int32_t>& nodeBegin = aggOrder_;
   std::vector<std::int32_t>& nodes = aggTrial_;
   std::vector<std::int32_t>& stamp = aggLevel_;
-  nodeBegin.assign(G + 1, 0);
-  for (std::size_t i = 0; i < n; ++i) ++nodeBegin[static_cast<std::size_t>(aggregate_[i]) + 1];
-  for (std::size_t g = 0; g < G; ++g) nodeBegin[g + 1] += nodeBegin[g];
-  nodes.resize(n);
-  stamp.assign(nodeBegin.begin(), nodeBegin.end() - 1);
-  for (std::size_t i = 0; i < n; ++i) nodes[static_cast<std::size_t>(stamp[static_cast<std::size_t>(aggregate_[i])]++)] = static_cast<std::int32_t>(i);
+  listByAggregate(aggregate_, G, [](std::size_t) { return true; }, nodeBegin, nodes, stamp);
   stamp.assign(G, -1);
   adjBegin.assign(G + 1, 0);
   adj.clear();
@@ -252,18 +259,8 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
   }
   for (std::size_t a = 0; a < G; ++a)
     if (aggFree_[a] > 0) aggCentre_[a] /= aggFree_[a];
-  // The free nodes of each aggregate, ascending (a counting sort over the nodes).
-  aggListBegin_.assign(G + 1, 0);
-  for (std::size_t a = 0; a < G; ++a) aggListBegin_[a + 1] = aggListBegin_[a] + aggFree_[a];
-  growResize(aggList_, static_cast<std::size_t>(aggListBegin_[G]));
-  {
-    std::vector<std::int32_t>& fill = aggId_;  // (buildAggregates' scratch, free again here)
-    fill.assign(aggListBegin_.begin(), aggListBegin_.end() - 1);
-    for (Eigen::Index i = 0; i < n; ++i) {
-      const auto s = static_cast<std::size_t>(i);
-      if (!fixed_[s]) aggList_[static_cast<std::size_t>(fill[static_cast<std::size_t>(aggregate_[s])]++)] = static_cast<std::int32_t>(i);
-    }
-  }
+  // The free nodes of each aggregate, ascending (aggId_: buildAggregates' scratch, free again).
+  listByAggregate(aggregate_, G, [this](std::size_t i) { return fixed_[i] == 0; }, aggListBegin_, aggList_, aggId_);
   for (Eigen::Index i = 0; i < n; ++i) {
     const auto s = static_cast<std::size_t>(i);
     if (fixed_[s]) continue;
@@ -447,7 +444,6 @@ void ImplicitSolver::prepareCoarse(const FemBody& b) {
     if (coarse.at(j, j) == 0.0) coarse.at(j, j) = 1.0;
   // In envelope storage (skyline_cholesky.h): the aggregates couple only their neighbours.
   coarseActive_ = coarse.factor();
-  if (std::getenv("BF_ENV")) std::fprintf(stderr, "coarse agg %d dim %ld env %zu dense %ld\n", aggregates_, (long)coarseDim_, coarse.envelopeSize(), (long)(coarseDim_*(coarseDim_+1)/2));
   coarseSig_ = coarseSignature(b);
   coarseUses_ = 1;
   coarseStale_ = false;

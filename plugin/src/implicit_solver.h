@@ -257,7 +257,7 @@ class ImplicitSolver {
   // orderAggregates' (the aggregates' adjacency, the search's order, levels, trials).
   std::vector<std::int32_t> aggSize_, aggBest_, aggAdjBegin_, aggAdj_, aggOrder_, aggLevel_, aggTrial_;
   // Renumbers the aggregates in reverse Cuthill-McKee order (the coarse factor's envelope).
-  void orderAggregates(const FemBody& b);
+  void orderAggregates();
   int aggregates_ = 0;
   std::size_t aggNodes_ = 0, aggElements_ = 0;  // the counts the aggregates were built for
   std::vector<Mat36, Eigen::aligned_allocator<Mat36>> coarseZ_;
