@@ -379,10 +379,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<std::int32_t> slot_;  // per node: its block in the link being written, -1 none
   std::map<const FractureBody*, double> explicitStep_;  // lookup only: longest explicit substep seen, s
   int active_ = 0;
-  double hStiffness_ = 0.0;
+  double hStiffness_ = 0.0;  // longest substep seen: sets the contact springs (see beforeSubstep)
   // Until the first substep after gather() has run: the FEM takes the Bullet substep in one
   // implicit substep, so its start state is the gathered one (Candidate::distance).
-  bool gatheredState_ = false;  // longest substep seen: sets the contact springs (see beforeSubstep)
+  bool gatheredState_ = false;
 };
 
 BF_BULLET_END

@@ -1,11 +1,17 @@
 #pragma once
 // Small AVX2 helpers shared by the hand-vectorised loops (block_sparse.cpp, implicit_coarse.cpp).
 // Each function carries the avx2 target itself, so it may only be called from code that has
-// checked the CPU (__builtin_cpu_supports("avx2")) and is itself compiled for that target.
+// checked the CPU (cpuHasAvx2()) and is itself compiled for that target.
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
 
 namespace bf::detail {
+
+/// Whether this CPU runs AVX2 (asked once; the hand-vectorised loops check it before use).
+inline bool cpuHasAvx2() {
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  return avx2;
+}
 
 /// Loads three doubles p[0..2] into lanes 0-2 of a register, lane 3 zero. Reads exactly three
 /// doubles, so it is safe on the last node of an array (no read past its end).

@@ -82,7 +82,7 @@ void blockRowsPlain(const BlockProduct& p, const double* u, double* y, std::size
 
 bool blockRowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1) {
 #ifdef BF_HAVE_AVX2_KERNEL
-  if (!__builtin_cpu_supports("avx2")) return false;
+  if (!cpuHasAvx2()) return false;
   rowsAvx2(p, u, y, r0, r1);
   return true;
 #else
@@ -93,8 +93,7 @@ bool blockRowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_
 
 void blockRows(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1) {
 #ifdef BF_HAVE_AVX2_KERNEL
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  if (avx2) {
+  if (cpuHasAvx2()) {
     rowsAvx2(p, u, y, r0, r1);
     return;
   }

@@ -529,8 +529,7 @@ __attribute__((target("avx2"))) void restrictRowsAvx2(const double* in, const Ve
 bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::int32_t* aggList,
                   const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1) {
 #if defined(__x86_64__) && defined(__GNUC__)
-  static const bool cpu = __builtin_cpu_supports("avx2");
-  if (avx2 && cpu) {
+  if (avx2 && cpuHasAvx2()) {
     restrictRowsAvx2(r, coarseD, aggList, aggBegin, y, g0, g1);
     return true;
   }
@@ -558,8 +557,7 @@ bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec
   std::size_t i = i0;
   bool vectorised = false;
 #if defined(__x86_64__) && defined(__GNUC__)
-  static const bool cpu = __builtin_cpu_supports("avx2");
-  if (avx2 && cpu) {
+  if (avx2 && cpuHasAvx2()) {
     // Up to the last node, whose block's last load would read past the array.
     const std::size_t vectorEnd = std::min(i1, nodes - 1);
     if (vectorEnd > i0) preconditionRowsAvx2(diagInv, r, coarseD, aggregate, fixed, y, z, i0, vectorEnd);

@@ -2,6 +2,8 @@
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
+
+#include "avx2_util.h"
 #endif
 
 #include <algorithm>
@@ -796,16 +798,12 @@ __attribute__((target("avx2"))) void xpbyAvx2(const double* z, double b, double*
     _mm256_storeu_pd(p + i, _mm256_add_pd(_mm256_loadu_pd(z + i), _mm256_mul_pd(bv, _mm256_loadu_pd(p + i))));
   for (; i < i1; ++i) p[i] = z[i] + b * p[i];
 }
-bool cpuAvx2() {
-  static const bool cpu = __builtin_cpu_supports("avx2");
-  return cpu;
-}
 #endif
 }  // namespace
 
 bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, std::size_t i1) {
 #if defined(__x86_64__) && defined(__GNUC__)
-  if (avx2 && cpuAvx2()) {
+  if (avx2 && cpuHasAvx2()) {
     axpyAvx2(a, x, y, i0, i1);
     return true;
   }
@@ -816,7 +814,7 @@ bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, s
 
 bool xpbyRows(bool avx2, const double* z, double b, double* p, std::size_t i0, std::size_t i1) {
 #if defined(__x86_64__) && defined(__GNUC__)
-  if (avx2 && cpuAvx2()) {
+  if (avx2 && cpuHasAvx2()) {
     xpbyAvx2(z, b, p, i0, i1);
     return true;
   }

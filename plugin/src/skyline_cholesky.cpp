@@ -7,6 +7,8 @@
 
 #if defined(__x86_64__) && defined(__GNUC__)
 #include <immintrin.h>
+
+#include "avx2_util.h"
 #define BF_SKYLINE_HAVE_AVX2 1
 #endif
 
@@ -27,18 +29,13 @@ namespace avx2 {
 #pragma GCC pop_options
 #endif
 
-namespace {
-bool cpuHasAvx2() {
+bool SkylineCholesky::vectorKernels() const {
 #ifdef BF_SKYLINE_HAVE_AVX2
-  static const bool avx2 = __builtin_cpu_supports("avx2");
-  return avx2;
+  return !plain_ && cpuHasAvx2();
 #else
   return false;
 #endif
 }
-}  // namespace
-
-bool SkylineCholesky::vectorKernels() const { return !plain_ && cpuHasAvx2(); }
 
 bool SkylineCholesky::factorRows() {
 #ifdef BF_SKYLINE_HAVE_AVX2
