@@ -50,6 +50,7 @@ struct Fixture {
     p.mass = mass.data();
     p.fixed = fixed.data();
     p.groundCoef = ground.data();
+    p.nodes = n;
     const Vec3 nrm = Vec3(0.2, 1.0, -0.3).normalized();
     for (int k = 0; k < 3; ++k) p.normal[k] = nrm[k];
     return p;

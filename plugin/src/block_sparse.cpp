@@ -34,8 +34,18 @@ inline void groundAndStore(const BlockProduct& p, std::size_t i, const double* u
 }
 
 #ifdef BF_HAVE_AVX2_KERNEL
+// acc += B u_j for the column-major block at b, u_j spread from lanes 0-2 of uv by permutes
+// (lane 3 is never read).
+__attribute__((target("avx2"), always_inline)) inline __m256d addBlock(__m256d acc, const double* b, __m256d uv) {
+  const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(b), _mm256_permute4x64_pd(uv, 0x00));
+  const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(b + 3), _mm256_permute4x64_pd(uv, 0x55));
+  const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(b + 6), _mm256_permute4x64_pd(uv, 0xAA));
+  return _mm256_add_pd(acc, _mm256_add_pd(_mm256_add_pd(t0, t1), t2));
+}
+
 __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_t r0,
                                               std::size_t r1) {
+  const auto last = static_cast<std::int32_t>(p.nodes) - 1;
   for (std::size_t i = r0; i < r1; ++i) {
     double* yi = y + 3 * i;
     const double* ui = u + 3 * i;
@@ -43,17 +53,18 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
     // Lanes 0-2 are the row's three sums; lane 3 carries a neighbouring value and is dropped.
     const __m256d m = _mm256_set1_pd(p.mass[i]);
     __m256d acc = _mm256_mul_pd(m, _mm256_set_pd(0.0, ui[2], ui[1], ui[0]));
-    for (std::int32_t k = p.rowBegin[i]; k < p.rowBegin[i + 1]; ++k) {
-      const double* b = p.values + 9 * static_cast<std::size_t>(k);
-      const double* uj = u + 3 * static_cast<std::size_t>(p.col[k]);
-      // u_j loaded once (two loads, none past its three values) and spread by permutes: the
-      // loop is bound by loads, and three broadcasts from memory cost one each.
-      const __m256d uv = loadThree(uj);
-      const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(b), _mm256_permute4x64_pd(uv, 0x00));
-      const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(b + 3), _mm256_permute4x64_pd(uv, 0x55));
-      const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(b + 6), _mm256_permute4x64_pd(uv, 0xAA));
-      acc = _mm256_add_pd(acc, _mm256_add_pd(_mm256_add_pd(t0, t1), t2));
-    }
+    // u_j in one load of four doubles (its three and the next node's first, unused): the loop
+    // is bound by its instructions, and three broadcasts from memory or a load of exactly
+    // three (two loads and an insert) cost more. The last node has no double after it; the
+    // columns ascend, so only a row's last block can be its.
+    const std::int32_t k0 = p.rowBegin[i], k1 = p.rowBegin[i + 1];
+    const std::int32_t kFour = k1 > k0 && p.col[k1 - 1] == last ? k1 - 1 : k1;
+    for (std::int32_t k = k0; k < kFour; ++k)
+      acc = addBlock(acc, p.values + 9 * static_cast<std::size_t>(k),
+                     _mm256_loadu_pd(u + 3 * static_cast<std::size_t>(p.col[k])));
+    if (kFour < k1)
+      acc = addBlock(acc, p.values + 9 * static_cast<std::size_t>(kFour),
+                     loadThree(u + 3 * static_cast<std::size_t>(p.col[kFour])));
     alignas(32) double s[4];
     _mm256_store_pd(s, acc);
     groundAndStore(p, i, ui, s[0], s[1], s[2], yi);

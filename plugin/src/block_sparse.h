@@ -93,6 +93,7 @@ struct BlockProduct {
   const double* mass = nullptr;          // per node, kg
   const std::uint8_t* fixed = nullptr;   // per node: 1 = the row is the identity
   const double* groundCoef = nullptr;    // per node: m (h^2 k + h c), 0 where no ground spring
+  std::size_t nodes = 0;                 // columns of u (nNodes x 3 doubles; the kernel reads no further)
   double normal[3] = {0.0, 1.0, 0.0};    // the ground's unit normal
 };
 inline constexpr std::size_t kBlockPadding = 4;

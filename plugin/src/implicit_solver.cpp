@@ -570,6 +570,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   p.mass = b.nodes_.mass.data();
   p.fixed = fixed_.data();
   p.groundCoef = groundCoef_.data();
+  p.nodes = static_cast<std::size_t>(b.nodes_.positions.cols());
   for (int k = 0; k < 3; ++k) p.normal[k] = groundNormal_[k];
   rowRanges(rowParts(b), static_cast<std::size_t>(b.nodes_.positions.cols()),
             [&](std::size_t r0, std::size_t r1) { blockRows(p, in, out, r0, r1); });
