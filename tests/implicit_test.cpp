@@ -135,14 +135,14 @@ TEST(Implicit, CoarseRestrictionIsTheSameBitsWithAndWithoutAvx2) {
   std::vector<std::int32_t> list, begin{0};
   for (std::size_t g = 0; g < aggregates; ++g) {
     for (std::size_t i = 0; i < n; ++i)
-      if (g != 3 && (i * 7 + g) % aggregates == 0 && rng() % 4 != 0) list.push_back(static_cast<std::int32_t>(i));
+      if (g != 3 && (i * 7 + g) % aggregates == 0 && (rng() % 4 != 0 || i + 1 == n)) list.push_back(static_cast<std::int32_t>(i));
     begin.push_back(static_cast<std::int32_t>(list.size()));
   }
   std::vector<double> plain(6 * aggregates, -7.0), vector(6 * aggregates, -7.0);
-  ASSERT_TRUE(detail::restrictRows(false, r.data(), coarseD.data(), list.data(), begin.data(), plain.data(), 0, aggregates));
-  if (!detail::restrictRows(true, r.data(), coarseD.data(), list.data(), begin.data(), vector.data(), 0, 2))
+  ASSERT_TRUE(detail::restrictRows(false, r.data(), coarseD.data(), list.data(), begin.data(), plain.data(), 0, aggregates, n));
+  if (!detail::restrictRows(true, r.data(), coarseD.data(), list.data(), begin.data(), vector.data(), 0, 2, n))
     GTEST_SKIP() << "no AVX2 on this CPU";
-  detail::restrictRows(true, r.data(), coarseD.data(), list.data(), begin.data(), vector.data(), 2, aggregates);
+  detail::restrictRows(true, r.data(), coarseD.data(), list.data(), begin.data(), vector.data(), 2, aggregates, n);
   EXPECT_EQ(std::memcmp(plain.data(), vector.data(), plain.size() * sizeof(double)), 0);
   // The sums themselves: aggregate 0's translation part is the sum of its nodes' r.
   Vec3 sum = Vec3::Zero(), moment = Vec3::Zero();

@@ -471,15 +471,16 @@ namespace {
 
 #if defined(__x86_64__) && defined(__GNUC__)
 // Rows [i0, i1) of z = D^-1 r (+ Z y when y is given), i1 below the last node (the 3 x 3 loads
-// read one double past a node's block): the scalar loop's operations lane by lane, in its
-// order and without fused multiply-adds, so the same bits.
+// read one double past a node's block, and r_i and d_i are loaded as four doubles, the fourth
+// the next node's and unused): the scalar loop's operations lane by lane, in its order and
+// without fused multiply-adds, so the same bits.
 __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, const double* in, const Vec3* coarseD,
                                                           const std::int32_t* aggregate, const std::uint8_t* fixed,
                                                           const double* y, double* out, std::size_t i0, std::size_t i1) {
   for (std::size_t i = i0; i < i1; ++i) {
     const double* d = diagInv[i].data();
     const double* ri = in + 3 * i;
-    const __m256d rv = loadThree(ri);
+    const __m256d rv = _mm256_loadu_pd(ri);
     const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(d), _mm256_permute4x64_pd(rv, 0x00));
     const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(d + 3), _mm256_permute4x64_pd(rv, 0x55));
     const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(d + 6), _mm256_permute4x64_pd(rv, 0xAA));
@@ -487,7 +488,7 @@ __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, c
     if (y != nullptr && !fixed[i]) {
       const double* c = coarseD[i].data();
       const double* yg = y + 6 * static_cast<std::size_t>(aggregate[i]);
-      const __m256d dv = loadThree(c);
+      const __m256d dv = _mm256_loadu_pd(c);
       const __m256d a = _mm256_loadu_pd(yg);      // (y0, y1, y2, -)
       const __m256d hi = _mm256_loadu_pd(yg + 2); // (y2, y3, y4, y5)
       const __m256d bv = _mm256_permute4x64_pd(hi, 0x1E);  // (y4, y5, y3, -)
@@ -501,15 +502,19 @@ __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, c
 }
 
 // Aggregates [g0, g1) of y = Z^T r (restrictRows): the scalar loop's sums in two registers,
-// (s0, s1, s2, s3) and (s4, s5, -, -), each lane the same additions in the same order.
+// (s0, s1, s2, s3) and (s4, s5, -, -), each lane the same additions in the same order. r_i and
+// d_i are loaded as four doubles below the last node (the fourth, the next node's, gives
+// d3 r3 - d3 r3 = 0 in a lane that is dropped), as three at the last.
 __attribute__((target("avx2"))) void restrictRowsAvx2(const double* in, const Vec3* coarseD, const std::int32_t* aggList,
                                                       const std::int32_t* aggBegin, double* y, std::size_t g0,
-                                                      std::size_t g1) {
+                                                      std::size_t g1, std::size_t nodes) {
   for (std::size_t g = g0; g < g1; ++g) {
     __m256d a = _mm256_setzero_pd(), b = _mm256_setzero_pd();
     for (std::int32_t k = aggBegin[g]; k < aggBegin[g + 1]; ++k) {
       const auto i = static_cast<std::size_t>(aggList[static_cast<std::size_t>(k)]);
-      const __m256d r = loadThree(in + 3 * i), d = loadThree(coarseD[i].data());
+      const bool four = i + 1 < nodes;
+      const __m256d r = four ? _mm256_loadu_pd(in + 3 * i) : loadThree(in + 3 * i);
+      const __m256d d = four ? _mm256_loadu_pd(coarseD[i].data()) : loadThree(coarseD[i].data());
       // d x r = (d1 r2 - d2 r1, d2 r0 - d0 r2, d0 r1 - d1 r0, 0): (d1, d2, d0) (r2, r0, r1)
       // minus (d2, d0, d1) (r1, r2, r0).
       const __m256d cross = _mm256_sub_pd(_mm256_mul_pd(_mm256_permute4x64_pd(d, 0xC9), _mm256_permute4x64_pd(r, 0xD2)),
@@ -527,10 +532,10 @@ __attribute__((target("avx2"))) void restrictRowsAvx2(const double* in, const Ve
 }  // namespace
 
 bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::int32_t* aggList,
-                  const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1) {
+                  const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1, std::size_t nodes) {
 #if defined(__x86_64__) && defined(__GNUC__)
   if (avx2 && cpuHasAvx2()) {
-    restrictRowsAvx2(r, coarseD, aggList, aggBegin, y, g0, g1);
+    restrictRowsAvx2(r, coarseD, aggList, aggBegin, y, g0, g1, nodes);
     return true;
   }
 #endif
@@ -602,7 +607,7 @@ void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, dou
   // pass over the nodes, in the same order, but in registers, and on the body's threads.
   double* y = coarseY_.data();
   rowRanges(parts, static_cast<std::size_t>(aggregates_), [&](std::size_t g0, std::size_t g1) {
-    restrictRows(true, in, coarseD_.data(), aggList_.data(), aggListBegin_.data(), y, g0, g1);
+    restrictRows(true, in, coarseD_.data(), aggList_.data(), aggListBegin_.data(), y, g0, g1, N);
   });
   coarseChol_.solveInPlace(coarseY_);
   rowRanges(parts, N, [&](std::size_t i0, std::size_t i1) { rows(i0, i1, y); });

@@ -53,10 +53,11 @@ bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec
 
 /// Aggregates [g0, g1) of the preconditioner's restriction y = Z^T r: per aggregate g the sums
 /// over its free nodes aggList[aggBegin[g] .. aggBegin[g + 1]) in that order of (r_i, d_i x r_i)
-/// into y[6 g .. 6 g + 5]; r and coarseD 3 per node. With avx2 the AVX2 kernel where the CPU
-/// has it (false if it has not), the scalar loop's operations lane by lane: the same bits.
+/// into y[6 g .. 6 g + 5]; r and coarseD 3 per node, `nodes` of each (read no further). With
+/// avx2 the AVX2 kernel where the CPU has it (false if it has not), the scalar loop's
+/// operations lane by lane: the same bits.
 bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::int32_t* aggList,
-                  const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1);
+                  const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1, std::size_t nodes);
 
 /// Entries [i0, i1) of CG's updates: y += a x (axpy) and p = z + b p (xpby), each entry the
 /// product then the sum, no fused multiply-add. With avx2 the AVX2 loop where the CPU has it
