@@ -5,12 +5,7 @@
 // the same bit for bit on any x86-64 CPU.
 #include "block_sparse.h"
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-
 #include "avx2_util.h"
-#define BF_HAVE_AVX2_KERNEL 1
-#endif
 
 namespace bf::detail {
 
@@ -33,7 +28,7 @@ inline void groundAndStore(const BlockProduct& p, std::size_t i, const double* u
   yi[0] = y0, yi[1] = y1, yi[2] = y2;
 }
 
-#ifdef BF_HAVE_AVX2_KERNEL
+#ifdef BF_AVX2_KERNELS
 // acc += B u_j for the column-major block at b, u_j spread from lanes 0-2 of uv by permutes
 // (lane 3 is never read).
 __attribute__((target("avx2"), always_inline)) inline __m256d addBlock(__m256d acc, const double* b, __m256d uv) {
@@ -92,7 +87,7 @@ void blockRowsPlain(const BlockProduct& p, const double* u, double* y, std::size
 }
 
 bool blockRowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1) {
-#ifdef BF_HAVE_AVX2_KERNEL
+#ifdef BF_AVX2_KERNELS
   if (!cpuHasAvx2()) return false;
   rowsAvx2(p, u, y, r0, r1);
   return true;
@@ -103,7 +98,7 @@ bool blockRowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_
 }
 
 void blockRows(const BlockProduct& p, const double* u, double* y, std::size_t r0, std::size_t r1) {
-#ifdef BF_HAVE_AVX2_KERNEL
+#ifdef BF_AVX2_KERNELS
   if (cpuHasAvx2()) {
     rowsAvx2(p, u, y, r0, r1);
     return;

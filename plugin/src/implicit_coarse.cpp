@@ -10,6 +10,7 @@
 
 #include <Eigen/Eigenvalues>
 
+#include "avx2_util.h"
 #include "grow.h"
 #include "implicit_solver.h"
 #include "parallel.h"
@@ -17,11 +18,6 @@
 
 #ifdef _OPENMP
 #include <omp.h>
-#endif
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-
-#include "avx2_util.h"
 #endif
 
 namespace bf::detail {
@@ -469,7 +465,7 @@ void ImplicitSolver::coarseColumn(Eigen::Index j, double* out) const {
 
 namespace {
 
-#if defined(__x86_64__) && defined(__GNUC__)
+#ifdef BF_AVX2_KERNELS
 // Rows [i0, i1) of z = D^-1 r (+ Z y when y is given), i1 below the last node (the 3 x 3 loads
 // read one double past a node's block, and r_i and d_i are loaded as four doubles, the fourth
 // the next node's and unused): the scalar loop's operations lane by lane, in its order and
@@ -533,7 +529,7 @@ __attribute__((target("avx2"))) void restrictRowsAvx2(const double* in, const Ve
 
 bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::int32_t* aggList,
                   const std::int32_t* aggBegin, double* y, std::size_t g0, std::size_t g1, std::size_t nodes) {
-#if defined(__x86_64__) && defined(__GNUC__)
+#ifdef BF_AVX2_KERNELS
   if (avx2 && cpuHasAvx2()) {
     restrictRowsAvx2(r, coarseD, aggList, aggBegin, y, g0, g1, nodes);
     return true;
@@ -561,7 +557,7 @@ bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec
                       std::size_t i0, std::size_t i1, std::size_t nodes) {
   std::size_t i = i0;
   bool vectorised = false;
-#if defined(__x86_64__) && defined(__GNUC__)
+#ifdef BF_AVX2_KERNELS
   if (avx2 && cpuHasAvx2()) {
     // Up to the last node, whose block's last load would read past the array.
     const std::size_t vectorEnd = std::min(i1, nodes - 1);

@@ -1,11 +1,5 @@
 #include "implicit_solver.h"
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-
-#include "avx2_util.h"
-#endif
-
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -19,6 +13,7 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/hash.h"
 #include "bullet_fracture/scoped_timer.h"
+#include "avx2_util.h"
 #include "compact.h"
 #include "force_loop.h"
 #include "grow.h"
@@ -784,7 +779,7 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
 }
 
 namespace {
-#if defined(__x86_64__) && defined(__GNUC__)
+#ifdef BF_AVX2_KERNELS
 __attribute__((target("avx2"))) void axpyAvx2(double a, const double* x, double* y, std::size_t i0, std::size_t i1) {
   const __m256d av = _mm256_set1_pd(a);
   std::size_t i = i0;
@@ -803,7 +798,7 @@ __attribute__((target("avx2"))) void xpbyAvx2(const double* z, double b, double*
 }  // namespace
 
 bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, std::size_t i1) {
-#if defined(__x86_64__) && defined(__GNUC__)
+#ifdef BF_AVX2_KERNELS
   if (avx2 && cpuHasAvx2()) {
     axpyAvx2(a, x, y, i0, i1);
     return true;
@@ -814,7 +809,7 @@ bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, s
 }
 
 bool xpbyRows(bool avx2, const double* z, double b, double* p, std::size_t i0, std::size_t i1) {
-#if defined(__x86_64__) && defined(__GNUC__)
+#ifdef BF_AVX2_KERNELS
   if (avx2 && cpuHasAvx2()) {
     xpbyAvx2(z, b, p, i0, i1);
     return true;

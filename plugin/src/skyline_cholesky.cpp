@@ -5,12 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
-#if defined(__x86_64__) && defined(__GNUC__)
-#include <immintrin.h>
-
 #include "avx2_util.h"
-#define BF_SKYLINE_HAVE_AVX2 1
-#endif
 
 namespace bf::detail {
 
@@ -18,7 +13,7 @@ namespace plain {
 #include "skyline_kernels.inc"
 }  // namespace plain
 
-#ifdef BF_SKYLINE_HAVE_AVX2
+#ifdef BF_AVX2_KERNELS
 #pragma GCC push_options
 #pragma GCC target("avx2")
 namespace avx2 {
@@ -30,7 +25,7 @@ namespace avx2 {
 #endif
 
 bool SkylineCholesky::vectorKernels() const {
-#ifdef BF_SKYLINE_HAVE_AVX2
+#ifdef BF_AVX2_KERNELS
   return !plain_ && cpuHasAvx2();
 #else
   return false;
@@ -38,14 +33,14 @@ bool SkylineCholesky::vectorKernels() const {
 }
 
 bool SkylineCholesky::factorRows() {
-#ifdef BF_SKYLINE_HAVE_AVX2
+#ifdef BF_AVX2_KERNELS
   if (vectorKernels()) return avx2::factorRows(l_.data(), first_.data(), offset_.data(), n_);
 #endif
   return plain::factorRows(l_.data(), first_.data(), offset_.data(), n_);
 }
 
 void SkylineCholesky::solveInPlace(Eigen::VectorXd& x) const {
-#ifdef BF_SKYLINE_HAVE_AVX2
+#ifdef BF_AVX2_KERNELS
   if (vectorKernels()) return avx2::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
 #endif
   plain::solveRows(l_.data(), first_.data(), offset_.data(), n_, x.data());
