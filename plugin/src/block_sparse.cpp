@@ -47,7 +47,7 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
     if (copyIfFixed(p, i, ui, yi)) continue;
     // Lanes 0-2 are the row's three sums; lane 3 carries a neighbouring value and is dropped.
     const __m256d m = _mm256_set1_pd(p.mass[i]);
-    __m256d acc = _mm256_mul_pd(m, static_cast<std::int32_t>(i) < last ? _mm256_loadu_pd(ui) : loadThree(ui));
+    __m256d acc = _mm256_mul_pd(m, _mm256_set_pd(0.0, ui[2], ui[1], ui[0]));
     // u_j in one load of four doubles (its three and the next node's first, unused): the loop
     // is bound by its instructions, and three broadcasts from memory or a load of exactly
     // three (two loads and an insert) cost more. The last node has no double after it; the
@@ -60,10 +60,6 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
     if (kFour < k1)
       acc = addBlock(acc, p.values + 9 * static_cast<std::size_t>(kFour),
                      loadThree(u + 3 * static_cast<std::size_t>(p.col[kFour])));
-    if (p.groundCoef[i] == 0.0) {
-      storeThree(yi, acc);
-      continue;
-    }
     alignas(32) double s[4];
     _mm256_store_pd(s, acc);
     groundAndStore(p, i, ui, s[0], s[1], s[2], yi);
