@@ -467,16 +467,17 @@ namespace {
 
 #ifdef BF_AVX2_KERNELS
 // Rows [i0, i1) of z = D^-1 r (+ Z y when y is given), i1 below the last node (the 3 x 3 loads
-// read one double past a node's block, and r_i and d_i are loaded as four doubles, the fourth
-// the next node's and unused): the scalar loop's operations lane by lane, in its order and
-// without fused multiply-adds, so the same bits.
+// read one double past a node's block): the scalar loop's operations lane by lane, in its
+// order and without fused multiply-adds, so the same bits. (r_i and d_i loaded as four
+// doubles instead of three made this loop 15 % slower in a stand-alone timing, unlike the
+// restriction's below: two 32-byte loads that cross a cache line three nodes in eight.)
 __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, const double* in, const Vec3* coarseD,
                                                           const std::int32_t* aggregate, const std::uint8_t* fixed,
                                                           const double* y, double* out, std::size_t i0, std::size_t i1) {
   for (std::size_t i = i0; i < i1; ++i) {
     const double* d = diagInv[i].data();
     const double* ri = in + 3 * i;
-    const __m256d rv = _mm256_loadu_pd(ri);
+    const __m256d rv = loadThree(ri);
     const __m256d t0 = _mm256_mul_pd(_mm256_loadu_pd(d), _mm256_permute4x64_pd(rv, 0x00));
     const __m256d t1 = _mm256_mul_pd(_mm256_loadu_pd(d + 3), _mm256_permute4x64_pd(rv, 0x55));
     const __m256d t2 = _mm256_mul_pd(_mm256_loadu_pd(d + 6), _mm256_permute4x64_pd(rv, 0xAA));
@@ -484,7 +485,7 @@ __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, c
     if (y != nullptr && !fixed[i]) {
       const double* c = coarseD[i].data();
       const double* yg = y + 6 * static_cast<std::size_t>(aggregate[i]);
-      const __m256d dv = _mm256_loadu_pd(c);
+      const __m256d dv = loadThree(c);
       const __m256d a = _mm256_loadu_pd(yg);      // (y0, y1, y2, -)
       const __m256d hi = _mm256_loadu_pd(yg + 2); // (y2, y3, y4, y5)
       const __m256d bv = _mm256_permute4x64_pd(hi, 0x1E);  // (y4, y5, y3, -)
