@@ -122,7 +122,7 @@ endif()
 
 if(BF_BUILD_BENCHMARKS)
   find_package(benchmark REQUIRED CONFIG)
-  add_executable(bf_bench bench/kernels_bench.cpp bench/threads_bench.cpp bench/sleep_bench.cpp)
+  add_executable(bf_bench bench/kernels_bench.cpp bench/threads_bench.cpp bench/sleep_bench.cpp bench/cg_kernels_bench.cpp)
   target_include_directories(bf_bench PRIVATE ${PROJECT_SOURCE_DIR}/plugin/src ${CMAKE_CURRENT_SOURCE_DIR})
   target_link_libraries(bf_bench PRIVATE bullet_fracture benchmark::benchmark bf_warnings OpenMP::OpenMP_CXX)
   # Implicit against explicit on a cantilever: cost and error (plain program, no benchmark lib).
