@@ -43,14 +43,7 @@ struct Fixture {
     }
   }
   BlockProduct product() const {
-    BlockProduct p;
-    p.rowBegin = pattern.rowBegin.data();
-    p.col = pattern.col.data();
-    p.values = values.data();
-    p.mass = mass.data();
-    p.fixed = fixed.data();
-    p.groundCoef = ground.data();
-    p.nodes = n;
+    BlockProduct p = productOf(pattern, values.data(), mass.data(), fixed.data(), ground.data());
     const Vec3 nrm = Vec3(0.2, 1.0, -0.3).normalized();
     for (int k = 0; k < 3; ++k) p.normal[k] = nrm[k];
     return p;
@@ -114,6 +107,13 @@ TEST(BlockSparse, ProductIsTheDenseOneAndBothKernelsAgreeBitForBit) {
   if (!blockRowsAvx2(p, u.data(), vec.data(), 0, f.n)) GTEST_SKIP() << "no AVX2 on this CPU";
   EXPECT_EQ(std::memcmp(vec.data(), plain.data(), sizeof(double) * 3 * f.n), 0);
   blockRows(p, u.data(), vec.data(), 0, f.n);
+  EXPECT_EQ(std::memcmp(vec.data(), plain.data(), sizeof(double) * 3 * f.n), 0);
+  // Without the node count the AVX2 kernel reads u_j as exactly three doubles everywhere (u
+  // is exactly 3 n doubles here: under ASan a read past it stops the test): the same bits.
+  BlockProduct unsized = p;
+  unsized.nodes = 0;
+  vec.setZero();
+  ASSERT_TRUE(blockRowsAvx2(unsized, u.data(), vec.data(), 0, f.n));
   EXPECT_EQ(std::memcmp(vec.data(), plain.data(), sizeof(double) * 3 * f.n), 0);
 }
 

@@ -41,6 +41,7 @@ __attribute__((target("avx2"), always_inline)) inline __m256d addBlock(__m256d a
 __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const double* u, double* y, std::size_t r0,
                                               std::size_t r1) {
   const auto last = static_cast<std::int32_t>(p.nodes) - 1;
+  const bool sized = p.nodes > 0;  // (unsized: three doubles at every block)
   for (std::size_t i = r0; i < r1; ++i) {
     double* yi = y + 3 * i;
     const double* ui = u + 3 * i;
@@ -48,18 +49,18 @@ __attribute__((target("avx2"))) void rowsAvx2(const BlockProduct& p, const doubl
     // Lanes 0-2 are the row's three sums; lane 3 carries a neighbouring value and is dropped.
     const __m256d m = _mm256_set1_pd(p.mass[i]);
     __m256d acc = _mm256_mul_pd(m, _mm256_set_pd(0.0, ui[2], ui[1], ui[0]));
-    // u_j in one load of four doubles (its three and the next node's first, unused): the loop
-    // is bound by its instructions, and three broadcasts from memory or a load of exactly
-    // three (two loads and an insert) cost more. The last node has no double after it; the
-    // columns ascend, so only a row's last block can be its.
+    // u_j in one load of four doubles (its three and the next node's first, unused): timed
+    // alone on the shatter slab's pattern (BM_CgBlockProduct) 2-3 % faster than a load of
+    // exactly three (two loads and an insert), where three broadcasts from memory were slower.
+    // The last node has no double after it; the columns ascend, so only a row's last block
+    // can be its.
     const std::int32_t k0 = p.rowBegin[i], k1 = p.rowBegin[i + 1];
-    const std::int32_t kFour = k1 > k0 && p.col[k1 - 1] == last ? k1 - 1 : k1;
+    const std::int32_t kFour = !sized ? k0 : k1 > k0 && p.col[k1 - 1] == last ? k1 - 1 : k1;
     for (std::int32_t k = k0; k < kFour; ++k)
       acc = addBlock(acc, p.values + 9 * static_cast<std::size_t>(k),
                      _mm256_loadu_pd(u + 3 * static_cast<std::size_t>(p.col[k])));
-    if (kFour < k1)
-      acc = addBlock(acc, p.values + 9 * static_cast<std::size_t>(kFour),
-                     loadThree(u + 3 * static_cast<std::size_t>(p.col[kFour])));
+    for (std::int32_t k = kFour; k < k1; ++k)
+      acc = addBlock(acc, p.values + 9 * static_cast<std::size_t>(k), loadThree(u + 3 * static_cast<std::size_t>(p.col[k])));
     alignas(32) double s[4];
     _mm256_store_pd(s, acc);
     groundAndStore(p, i, ui, s[0], s[1], s[2], yi);

@@ -93,10 +93,24 @@ struct BlockProduct {
   const double* mass = nullptr;          // per node, kg
   const std::uint8_t* fixed = nullptr;   // per node: 1 = the row is the identity
   const double* groundCoef = nullptr;    // per node: m (h^2 k + h c), 0 where no ground spring
-  std::size_t nodes = 0;                 // columns of u (nNodes x 3 doubles; the kernel reads no further)
+  std::size_t nodes = 0;                 // nodes of u (3 doubles each; the kernel reads no further)
   double normal[3] = {0.0, 1.0, 0.0};    // the ground's unit normal
 };
 inline constexpr std::size_t kBlockPadding = 4;
+
+/// The product's inputs over `pattern`'s rows and columns (the ground's normal left +y).
+inline BlockProduct productOf(const BlockPattern& pattern, const double* values, const double* mass,
+                              const std::uint8_t* fixed, const double* groundCoef) {
+  BlockProduct p;
+  p.rowBegin = pattern.rowBegin.data();
+  p.col = pattern.col.data();
+  p.values = values;
+  p.mass = mass;
+  p.fixed = fixed;
+  p.groundCoef = groundCoef;
+  p.nodes = pattern.nodes;
+  return p;
+}
 
 /// Rows [r0, r1) of y = M u + A u, ground spring added, a constrained row copied from u. The
 /// AVX2 kernel (where the CPU has it) does the same additions in the same order, without fused

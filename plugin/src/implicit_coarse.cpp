@@ -469,7 +469,7 @@ namespace {
 // Rows [i0, i1) of z = D^-1 r (+ Z y when y is given), i1 below the last node (the 3 x 3 loads
 // read one double past a node's block): the scalar loop's operations lane by lane, in its
 // order and without fused multiply-adds, so the same bits. (r_i and d_i loaded as four
-// doubles instead of three made this loop 15 % slower in a stand-alone timing, unlike the
+// doubles instead of three made this loop 16 % slower in a stand-alone timing, unlike the
 // restriction's below: two 32-byte loads that cross a cache line three nodes in eight.)
 __attribute__((target("avx2"))) void preconditionRowsAvx2(const Mat3* diagInv, const double* in, const Vec3* coarseD,
                                                           const std::int32_t* aggregate, const std::uint8_t* fixed,

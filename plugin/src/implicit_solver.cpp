@@ -558,14 +558,7 @@ void ImplicitSolver::apply(const FemBody& b, const double* in, double* out) cons
   // Rows: y_i = m_i u_i + sum_j A_ij u_j (constrained columns are zero blocks), the ground
   // spring; a constrained row is the identity (block_sparse.cpp). Each row is the same
   // operations in the same order on any thread.
-  BlockProduct p;
-  p.rowBegin = pattern_.rowBegin.data();
-  p.col = pattern_.col.data();
-  p.values = blockValues_.data();
-  p.mass = b.nodes_.mass.data();
-  p.fixed = fixed_.data();
-  p.groundCoef = groundCoef_.data();
-  p.nodes = static_cast<std::size_t>(b.nodes_.positions.cols());
+  BlockProduct p = productOf(pattern_, blockValues_.data(), b.nodes_.mass.data(), fixed_.data(), groundCoef_.data());
   for (int k = 0; k < 3; ++k) p.normal[k] = groundNormal_[k];
   rowRanges(rowParts(b), static_cast<std::size_t>(b.nodes_.positions.cols()),
             [&](std::size_t r0, std::size_t r1) { blockRows(p, in, out, r0, r1); });

@@ -42,15 +42,7 @@ struct Slab {
     y.assign(3 * n, 0.0);
   }
   bf::detail::BlockProduct product() const {
-    bf::detail::BlockProduct p;
-    p.rowBegin = pattern.rowBegin.data();
-    p.col = pattern.col.data();
-    p.values = values.data();
-    p.mass = mass.data();
-    p.fixed = fixed.data();
-    p.groundCoef = ground.data();
-    p.nodes = n;
-    return p;
+    return bf::detail::productOf(pattern, values.data(), mass.data(), fixed.data(), ground.data());
   }
 };
 
