@@ -5,6 +5,7 @@
 // kernel is judged here before the frame. Each reports one call over all rows.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <random>
 #include <vector>
 
@@ -84,7 +85,7 @@ struct Coarse {
     coarseD.resize(s.n);
     aggregate.resize(s.n);
     for (std::size_t i = 0; i < s.n; ++i) {
-      diagInv[i] = bf::Mat3::Random() + 3.0 * bf::Mat3::Identity();
+      diagInv[i] = bf::Mat3::NullaryExpr([&]() { return r(rng); }) + 3.0 * bf::Mat3::Identity();
       coarseD[i] = Vec3(r(rng), r(rng), r(rng));
       aggregate[i] = static_cast<std::int32_t>(i / 48);
     }
