@@ -751,6 +751,45 @@ TEST(Implicit, ElementBlocksAreReusedForABodyInTranslationAndNotForARotatingOne)
   }
 }
 
+TEST(Implicit, ASubstepTakesTheLastEndStateForcesOnlyWhileTheStateIsUntouched) {
+  // A breakable body's substep ends with a force loop at its end state (for the fracture
+  // pass's bounds), and the next substep's first force loop is at that same state: it takes
+  // those forces instead, unless a node moved or the body changed in between. A solver that
+  // takes them and one that runs every loop must agree bit for bit, step by step, also when a
+  // velocity is nudged between two steps (which the first must notice).
+  Material mat = damped(1e6, 0.3, 5.0, 20.0);
+  mat.toughness = 1e12;  // breakable, so the end-state loop runs; nothing here breaks it
+  const TetMesh mesh = test::irregularBox(Vec3(0.1, 0.12, 0.08), {3, 3, 2}, 0.3, 3);
+  FemBody a(mesh, bodyWith(mat)), c(mesh, bodyWith(mat));
+  Mat3 stretch;
+  stretch << 1.05, 0.02, 0.0, -0.01, 0.97, 0.02, 0.01, 0.0, 1.03;
+  for (FemBody* b : {&a, &c}) b->positions() = stretch * b->nodes().positions;
+  detail::ImplicitSolver taking, running;
+  running.setEndStateReuse(false);
+  const IntegratorDef settings = defaultWorldDef().integrator;
+  ForceContext ctx;
+  ctx.gravity = Vec3(0.0, -9.81, 0.0);
+  const double h = 1.0 / 120.0;
+  constexpr int kSteps = 10, kNudged = 6;
+  const auto sameBits = [](const Points& x, const Points& y) {
+    return x.size() == y.size() && std::memcmp(x.data(), y.data(), sizeof(double) * static_cast<std::size_t>(x.size())) == 0;
+  };
+  for (int k = 0; k < kSteps; ++k) {
+    if (k == kNudged)
+      for (FemBody* b : {&a, &c}) b->velocities()(1, 4) += 1e-3;
+    taking.step(a, k * h, h, settings, ctx);
+    running.step(c, k * h, h, settings, ctx);
+    ASSERT_TRUE(sameBits(a.nodes().positions, c.nodes().positions)) << "step " << k;
+    ASSERT_TRUE(sameBits(a.nodes().velocities, c.nodes().velocities)) << "step " << k;
+    ASSERT_TRUE(sameBits(a.nodes().forces, c.nodes().forces)) << "step " << k;
+  }
+  ASSERT_GT((a.nodes().forces - ctx.gravity * a.nodes().mass.transpose()).norm(), 0.0);  // strained: forces act
+  // Every substep but the first and the nudged one began where the last one ended.
+  EXPECT_EQ(a.implicitStats().forceLoopsReused, kSteps - 2);
+  EXPECT_EQ(c.implicitStats().forceLoopsReused, 0);
+  EXPECT_EQ(c.forceEvaluations() - a.forceEvaluations(), kSteps - 2);
+}
+
 TEST(Implicit, ABodyThatStopsTurningReusesItsBlocksAgain) {
   // A turning body is assembled as without reuse and looked at only every eighth matrix
   // (kLagProbeEvery): put back at rest, within that many steps and two more it puts every

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstring>
 #include <utility>
 
 #include <Eigen/Cholesky>
@@ -914,7 +915,62 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
   return maxIterations;
 }
 
+bool ImplicitSolver::EndKey::operator==(const EndKey& o) const {
+  return nodes == o.nodes && elements == o.elements && revision == o.revision && evaluations == o.evaluations &&
+         plasticFlows == o.plasticFlows && lambda == o.lambda && mu == o.mu && phi == o.phi && psi == o.psi &&
+         guard == o.guard && model == o.model && damped == o.damped && fracture == o.fracture;
+}
+
+ImplicitSolver::EndKey ImplicitSolver::endKeyOf(const FemBody& b, const ForceContext& ctx) const {
+  EndKey k;
+  k.nodes = b.nodes_.positions.cols();
+  k.elements = b.rest_.tets.size();
+  k.revision = b.topologyRevision_;
+  k.evaluations = b.forceEvaluations_;
+  k.plasticFlows = b.plasticFlows_;
+  k.lambda = b.material_.lambda;
+  k.mu = b.material_.mu;
+  k.phi = b.material_.phi;
+  k.psi = b.material_.psi;
+  k.guard = ctx.guardSingularValue;
+  k.model = static_cast<int>(b.material_.model);
+  k.damped = b.damped_;
+  k.fracture = b.fractureActive_;
+  return k;
+}
+
+namespace {
+
+bool sameBits(const Points& a, const Points& b) {
+  return a.cols() == b.cols() &&
+         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+}
+
+}  // namespace
+
 void ImplicitSolver::internalForces(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds) {
+  const Eigen::Index nodes = b.nodes_.positions.cols();
+  if (!nodeBounds && endReuse_ && endKey_ == endKeyOf(b, ctx) && sameBits(b.nodes_.positions, endX_) &&
+      sameBits(b.nodes_.velocities, endV_)) {
+    // The state the last end-state evaluation left, untouched since (see endKey_): its
+    // forces, guard count and element bounds (still in place) are this evaluation's.
+    std::copy(endF_.data(), endF_.data() + endF_.size(), f);
+    b.guarded_ = endGuarded_;
+    b.nodeBoundFresh_ = false;
+    ++b.implicitStats_.forceLoopsReused;
+    return;
+  }
+  internalForcesLoop(b, ctx, f, nodeBounds);
+  if (nodeBounds) {
+    endKey_ = endKeyOf(b, ctx);
+    endX_ = b.nodes_.positions;
+    endV_ = b.nodes_.velocities;
+    endF_ = Eigen::Map<const Points>(f, 3, nodes);
+    endGuarded_ = b.guarded_;
+  }
+}
+
+void ImplicitSolver::internalForcesLoop(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds) {
   ForceLoopInput in;
   in.tets = b.rest_.tets.data();
   in.dmInv = b.rest_.dmInv.data();

@@ -121,6 +121,9 @@ class ImplicitSolver {
   std::size_t keptRows() const {
     return static_cast<std::size_t>(std::count(rowDirty_.begin(), rowDirty_.end(), std::uint8_t{0}));
   }
+  /// Whether a substep's first force evaluation may take the last end-state evaluation's forces
+  /// (on by default; off only to test that it gives the same bits).
+  void setEndStateReuse(bool on) { endReuse_ = on; }
   /// Coarse spaces built (assembled and factorised) so far.
   long coarseBuilds() const { return coarseBuilds_; }
   /// Tells the solver how many CG iterations the last solve took, so that a kept coarse space
@@ -166,6 +169,8 @@ class ImplicitSolver {
   // where it breaks; with `nodeBounds` also the fracture pass's node filter (FemBody::nodeBound_,
   // summed in the force loop's scatter where it is the serial or the owner-split loop).
   void internalForces(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds = false);
+  // The element loop of internalForces() itself.
+  void internalForcesLoop(FemBody& b, const ForceContext& ctx, double* f, bool nodeBounds);
   void addGroundNormal(const FemBody& b, const GroundDef& g, const Points& x, double* f);
   void prepareCoarse(const FemBody& b);
   // A hash of what a kept coarse space must match: node and element counts, topology
@@ -293,6 +298,29 @@ class ImplicitSolver {
   // The velocity change of the previous substep's first solve: the next one starts there.
   Points dvPrev_;
   bool havePrev_ = false;
+  // The internal forces of the last end-state evaluation (internalForces with nodeBounds, which
+  // a breakable body runs after its Newton iterations) and the state they were computed at:
+  // the next substep's first evaluation is at that same state unless something moved a node
+  // or changed the body in between, and then takes them instead of running the element loop
+  // again. The same inputs give the same bits, and so do these (tested). endKey_ is what a
+  // kept result must match besides the positions and velocities (EndKey); the force
+  // evaluations count is in it, so any other element loop in between (which writes the
+  // element bounds) voids it.
+  struct EndKey {
+    Eigen::Index nodes = -1;
+    std::size_t elements = 0;
+    std::uint64_t revision = 0;
+    long evaluations = -1, plasticFlows = 0;
+    double lambda = 0.0, mu = 0.0, phi = 0.0, psi = 0.0, guard = 0.0;
+    int model = 0;
+    bool damped = false, fracture = false;
+    bool operator==(const EndKey& o) const;
+  };
+  EndKey endKeyOf(const FemBody& b, const ForceContext& ctx) const;
+  EndKey endKey_;
+  Points endX_, endV_, endF_;
+  int endGuarded_ = 0;
+  bool endReuse_ = true;
   // Vectors of 3 x nNodes.
   Points x0_, v0_, friction_, force_, rhs_, dv_, r_, z_, p_, q_;
 };

@@ -159,6 +159,9 @@ struct ImplicitStats {
   long coarseBuilds = 0;       ///< coarse spaces of the preconditioner assembled and factorised
   long elementBlocks = 0;        ///< elements whose Newton-matrix blocks were computed
   long elementBlocksReused = 0;  ///< elements whose earlier blocks were put again (IntegratorDef::stiffnessReuse)
+  /// Element force loops not run: a substep began at the state the last one's end-state force
+  /// loop (a breakable body's) saw, untouched since, and took its forces.
+  long forceLoopsReused = 0;
   int lastCgIterations = 0;    ///< CG iterations of the last solve
   double lastRelativeResidual = 0.0;  ///< preconditioned relative residual the last solve reached
   /// Wall-clock seconds making the Newton matrices and right-hand sides (element blocks, the
