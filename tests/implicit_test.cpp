@@ -350,10 +350,12 @@ TEST(Implicit, CoarseMatrixIsTheGalerkinProductOfTheOperator) {
   }
 }
 
-TEST(Implicit, CoarseSpaceIsBitIdenticalOnTwoAndThreeThreads) {
+TEST(Implicit, CoarseSpaceAndSolveAreBitIdenticalOnTwoAndThreeThreads) {
   // The Galerkin matrix is assembled with each thread adding into its own aggregates' rows
   // (implicit_solver.cpp): the matrix, and so the preconditioner, must equal the one-thread
-  // result bit for bit, with the ground and a clamp in the matrix too.
+  // result bit for bit, with the ground and a clamp in the matrix too. So must a solve, with
+  // the vector loops split as well (on a body this small they stay on one thread unless
+  // told otherwise: setVectorRowsPerThread).
   ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
   FemBody& b = box.body;
   ASSERT_TRUE(detail::runParallel(2, static_cast<std::size_t>(b.elementCount())));
@@ -361,24 +363,35 @@ TEST(Implicit, CoarseSpaceIsBitIdenticalOnTwoAndThreeThreads) {
   std::uniform_real_distribution<double> u(-1.0, 1.0);
   Points r(3, b.nodeCount());
   for (Eigen::Index i = 0; i < r.size(); ++i) r.data()[i] = u(rng);
-  auto run = [&](int threads, Eigen::MatrixXd& coarse, Points& z) {
+  auto run = [&](int threads, Eigen::MatrixXd& coarse, Points& z, Points& x, int& iterations) {
     ForceContext ctx;
     ctx.ground = &box.ground;
     ctx.threads = threads;
     detail::ImplicitSolver s;
     s.forceCoarse();
+    s.setVectorRowsPerThread(1);
     s.prepare(b, 1.0 / 60.0, ctx, box.driven);
     ASSERT_TRUE(s.coarseActive());
     ASSERT_GT(s.aggregateCount(), 4);
     coarse = s.coarseMatrix();
     z.resize(3, b.nodeCount());
     s.applyPreconditioner(b, r.data(), z.data());
+    x = Points::Zero(3, b.nodeCount());
+    bool converged = false;
+    double relative = 0.0;
+    iterations = s.solve(b, r.data(), x.data(), 1e-8, 500, converged, relative);
+    ASSERT_TRUE(converged);
   };
   Eigen::MatrixXd one, many;
-  Points zOne, zMany;
-  run(1, one, zOne);
+  Points zOne, zMany, xOne, xMany;
+  int itOne = 0, itMany = 0;
+  run(1, one, zOne, xOne, itOne);
+  ASSERT_GT(itOne, 5);
   for (int threads : {2, 3}) {
-    run(threads, many, zMany);
+    run(threads, many, zMany, xMany, itMany);
+    EXPECT_EQ(itMany, itOne) << threads << " threads";
+    EXPECT_EQ(std::memcmp(xMany.data(), xOne.data(), sizeof(double) * static_cast<std::size_t>(xOne.size())), 0)
+        << threads << " threads: solution";
     ASSERT_EQ(many.size(), one.size());
     EXPECT_EQ(std::memcmp(many.data(), one.data(), sizeof(double) * static_cast<std::size_t>(one.size())), 0)
         << threads << " threads: Galerkin matrix";

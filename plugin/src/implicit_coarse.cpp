@@ -587,7 +587,7 @@ bool preconditionRows(bool avx2, const Mat3* diagInv, const double* r, const Vec
 void ImplicitSolver::applyPreconditioner(const FemBody& b, const double* in, double* out) const {
   const Eigen::Index n = b.nodes_.positions.cols();
   const auto N = static_cast<std::size_t>(n);
-  const int parts = rowParts(b);
+  const int parts = vectorRowParts(b);
   // Block Jacobi, z_i = D_i^-1 r_i, with the coarse correction Z_i y added where there is one
   // (preconditionRows, AVX2 where the CPU has it).
   const auto rows = [&](std::size_t i0, std::size_t i1, const double* y) {

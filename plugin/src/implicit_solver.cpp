@@ -88,6 +88,10 @@ int ImplicitSolver::rowParts(const FemBody& b) const {
   return runParallel(threads_, b.rest_.tets.size()) ? threads_ : 1;
 }
 
+int ImplicitSolver::vectorRowParts(const FemBody& b) const {
+  return vectorParts(rowParts(b), static_cast<std::size_t>(b.nodes_.positions.cols()), vectorRowsPerThread_);
+}
+
 const OwnerPlan* ImplicitSolver::ownerPlan(const FemBody& b, int threads) {
   // The owner split (parallel.h) when the body has a current plan for this thread count
   // (step() makes it); otherwise the loops fall back to elementsThenNodes.
@@ -820,7 +824,7 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
   Eigen::Map<const Points> bvec(rhs, 3, n);
   Eigen::Map<Points> xv(x, 3, n);
   auto precondition = [&]() { applyPreconditioner(b, r_.data(), z_.data()); };
-  const int parts = rowParts(b);
+  const int parts = vectorRowParts(b);  // (the product is split on its own: rowParts)
   const auto nn = static_cast<std::size_t>(n);
   auto startAtZero = [&]() {
     xv.setZero();

@@ -38,6 +38,7 @@
 #include "bullet_fracture/fem_body.h"
 #include "bullet_fracture/world_def.h"
 #include "block_sparse.h"
+#include "parallel.h"
 #include "skyline_cholesky.h"
 
 namespace bf::detail {
@@ -121,6 +122,10 @@ class ImplicitSolver {
   std::size_t keptRows() const {
     return static_cast<std::size_t>(std::count(rowDirty_.begin(), rowDirty_.end(), std::uint8_t{0}));
   }
+  /// Nodes per thread from which the solve's vector loops (the preconditioner, CG's updates)
+  /// are split too (kVectorRowsPerThread by default; tests set 1 to run the split loops on
+  /// small bodies). Any value gives the same bits.
+  void setVectorRowsPerThread(std::size_t rows) { vectorRowsPerThread_ = rows < 1 ? 1 : rows; }
   /// Whether a substep's first force evaluation may take the last end-state evaluation's forces
   /// (on by default; off only to test that it gives the same bits).
   void setEndStateReuse(bool on) { endReuse_ = on; }
@@ -154,9 +159,13 @@ class ImplicitSolver {
 
  private:
   void resize(Eigen::Index nodes, std::size_t elements);
-  // Threads for the per-node loops of the solve (apply, preconditioner, CG updates): the
-  // body's, where its element loops run on them too, else 1.
+  // Threads for the per-node loops (the block product, the Newton matrix's rows): the body's,
+  // where its element loops run on them too, else 1.
   int rowParts(const FemBody& b) const;
+  // Threads for the solve's vector loops (the preconditioner, CG's updates): rowParts() where
+  // each gets vectorRowsPerThread_ nodes, else 1 (parallel.h, kVectorRowsPerThread).
+  int vectorRowParts(const FemBody& b) const;
+  std::size_t vectorRowsPerThread_ = kVectorRowsPerThread;
   // The body's owner split for `threads` if it is current, else null (parallel.h).
   static const OwnerPlan* ownerPlan(const FemBody& b, int threads);
   // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian):

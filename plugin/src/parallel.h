@@ -33,6 +33,21 @@ inline bool runParallel(int threads, std::size_t count) {
   return threads > 1 && count >= 2 * kElementChunk;
 }
 
+/// Rows per thread below which the implicit solver's vector loops (CG's updates and the
+/// preconditioner) stay on one thread while its block product is split: each entry is a few
+/// loads and stores, and the entries the other core wrote last must first cross over to it.
+/// On this project's two-core machine, at 2,500 nodes (the shatter benchmark's slab) the
+/// split loops took 55 us of a CG iteration against 39 us on one thread, whose iteration fell
+/// from 89 to 73 us; at 4,900 and 20,000 nodes the two were even, because a product on two
+/// threads then reads more of the vector from the other core (README, "Session 25").
+inline constexpr std::size_t kVectorRowsPerThread = 2048;
+
+/// The parts for a vector loop over `rows` rows where an element loop would use `parts`:
+/// those, if each gets at least `perThread` rows, else 1.
+inline int vectorParts(int parts, std::size_t rows, std::size_t perThread = kVectorRowsPerThread) {
+  return parts > 1 && rows >= perThread * static_cast<std::size_t>(parts) ? parts : 1;
+}
+
 /// The two passes in one parallel region (one fork and join, one barrier between them), on
 /// `threads` threads:
 ///   1. body(begin, end) for the chunks [k c, min((k + 1) c, count)) of the elements [0, count)
