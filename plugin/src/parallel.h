@@ -37,9 +37,10 @@ inline bool runParallel(int threads, std::size_t count) {
 /// preconditioner) stay on one thread while its block product is split: each entry is a few
 /// loads and stores, and the entries the other core wrote last must first cross over to it.
 /// On this project's two-core machine, at 2,500 nodes (the shatter benchmark's slab) the
-/// split loops took 55 us of a CG iteration against 39 us on one thread, whose iteration fell
-/// from 89 to 73 us; at 4,900 and 20,000 nodes the two were even, because a product on two
-/// threads then reads more of the vector from the other core (README, "Session 25").
+/// split loops took 54-56 us of a CG iteration against 35-36 us on one thread, and the
+/// iteration fell from 85-89 to 68-73 us; at 4,900 and 20,000 nodes the two were even, because
+/// a product on two threads then reads more of the vector from the other core (README,
+/// "Session 25").
 inline constexpr std::size_t kVectorRowsPerThread = 2048;
 
 /// The parts for a vector loop over `rows` rows where an element loop would use `parts`:
