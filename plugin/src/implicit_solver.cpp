@@ -946,8 +946,9 @@ ImplicitSolver::EndKey ImplicitSolver::endKeyOf(const FemBody& b, const ForceCon
 namespace {
 
 bool sameBits(const Points& a, const Points& b) {
-  return a.cols() == b.cols() &&
-         std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+  if (a.cols() != b.cols()) return false;
+  // (memcmp may not be given the null data of empty arrays, even for no bytes.)
+  return a.size() == 0 || std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
 }
 
 }  // namespace
