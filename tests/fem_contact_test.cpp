@@ -12,6 +12,7 @@
 #include "bullet_fracture/geometry/overlap.h"
 #include "bullet_fracture/world.h"
 #include "fem_contact.h"
+#include "parallel.h"
 #include "support/helpers.h"
 #include "support/long_run.h"
 
@@ -342,6 +343,41 @@ TEST(FemContact, CollisionIsDeterministic) {
     return h;
   };
   EXPECT_EQ(run(), run());
+}
+
+// The overlaps of a pair list are computed on the world's threads, each on its share of the
+// list, and joined in the list's order: two cubes driven deep into each other (thousands of
+// candidate pairs a substep, enough to be split) end in the same state bit for bit, after the
+// same pairs and contacts, on one, two and three threads.
+TEST(FemContact, OverlapsOnTwoAndThreeThreadsGiveTheSameBits) {
+  struct Outcome {
+    std::uint64_t hash;
+    long tested, contacts, passes;
+  };
+  const auto run = [](int threads) {
+    WorldDef wd = zeroGravity();
+    wd.threads = threads;
+    World world(wd);
+    const TetMesh cube = test::irregularBox(Vec3(0.2, 0.2, 0.2), {6, 6, 6}, 0.2, 4);
+    world.addBody(cube, cubeDef("a", Vec3(-0.09, 0.0, 0.0), Vec3(3.0, 0.2, 0.0)));
+    world.addBody(cube, cubeDef("b", Vec3(0.09, 0.02, 0.01), Vec3(-3.0, 0.0, 0.0)));
+    for (int f = 0; f < 12; ++f) world.step(1e-3);
+    std::uint64_t h = 0;
+    for (const auto& b : world.bodies())
+      h ^= test::nodeStateHash(b->nodes().positions, b->nodes().velocities) + 0x9e3779b97f4a7c15ull + (h << 6);
+    const FemContactStats& cs = world.contactStats();
+    return Outcome{h, cs.pairsTested, cs.contacts, cs.passes};
+  };
+  const Outcome one = run(1);
+  ASSERT_GT(one.contacts, 0);
+  ASSERT_GT(one.tested, 2 * static_cast<long>(detail::kElementChunk) * one.passes)
+      << "too few pairs a pass for the list to be split";
+  for (int threads : {2, 3}) {
+    const Outcome many = run(threads);
+    EXPECT_EQ(many.hash, one.hash) << threads << " threads";
+    EXPECT_EQ(many.tested, one.tested) << threads << " threads";
+    EXPECT_EQ(many.contacts, one.contacts) << threads << " threads";
+  }
 }
 
 TEST(FemContact, SettingsAreValidated) {

@@ -9,6 +9,7 @@
 #include "bullet_fracture/geometry/overlap.h"
 #include "bullet_fracture/world.h"
 #include "grow.h"
+#include "parallel.h"
 
 namespace bf::detail {
 namespace {
@@ -325,7 +326,7 @@ void FemContact::reserveAhead(const std::vector<std::unique_ptr<FemBody>>& bodie
 }
 
 void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
-                       const FemContactDef& def, double h, FemContactStats& stats) {
+                       const FemContactDef& def, double h, FemContactStats& stats, int threads) {
   const std::size_t nb = bodies.size();
   // Contact forces are recomputed from scratch every substep.
   for (const auto& b : bodies)
@@ -371,14 +372,37 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     if (i == j ? a.isSleeping() : a.isSleeping() && b.isSleeping()) continue;  // nothing changes
     const BodyCache& ca = cache_[i];
     const BodyCache& cb = cache_[j];
-    for (const auto& pq : list.pairs) gather(a, ca, pq.first, b, cb, pq.second, stats);
+    // The overlaps: each pair on its own, so the list is cut into one contiguous share per
+    // thread and the shares' hits joined in order, the one-thread order.
+    const std::size_t np = list.pairs.size();
+    const int parts = runParallel(threads, np) ? threads : 1;
+    if (parts == 1) {
+      for (const auto& pq : list.pairs) gather(a, ca, pq.first, b, cb, pq.second, hits_, stats.pairsTested);
+    } else {
+      threadHits_.resize(static_cast<std::size_t>(parts));
+      threadTested_.assign(static_cast<std::size_t>(parts), 0);
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts)
+#endif
+      forThreadParts(parts, [&](std::size_t k) {
+        std::vector<Hit>& out = threadHits_[k];
+        out.clear();
+        const auto P = static_cast<std::size_t>(parts);
+        for (std::size_t q = k * np / P; q < (k + 1) * np / P; ++q)
+          gather(a, ca, list.pairs[q].first, b, cb, list.pairs[q].second, out, threadTested_[k]);
+      });
+      for (std::size_t k = 0; k < threadHits_.size(); ++k) {
+        hits_.insert(hits_.end(), threadHits_[k].begin(), threadHits_[k].end());
+        stats.pairsTested += threadTested_[k];
+      }
+    }
     resolve(a, b, def, h, stats);
   }
 }
 
 void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, const FemBody& b,
-                        const BodyCache& cb, std::int32_t ib, FemContactStats& stats) {
-  ++stats.pairsTested;
+                        const BodyCache& cb, std::int32_t ib, std::vector<Hit>& hits, long& tested) {
+  ++tested;
   const std::int32_t ea = ca.tets[static_cast<std::size_t>(ia)];
   const std::int32_t eb = cb.tets[static_cast<std::size_t>(ib)];
   const Mat34 xa = corners(a, ea), xb = corners(b, eb);
@@ -422,7 +446,7 @@ void FemContact::gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, 
     if (fa & (1u << k)) hit.normal += faces.first[static_cast<std::size_t>(k)];
     if (fb & (1u << k)) hit.normal -= faces.second[static_cast<std::size_t>(k)];
   }
-  hits_.push_back(hit);
+  hits.push_back(hit);
 }
 
 void FemContact::resolve(FemBody& a, FemBody& b, const FemContactDef& def, double h,

@@ -61,8 +61,10 @@ class FemContact {
   /// Writes the contact forces of the coming substep of length `h` (seconds) into every
   /// body's contact buffer (zeroing the previous ones) and adds to `stats`. With contact
   /// disabled, or nothing that could touch (one body that has not fractured), it only clears.
+  /// The overlaps of a body pair's candidates are computed on up to `threads` threads (their
+  /// forces then on one, in the candidates' order: the same bits on any thread count).
   void apply(const std::vector<std::unique_ptr<FemBody>>& bodies, const FemContactDef& def,
-             double h, FemContactStats& stats);
+             double h, FemContactStats& stats, int threads = 1);
   /// Forgets every body's cached trees (the world's body list changed).
   void invalidate() {
     cache_.clear();
@@ -130,15 +132,18 @@ class FemContact {
   // made.
   bool movedPastMargin(const std::vector<std::unique_ptr<FemBody>>& bodies) const;
   // Computes the overlap of contact tets ia of a and ib of b (indices into their caches'
-  // tets) and records it if non-empty.
-  void gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, const FemBody& b,
-              const BodyCache& cb, std::int32_t ib, FemContactStats& stats);
+  // tets), appends it to `hits` if non-empty, and counts the pair in `tested`.
+  static void gather(const FemBody& a, const BodyCache& ca, std::int32_t ia, const FemBody& b,
+                     const BodyCache& cb, std::int32_t ib, std::vector<Hit>& hits, long& tested);
   // Turns the recorded overlaps between a and b into forces, then forgets them.
   void resolve(FemBody& a, FemBody& b, const FemContactDef& def, double h, FemContactStats& stats);
 
   std::vector<BodyCache> cache_;
   double hStiffness_ = 0.0;        // longest substep seen, seconds: sets the springs
   std::vector<Hit> hits_;          // overlaps of the body pair being resolved (reused)
+  // Per thread: the overlaps of its share of a pair list, and its pairs tested (reused).
+  std::vector<std::vector<Hit>> threadHits_;
+  std::vector<long> threadTested_;
   std::vector<double> load_[2];    // per node of the two bodies: sum of w^2 m_eff, kg
   std::vector<std::uint8_t> self_;  // per body: self-contact on this pass
   std::vector<std::uint8_t> onBoundary_, ownsCrack_;  // refresh()'s scratch (per node, element)

@@ -102,7 +102,7 @@ bool World::substepBodies(double t, double h, Step&& step) {
   }
   {
     const ScopedTimer timer(profile_.contact);
-    contact_->apply(bodies_, def_.contact, h, contactStats_);
+    contact_->apply(bodies_, def_.contact, h, contactStats_, def_.threads);
   }
   bool changed = false;
   {
