@@ -374,27 +374,20 @@ void FemContact::apply(const std::vector<std::unique_ptr<FemBody>>& bodies,
     const BodyCache& cb = cache_[j];
     // The overlaps: each pair on its own, so the list is cut into one contiguous share per
     // thread and the shares' hits joined in order, the one-thread order.
-    const std::size_t np = list.pairs.size();
-    const int parts = runParallel(threads, np) ? threads : 1;
-    if (parts == 1) {
-      for (const auto& pq : list.pairs) gather(a, ca, pq.first, b, cb, pq.second, hits_, stats.pairsTested);
-    } else {
-      threadHits_.resize(static_cast<std::size_t>(parts));
-      threadTested_.assign(static_cast<std::size_t>(parts), 0);
-#ifdef _OPENMP
-#pragma omp parallel num_threads(parts)
-#endif
-      forThreadParts(parts, [&](std::size_t k) {
-        std::vector<Hit>& out = threadHits_[k];
-        out.clear();
-        const auto P = static_cast<std::size_t>(parts);
-        for (std::size_t q = k * np / P; q < (k + 1) * np / P; ++q)
-          gather(a, ca, list.pairs[q].first, b, cb, list.pairs[q].second, out, threadTested_[k]);
-      });
-      for (std::size_t k = 0; k < threadHits_.size(); ++k) {
-        hits_.insert(hits_.end(), threadHits_[k].begin(), threadHits_[k].end());
-        stats.pairsTested += threadTested_[k];
-      }
+    const int parts = runParallel(threads, list.pairs.size()) ? threads : 1;
+    threadHits_.resize(std::max(threadHits_.size(), static_cast<std::size_t>(parts)));
+    threadTested_.assign(static_cast<std::size_t>(parts), 0);
+    partRanges(parts, list.pairs.size(), [&](std::size_t k, std::size_t q0, std::size_t q1) {
+      // (one part writes straight into hits_)
+      std::vector<Hit>& out = parts == 1 ? hits_ : threadHits_[k];
+      if (parts > 1) out.clear();
+      for (std::size_t q = q0; q < q1; ++q)
+        gather(a, ca, list.pairs[q].first, b, cb, list.pairs[q].second, out, threadTested_[k]);
+    });
+    for (int k = 0; k < parts; ++k) {
+      const auto sk = static_cast<std::size_t>(k);
+      if (parts > 1) hits_.insert(hits_.end(), threadHits_[sk].begin(), threadHits_[sk].end());
+      stats.pairsTested += threadTested_[sk];
     }
     resolve(a, b, def, h, stats);
   }

@@ -285,13 +285,14 @@ void forThreadParts(int parts, F&& f) {
   for (int k = tid; k < parts; k += team) f(static_cast<std::size_t>(k));
 }
 
-/// rows(begin, end) over [0, n) cut into `parts` contiguous ranges [k n / parts, (k + 1) n /
-/// parts), on `parts` threads (parts > 1) or in one call: for work where each row is computed
-/// on its own (no sums across rows), so the result is the same bit for bit either way.
-template <class Rows>
-void rowRanges(int parts, std::size_t n, Rows&& rows) {
+/// part(k, begin, end) for the parts k of [0, parts), each over its range [k n / parts, (k + 1)
+/// n / parts) of [0, n), on `parts` threads (parts > 1) or in one call of part 0 over [0, n):
+/// for work where each row is computed on its own (no sums across rows), so the result is the
+/// same bit for bit either way; k names a part's own scratch.
+template <class Part>
+void partRanges(int parts, std::size_t n, Part&& part) {
   if (parts <= 1) {
-    rows(std::size_t{0}, n);
+    part(std::size_t{0}, std::size_t{0}, n);
     return;
   }
 #ifdef _OPENMP
@@ -299,8 +300,14 @@ void rowRanges(int parts, std::size_t n, Rows&& rows) {
 #endif
   forThreadParts(parts, [&](std::size_t k) {
     const auto P = static_cast<std::size_t>(parts);
-    rows(k * n / P, (k + 1) * n / P);
+    part(k, k * n / P, (k + 1) * n / P);
   });
+}
+
+/// rows(begin, end) over [0, n) cut into `parts` contiguous ranges as partRanges() cuts them.
+template <class Rows>
+void rowRanges(int parts, std::size_t n, Rows&& rows) {
+  partRanges(parts, n, [&](std::size_t, std::size_t begin, std::size_t end) { rows(begin, end); });
 }
 
 /// A barrier of the enclosing parallel region (nothing without OpenMP).
