@@ -8,6 +8,7 @@ add_library(bullet_fracture STATIC
   src/fem_contact.cpp
   src/implicit_solver.cpp
   src/implicit_coarse.cpp
+  src/implicit_cg.cpp
   src/block_sparse.cpp
   src/skyline_cholesky.cpp
   src/fracture.cpp

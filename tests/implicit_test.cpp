@@ -400,6 +400,117 @@ TEST(Implicit, CoarseSpaceAndSolveAreBitIdenticalOnTwoAndThreeThreads) {
   }
 }
 
+// A rigid body of 0.2 kg held by springs of stiffness k on the ClampedBox's nodes `nodes`, as
+// an adapter eliminates it (FemBody::externalRigidLinks): each spring's block k in the Newton
+// matrix (h^2 k with the step), and the link -U S^-1 U^T with U_j = h^2 k [I 0] and S the
+// rigid body's mass plus the springs, so that the matrix with the link stays definite (the
+// Schur complement of the system with the rigid body's velocity in it).
+void addRigidLink(FemBody& b, const std::vector<std::int32_t>& nodes, double k, double h) {
+  ExternalRigidLink link;
+  Eigen::Matrix<double, 6, 6> S = Eigen::Matrix<double, 6, 6>::Identity() * 0.2;
+  for (const std::int32_t i : nodes) {
+    b.externalJacobian().push_back({i, i, k * Mat3::Identity(), Mat3::Zero()});
+    Eigen::Matrix<double, 3, 6> u = Eigen::Matrix<double, 3, 6>::Zero();
+    u.leftCols<3>() = h * h * k * Mat3::Identity();
+    S.topLeftCorner<3, 3>() += h * h * k * Mat3::Identity();
+    link.nodes.push_back(i);
+    link.u.push_back(u);
+  }
+  link.sInverse = S.inverse();
+  b.externalRigidLinks().push_back(link);
+}
+
+TEST(Implicit, BlockedSolveIsTheSameOnOneTwoAndThreeThreadsAndMeetsItsTolerance) {
+  // A large body's solve (ImplicitSolver::kBlockedSolveNodes; here from one node on) sums
+  // its dot products per block of kDotBlockNodes nodes and runs each CG iteration in one
+  // parallel region, rows cut at block boundaries: on one, two and three threads the same
+  // iterations and solution bits, with the coarse space, adapter springs (some outside the
+  // element pattern) and an eliminated rigid body, which add across rows after the product.
+  // The solution meets the tolerance in the true residual, as the plain solve's does.
+  ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
+  FemBody& b = box.body;
+  const double h = 1.0 / 60.0;
+  addExternalSprings(b);
+  addRigidLink(b, {3, 40, 41, static_cast<std::int32_t>(b.nodeCount()) - 2}, 2e4, h);
+  ASSERT_GT(static_cast<std::size_t>(b.nodeCount()), 5 * detail::ImplicitSolver::kDotBlockNodes);
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Points rhs(3, b.nodeCount());
+  for (Eigen::Index i = 0; i < rhs.size(); ++i) rhs.data()[i] = u(rng);
+  for (int i = 0; i < b.nodeCount(); ++i)
+    if (box.driven[static_cast<std::size_t>(i)]) rhs.col(i).setZero();
+  const double tolerance = 1e-8;
+  auto run = [&](int threads, bool blocked, Points& x, int& iterations, double& trueResidual) {
+    ForceContext ctx;
+    ctx.ground = &box.ground;
+    ctx.threads = threads;
+    detail::ImplicitSolver s;
+    s.forceCoarse();
+    if (blocked) s.setBlockedSolveNodes(1);
+    s.prepare(b, h, ctx, box.driven);
+    ASSERT_TRUE(s.coarseActive());
+    x = Points::Zero(3, b.nodeCount());
+    bool converged = false;
+    double relative = 0.0;
+    // Two solves: the second with the parts' cuts balanced by the first one's times.
+    for (int solveNo = 0; solveNo < 2; ++solveNo) {
+      x.setZero();
+      iterations = s.solve(b, rhs.data(), x.data(), tolerance, 500, converged, relative);
+      ASSERT_TRUE(converged);
+      ASSERT_LE(relative, tolerance);
+    }
+    Points ax(3, b.nodeCount());
+    s.apply(b, x.data(), ax.data());
+    trueResidual = (ax - rhs).norm() / rhs.norm();
+  };
+  Points xOne, xMany, xPlain;
+  int itOne = 0, itMany = 0, itPlain = 0;
+  double resOne = 0.0, resMany = 0.0, resPlain = 0.0;
+  run(1, true, xOne, itOne, resOne);
+  ASSERT_GT(itOne, 10);
+  for (int threads : {2, 3}) {
+    run(threads, true, xMany, itMany, resMany);
+    EXPECT_EQ(itMany, itOne) << threads << " threads";
+    EXPECT_EQ(std::memcmp(xMany.data(), xOne.data(), sizeof(double) * static_cast<std::size_t>(xOne.size())), 0)
+        << threads << " threads: solution";
+  }
+  // The plain solve sums differently (Eigen's dot products): not the same bits, the same answer.
+  run(1, false, xPlain, itPlain, resPlain);
+  EXPECT_NEAR(itOne, itPlain, 2);
+  // Preconditioned residual 1e-8 of the right-hand side's: the true one within the
+  // preconditioner's condition (a few hundred here), as for the plain solve.
+  EXPECT_LT(resOne, 1e-5);
+  EXPECT_LT(resPlain, 1e-5);
+  EXPECT_LT((xOne - xPlain).norm(), 1e-5 * xPlain.norm());
+}
+
+// The blocked dot product in AVX2 is the four scalar lanes' sums: the same bits, over ranges
+// whose ends are not multiples of four, and within the rounding bound of the exact sum
+// (n eps sum |a_i c_i|, here against a long double sum of the products).
+TEST(Implicit, BlockDotProductIsTheSameBitsWithAndWithoutAvx2) {
+  constexpr std::size_t n = 3 * 67;
+  std::mt19937 rng(23);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::vector<double> a(n), c(n);
+  for (std::size_t i = 0; i < n; ++i) a[i] = u(rng) * std::pow(10.0, 3.0 * u(rng)), c[i] = u(rng);
+  for (const auto& [i0, i1] : {std::pair<std::size_t, std::size_t>{0, n}, {5, 118}, {7, 9}, {13, 13}}) {
+    double plain = 0.0, vector = 0.0;
+    ASSERT_TRUE(detail::dotEntries(false, a.data(), c.data(), i0, i1, plain));
+    long double exact = 0.0L, magnitude = 0.0L;
+    for (std::size_t i = i0; i < i1; ++i) {
+      exact += static_cast<long double>(a[i]) * static_cast<long double>(c[i]);
+      magnitude += std::abs(static_cast<long double>(a[i]) * static_cast<long double>(c[i]));
+    }
+    EXPECT_LE(std::abs(static_cast<long double>(plain) - exact),
+              static_cast<long double>(i1 - i0 + 1) * 1.1e-16L * magnitude) << i0 << ".." << i1;
+    if (i1 == i0) {
+      EXPECT_EQ(plain, 0.0);
+    }
+    if (!detail::dotEntries(true, a.data(), c.data(), i0, i1, vector)) GTEST_SKIP() << "no AVX2 on this CPU";
+    EXPECT_EQ(std::memcmp(&plain, &vector, sizeof(double)), 0) << i0 << ".." << i1;
+  }
+}
+
 // A slender beam, 0.5 m x 5 cm square (480 tets), E = 1e8 Pa, its end face at x = -0.25 m
 // clamped: the bending modes are the slowest of the block-Jacobi preconditioned matrix.
 FemBody& addClampedBeam(World& world) {

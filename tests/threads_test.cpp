@@ -9,6 +9,7 @@
 
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/world.h"
+#include "implicit_solver.h"
 #include "parallel.h"
 #include "support/helpers.h"
 
@@ -56,6 +57,37 @@ TEST(Threads, ImplicitStepIsBitIdenticalOnTwoAndThreeThreads) {
   EXPECT_EQ(two.hash, one.hash);
   EXPECT_EQ(two.cg, one.cg);
   EXPECT_EQ(dropBox(3, IntegratorType::Implicit, false).hash, one.hash);
+}
+
+// A box large enough for the blocked solve (ImplicitSolver::kBlockedSolveNodes nodes: its
+// dot products in blocks, each CG iteration one parallel region), falling and spinning onto
+// the ground, implicit: three 1 ms substeps give the same state on one, two and three threads.
+TEST(Threads, LargeImplicitBodyIsBitIdenticalOnTwoAndThreeThreads) {
+  const auto run = [](int threads, long& cg) {
+    WorldDef wd = defaultWorldDef();
+    wd.ground.enabled = true;
+    wd.ground.height = -0.5;
+    wd.threads = threads;
+    wd.integrator.type = IntegratorType::Implicit;
+    BodyDef def = defaultBodyDef();
+    def.material = materialFromYoung(1000.0, 1e6, 0.3, 0.0, 10.0);
+    def.velocity = Vec3(0, -1, 0);
+    def.angularVelocity = Vec3(0.5, 1, 0);
+    def.sleep.enabled = false;
+    World world(wd);
+    FemBody& b = world.addBody(makeBoxMesh(Vec3(1, 1, 1), {16, 16, 16}), def);
+    EXPECT_GE(static_cast<std::size_t>(b.nodeCount()), detail::ImplicitSolver::kBlockedSolveNodes);
+    for (int i = 0; i < 3; ++i) world.step(1e-3);
+    cg = b.implicitStats().cgIterations;
+    return test::nodeStateHash(b.nodes().positions, b.nodes().velocities);
+  };
+  long cgOne = 0, cgMany = 0;
+  const std::uint64_t one = run(1, cgOne);
+  EXPECT_GT(cgOne, 3);
+  for (int threads : {2, 3}) {
+    EXPECT_EQ(run(threads, cgMany), one) << threads << " threads";
+    EXPECT_EQ(cgMany, cgOne) << threads << " threads";
+  }
 }
 
 // A breakable bar (1,536 tets) whose ends are driven apart: it cracks, so the loops run on a

@@ -65,6 +65,10 @@ bool restrictRows(bool avx2, const double* r, const Vec3* coarseD, const std::in
 /// (false if it has not), the same operations four entries at a time: the same bits.
 bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, std::size_t i1);
 bool xpbyRows(bool avx2, const double* z, double b, double* p, std::size_t i0, std::size_t i1);
+/// sum = a . c over entries [i0, i1), in four lanes (lane j the entries i0 + 4 m + j, each
+/// summed in order), then (lane 0 + lane 1) + (lane 2 + lane 3). With avx2 the AVX2 loop where
+/// the CPU has it (false if it has not), the same operations: the same bits.
+bool dotEntries(bool avx2, const double* a, const double* c, std::size_t i0, std::size_t i1, double& sum);
 
 /// Workspace and algorithm of the implicit substep; owned by its FemBody, buffers reused
 /// from substep to substep (they grow only when fracture adds nodes or elements).
@@ -126,6 +130,15 @@ class ImplicitSolver {
   /// are split too (kVectorRowsPerThread by default; tests set 1 to run the split loops on
   /// small bodies). Any value gives the same bits.
   void setVectorRowsPerThread(std::size_t rows) { vectorRowsPerThread_ = rows < 1 ? 1 : rows; }
+  /// Nodes per block of a large body's dot products (each block summed on its own, then the
+  /// blocks in order: the same sums on any thread count).
+  static constexpr std::size_t kDotBlockNodes = 64;
+  /// Nodes from which a body's solve sums its dot products in blocks and runs each CG
+  /// iteration in one parallel region on its threads (smaller bodies: Eigen's sums, the
+  /// vector loops on one thread below kVectorRowsPerThread nodes a thread).
+  static constexpr std::size_t kBlockedSolveNodes = 4096;
+  /// Sets that node count (tests set a small one to run the blocked solve on small bodies).
+  void setBlockedSolveNodes(std::size_t nodes) { blockedSolveNodes_ = nodes; }
   /// Whether a substep's first force evaluation may take the last end-state evaluation's forces
   /// (on by default; off only to test that it gives the same bits).
   void setEndStateReuse(bool on) { endReuse_ = on; }
@@ -166,6 +179,21 @@ class ImplicitSolver {
   // each gets vectorRowsPerThread_ nodes, else 1 (parallel.h, kVectorRowsPerThread).
   int vectorRowParts(const FemBody& b) const;
   std::size_t vectorRowsPerThread_ = kVectorRowsPerThread;
+  // The blocked solve (kBlockedSolveNodes, implicit_cg.cpp): the node count from which it is
+  // used; per block the partial sums of CG's two dot products; per part its first block
+  // (parts + 1 offsets, balanced by balanceTeam) and its seconds of work since the last balance.
+  std::size_t blockedSolveNodes_ = kBlockedSolveNodes;
+  std::vector<double> dotPartial_, dotPartial2_;
+  std::vector<std::size_t> teamCut_;
+  std::vector<OwnerPlan::PartClock> teamClock_;
+  // u . w over `nodes` nodes (3 entries each) in blocks, the blocks' partials on `parts` threads.
+  double blockedDot(const double* u, const double* w, std::size_t nodes, int parts);
+  // Makes or moves the cuts of `blocks` blocks into `parts` parts (by the measured speeds).
+  void balanceTeam(int parts, std::size_t blocks);
+  // CG iterations [itFrom, itTo] of a blocked solve, each one parallel region: returns what
+  // solve() returns if the solve ends within them, else -1 (rz carried over).
+  int teamIterations(const FemBody& b, double* x, int itFrom, int itTo, double& rz, double stop, double tolerance,
+                     bool& converged, double& relativeResidual);
   // The body's owner split for `threads` if it is current, else null (parallel.h).
   static const OwnerPlan* ownerPlan(const FemBody& b, int threads);
   // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian):

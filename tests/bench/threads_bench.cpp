@@ -46,15 +46,20 @@ void threadsStep(benchmark::State& state, bf::IntegratorType type) {
   const double h = type == bf::IntegratorType::Implicit ? 1e-3 : world.substep();
   world.step(h);  // buffers sized
   const long cg0 = body.implicitStats().cgIterations;
+  const double solve0 = body.implicitStats().solveSeconds, assembly0 = body.implicitStats().assemblySeconds;
   for (auto _ : state) {
     world.step(h);
     benchmark::ClobberMemory();
   }
   state.SetItemsProcessed(state.iterations() * body.elementCount());
   state.counters["tets"] = body.elementCount();
-  if (type == bf::IntegratorType::Implicit)
-    state.counters["cg_per_step"] =
-        static_cast<double>(body.implicitStats().cgIterations - cg0) / static_cast<double>(state.iterations());
+  if (type == bf::IntegratorType::Implicit) {
+    const auto steps = static_cast<double>(state.iterations());
+    state.counters["cg_per_step"] = static_cast<double>(body.implicitStats().cgIterations - cg0) / steps;
+    // Wall-clock milliseconds a step in the solves and in making the Newton matrices.
+    state.counters["solve_ms"] = 1e3 * (body.implicitStats().solveSeconds - solve0) / steps;
+    state.counters["assembly_ms"] = 1e3 * (body.implicitStats().assemblySeconds - assembly0) / steps;
+  }
 }
 
 void BM_ThreadsExplicitStep(benchmark::State& state) { threadsStep(state, bf::IntegratorType::Explicit); }
