@@ -3,6 +3,7 @@
 // count below one is refused by name.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -143,8 +144,9 @@ TEST(Threads, VerletStepIsBitIdenticalOnTwoAndFourThreads) {
 }
 
 // The owner split: every node is owned by exactly one part, the one holding its first element;
-// a corner is deferred exactly when an earlier part owns its node, and each owner's deferred
-// list is in ascending element order.
+// a corner is deferred exactly when an earlier part owns its node; every deferred corner is in
+// the lists once, all of a node's in one part's run and in ascending element order there; and
+// the runs are even (each within the largest count of one node of an equal share).
 TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
   const TetMesh mesh = test::irregularBox(Vec3(0.1, 0.1, 0.1), {6, 5, 7}, 0.2, 3);
   const auto nn = static_cast<std::size_t>(mesh.nodes.cols());
@@ -159,21 +161,41 @@ TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
         owner[plan.ownedNodes[a]] = k;
       }
     std::vector<int> first(nn, -1);
+    std::vector<std::size_t> deferredOf(nn, 0);
+    std::size_t deferred = 0;
     for (int k = 0; k < parts; ++k)
       for (std::size_t e = plan.elementBegin[k]; e < plan.elementBegin[k + 1]; ++e)
         for (int c = 0; c < 4; ++c) {
           const auto v = static_cast<std::size_t>(mesh.tets[e][c]);
           if (first[v] < 0) first[v] = k;
           EXPECT_EQ((plan.deferMask[e] >> c) & 1u, owner[v] != k ? 1u : 0u);
+          if (owner[v] != k) ++deferredOf[v], ++deferred;
         }
     for (std::size_t v = 0; v < nn; ++v) EXPECT_EQ(owner[v], first[v]);
-    for (int k = 0; k < parts; ++k)
+    if (parts > 1) {
+      EXPECT_GT(deferred, 0u);
+    }
+    ASSERT_EQ(plan.deferBegin.back(), deferred);
+    std::vector<int> run(nn, -1);
+    std::vector<std::int32_t> lastSlot(nn, -1);
+    std::vector<int> seen(4 * mesh.tets.size(), 0);
+    const std::size_t most = *std::max_element(deferredOf.begin(), deferredOf.end());
+    for (int k = 0; k < parts; ++k) {
+      const std::size_t size = plan.deferBegin[k + 1] - plan.deferBegin[k];
+      EXPECT_LE(static_cast<double>(size), static_cast<double>(deferred) / parts + static_cast<double>(most)) << parts << " parts, run " << k;
       for (std::size_t a = plan.deferBegin[k]; a < plan.deferBegin[k + 1]; ++a) {
-        EXPECT_EQ(owner[plan.deferNode[a]], k);
-        if (a > plan.deferBegin[k]) {
-          EXPECT_LT(plan.deferSlot[a - 1], plan.deferSlot[a]);
-        }
+        const auto v = static_cast<std::size_t>(plan.deferNode[a]);
+        const auto slot = static_cast<std::size_t>(plan.deferSlot[a]);
+        EXPECT_EQ(static_cast<std::size_t>(mesh.tets[slot / 4][slot % 4]), v);
+        EXPECT_TRUE((plan.deferMask[slot / 4] >> (slot % 4)) & 1u);
+        EXPECT_EQ(plan.deferIndex[slot], static_cast<std::int32_t>(a));
+        EXPECT_EQ(seen[slot]++, 0) << "a corner listed twice";
+        if (run[v] < 0) run[v] = k;
+        EXPECT_EQ(run[v], k) << "a node's corners in two runs";
+        EXPECT_LT(lastSlot[v], plan.deferSlot[a]) << "a node's corners out of element order";
+        lastSlot[v] = plan.deferSlot[a];
       }
+    }
   }
 }
 

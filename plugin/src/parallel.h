@@ -97,8 +97,10 @@ long elementsThenNodes(int threads, std::size_t count, Body&& body, std::size_t 
 /// whose range holds its lowest-numbered element. Thread k scatters its elements' corner
 /// contributions straight into the nodes it owns, in ascending element order, exactly as the
 /// one-thread scatter does; a corner whose node an earlier thread owns is "deferred": written
-/// to its slot of a buffer instead. After one barrier each owner adds the deferred
-/// contributions to its nodes in ascending element order. Every node therefore receives the
+/// to its slot of a buffer instead. After one barrier the deferred contributions are added in
+/// ascending element order, each node's by one part (the nodes with deferred corners cut into
+/// one run per part of about equal counts, since on two threads the first owns them all, and
+/// the other would wait while it adds them). Every node therefore receives the
 /// same additions in the same order as on one thread (bit-identical), whatever the thread
 /// count, and only the few elements along the range boundaries touch the buffer.
 /// Built once per topology (and thread count), never inside a step that changed nothing; its
@@ -115,7 +117,7 @@ struct OwnerPlan {
   std::vector<std::size_t> ownedBegin;    // threads + 1 offsets into ownedNodes
   std::vector<std::int32_t> ownedNodes;   // the nodes of each thread, ascending
   std::vector<std::size_t> deferBegin;    // threads + 1 offsets into deferNode / deferSlot
-  std::vector<std::int32_t> deferNode;    // per owner: (node, slot 4 e + c), ascending e
+  std::vector<std::int32_t> deferNode;    // per part's run of nodes: (node, slot 4 e + c), ascending e
   std::vector<std::int32_t> deferSlot;
   std::vector<std::int32_t> deferIndex;   // per slot 4 e + c: its index in deferSlot, -1 if not deferred
 
@@ -143,9 +145,8 @@ struct OwnerPlan {
     revision = rev;
     const std::size_t ne = elements;
     const auto T = static_cast<std::size_t>(t);
-    // Equal ranges first (multiples of the force loop's batch of 8). The owners of the deferred
-    // corners, the earlier parts, add them after the barrier while the others wait, so the
-    // ranges are then moved to even out elements plus deferred corners, a corner counted as
+    // Equal ranges first (multiples of the force loop's batch of 8), then moved to even out
+    // elements plus the deferred corners each part adds after the barrier, a corner counted as
     // kDeferredWeight of an element (what its addition costs beside an element's work in the
     // force loop and in the Newton matrix, measured). Where the cut falls changes no result.
     std::vector<std::size_t> begin(T + 1, ne);
@@ -220,8 +221,9 @@ struct OwnerPlan {
     std::vector<std::int32_t>& owner = owner_;
     owner.assign(nn, -1);
     deferMask.assign(ne, 0);
-    std::vector<std::size_t>& deferCount = count_;
-    deferCount.assign(T, 0);
+    std::vector<std::size_t>& nodeDeferred = count_;  // per node: its deferred corners
+    nodeDeferred.assign(nn, 0);
+    std::size_t deferredTotal = 0;
     for (std::size_t k = 0; k < T; ++k)
       for (std::size_t e = elementBegin[k]; e < elementBegin[k + 1]; ++e)
         for (int c = 0; c < 4; ++c) {
@@ -229,7 +231,8 @@ struct OwnerPlan {
           if (owner[v] < 0) owner[v] = static_cast<std::int32_t>(k);
           if (owner[v] != static_cast<std::int32_t>(k)) {
             deferMask[e] = static_cast<std::uint8_t>(deferMask[e] | (1u << c));
-            ++deferCount[static_cast<std::size_t>(owner[v])];
+            ++nodeDeferred[v];
+            ++deferredTotal;
           }
         }
     for (auto& o : owner)
@@ -242,17 +245,30 @@ struct OwnerPlan {
     fill.assign(ownedBegin.begin(), ownedBegin.end() - 1);
     for (std::size_t v = 0; v < nn; ++v)
       ownedNodes[fill[static_cast<std::size_t>(owner[v])]++] = static_cast<std::int32_t>(v);
+    // The deferred corners all belong to nodes of the earlier parts (of part 0 on two
+    // threads), but after the barrier any part may add them: the nodes that have some, in
+    // ascending order, are cut into one run per part of about equal corner counts, and part
+    // k adds the corners of its run (segment k of the lists). Each node's corners stay in
+    // ascending element order, so every node's sum is still the one-thread one.
+    std::vector<std::int32_t>& segment = owner;  // (the owners are not needed further)
     deferBegin.assign(T + 1, 0);
-    for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] = deferBegin[k] + deferCount[k];
+    std::size_t before = 0;
+    for (std::size_t v = 0; v < nn; ++v) {
+      const auto seg = deferredTotal == 0 ? std::size_t{0} : std::min(T - 1, (before + nodeDeferred[v] / 2) * T / deferredTotal);
+      segment[v] = static_cast<std::int32_t>(seg);
+      before += nodeDeferred[v];
+      deferBegin[seg + 1] += nodeDeferred[v];
+    }
+    for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] += deferBegin[k];
     deferNode.resize(deferBegin[T]);
     deferSlot.resize(deferBegin[T]);
     deferIndex.assign(4 * ne, -1);
     fill.assign(deferBegin.begin(), deferBegin.end() - 1);
-    for (std::size_t e = 0; e < ne; ++e)  // ascending e: each owner's list in element order
+    for (std::size_t e = 0; e < ne; ++e)  // ascending e: each segment's list in element order
       for (int c = 0; c < 4; ++c) {
         if (!(deferMask[e] & (1u << c))) continue;
         const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
-        const std::size_t at = fill[static_cast<std::size_t>(owner[static_cast<std::size_t>(v)])]++;
+        const std::size_t at = fill[static_cast<std::size_t>(segment[static_cast<std::size_t>(v)])]++;
         deferNode[at] = v;
         deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
         deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
