@@ -136,7 +136,7 @@ struct OwnerPlan {
   /// Regions timed before a rebalance is considered, and the imbalance (slowest part's time
   /// over the mean, less one) it must exceed.
   static constexpr long kRebalanceRegions = 64;
-  static constexpr double kRebalanceTolerance = 0.03;
+  static constexpr double kRebalanceTolerance = 0.01;
 
   void build(int t, const std::vector<Tet>& tets, std::size_t nn, std::uint64_t rev) {
     threads = t;
