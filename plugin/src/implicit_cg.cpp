@@ -47,9 +47,6 @@ __attribute__((target("avx2"))) double dotAvx2(const double* a, const double* c,
 }
 #endif
 
-// Seconds on the steady clock (the parts' share of the work in teamIterations).
-double cgClockNow() { return partClockNow(); }
-
 }  // namespace
 
 bool axpyRows(bool avx2, double a, const double* x, double* y, std::size_t i0, std::size_t i1) {
@@ -183,12 +180,16 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
   double* r = r_.data();
   double* z = z_.data();
   double* y = coarse ? coarseY_.data() : nullptr;
-  const std::size_t rowsEnd = N;
-  const auto rowsOf = [&](std::size_t k, std::size_t& r0, std::size_t& r1) {
-    r0 = std::min(cut[k] * kDotBlockNodes, rowsEnd);
-    r1 = std::min(cut[k + 1] * kDotBlockNodes, rowsEnd);
-  };
   OwnerPlan::PartClock* clock = teamClock_.data();
+  // work(k, r0, r1) for this thread's parts k over their rows [r0, r1), timed into the part's
+  // clock (balanceTeam).
+  const auto onRows = [&](auto&& work) {
+    forThreadParts(parts, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      work(k, std::min(cut[k] * kDotBlockNodes, N), std::min(cut[k + 1] * kDotBlockNodes, N));
+      clock[k].seconds += partClockNow() - t0;
+    });
+  };
   int result = -1;
   const double rzStart = rz;
   double rzEnd = rz;
@@ -204,13 +205,9 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
     const bool lead = true;
 #endif
     for (int it = itFrom; it <= itTo; ++it) {
-      forThreadParts(parts, [&](std::size_t k) {
-        const double t0 = cgClockNow();
-        std::size_t r0, r1;
-        rowsOf(k, r0, r1);
+      onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
         blockRows(prod, p, q, r0, r1);
         if (!external) blockPartials(p, q, cut[k], cut[k + 1], N, pq);
-        clock[k].seconds += cgClockNow() - t0;
       });
       if (external) {
         regionBarrier();
@@ -229,13 +226,9 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
         break;
       }
       const double alpha = rzAt / pqSum;
-      forThreadParts(parts, [&](std::size_t k) {
-        const double t0 = cgClockNow();
-        std::size_t r0, r1;
-        rowsOf(k, r0, r1);
+      onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
         axpyRows(true, alpha, p, x, 3 * r0, 3 * r1);
         axpyRows(true, -alpha, q, r, 3 * r0, 3 * r1);
-        clock[k].seconds += cgClockNow() - t0;
       });
       if (coarse) {
         regionBarrier();  // the restriction reads r across the parts
@@ -246,13 +239,9 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
         if (lead) coarseChol_.solveInPlace(coarseY_);
         regionBarrier();
       }
-      forThreadParts(parts, [&](std::size_t k) {
-        const double t0 = cgClockNow();
-        std::size_t r0, r1;
-        rowsOf(k, r0, r1);
+      onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
         preconditionRows(true, diagInv_.data(), r, coarseD_.data(), aggregate_.data(), fixed_.data(), y, z, r0, r1, N);
         blockPartials(r, z, cut[k], cut[k + 1], N, rzp);
-        clock[k].seconds += cgClockNow() - t0;
       });
       regionBarrier();
       const double rzNew = sumInOrder(dotPartial2_, blocks);
@@ -262,13 +251,7 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
         break;
       }
       const double beta = rzNew / rzAt;
-      forThreadParts(parts, [&](std::size_t k) {
-        const double t0 = cgClockNow();
-        std::size_t r0, r1;
-        rowsOf(k, r0, r1);
-        xpbyRows(true, z, beta, p, 3 * r0, 3 * r1);
-        clock[k].seconds += cgClockNow() - t0;
-      });
+      onRows([&](std::size_t, std::size_t r0, std::size_t r1) { xpbyRows(true, z, beta, p, 3 * r0, 3 * r1); });
       regionBarrier();  // the next product reads p across the parts
       rzAt = rzNew;
     }
