@@ -62,33 +62,67 @@ TEST(Threads, ImplicitStepIsBitIdenticalOnTwoAndThreeThreads) {
 
 // A box large enough for the blocked solve (ImplicitSolver::kBlockedSolveNodes nodes: its
 // dot products in blocks, each CG iteration one parallel region), falling and spinning onto
-// the ground, implicit: three 1 ms substeps give the same state on one, two and three threads.
+// the ground, implicit: three 1 ms substeps on `threads` threads.
+Outcome largeImplicitBox(int threads) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  wd.ground.height = -0.5;
+  wd.threads = threads;
+  wd.integrator.type = IntegratorType::Implicit;
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000.0, 1e6, 0.3, 0.0, 10.0);
+  def.velocity = Vec3(0, -1, 0);
+  def.angularVelocity = Vec3(0.5, 1, 0);
+  def.sleep.enabled = false;
+  World world(wd);
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(1, 1, 1), {16, 16, 16}), def);
+  EXPECT_GE(static_cast<std::size_t>(b.nodeCount()), detail::ImplicitSolver::kBlockedSolveNodes);
+  for (int i = 0; i < 3; ++i) world.step(1e-3);
+  return {test::nodeStateHash(b.nodes().positions, b.nodes().velocities), 0, b.elementCount(),
+          b.implicitStats().cgIterations};
+}
+
+// ... the same state on one, two and three threads.
 TEST(Threads, LargeImplicitBodyIsBitIdenticalOnTwoAndThreeThreads) {
-  const auto run = [](int threads, long& cg) {
-    WorldDef wd = defaultWorldDef();
-    wd.ground.enabled = true;
-    wd.ground.height = -0.5;
-    wd.threads = threads;
-    wd.integrator.type = IntegratorType::Implicit;
-    BodyDef def = defaultBodyDef();
-    def.material = materialFromYoung(1000.0, 1e6, 0.3, 0.0, 10.0);
-    def.velocity = Vec3(0, -1, 0);
-    def.angularVelocity = Vec3(0.5, 1, 0);
-    def.sleep.enabled = false;
-    World world(wd);
-    FemBody& b = world.addBody(makeBoxMesh(Vec3(1, 1, 1), {16, 16, 16}), def);
-    EXPECT_GE(static_cast<std::size_t>(b.nodeCount()), detail::ImplicitSolver::kBlockedSolveNodes);
-    for (int i = 0; i < 3; ++i) world.step(1e-3);
-    cg = b.implicitStats().cgIterations;
-    return test::nodeStateHash(b.nodes().positions, b.nodes().velocities);
-  };
-  long cgOne = 0, cgMany = 0;
-  const std::uint64_t one = run(1, cgOne);
-  EXPECT_GT(cgOne, 3);
+  const Outcome one = largeImplicitBox(1);
+  EXPECT_GT(one.cg, 3);
   for (int threads : {2, 3}) {
-    EXPECT_EQ(run(threads, cgMany), one) << threads << " threads";
-    EXPECT_EQ(cgMany, cgOne) << threads << " threads";
+    const Outcome many = largeImplicitBox(threads);
+    EXPECT_EQ(many.hash, one.hash) << threads << " threads";
+    EXPECT_EQ(many.cg, one.cg) << threads << " threads";
   }
+}
+
+// A game may step a world from inside its own parallel region. Nested regions then get a team
+// of one thread (OpenMP's default), which takes every part of a split itself: the same state,
+// bit for bit, as a world stepped on one thread, explicit and implicit, and the blocked solve
+// of a large body too (its barriers and its first thread's work within the one thread).
+TEST(Threads, StepsInsideAnotherParallelRegionGiveTheSameBits) {
+#ifdef _OPENMP
+  ASSERT_LE(omp_get_max_active_levels(), 1) << "nested parallelism is on: the inner team would not shrink";
+  for (IntegratorType type : {IntegratorType::Explicit, IntegratorType::Implicit}) {
+    const Outcome one = dropBox(1, type, false);
+    Outcome inner;
+#pragma omp parallel num_threads(2)
+    {
+#pragma omp single
+      inner = dropBox(3, type, false);
+    }
+    EXPECT_EQ(inner.hash, one.hash) << (type == IntegratorType::Implicit ? "implicit" : "explicit");
+    EXPECT_EQ(inner.cg, one.cg);
+  }
+  const Outcome large = largeImplicitBox(1);
+  Outcome largeInner;
+#pragma omp parallel num_threads(2)
+  {
+#pragma omp single
+    largeInner = largeImplicitBox(2);
+  }
+  EXPECT_EQ(largeInner.hash, large.hash) << "blocked solve";
+  EXPECT_EQ(largeInner.cg, large.cg);
+#else
+  GTEST_SKIP() << "built without OpenMP";
+#endif
 }
 
 // A breakable bar (1,536 tets) whose ends are driven apart: it cracks, so the loops run on a
