@@ -121,9 +121,9 @@ double ImplicitSolver::blockedDot(const double* a, const double* c, std::size_t 
 
 void ImplicitSolver::balanceTeam(int parts, std::size_t blocks) {
   // The cuts follow the parts' measured speeds (blocks a second) over the last solve, once
-  // the slowest part is behind the mean by more than the owner split's tolerance (parallel.h);
-  // each part keeps at least one block. The cuts decide only who computes a block, never how:
-  // the result does not change.
+  // the slowest part is behind the mean by more than the owner split's tolerance, moved as the
+  // owner split moves its own (parallel.h, OwnerPlan::rebalancedBoundaries). The cuts decide
+  // only who computes a block, never how: the result does not change.
   const auto P = static_cast<std::size_t>(parts);
   const bool fresh = teamCut_.size() != P + 1 || teamCut_.back() != blocks;
   if (fresh) {
@@ -133,26 +133,17 @@ void ImplicitSolver::balanceTeam(int parts, std::size_t blocks) {
     return;
   }
   if (P < 2 || teamClock_.size() != P) return;
-  double total = 0.0, slowest = 0.0, rateSum = 0.0;
+  std::vector<double>& seconds = teamSeconds_;
+  seconds.resize(P);
+  double mean = 0.0, slowest = 0.0;
   for (std::size_t k = 0; k < P; ++k) {
-    if (!(teamClock_[k].seconds > 0.0)) return;
-    total += teamClock_[k].seconds;
-    slowest = std::max(slowest, teamClock_[k].seconds);
-    rateSum += static_cast<double>(teamCut_[k + 1] - teamCut_[k]) / teamClock_[k].seconds;
+    seconds[k] = teamClock_[k].seconds;
+    mean += seconds[k] / static_cast<double>(P);
+    slowest = std::max(slowest, seconds[k]);
   }
-  if (slowest > (1.0 + OwnerPlan::kRebalanceTolerance) * total / static_cast<double>(P)) {
-    // Part k's share moves half-way to its rate over the sum of the rates (a noisy time does
-    // not swing the cuts).
-    double at = 0.0;
-    std::vector<std::size_t>& cut = teamCut_;
-    std::size_t last = cut[0];  // 0
-    for (std::size_t k = 0; k + 1 < P; ++k) {
-      const auto len = static_cast<double>(cut[k + 1] - last);
-      at += 0.5 * len + 0.5 * static_cast<double>(blocks) * len / teamClock_[k].seconds / rateSum;
-      last = cut[k + 1];
-      const auto want = static_cast<std::size_t>(std::lround(at));
-      cut[k + 1] = std::clamp(want, cut[k] + 1, blocks - (P - 1 - k));
-    }
+  if (mean > 0.0 && slowest > (1.0 + OwnerPlan::kRebalanceTolerance) * mean) {
+    OwnerPlan::rebalancedBoundaries(teamCut_, seconds, 0.5, teamCutNew_, 1);
+    teamCut_.swap(teamCutNew_);
   }
   for (auto& c : teamClock_) c.seconds = 0.0;
 }

@@ -184,8 +184,9 @@ class ImplicitSolver {
   // (parts + 1 offsets, balanced by balanceTeam) and its seconds of work since the last balance.
   std::size_t blockedSolveNodes_ = kBlockedSolveNodes;
   std::vector<double> dotPartial_, dotPartial2_;
-  std::vector<std::size_t> teamCut_;
+  std::vector<std::size_t> teamCut_, teamCutNew_;
   std::vector<OwnerPlan::PartClock> teamClock_;
+  std::vector<double> teamSeconds_;  // balanceTeam's scratch
   // u . w over `nodes` nodes (3 entries each) in blocks, the blocks' partials on `parts` threads.
   double blockedDot(const double* u, const double* w, std::size_t nodes, int parts);
   // Makes or moves the cuts of `blocks` blocks into `parts` parts (by the measured speeds).

@@ -186,12 +186,12 @@ struct OwnerPlan {
   }
 
   /// New cuts `out` for parts whose current ranges `begin` (parts + 1 offsets) cost `cost` each
-  /// (any unit): each part's range scaled by its speed (elements per unit of cost) so that all
+  /// (any unit): each part's range scaled by its speed (items per unit of cost) so that all
   /// cost the same, moved `step` of the way there (1: all the way; less, so that a noisy
-  /// measurement does not swing the cuts), in multiples of 8 elements, in order, covering the
-  /// same elements.
+  /// measurement does not swing the cuts), in multiples of `multiple` items (8 elements: the
+  /// force loop's batch), in order, covering the same items.
   static void rebalancedBoundaries(const std::vector<std::size_t>& begin, const std::vector<double>& cost,
-                                   double step, std::vector<std::size_t>& out) {
+                                   double step, std::vector<std::size_t>& out, std::size_t multiple = 8) {
     const std::size_t T = cost.size(), ne = begin[T];
     const auto rate = [&](std::size_t k) {
       const auto len = static_cast<double>(begin[k + 1] - begin[k]);
@@ -205,7 +205,7 @@ struct OwnerPlan {
     for (std::size_t k = 0; k + 1 < T; ++k) {
       const auto len = static_cast<double>(begin[k + 1] - begin[k]);
       at += (1.0 - step) * len + step * static_cast<double>(ne) * rate(k) / rateSum;
-      const auto cut = static_cast<std::size_t>(std::max(0.0, at)) & ~std::size_t{7};
+      const auto cut = static_cast<std::size_t>(std::max(0.0, at)) / multiple * multiple;
       out[k + 1] = std::min(ne, std::max(out[k], cut));
     }
   }
