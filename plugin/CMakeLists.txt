@@ -7,6 +7,7 @@ add_library(bullet_fracture STATIC
   src/world.cpp
   src/fem_contact.cpp
   src/implicit_solver.cpp
+  src/implicit_assembly.cpp
   src/implicit_coarse.cpp
   src/implicit_cg.cpp
   src/block_sparse.cpp
