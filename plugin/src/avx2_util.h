@@ -1,6 +1,6 @@
 #pragma once
-// Small AVX2 helpers shared by the hand-vectorised loops (block_sparse.cpp, implicit_coarse.cpp,
-// implicit_solver.cpp, skyline_cholesky.cpp). Each function carries the avx2 target itself, so
+// Small AVX2 helpers shared by the hand-vectorised loops (block_sparse.cpp, implicit_cg.cpp,
+// implicit_coarse.cpp, skyline_cholesky.cpp). Each function carries the avx2 target itself, so
 // it may only be called from code that has checked the CPU (cpuHasAvx2()) and is itself
 // compiled for that target. BF_AVX2_KERNELS says whether those loops are compiled at all
 // (x86-64 with GCC or Clang); elsewhere only their plain versions exist.

@@ -14,7 +14,6 @@
 
 #include "bullet_fracture/element_kernels.h"
 #include "bullet_fracture/scoped_timer.h"
-#include "avx2_util.h"
 #include "grow.h"
 #include "parallel.h"
 

@@ -18,7 +18,6 @@
 #include "bullet_fracture/error.h"
 #include "bullet_fracture/hash.h"
 #include "bullet_fracture/scoped_timer.h"
-#include "avx2_util.h"
 #include "compact.h"
 #include "force_loop.h"
 #include "grow.h"
