@@ -209,6 +209,31 @@ TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
     if (parts > 1) {
       EXPECT_GT(deferred, 0u);
     }
+    // The span of each part where the loops test for deferred corners: whole batches of 8
+    // from the part's start, every deferring element inside it, and no batch at either end
+    // without one (outside it the plain scatter writes only the part's own nodes).
+    for (int k = 0; k < parts; ++k) {
+      const std::size_t b0 = plan.elementBegin[k], b1 = plan.elementBegin[k + 1];
+      const std::size_t s0 = plan.splitBegin[k], s1 = plan.splitEnd[k];
+      ASSERT_TRUE(b0 <= s0 && s0 <= s1 && s1 <= b1) << parts << " parts, part " << k;
+      EXPECT_EQ((s0 - b0) % 8, 0u);
+      EXPECT_TRUE((s1 - b0) % 8 == 0 || s1 == b1);
+      for (std::size_t e = b0; e < b1; ++e) {
+        if (e < s0 || e >= s1) {
+          EXPECT_EQ(plan.deferMask[e], 0u) << "element " << e << " defers outside the span";
+        }
+      }
+      if (s1 > s0) {
+        const auto defers = [&](std::size_t e0, std::size_t e1) {
+          for (std::size_t e = e0; e < std::min(e1, s1); ++e)
+            if (plan.deferMask[e] != 0) return true;
+          return false;
+        };
+        EXPECT_TRUE(defers(s0, s0 + 8)) << "the span's first batch defers nothing";
+        EXPECT_TRUE(defers(s0 + (s1 - 1 - s0) / 8 * 8, s1)) << "the span's last batch defers nothing";
+      }
+    }
+    EXPECT_EQ(plan.splitEnd[0], plan.splitBegin[0]) << "part 0 owns the nodes of all its elements";
     ASSERT_EQ(plan.deferBegin.back(), deferred);
     std::vector<int> run(nn, -1);
     std::vector<std::int32_t> lastSlot(nn, -1);

@@ -321,9 +321,19 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
           std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
       }
       // Each block straight into its slot where this thread owns its row, else into the
-      // row's deferred copy (a zero block in a constrained column: the gather adds it).
+      // row's deferred copy (a zero block in a constrained column: the gather adds it). Outside
+      // the batches that defer rows (OwnerPlan::splitBegin) every row is this thread's.
       long count = 0;
-      for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
+      const auto owned = [&](std::size_t e0, std::size_t e1) {
+        for (std::size_t e = e0; e < e1; ++e) {
+          const Tet& t = b.rest_.tets[e];
+          count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+            if (!fixed[node] && dirty[t[static_cast<std::size_t>(row)]]) putBlock<true>(slotOf(e, row, column), k, transposed);
+          });
+        }
+      };
+      owned(plan->elementBegin[uk], plan->splitBegin[uk]);
+      for (std::size_t e = plan->splitBegin[uk]; e < plan->splitEnd[uk]; ++e) {
         const unsigned mask = plan->deferMask[e];
         const Tet& t = b.rest_.tets[e];
         count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
@@ -341,6 +351,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
           }
         });
       }
+      owned(plan->splitEnd[uk], plan->elementBegin[uk + 1]);
       return count;
     };
     auto gather = [&](std::size_t uk) {

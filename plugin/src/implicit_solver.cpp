@@ -289,8 +289,9 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
     hm.col(3) = hm.leftCols<3>().rowwise().sum();
   };
   const std::size_t ne = b.rest_.tets.size();
-  if (!runParallel(threads_, ne)) {
-    for (std::size_t e = 0; e < ne; ++e) {
+  // The elements [e0, e1) added straight into y, in element order.
+  const auto scatterRange = [&](std::size_t e0, std::size_t e1) {
+    for (std::size_t e = e0; e < e1; ++e) {
       Mat34 hm;
       element(e, hm);
       const Tet& t = b.rest_.tets[e];
@@ -299,15 +300,20 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
       y.col(t[3]) += hm.col(2);
       y.col(t[0]) -= hm.col(3);
     }
+  };
+  if (!runParallel(threads_, ne)) {
+    scatterRange(0, ne);
     return;
   }
   if (const OwnerPlan* plan = ownerPlan(b, threads_)) {
     // The owner split, as apply(): deferred corners in parts_ (corner 0: the sum column,
-    // 3 values; corners 1-3: 3 values each), added by their owners in element order.
+    // 3 values; corners 1-3: 3 values each), added by their owners in element order; outside
+    // the batches that defer corners (OwnerPlan::splitBegin), the plain scatter.
     reserveScratch(parts_, 12 * ne);
     double* d = parts_.data();
     auto scatter = [&](std::size_t uk) {
-      for (std::size_t e = plan->elementBegin[uk]; e < plan->elementBegin[uk + 1]; ++e) {
+      scatterRange(plan->elementBegin[uk], plan->splitBegin[uk]);
+      for (std::size_t e = plan->splitBegin[uk]; e < plan->splitEnd[uk]; ++e) {
         Mat34 hm;
         element(e, hm);
         const Tet& t = b.rest_.tets[e];
@@ -320,6 +326,7 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
         if (mask & 1u) Eigen::Map<Vec3>(de + 0) = hm.col(3);
         else y.col(t[0]) -= hm.col(3);
       }
+      scatterRange(plan->splitEnd[uk], plan->elementBegin[uk + 1]);
       return 0;
     };
     auto gather = [&](std::size_t uk) {

@@ -120,6 +120,12 @@ struct OwnerPlan {
   std::vector<std::int32_t> deferNode;    // per part's run of nodes: (node, slot 4 e + c), ascending e
   std::vector<std::int32_t> deferSlot;
   std::vector<std::int32_t> deferIndex;   // per slot 4 e + c: its index in deferSlot, -1 if not deferred
+  // Per part k: [splitBegin[k], splitEnd[k]), the batches of 8 of its range that hold all its
+  // elements with deferred corners (empty if none; on two threads part 0 has none, part 1 the
+  // layer along the cut). Outside it the part's elements write only nodes it owns, and the loops
+  // take their plain scatter there: the deferral test in the hot loop cost 1.7 % more
+  // instructions over the whole 24k-tet explicit step.
+  std::vector<std::size_t> splitBegin, splitEnd;
 
   bool current(int t, std::size_t ne, std::size_t nn, std::uint64_t rev) const {
     return threads == t && elements == ne && nodes == nn && revision == rev;
@@ -235,6 +241,21 @@ struct OwnerPlan {
             ++deferredTotal;
           }
         }
+    splitBegin.assign(T, 0);
+    splitEnd.assign(T, 0);
+    for (std::size_t k = 0; k < T; ++k) {
+      const std::size_t b0 = elementBegin[k], b1 = elementBegin[k + 1];
+      std::size_t first = b1, last = b0;  // the first deferring element, one past the last
+      for (std::size_t e = b0; e < b1; ++e)
+        if (deferMask[e] != 0) {
+          first = std::min(first, e);
+          last = e + 1;
+        }
+      if (last <= first) first = last = b0;
+      // In whole batches from the part's start (a multiple of 8): only the part's last one is short.
+      splitBegin[k] = b0 + (first - b0) / 8 * 8;
+      splitEnd[k] = std::min(b1, b0 + (last - b0 + 7) / 8 * 8);
+    }
     for (auto& o : owner)
       if (o < 0) o = 0;  // a node without elements: thread 0 zeroes and updates it
     ownedBegin.assign(T + 1, 0);
