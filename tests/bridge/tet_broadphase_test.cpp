@@ -115,5 +115,27 @@ TEST(TetBroadphase, QueriesAreTheBoundaryTetsWhoseBoxesMeetTheQueryAfterRefitAnd
   expectQueriesMatchBruteForce(tree, both, 0.003, 14);
 }
 
+TEST(TetBroadphase, QueriesStayExactOverManyRefitsAndRebuildsOfChangingSize) {
+  // A tree that lives through a shattering body: refitted every step (FCL balances it a little
+  // each time) and rebuilt whenever the boundary tets change, with more or fewer leaves, each
+  // leaf standing for another tet after the rebuild. Bodies of different sizes stand in for
+  // the body's states; every few updates the queries are checked against brute force.
+  std::vector<FemBody> bodies;
+  for (int k = 0; k < 4; ++k)
+    bodies.emplace_back(test::irregularBox(Vec3(0.2, 0.1, 0.1), {4 + 2 * k, 3 + k % 2, 3}, 0.2, 20 + k),
+                        defaultBodyDef());
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> pick(0, 3);
+  std::uniform_real_distribution<double> wobble(-0.01, 0.01);
+  TetBroadphase tree;
+  for (int step = 0; step < 60; ++step) {
+    FemBody& b = bodies[static_cast<std::size_t>(step % 5 == 0 ? pick(rng) : (step / 5) % 4)];
+    for (Eigen::Index i = 0; i < b.nodes().positions.cols(); ++i)
+      b.positions().col(i) += Vec3(wobble(rng), wobble(rng), wobble(rng));
+    tree.update(b, 0.003);
+    if (step % 3 == 0) expectQueriesMatchBruteForce(tree, b, 0.003, 100 + static_cast<unsigned>(step));
+  }
+}
+
 }  // namespace
 }  // namespace bf::bullet
