@@ -272,12 +272,13 @@ int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const 
     if (Bound && in.nodeBound != nullptr) std::fill(in.nodeBound + b, in.nodeBound + e, 0.0);
   };
   const auto scatter = [&](std::size_t uk) {
-    if (in.corotational)
-      return accumulateCorotationalElementForces<Damped, Bound, false, true>(in, f, plan.elementBegin[uk],
-                                                                            plan.elementBegin[uk + 1]);
     // The plain scatter outside the batches that defer corners (OwnerPlan::splitBegin).
     const std::size_t b = plan.elementBegin[uk], s0 = plan.splitBegin[uk], s1 = plan.splitEnd[uk],
                       e = plan.elementBegin[uk + 1];
+    if (in.corotational)
+      return accumulateCorotationalElementForces<Damped, Bound, false, false>(in, f, b, s0) +
+             accumulateCorotationalElementForces<Damped, Bound, false, true>(in, f, s0, s1) +
+             accumulateCorotationalElementForces<Damped, Bound, false, false>(in, f, s1, e);
     return accumulateElementForces<Damped, Bound, Plastic, false, false>(in, f, b, s0) +
            accumulateElementForces<Damped, Bound, Plastic, false, true>(in, f, s0, s1) +
            accumulateElementForces<Damped, Bound, Plastic, false, false>(in, f, s1, e);

@@ -289,24 +289,30 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       for (int q = 0; q < 9; ++q) v[q] += r[q];
     }
   };
-  const OwnerPlan* plan = ownerPlan(b, threads_);
-  long reused = 0;
-  if (plan == nullptr) {
-    // Each block of element e is added straight into its slot: every slot takes one addition
-    // per element, in element order, as through a block array.
-    const std::int32_t* rowBegin = pattern_.rowBegin.data();
-    for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
-      if (dirty[i])
-        std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
-    for (std::size_t e = 0; e < ne; ++e) {
+  // The elements [e0, e1) with each block added straight into its slot: every slot takes one
+  // addition per element, in element order, as through a block array. Returns how many
+  // elements put their kept blocks.
+  const auto scatterRange = [&](std::size_t e0, std::size_t e1) {
+    long count = 0;
+    for (std::size_t e = e0; e < e1; ++e) {
       const Tet& t = b.rest_.tets[e];
-      reused += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+      count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
         // A constrained column's block stays zero: adding 0.0 to a sum that starts at +0.0
         // changes no bit, so the block is skipped. (Tested once here, not per entry: the
         // stores through m may alias the byte array, so the compiler reloads it each time.)
         if (!fixed[node] && dirty[t[static_cast<std::size_t>(row)]]) putBlock<true>(slotOf(e, row, column), k, transposed);
       });
     }
+    return count;
+  };
+  const OwnerPlan* plan = ownerPlan(b, threads_);
+  long reused = 0;
+  if (plan == nullptr) {
+    const std::int32_t* rowBegin = pattern_.rowBegin.data();
+    for (std::size_t i = 0; i < static_cast<std::size_t>(n); ++i)
+      if (dirty[i])
+        std::fill(values + 9 * static_cast<std::size_t>(rowBegin[i]), values + 9 * static_cast<std::size_t>(rowBegin[i + 1]), 0.0);
+    reused = scatterRange(0, ne);
   } else {
     // The owner split: each thread zeroes the rows of the nodes it owns, adds its elements'
     // rows there, and defers the rows of nodes an earlier thread owns; after one barrier the
@@ -323,16 +329,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       // Each block straight into its slot where this thread owns its row, else into the
       // row's deferred copy (a zero block in a constrained column: the gather adds it). Outside
       // the batches that defer rows (OwnerPlan::splitBegin) every row is this thread's.
-      long count = 0;
-      const auto owned = [&](std::size_t e0, std::size_t e1) {
-        for (std::size_t e = e0; e < e1; ++e) {
-          const Tet& t = b.rest_.tets[e];
-          count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
-            if (!fixed[node] && dirty[t[static_cast<std::size_t>(row)]]) putBlock<true>(slotOf(e, row, column), k, transposed);
-          });
-        }
-      };
-      owned(plan->elementBegin[uk], plan->splitBegin[uk]);
+      long count = scatterRange(plan->elementBegin[uk], plan->splitBegin[uk]);
       for (std::size_t e = plan->splitBegin[uk]; e < plan->splitEnd[uk]; ++e) {
         const unsigned mask = plan->deferMask[e];
         const Tet& t = b.rest_.tets[e];
@@ -351,8 +348,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
           }
         });
       }
-      owned(plan->splitEnd[uk], plan->elementBegin[uk + 1]);
-      return count;
+      return count + scatterRange(plan->splitEnd[uk], plan->elementBegin[uk + 1]);
     };
     auto gather = [&](std::size_t uk) {
       for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {
