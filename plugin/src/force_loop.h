@@ -272,16 +272,16 @@ int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const 
     if (Bound && in.nodeBound != nullptr) std::fill(in.nodeBound + b, in.nodeBound + e, 0.0);
   };
   const auto scatter = [&](std::size_t uk) {
-    // The plain scatter outside the batches that defer corners (OwnerPlan::splitBegin).
-    const std::size_t b = plan.elementBegin[uk], s0 = plan.splitBegin[uk], s1 = plan.splitEnd[uk],
-                      e = plan.elementBegin[uk + 1];
+    // The plain scatter outside the batches that defer corners (splitRanges).
     if (in.corotational)
-      return accumulateCorotationalElementForces<Damped, Bound, false, false>(in, f, b, s0) +
-             accumulateCorotationalElementForces<Damped, Bound, false, true>(in, f, s0, s1) +
-             accumulateCorotationalElementForces<Damped, Bound, false, false>(in, f, s1, e);
-    return accumulateElementForces<Damped, Bound, Plastic, false, false>(in, f, b, s0) +
-           accumulateElementForces<Damped, Bound, Plastic, false, true>(in, f, s0, s1) +
-           accumulateElementForces<Damped, Bound, Plastic, false, false>(in, f, s1, e);
+      return splitRanges(
+          plan, uk,
+          [&](std::size_t b, std::size_t e) { return accumulateCorotationalElementForces<Damped, Bound, false, false>(in, f, b, e); },
+          [&](std::size_t b, std::size_t e) { return accumulateCorotationalElementForces<Damped, Bound, false, true>(in, f, b, e); });
+    return splitRanges(
+        plan, uk,
+        [&](std::size_t b, std::size_t e) { return accumulateElementForces<Damped, Bound, Plastic, false, false>(in, f, b, e); },
+        [&](std::size_t b, std::size_t e) { return accumulateElementForces<Damped, Bound, Plastic, false, true>(in, f, b, e); });
   };
   const auto gather = [&](std::size_t uk) {
     for (std::size_t a = plan.deferBegin[uk]; a < plan.deferBegin[uk + 1]; ++a) {

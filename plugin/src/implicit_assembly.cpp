@@ -328,27 +328,30 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
       // Each block straight into its slot where this thread owns its row, else into the
       // row's deferred copy (a zero block in a constrained column: the gather adds it). Outside
-      // the batches that defer rows (OwnerPlan::splitBegin) every row is this thread's.
-      long count = scatterRange(plan->elementBegin[uk], plan->splitBegin[uk]);
-      for (std::size_t e = plan->splitBegin[uk]; e < plan->splitEnd[uk]; ++e) {
-        const unsigned mask = plan->deferMask[e];
-        const Tet& t = b.rest_.tets[e];
-        count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
-          if (!dirty[t[static_cast<std::size_t>(row)]]) return;  // a kept row (its deferred copy unread)
-          if (!(mask & (1u << row))) {
-            if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
-            return;
-          }
-          double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(plan->deferIndex[4 * e + static_cast<std::size_t>(row)]) +
-                      9 * static_cast<std::size_t>(column);
-          if (fixed[node]) {
-            std::fill(d, d + 9, 0.0);
-          } else {
-            putBlock<false>(d, k, transposed);
-          }
-        });
-      }
-      return count + scatterRange(plan->splitEnd[uk], plan->elementBegin[uk + 1]);
+      // the batches that defer rows (splitRanges) every row is this thread's.
+      const auto deferring = [&](std::size_t e0, std::size_t e1) {
+        long count = 0;
+        for (std::size_t e = e0; e < e1; ++e) {
+          const unsigned mask = plan->deferMask[e];
+          const Tet& t = b.rest_.tets[e];
+          count += element(e, [&](int row, int column, const double (&k)[3][3], bool transposed, std::int32_t node) {
+            if (!dirty[t[static_cast<std::size_t>(row)]]) return;  // a kept row (its deferred copy unread)
+            if (!(mask & (1u << row))) {
+              if (!fixed[node]) putBlock<true>(slotOf(e, row, column), k, transposed);
+              return;
+            }
+            double* d = deferredRows_.data() + 36 * static_cast<std::size_t>(plan->deferIndex[4 * e + static_cast<std::size_t>(row)]) +
+                        9 * static_cast<std::size_t>(column);
+            if (fixed[node]) {
+              std::fill(d, d + 9, 0.0);
+            } else {
+              putBlock<false>(d, k, transposed);
+            }
+          });
+        }
+        return count;
+      };
+      return splitRanges(*plan, uk, scatterRange, deferring);
     };
     auto gather = [&](std::size_t uk) {
       for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {

@@ -289,7 +289,7 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
     hm.col(3) = hm.leftCols<3>().rowwise().sum();
   };
   const std::size_t ne = b.rest_.tets.size();
-  // The elements [e0, e1) added straight into y, in element order.
+  // The elements [e0, e1) added straight into y, in element order (returns 0: no count).
   const auto scatterRange = [&](std::size_t e0, std::size_t e1) {
     for (std::size_t e = e0; e < e1; ++e) {
       Mat34 hm;
@@ -300,6 +300,7 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
       y.col(t[3]) += hm.col(2);
       y.col(t[0]) -= hm.col(3);
     }
+    return 0;
   };
   if (!runParallel(threads_, ne)) {
     scatterRange(0, ne);
@@ -308,12 +309,11 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
   if (const OwnerPlan* plan = ownerPlan(b, threads_)) {
     // The owner split, as apply(): deferred corners in parts_ (corner 0: the sum column,
     // 3 values; corners 1-3: 3 values each), added by their owners in element order; outside
-    // the batches that defer corners (OwnerPlan::splitBegin), the plain scatter.
+    // the batches that defer corners (splitRanges), the plain scatter.
     reserveScratch(parts_, 12 * ne);
     double* d = parts_.data();
-    auto scatter = [&](std::size_t uk) {
-      scatterRange(plan->elementBegin[uk], plan->splitBegin[uk]);
-      for (std::size_t e = plan->splitBegin[uk]; e < plan->splitEnd[uk]; ++e) {
+    const auto deferring = [&](std::size_t e0, std::size_t e1) {
+      for (std::size_t e = e0; e < e1; ++e) {
         Mat34 hm;
         element(e, hm);
         const Tet& t = b.rest_.tets[e];
@@ -326,9 +326,9 @@ void ImplicitSolver::elasticTimes(const FemBody& b, const double* in, double* ou
         if (mask & 1u) Eigen::Map<Vec3>(de + 0) = hm.col(3);
         else y.col(t[0]) -= hm.col(3);
       }
-      scatterRange(plan->splitEnd[uk], plan->elementBegin[uk + 1]);
       return 0;
     };
+    auto scatter = [&](std::size_t uk) { return splitRanges(*plan, uk, scatterRange, deferring); };
     auto gather = [&](std::size_t uk) {
       for (std::size_t q = plan->deferBegin[uk]; q < plan->deferBegin[uk + 1]; ++q) {
         const auto slot = static_cast<std::size_t>(plan->deferSlot[q]);

@@ -230,8 +230,12 @@ struct OwnerPlan {
     std::vector<std::size_t>& nodeDeferred = count_;  // per node: its deferred corners
     nodeDeferred.assign(nn, 0);
     std::size_t deferredTotal = 0;
-    for (std::size_t k = 0; k < T; ++k)
-      for (std::size_t e = elementBegin[k]; e < elementBegin[k + 1]; ++e)
+    splitBegin.assign(T, 0);
+    splitEnd.assign(T, 0);
+    for (std::size_t k = 0; k < T; ++k) {
+      const std::size_t b0 = elementBegin[k], b1 = elementBegin[k + 1];
+      std::size_t first = b1, last = b0;  // the part's first deferring element, one past its last
+      for (std::size_t e = b0; e < b1; ++e)
         for (int c = 0; c < 4; ++c) {
           const auto v = static_cast<std::size_t>(tets[e][static_cast<std::size_t>(c)]);
           if (owner[v] < 0) owner[v] = static_cast<std::int32_t>(k);
@@ -239,17 +243,9 @@ struct OwnerPlan {
             deferMask[e] = static_cast<std::uint8_t>(deferMask[e] | (1u << c));
             ++nodeDeferred[v];
             ++deferredTotal;
+            first = std::min(first, e);
+            last = e + 1;
           }
-        }
-    splitBegin.assign(T, 0);
-    splitEnd.assign(T, 0);
-    for (std::size_t k = 0; k < T; ++k) {
-      const std::size_t b0 = elementBegin[k], b1 = elementBegin[k + 1];
-      std::size_t first = b1, last = b0;  // the first deferring element, one past the last
-      for (std::size_t e = b0; e < b1; ++e)
-        if (deferMask[e] != 0) {
-          first = std::min(first, e);
-          last = e + 1;
         }
       if (last <= first) first = last = b0;
       // In whole batches from the part's start (a multiple of 8): only the part's last one is short.
@@ -345,6 +341,17 @@ void partRanges(int parts, std::size_t n, Part&& part) {
 template <class Rows>
 void rowRanges(int parts, std::size_t n, Rows&& rows) {
   partRanges(parts, n, [&](std::size_t, std::size_t begin, std::size_t end) { rows(begin, end); });
+}
+
+/// Part k's elements in order as plain(begin, end) + split(begin, end) + plain(begin, end):
+/// split() over the batches that hold its deferred corners (OwnerPlan::splitBegin), plain()
+/// over the rest, whose elements write only nodes the part owns. Returns the sum of the three
+/// counts they return.
+template <class Plain, class Split>
+long splitRanges(const OwnerPlan& plan, std::size_t k, Plain&& plain, Split&& split) {
+  const std::size_t s0 = plan.splitBegin[k], s1 = plan.splitEnd[k];
+  return static_cast<long>(plain(plan.elementBegin[k], s0)) + static_cast<long>(split(s0, s1)) +
+         static_cast<long>(plain(s1, plan.elementBegin[k + 1]));
 }
 
 /// A barrier of the enclosing parallel region (nothing without OpenMP).
