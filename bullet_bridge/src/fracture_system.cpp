@@ -69,6 +69,14 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
   require(s.tetsPerPart >= 1, "shards.tets_per_part", "must be >= 1", s.tetsPerPart);
   require(std::isfinite(s.collisionMargin) && s.collisionMargin >= 0.0, "shards.collision_margin",
           "must be >= 0, metres", s.collisionMargin);
+  require(std::isfinite(s.linearDamping) && s.linearDamping >= 0.0 && s.linearDamping <= 1.0,
+          "shards.linear_damping", "must lie in [0, 1], per second", s.linearDamping);
+  require(std::isfinite(s.angularDamping) && s.angularDamping >= 0.0 && s.angularDamping <= 1.0,
+          "shards.angular_damping", "must lie in [0, 1], per second", s.angularDamping);
+  require(std::isfinite(s.linearSleepingThreshold) && s.linearSleepingThreshold >= 0.0,
+          "shards.linear_sleeping_threshold", "must be a speed >= 0, m/s", s.linearSleepingThreshold);
+  require(std::isfinite(s.angularSleepingThreshold) && s.angularSleepingThreshold >= 0.0,
+          "shards.angular_sleeping_threshold", "must be >= 0, rad/s", s.angularSleepingThreshold);
 }
 
 FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)

@@ -155,6 +155,10 @@ std::unique_ptr<RigidShard> buildShard(const bf::ExtractedPiece& piece, const Sh
                                                 toBullet(moments));
   info.m_friction = btScalar(friction);
   info.m_restitution = btScalar(restitution);
+  info.m_linearDamping = btScalar(def.linearDamping);
+  info.m_angularDamping = btScalar(def.angularDamping);
+  info.m_linearSleepingThreshold = btScalar(def.linearSleepingThreshold);
+  info.m_angularSleepingThreshold = btScalar(def.angularSleepingThreshold);
   auto body = std::make_unique<btRigidBody>(info);
   body->setLinearVelocity(toBullet(st.velocity));
   body->setAngularVelocity(toBullet(st.angularVelocity));

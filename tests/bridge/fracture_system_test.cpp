@@ -4,8 +4,12 @@
 
 #include <algorithm>
 #include <cmath>
-#include <memory>
+#include <functional>
 #include <limits>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <BulletCollision/CollisionDispatch/btConvexConvexAlgorithm.h>
@@ -264,6 +268,23 @@ TEST(FractureSystem, BadSettingsAreNamed) {
     FAIL() << "accepted contact.max_push_velocity = NaN";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("contact.max_push_velocity"), std::string::npos);
+  }
+  // The shards' Bullet settings: damping is a fraction per second, thresholds are speeds.
+  const std::vector<std::pair<std::string, std::function<void(ShardDef&)>>> shardCases = {
+      {"shards.linear_damping", [](ShardDef& d) { d.linearDamping = 1.5; }},
+      {"shards.angular_damping", [](ShardDef& d) { d.angularDamping = -0.1; }},
+      {"shards.linear_sleeping_threshold", [](ShardDef& d) { d.linearSleepingThreshold = std::nan(""); }},
+      {"shards.angular_sleeping_threshold", [](ShardDef& d) { d.angularSleepingThreshold = -1.0; }},
+  };
+  for (const auto& [field, spoil] : shardCases) {
+    def = defaultFractureSystemDef();
+    spoil(def.shards);
+    try {
+      FractureSystem system(s.world, def);
+      ADD_FAILURE() << "accepted a bad " << field;
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
+    }
   }
   FractureSystem system(s.world);
   FractureBodyDef body = softBox(0.0);

@@ -217,6 +217,69 @@ FractureBody& addBlockAndL(FractureSystem& system) {
   return system.addBody(m, def);
 }
 
+// A shard of a 1 x 2 x 1 cell box (0.1 x 0.2 x 0.1 m) moving at `velocity`, built with `def`
+// for `world` (not added to it).
+std::unique_ptr<RigidShard> boxShard(const ShardDef& def, const Vec3& velocity, btDiscreteDynamicsWorld* world) {
+  BodyDef d = defaultBodyDef();
+  d.material = materialFromYoung(1000, 1e6, 0.3);
+  d.velocity = velocity;
+  FemBody body(makeBoxMesh(Vec3(0.1, 0.2, 0.1), {1, 2, 1}), d);
+  ExtractedPiece piece;
+  piece.tets = body.rest().tets;
+  piece.restPositions = body.nodes().restPositions;
+  piece.positions = body.nodes().positions;
+  piece.velocities = body.nodes().velocities;
+  piece.mass = body.nodes().mass;
+  piece.density = 1000;
+  return buildShard(piece, def, 0.5, 0.0, world, nullptr);
+}
+
+TEST(ShardBuilder, ShardsTakeBulletsDampingAndSleepingThresholdsFromTheDef) {
+  {
+    // Free flight without gravity: Bullet scales a body's velocities by (1 - damping)^dt every
+    // substep, so one second later they are (1 - damping) times what they were. The spin is
+    // about a principal axis, which the gyroscopic term leaves alone.
+    test::BulletScene s(btVector3(0, 0, 0));
+    ShardDef def = defaultFractureSystemDef().shards;
+    def.linearDamping = 0.5;
+    def.angularDamping = 0.3;
+    auto shard = boxShard(def, Vec3(1.0, 0.0, 0.0), &s.world);
+    btRigidBody* rb = shard->body();
+    rb->setAngularVelocity(btScalar(2.0) * rb->getWorldTransform().getBasis().getColumn(0));
+    s.world.addRigidBody(rb);
+    for (int i = 0; i < 60; ++i) s.world.stepSimulation(btScalar(1.0 / 60.0), 1, btScalar(1.0 / 60.0));
+    EXPECT_NEAR(double(rb->getLinearVelocity().length()), 1.0 * (1.0 - 0.5), 1e-4);
+    EXPECT_NEAR(double(rb->getAngularVelocity().length()), 2.0 * (1.0 - 0.3), 1e-4);
+  }
+  // Sleeping: a shard moving at 0.3 m/s, or turning at 0.5 rad/s, is below Bullet's default
+  // thresholds (0.8 m/s, 1 rad/s) and sleeps once that has lasted Bullet's deactivation time
+  // (2 s); with the threshold set below its speed it keeps moving, awake.
+  struct Case {
+    double linearThreshold, angularThreshold, speed, spin;
+    bool sleeps;
+  };
+  for (const Case& c : {Case{0.8, 1.0, 0.3, 0.0, true}, Case{0.1, 1.0, 0.3, 0.0, false},
+                        Case{0.8, 1.0, 0.0, 0.5, true}, Case{0.8, 0.2, 0.0, 0.5, false}}) {
+    test::BulletScene s(btVector3(0, 0, 0));
+    ShardDef def = defaultFractureSystemDef().shards;
+    def.linearSleepingThreshold = c.linearThreshold;
+    def.angularSleepingThreshold = c.angularThreshold;
+    auto shard = boxShard(def, Vec3(c.speed, 0.0, 0.0), &s.world);
+    btRigidBody* rb = shard->body();
+    rb->setAngularVelocity(btScalar(c.spin) * rb->getWorldTransform().getBasis().getColumn(0));
+    s.world.addRigidBody(rb);
+    for (int i = 0; i < 180; ++i) s.world.stepSimulation(btScalar(1.0 / 60.0), 1, btScalar(1.0 / 60.0));
+    const double moving = double(rb->getLinearVelocity().length()) + double(rb->getAngularVelocity().length());
+    if (c.sleeps) {
+      EXPECT_EQ(rb->getActivationState(), ISLAND_SLEEPING) << c.linearThreshold << " " << c.angularThreshold;
+      EXPECT_EQ(moving, 0.0) << "Bullet stops a sleeping body";
+    } else {
+      EXPECT_EQ(rb->getActivationState(), ACTIVE_TAG) << c.linearThreshold << " " << c.angularThreshold;
+      EXPECT_NEAR(moving, c.speed + c.spin, 1e-4) << "undamped, it keeps its speed";
+    }
+  }
+}
+
 TEST(ShardBuilder, SystemHandsSmallPiecesToBulletAndConservesMomentum) {
   test::BulletScene s(btVector3(0, 0, 0));
   FractureSystemDef sd = defaultFractureSystemDef();

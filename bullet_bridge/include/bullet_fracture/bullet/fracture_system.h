@@ -111,6 +111,19 @@ struct ShardDef {
   /// the contact then pushes apart.
   int tetsPerPart = 1;
   double collisionMargin = 0.001;  ///< Bullet collision margin of shard shapes, metres (>= 0)
+  /// Bullet's damping of every shard (btRigidBody::setDamping): the fraction of its linear
+  /// velocity it loses per second, in [0, 1]. 0, Bullet's default: shards fly and slide freely.
+  double linearDamping = 0.0;
+  /// The same for its angular velocity, in [0, 1] (0, Bullet's default).
+  double angularDamping = 0.0;
+  /// Bullet's sleeping thresholds of every shard (btRigidBody::setSleepingThresholds): a shard
+  /// slower than both for Bullet's deactivation time (gDeactivationTime, 2 s), with every body
+  /// it touches, goes to sleep. Linear, m/s (>= 0; Bullet's default 0.8). 0 keeps it awake.
+  double linearSleepingThreshold = 0.8;
+  /// Angular, rad/s (>= 0; Bullet's default 1.0). For a shard of radius r the matching
+  /// threshold of surface speed is r times this: a 2 cm shard turning at 1 rad/s moves its
+  /// corners at 2 cm/s.
+  double angularSleepingThreshold = 1.0;
   int collisionGroup = btBroadphaseProxy::DefaultFilter;  ///< broadphase group of shards
   int collisionMask = btBroadphaseProxy::AllFilter;       ///< broadphase mask of shards
 };
