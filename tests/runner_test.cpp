@@ -542,6 +542,35 @@ TEST_F(RunnerTest, BallOnSlabSceneRuns) {
   EXPECT_NEAR(s.simTime, scene.duration, 0.5 * h);
 }
 
+TEST_F(RunnerTest, BulletShardSettingsReachTheHandOff) {
+  // The ball-on-slab scene at 30 N toughness shatters within 0.05 s (its description): pieces
+  // become rigid shards. With the hand-off off, or both of its rules off (no piece is small
+  // enough, no settled piece qualifies), they stay FEM pieces. (What each Bullet setting does
+  // to a shard: ShardBuilder.ShardsTakeBulletsDampingAndSleepingThresholdsFromTheDef.)
+  json sc;
+  {
+    std::ifstream in(std::string(BF_SOURCE_DIR) + "/demos/scenes/ball_on_slab.json");
+    sc = json::parse(in, nullptr, true, true);
+  }
+  sc["duration"] = 0.05;
+  sc["bodies"][0]["material"]["toughness"] = 30;
+  sc["output"] = {{"meshes", json::array()}, {"images", false}};
+  const auto run = [&](const json& shards) {
+    json j = sc;
+    if (!shards.is_null()) j["bullet"]["shards"] = shards;
+    const RunSummary s = runScene(parseScene(j.dump(), ""), dir_.string(), quiet());
+    EXPECT_FALSE(s.nanDetected);
+    return s;
+  };
+  const RunSummary plain = run(nullptr);
+  ASSERT_GT(plain.rigidShards, 5) << "the scene no longer shatters: the comparison shows nothing";
+  for (const json& off : {json{{"enabled", false}}, json{{"max_tets", 0}, {"settle_energy", 0}}}) {
+    const RunSummary s = run(off);
+    EXPECT_EQ(s.rigidShards, 0) << off.dump();
+    EXPECT_GT(s.piecesFinal, 5) << off.dump() << ": it still breaks, into FEM pieces";
+  }
+}
+
 // ---- Pictures ---------------------------------------------------------------------------------
 
 // Every .png file under `dir`, as paths relative to it, sorted.

@@ -1054,6 +1054,34 @@ TEST(Scene, RigidBodyKeysParse) {
   EXPECT_EQ(plain.bodies[0].restitution, 0.0);
 }
 
+TEST(Scene, BulletShardKeysOverrideOnlyWhatTheyName) {
+  json j = rigidScene();
+  EXPECT_FALSE(parseScene(j.dump(), "").shards.maxTets.has_value()) << "absent: ShardDef's default";
+  j["bullet"]["shards"] = {{"enabled", false},          {"max_tets", 40},
+                           {"settle_energy", 0.01},     {"settle_time", 0.5},
+                           {"convexity", 0.9},          {"tets_per_part", 4},
+                           {"collision_margin", 0.002}, {"linear_damping", 0.1},
+                           {"angular_damping", 0.2},    {"linear_sleeping_threshold", 0.05},
+                           {"angular_sleeping_threshold", 2.5}};
+  const ShardSettings s = parseScene(j.dump(), "").shards;
+  EXPECT_EQ(s.enabled, false);
+  EXPECT_EQ(s.maxTets, 40);
+  EXPECT_EQ(s.settleEnergy, 0.01);
+  EXPECT_EQ(s.settleTime, 0.5);
+  EXPECT_EQ(s.convexity, 0.9);
+  EXPECT_EQ(s.tetsPerPart, 4);
+  EXPECT_EQ(s.collisionMargin, 0.002);
+  EXPECT_EQ(s.linearDamping, 0.1);
+  EXPECT_EQ(s.angularDamping, 0.2);
+  EXPECT_EQ(s.linearSleepingThreshold, 0.05);
+  EXPECT_EQ(s.angularSleepingThreshold, 2.5);
+  j["bullet"]["shards"] = {{"max_tets", 0}};
+  const ShardSettings one = parseScene(j.dump(), "").shards;
+  EXPECT_EQ(one.maxTets, 0);
+  EXPECT_FALSE(one.enabled.has_value());
+  EXPECT_FALSE(one.linearDamping.has_value());
+}
+
 TEST(Scene, RigidBodiesAloneNeedNoFemBody) {
   json j = rigidScene();
   j.erase("bodies");
@@ -1147,6 +1175,34 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"BulletTypo", [](json& j) { j["bullet"]["substeps"] = 1; }, "bullet.substeps"},
         BadValueCase{"BulletSubstepZero", [](json& j) { j["bullet"]["substep"] = 0; }, "bullet.substep"},
         BadValueCase{"BulletSubstepHuge", [](json& j) { j["bullet"]["substep"] = 1; }, "bullet.substep"},
+        BadValueCase{"ShardsNotObject", [](json& j) { j["bullet"]["shards"] = 3; }, "bullet.shards"},
+        BadValueCase{"ShardsTypo", [](json& j) { j["bullet"]["shards"]["max_tet"] = 3; }, "bullet.shards.max_tet"},
+        BadValueCase{"ShardsEnabledNotBool", [](json& j) { j["bullet"]["shards"]["enabled"] = 1; },
+                     "bullet.shards.enabled"},
+        BadValueCase{"ShardsMaxTetsNegative", [](json& j) { j["bullet"]["shards"]["max_tets"] = -1; },
+                     "bullet.shards.max_tets"},
+        BadValueCase{"ShardsMaxTetsFraction", [](json& j) { j["bullet"]["shards"]["max_tets"] = 2.5; },
+                     "bullet.shards.max_tets"},
+        BadValueCase{"ShardsSettleEnergyNegative", [](json& j) { j["bullet"]["shards"]["settle_energy"] = -1; },
+                     "bullet.shards.settle_energy"},
+        BadValueCase{"ShardsSettleTimeNaN", [](json& j) { j["bullet"]["shards"]["settle_time"] = "nan"; },
+                     "bullet.shards.settle_time"},
+        BadValueCase{"ShardsConvexityZero", [](json& j) { j["bullet"]["shards"]["convexity"] = 0; },
+                     "bullet.shards.convexity"},
+        BadValueCase{"ShardsTetsPerPartZero", [](json& j) { j["bullet"]["shards"]["tets_per_part"] = 0; },
+                     "bullet.shards.tets_per_part"},
+        BadValueCase{"ShardsMarginNegative", [](json& j) { j["bullet"]["shards"]["collision_margin"] = -0.1; },
+                     "bullet.shards.collision_margin"},
+        BadValueCase{"ShardsLinearDampingAboveOne", [](json& j) { j["bullet"]["shards"]["linear_damping"] = 1.5; },
+                     "bullet.shards.linear_damping"},
+        BadValueCase{"ShardsAngularDampingNegative",
+                     [](json& j) { j["bullet"]["shards"]["angular_damping"] = -0.5; }, "bullet.shards.angular_damping"},
+        BadValueCase{"ShardsLinearSleepNegative",
+                     [](json& j) { j["bullet"]["shards"]["linear_sleeping_threshold"] = -1; },
+                     "bullet.shards.linear_sleeping_threshold"},
+        BadValueCase{"ShardsAngularSleepNotNumber",
+                     [](json& j) { j["bullet"]["shards"]["angular_sleeping_threshold"] = true; },
+                     "bullet.shards.angular_sleeping_threshold"},
         BadValueCase{"BulletWithoutRigidBodies",
                      [](json& j) { j.erase("rigid_bodies"); }, "bullet"}),
     caseLabel);

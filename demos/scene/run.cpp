@@ -234,6 +234,22 @@ btVector3 toBt(const Vec3& v) { return btVector3(btScalar(v.x()), btScalar(v.y()
 // ground plane in it, and a FractureSystem holding the FEM bodies. Members are destroyed in
 // reverse order: the system first (it must go before the world), the rigid bodies (removed from
 // the world in the destructor) and their shapes, then the world.
+// The scene's bullet.shards overrides onto the system's shard settings (unset keys keep
+// ShardDef's defaults; FractureSystem validates the result again).
+void applyShardSettings(const ShardSettings& in, bf::bullet::ShardDef& out) {
+  if (in.enabled) out.enabled = *in.enabled;
+  if (in.maxTets) out.maxTets = *in.maxTets;
+  if (in.settleEnergy) out.settleEnergy = *in.settleEnergy;
+  if (in.settleTime) out.settleTime = *in.settleTime;
+  if (in.convexity) out.convexity = *in.convexity;
+  if (in.tetsPerPart) out.tetsPerPart = *in.tetsPerPart;
+  if (in.collisionMargin) out.collisionMargin = *in.collisionMargin;
+  if (in.linearDamping) out.linearDamping = *in.linearDamping;
+  if (in.angularDamping) out.angularDamping = *in.angularDamping;
+  if (in.linearSleepingThreshold) out.linearSleepingThreshold = *in.linearSleepingThreshold;
+  if (in.angularSleepingThreshold) out.angularSleepingThreshold = *in.angularSleepingThreshold;
+}
+
 class BulletScene {
  public:
   BulletScene(const SceneDef& scene, const std::string& meshCache) : scene_(scene) {
@@ -265,6 +281,7 @@ class BulletScene {
     def.guardSingularValue = scene.world.guardSingularValue;
     def.femContact = scene.world.contact;
     def.threads = scene.world.threads;
+    applyShardSettings(scene.shards, def.shards);
     system_ = std::make_unique<bf::bullet::FractureSystem>(world_, def);
     for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
       const SceneBody& b = scene.bodies[i];

@@ -606,15 +606,44 @@ RigidBodyDef parseRigidBody(const json& j, const std::string& path, std::size_t 
   return r;
 }
 
-double parseBullet(const json& j) {
+ShardSettings parseShards(const json& j) {
+  const std::string path = "bullet.shards";
+  requireObject(j, path);
+  checkKeys(j, path,
+            {"enabled", "max_tets", "settle_energy", "settle_time", "convexity", "tets_per_part",
+             "collision_margin", "linear_damping", "angular_damping", "linear_sleeping_threshold",
+             "angular_sleeping_threshold"});
+  ShardSettings s;
+  const auto key = [&](const char* k) { return join(path, k); };
+  if (j.contains("enabled")) s.enabled = boolean(j["enabled"], key("enabled"));
+  if (j.contains("max_tets")) s.maxTets = static_cast<int>(integer(j["max_tets"], key("max_tets"), 0, 1000000000));
+  if (j.contains("settle_energy")) s.settleEnergy = nonNegative(j["settle_energy"], key("settle_energy"), "J/kg");
+  if (j.contains("settle_time")) s.settleTime = nonNegative(j["settle_time"], key("settle_time"), "seconds");
+  if (j.contains("convexity")) s.convexity = inRange(j["convexity"], key("convexity"), 0.0, true, 1.0, false, "(0, 1]");
+  if (j.contains("tets_per_part"))
+    s.tetsPerPart = static_cast<int>(integer(j["tets_per_part"], key("tets_per_part"), 1, 1000000));
+  if (j.contains("collision_margin"))
+    s.collisionMargin = nonNegative(j["collision_margin"], key("collision_margin"), "metres");
+  if (j.contains("linear_damping"))
+    s.linearDamping = inRange(j["linear_damping"], key("linear_damping"), 0.0, false, 1.0, false, "[0, 1]");
+  if (j.contains("angular_damping"))
+    s.angularDamping = inRange(j["angular_damping"], key("angular_damping"), 0.0, false, 1.0, false, "[0, 1]");
+  if (j.contains("linear_sleeping_threshold"))
+    s.linearSleepingThreshold = nonNegative(j["linear_sleeping_threshold"], key("linear_sleeping_threshold"), "m/s");
+  if (j.contains("angular_sleeping_threshold"))
+    s.angularSleepingThreshold = nonNegative(j["angular_sleeping_threshold"], key("angular_sleeping_threshold"), "rad/s");
+  return s;
+}
+
+// bullet: {substep, shards}.
+void parseBullet(const json& j, SceneDef& s) {
   requireObject(j, "bullet");
-  checkKeys(j, "bullet", {"substep"});
-  double h = 1.0 / 240.0;
+  checkKeys(j, "bullet", {"substep", "shards"});
   if (j.contains("substep")) {
-    h = positive(j["substep"], "bullet.substep", "seconds");
-    if (h > 0.1) failGot("bullet.substep", "must be at most 0.1 s", j["substep"]);
+    s.bulletSubstep = positive(j["substep"], "bullet.substep", "seconds");
+    if (s.bulletSubstep > 0.1) failGot("bullet.substep", "must be at most 0.1 s", j["substep"]);
   }
-  return h;
+  if (j.contains("shards")) s.shards = parseShards(j["shards"]);
 }
 
 IntegratorDef parseIntegrator(const json& j) {
@@ -894,7 +923,7 @@ SceneDef parseScene(const std::string& jsonText, const std::string& sceneDir,
   if (root.contains("bullet")) {
     if (s.rigidBodies.empty())
       fail("bullet", "only allowed with rigid_bodies (scenes without them are not run by Bullet)");
-    s.bulletSubstep = parseBullet(root["bullet"]);
+    parseBullet(root["bullet"], s);
   }
   const json noBodies = json::array();
   if (!root.contains("bodies") && s.rigidBodies.empty()) fail("bodies", "missing (required)");

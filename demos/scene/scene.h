@@ -111,6 +111,22 @@ struct OutputDef {
   std::optional<render::Camera> camera;
 };
 
+/// bullet.shards: the rigid hand-off's settings a scene overrides (bf::bullet::ShardDef,
+/// validated there as well); an empty field keeps ShardDef's default.
+struct ShardSettings {
+  std::optional<bool> enabled;                     ///< false: every piece stays a FEM body
+  std::optional<int> maxTets;                      ///< a piece under this many tets becomes rigid (>= 0)
+  std::optional<double> settleEnergy;              ///< elastic energy per mass of a settled piece, J/kg (>= 0)
+  std::optional<double> settleTime;                ///< how long it must stay settled, seconds (>= 0)
+  std::optional<double> convexity;                 ///< hull volume fraction of a one-hull shard, (0, 1]
+  std::optional<int> tetsPerPart;                  ///< tets per convex part of a compound (>= 1)
+  std::optional<double> collisionMargin;           ///< Bullet collision margin, metres (>= 0)
+  std::optional<double> linearDamping;             ///< Bullet damping, fraction per second, [0, 1]
+  std::optional<double> angularDamping;            ///< Bullet damping, fraction per second, [0, 1]
+  std::optional<double> linearSleepingThreshold;   ///< Bullet sleeping threshold, m/s (>= 0)
+  std::optional<double> angularSleepingThreshold;  ///< Bullet sleeping threshold, rad/s (>= 0)
+};
+
 /// A whole scene: how long, how finely sampled, the world settings and the bodies.
 struct SceneDef {
   double duration = 1.0;           ///< simulated time, seconds (> 0)
@@ -120,6 +136,7 @@ struct SceneDef {
   std::vector<RigidBodyDef> rigidBodies;  ///< Bullet rigid bodies; non-empty = Bullet path
   std::vector<JointDef> joints;    ///< Bullet constraints between rigid bodies or to the world
   double bulletSubstep = 1.0 / 240.0;     ///< Bullet's fixed substep, seconds (bullet.substep)
+  ShardSettings shards;            ///< bullet.shards: the rigid hand-off's overrides
   OutputDef output;                ///< mesh output
   std::string sceneDir;            ///< folder relative mesh paths were resolved against
 
