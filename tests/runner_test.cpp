@@ -571,6 +571,35 @@ TEST_F(RunnerTest, BulletShardSettingsReachTheHandOff) {
   }
 }
 
+TEST_F(RunnerTest, BulletContactSettingsReachTheCoupling) {
+  // A 20 g box born 4 mm inside a block, without gravity: the coupling pushes it out at no
+  // more than bullet.contact.max_push_velocity (ContactDef::maxPushVelocity). In 0.1 s the
+  // slower cap moves it 2 mm (it is still inside), the faster one all the way out.
+  const json base = json::parse(R"({
+    "duration": 0.1, "fps": 60, "gravity": [0, 0, 0], "ground": {"height": -1},
+    "integrator": {"type": "implicit"},
+    "bodies": [{"name": "block", "mesh": {"box": {"size": [0.4, 0.05, 0.4], "cells": [6, 2, 6]}},
+                "position": [0, 0.025, 0], "fracture": false}],
+    "rigid_bodies": [{"name": "box", "shape": {"box": {"half_extents": [0.01, 0.01, 0.01]}},
+                      "mass": 0.02, "position": [0.03, 0.056, 0.02]}],
+    "output": {"meshes": [], "images": false}
+  })");
+  const double overlap = 0.004, duration = 0.1, y0 = 0.056;
+  double rise[2] = {0.0, 0.0};
+  const double caps[2] = {0.02, 0.1};
+  for (int k = 0; k < 2; ++k) {
+    json j = base;
+    j["bullet"] = {{"contact", {{"max_push_velocity", caps[k]}}}};
+    const RunSummary s = runScene(parseScene(j.dump(), ""), dir_.string(), quiet());
+    ASSERT_FALSE(s.nanDetected);
+    ASSERT_EQ(s.rigidBodies.size(), 1u);
+    rise[k] = s.rigidBodies[0].position.y() - y0;
+    EXPECT_LE(rise[k], 1.05 * caps[k] * duration) << caps[k];
+    EXPECT_GE(rise[k], 0.5 * std::min(caps[k] * duration, overlap)) << caps[k];
+  }
+  EXPECT_GT(rise[1], 1.5 * rise[0]);
+}
+
 // ---- Pictures ---------------------------------------------------------------------------------
 
 // Every .png file under `dir`, as paths relative to it, sorted.

@@ -1082,6 +1082,26 @@ TEST(Scene, BulletShardKeysOverrideOnlyWhatTheyName) {
   EXPECT_FALSE(one.linearDamping.has_value());
 }
 
+TEST(Scene, BulletContactKeysOverrideOnlyWhatTheyName) {
+  json j = rigidScene();
+  const SceneDef plain = parseScene(j.dump(), "");
+  EXPECT_FALSE(plain.coupling.margin.has_value());
+  EXPECT_FALSE(plain.multipointPlanes.has_value());
+  j["bullet"]["contact"] = {{"stiffness", 0.2},  {"kinetic_ratio", 0.5},      {"margin", 0.01},
+                            {"look_ahead", true}, {"max_push_velocity", 0.1}, {"support_damping", 50}};
+  j["bullet"]["multipoint_planes"] = false;
+  j["bullet"]["multipoint_convex"] = true;
+  const SceneDef s = parseScene(j.dump(), "");
+  EXPECT_EQ(s.coupling.stiffness, 0.2);
+  EXPECT_EQ(s.coupling.kineticRatio, 0.5);
+  EXPECT_EQ(s.coupling.margin, 0.01);
+  EXPECT_EQ(s.coupling.lookAhead, true);
+  EXPECT_EQ(s.coupling.maxPushVelocity, 0.1);
+  EXPECT_EQ(s.coupling.supportDamping, 50.0);
+  EXPECT_EQ(s.multipointPlanes, false);
+  EXPECT_EQ(s.multipointConvex, true);
+}
+
 TEST(Scene, RigidBodiesAloneNeedNoFemBody) {
   json j = rigidScene();
   j.erase("bodies");
@@ -1203,6 +1223,22 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"ShardsAngularSleepNotNumber",
                      [](json& j) { j["bullet"]["shards"]["angular_sleeping_threshold"] = true; },
                      "bullet.shards.angular_sleeping_threshold"},
+        BadValueCase{"CouplingNotObject", [](json& j) { j["bullet"]["contact"] = "soft"; }, "bullet.contact"},
+        BadValueCase{"CouplingTypo", [](json& j) { j["bullet"]["contact"]["stifness"] = 0.1; }, "bullet.contact.stifness"},
+        BadValueCase{"CouplingStiffnessTooHigh", [](json& j) { j["bullet"]["contact"]["stiffness"] = 0.5; },
+                     "bullet.contact.stiffness"},
+        BadValueCase{"CouplingKineticRatioZero", [](json& j) { j["bullet"]["contact"]["kinetic_ratio"] = 0; },
+                     "bullet.contact.kinetic_ratio"},
+        BadValueCase{"CouplingMarginNegative", [](json& j) { j["bullet"]["contact"]["margin"] = -0.001; },
+                     "bullet.contact.margin"},
+        BadValueCase{"CouplingLookAheadNotBool", [](json& j) { j["bullet"]["contact"]["look_ahead"] = 1; },
+                     "bullet.contact.look_ahead"},
+        BadValueCase{"CouplingPushZero", [](json& j) { j["bullet"]["contact"]["max_push_velocity"] = 0; },
+                     "bullet.contact.max_push_velocity"},
+        BadValueCase{"CouplingSupportNegative", [](json& j) { j["bullet"]["contact"]["support_damping"] = -1; },
+                     "bullet.contact.support_damping"},
+        BadValueCase{"MultipointNotBool", [](json& j) { j["bullet"]["multipoint_planes"] = "yes"; },
+                     "bullet.multipoint_planes"},
         BadValueCase{"BulletWithoutRigidBodies",
                      [](json& j) { j.erase("rigid_bodies"); }, "bullet"}),
     caseLabel);

@@ -250,6 +250,16 @@ void applyShardSettings(const ShardSettings& in, bf::bullet::ShardDef& out) {
   if (in.angularSleepingThreshold) out.angularSleepingThreshold = *in.angularSleepingThreshold;
 }
 
+// The scene's bullet.contact overrides onto the coupling's settings (as applyShardSettings).
+void applyCouplingSettings(const CouplingSettings& in, bf::bullet::ContactDef& out) {
+  if (in.stiffness) out.stiffness = *in.stiffness;
+  if (in.kineticRatio) out.kineticRatio = *in.kineticRatio;
+  if (in.margin) out.margin = *in.margin;
+  if (in.lookAhead) out.lookAhead = *in.lookAhead;
+  if (in.maxPushVelocity) out.maxPushVelocity = *in.maxPushVelocity;
+  if (in.supportDamping) out.supportDamping = *in.supportDamping;
+}
+
 class BulletScene {
  public:
   BulletScene(const SceneDef& scene, const std::string& meshCache) : scene_(scene) {
@@ -282,6 +292,9 @@ class BulletScene {
     def.femContact = scene.world.contact;
     def.threads = scene.world.threads;
     applyShardSettings(scene.shards, def.shards);
+    applyCouplingSettings(scene.coupling, def.contact);
+    if (scene.multipointPlanes) def.multipointPlanes = *scene.multipointPlanes;
+    if (scene.multipointConvex) def.multipointConvex = *scene.multipointConvex;
     system_ = std::make_unique<bf::bullet::FractureSystem>(world_, def);
     for (std::size_t i = 0; i < scene.bodies.size(); ++i) {
       const SceneBody& b = scene.bodies[i];

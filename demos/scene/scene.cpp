@@ -635,10 +635,31 @@ ShardSettings parseShards(const json& j) {
   return s;
 }
 
-// bullet: {substep, shards}.
+CouplingSettings parseCoupling(const json& j) {
+  const std::string path = "bullet.contact";
+  requireObject(j, path);
+  checkKeys(j, path, {"stiffness", "kinetic_ratio", "margin", "look_ahead", "max_push_velocity", "support_damping"});
+  CouplingSettings c;
+  const auto key = [&](const char* k) { return join(path, k); };
+  if (j.contains("stiffness")) c.stiffness = inRange(j["stiffness"], key("stiffness"), 0.0, true, 0.25, false, "(0, 0.25]");
+  if (j.contains("kinetic_ratio"))
+    c.kineticRatio = inRange(j["kinetic_ratio"], key("kinetic_ratio"), 0.0, true, 1.0, false, "(0, 1]");
+  if (j.contains("margin")) c.margin = nonNegative(j["margin"], key("margin"), "metres");
+  if (j.contains("look_ahead")) c.lookAhead = boolean(j["look_ahead"], key("look_ahead"));
+  if (j.contains("max_push_velocity"))
+    c.maxPushVelocity = positive(j["max_push_velocity"], key("max_push_velocity"), "m/s");
+  if (j.contains("support_damping"))
+    c.supportDamping = nonNegative(j["support_damping"], key("support_damping"), "dimensionless");
+  return c;
+}
+
+// bullet: {substep, shards, contact, multipoint_planes, multipoint_convex}.
 void parseBullet(const json& j, SceneDef& s) {
   requireObject(j, "bullet");
-  checkKeys(j, "bullet", {"substep", "shards"});
+  checkKeys(j, "bullet", {"substep", "shards", "contact", "multipoint_planes", "multipoint_convex"});
+  if (j.contains("contact")) s.coupling = parseCoupling(j["contact"]);
+  if (j.contains("multipoint_planes")) s.multipointPlanes = boolean(j["multipoint_planes"], "bullet.multipoint_planes");
+  if (j.contains("multipoint_convex")) s.multipointConvex = boolean(j["multipoint_convex"], "bullet.multipoint_convex");
   if (j.contains("substep")) {
     s.bulletSubstep = positive(j["substep"], "bullet.substep", "seconds");
     if (s.bulletSubstep > 0.1) failGot("bullet.substep", "must be at most 0.1 s", j["substep"]);

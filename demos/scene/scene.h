@@ -127,6 +127,17 @@ struct ShardSettings {
   std::optional<double> angularSleepingThreshold;  ///< Bullet sleeping threshold, rad/s (>= 0)
 };
 
+/// bullet.contact: the FEM-rigid coupling's settings a scene overrides
+/// (bf::bullet::ContactDef, validated there as well); an empty field keeps its default.
+struct CouplingSettings {
+  std::optional<double> stiffness;       ///< fraction of the stiffest integrable spring, (0, 0.25]
+  std::optional<double> kineticRatio;    ///< kinetic over static friction, (0, 1]
+  std::optional<double> margin;          ///< candidate distance, metres (>= 0)
+  std::optional<bool> lookAhead;         ///< implicit: one-sided springs beyond the margin
+  std::optional<double> maxPushVelocity; ///< fastest push-out of an overlap, m/s (> 0)
+  std::optional<double> supportDamping;  ///< hold by ground contacts, dimensionless (>= 0)
+};
+
 /// A whole scene: how long, how finely sampled, the world settings and the bodies.
 struct SceneDef {
   double duration = 1.0;           ///< simulated time, seconds (> 0)
@@ -137,6 +148,9 @@ struct SceneDef {
   std::vector<JointDef> joints;    ///< Bullet constraints between rigid bodies or to the world
   double bulletSubstep = 1.0 / 240.0;     ///< Bullet's fixed substep, seconds (bullet.substep)
   ShardSettings shards;            ///< bullet.shards: the rigid hand-off's overrides
+  CouplingSettings coupling;       ///< bullet.contact: the FEM-rigid coupling's overrides
+  /// bullet.multipoint_planes / multipoint_convex (FractureSystemDef); empty: the defaults.
+  std::optional<bool> multipointPlanes, multipointConvex;
   OutputDef output;                ///< mesh output
   std::string sceneDir;            ///< folder relative mesh paths were resolved against
 
