@@ -149,5 +149,18 @@ BENCHMARK(BM_ThreadsSpeedupImplicit)
     ->Iterations(200)
     ->UseManualTime()
     ->Unit(benchmark::kMillisecond);
+// The same at 105,456 tets (44^3 cells): the figure is for 20k tets or more.
+BENCHMARK(BM_ThreadsSpeedupExplicit)
+    ->Args({100000, 2})
+    ->ArgNames({"tets", "threads"})
+    ->Iterations(300)
+    ->UseManualTime()
+    ->Unit(benchmark::kMicrosecond);
+BENCHMARK(BM_ThreadsSpeedupImplicit)
+    ->Args({100000, 2})
+    ->ArgNames({"tets", "threads"})
+    ->Iterations(40)
+    ->UseManualTime()
+    ->Unit(benchmark::kMillisecond);
 
 }  // namespace
