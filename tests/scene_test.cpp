@@ -196,6 +196,14 @@ TEST(Scene, IntegratorDtAndNullEnd) {
   EXPECT_FALSE(none.output.obj || none.output.ply || none.output.vtu);
 }
 
+TEST(Scene, ErrorToleranceIsRead) {
+  json j = fullScene();
+  j["integrator"].erase("dt");
+  EXPECT_EQ(parseScene(j.dump(), "").world.integrator.errorTolerance, 0.0) << "off by default";
+  j["integrator"]["error_tolerance"] = 2e-3;
+  EXPECT_EQ(parseScene(j.dump(), "").world.integrator.errorTolerance, 2e-3);
+}
+
 TEST(Scene, ImplicitIntegratorKeys) {
   json j = fullScene();
   j["integrator"] = {{"type", "implicit"},         {"implicit_dt", 1.0 / 30.0},
@@ -423,6 +431,19 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"FpsString", [](json& j) { j["fps"] = "60"; }, "fps"},
         BadValueCase{"GravityShort", [](json& j) { j["gravity"] = {0, -9.81}; }, "gravity"},
         BadValueCase{"GravityString", [](json& j) { j["gravity"][1] = "down"; }, "gravity[1]"},
+        BadValueCase{"ErrorToleranceNegative", [](json& j) { j["integrator"]["error_tolerance"] = -1; },
+                     "integrator.error_tolerance"},
+        BadValueCase{"ErrorToleranceWithFixedDt",
+                     [](json& j) {
+                       j["integrator"]["dt"] = 1e-4;
+                       j["integrator"]["error_tolerance"] = 1e-3;
+                     },
+                     "integrator.error_tolerance"},
+        BadValueCase{"ErrorToleranceImplicit",
+                     [](json& j) {
+                       j["integrator"] = {{"type", "implicit"}, {"error_tolerance", 1e-3}};
+                     },
+                     "integrator.error_tolerance"},
         BadValueCase{"SafetyZero", [](json& j) { j["integrator"]["safety"] = 0; }, "integrator.safety"},
         BadValueCase{"SafetyAboveOne", [](json& j) { j["integrator"]["safety"] = 1.5; },
                      "integrator.safety"},

@@ -1,6 +1,7 @@
 // The world: substep selection, time keeping, settings validation, determinism.
 #include "bullet_fracture/world.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -145,6 +146,12 @@ TEST(World, SettingsValidationNamesTheField) {
   d.integrator.fixedDt = -1;
   EXPECT_NE(errorOf(d).find("integrator.dt"), std::string::npos);
   d = defaultWorldDef();
+  d.integrator.errorTolerance = -1e-3;
+  EXPECT_NE(errorOf(d).find("integrator.error_tolerance"), std::string::npos);
+  d.integrator.errorTolerance = 1e-3;
+  d.integrator.fixedDt = 1e-4;  // error control needs automatic substeps
+  EXPECT_NE(errorOf(d).find("integrator.error_tolerance"), std::string::npos);
+  d = defaultWorldDef();
   d.gravity.y() = std::numeric_limits<double>::quiet_NaN();
   EXPECT_NE(errorOf(d).find("gravity[1]"), std::string::npos);
   d = defaultWorldDef();
@@ -155,6 +162,66 @@ TEST(World, SettingsValidationNamesTheField) {
   d.ground.enabled = true;
   d.ground.normal = Vec3::Zero();
   EXPECT_NE(errorOf(d).find("ground.normal"), std::string::npos);
+}
+
+// A soft cube dropped 5 cm onto the ground's penalty spring, explicit: its centre of mass at
+// `t` s and the substeps taken, at `safety` and `tolerance` (integrator.error_tolerance).
+struct DropRun {
+  Vec3 center, velocity;
+  long substeps;
+  double largestEstimate;
+};
+DropRun dropRun(ExplicitScheme scheme, double safety, double tolerance, double t) {
+  WorldDef wd = defaultWorldDef();
+  wd.ground.enabled = true;
+  wd.integrator.scheme = scheme;
+  wd.integrator.safety = safety;
+  wd.integrator.errorTolerance = tolerance;
+  World world(wd);
+  BodyDef def = defaultBodyDef();
+  def.material = materialFromYoung(1000, 1e5, 0.3);
+  def.position = Vec3(0.0, 0.1, 0.0);
+  def.angularVelocity = Vec3(0.0, 0.0, 2.0);
+  def.sleep.enabled = false;
+  FemBody& b = world.addBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {2, 2, 2}), def);
+  DropRun r{};
+  const int frames = static_cast<int>(std::lround(t * 240.0));
+  for (int f = 0; f < frames; ++f) {
+    world.step(1.0 / 240.0);
+    r.largestEstimate = std::max(r.largestEstimate, world.lastErrorEstimate());
+  }
+  r.center = b.centerOfMass();
+  r.velocity = b.nodes().velocities * b.nodes().mass / b.nodes().mass.sum();
+  r.substeps = world.substepCount();
+  return r;
+}
+
+TEST(World, ErrorControlSpendsSubstepsWhereTheAccelerationsChange) {
+  for (ExplicitScheme s : {ExplicitScheme::SymplecticEuler, ExplicitScheme::VelocityVerlet}) {
+    // In free fall (the cube lands at about 0.1 s) the accelerations hardly change (a spin of
+    // 2 rad/s turns them by 2 h rad a substep): the same substeps as without error control.
+    EXPECT_EQ(dropRun(s, 0.5, 1e-3, 0.08).substeps, dropRun(s, 0.5, 0.0, 0.08).substeps);
+    // Through the bounce (back up by 0.25 s) against a run at a fiftieth of the substep: at
+    // half the stability limit the ground spring's onset changes a node's acceleration by
+    // hundreds of m/s^2 within a substep (estimates of 0.3-0.4 m/s, 0.1 m/s off in the
+    // rebound); held to 1 mm/s a substep, the error is over ten times smaller, for a fraction
+    // of the reference's substeps.
+    const double t = 0.25;
+    const DropRun ref = dropRun(s, 0.01, 0.0, t);
+    const DropRun plain = dropRun(s, 0.5, 0.0, t);
+    const DropRun controlled = dropRun(s, 0.5, 1e-3, t);
+    const auto err = [&](const DropRun& r) { return (r.velocity - ref.velocity).norm(); };
+    EXPECT_GT(err(plain), 0.03) << static_cast<int>(s) << ": the bounce is no test of the control";
+    EXPECT_LT(err(controlled), 0.1 * err(plain)) << static_cast<int>(s);
+    EXPECT_LT((controlled.center - ref.center).norm(), 0.1 * (plain.center - ref.center).norm()) << static_cast<int>(s);
+    EXPECT_GT(controlled.substeps, plain.substeps);
+    EXPECT_LT(4 * controlled.substeps, ref.substeps) << static_cast<int>(s);
+    EXPECT_GT(controlled.largestEstimate, 1e-3) << "the onset's substep is over the tolerance, as documented";
+    // Deterministic, like every step.
+    const DropRun again = dropRun(s, 0.5, 1e-3, t);
+    EXPECT_EQ(again.substeps, controlled.substeps);
+    EXPECT_EQ(std::memcmp(again.center.data(), controlled.center.data(), sizeof(double) * 3), 0);
+  }
 }
 
 TEST(World, VelocityVerletAgreesWithSymplecticEulerOnSmoothMotion) {

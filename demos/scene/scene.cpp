@@ -672,7 +672,8 @@ IntegratorDef parseIntegrator(const json& j) {
   requireObject(j, path);
   checkKeys(j, path,
             {"type", "dt", "safety", "scheme", "max_substeps", "allow_unstable_dt", "implicit_dt",
-             "newton_iterations", "cg_tolerance", "cg_max_iterations", "coarse_reuse", "stiffness_reuse"});
+             "newton_iterations", "cg_tolerance", "cg_max_iterations", "coarse_reuse", "stiffness_reuse",
+             "error_tolerance"});
   IntegratorDef in;
   if (j.contains("type")) {
     const std::string t = text(j["type"], "integrator.type");
@@ -727,6 +728,13 @@ IntegratorDef parseIntegrator(const json& j) {
     in.stiffnessReuse = number(j["stiffness_reuse"], "integrator.stiffness_reuse");
     if (!(in.stiffnessReuse >= 0.0 && in.stiffnessReuse <= 0.1))
       failGot("integrator.stiffness_reuse", "must lie in [0, 0.1]", j["stiffness_reuse"]);
+  }
+  if (j.contains("error_tolerance")) {
+    in.errorTolerance = nonNegative(j["error_tolerance"], "integrator.error_tolerance", "m/s (0: off)");
+    if (in.errorTolerance > 0.0 && in.type == IntegratorType::Implicit)
+      fail("integrator.error_tolerance", "is the explicit substeps' error control; not with \"implicit\"");
+    if (in.errorTolerance > 0.0 && in.fixedDt > 0.0)
+      fail("integrator.error_tolerance", "needs automatic substeps (integrator.dt null), not a fixed one");
   }
   return in;
 }

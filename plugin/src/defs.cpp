@@ -79,6 +79,12 @@ void validateWorldDef(const WorldDef& def) {
   finite("integrator.stiffness_reuse", in.stiffnessReuse);
   if (!(in.stiffnessReuse >= 0.0 && in.stiffnessReuse <= 0.1))
     fail("integrator.stiffness_reuse", "must lie in [0, 0.1]", in.stiffnessReuse);
+  finite("integrator.error_tolerance", in.errorTolerance);
+  if (!(in.errorTolerance >= 0.0))
+    fail("integrator.error_tolerance", "must be a speed >= 0, m/s (0: off)", in.errorTolerance);
+  if (in.errorTolerance > 0.0 && in.fixedDt > 0.0)
+    fail("integrator.error_tolerance", "needs automatic substeps (integrator.dt null), not a fixed one",
+         in.errorTolerance);
   finite("guard_singular_value", def.guardSingularValue);
   if (!(def.guardSingularValue > 0.0 && def.guardSingularValue < 1.0))
     fail("guard_singular_value", "must lie in (0, 1)", def.guardSingularValue);

@@ -188,7 +188,63 @@ StepProfile World::bodyTotals() const {
   return p;
 }
 
+double World::velocityErrorEstimate(double h) {
+  if (errorForces_.size() != bodies_.size()) errorForces_.assign(bodies_.size(), Points());
+  double e = 0.0;
+  for (std::size_t k = 0; k < bodies_.size(); ++k) {
+    const Points& f = bodies_[k]->nodes().forces;
+    const Eigen::VectorXd& invMass = bodies_[k]->nodes().invMass;
+    Points& prev = errorForces_[k];
+    if (prev.cols() == f.cols())
+      for (Eigen::Index i = 0; i < f.cols(); ++i)
+        e = std::max(e, 0.5 * h * invMass[i] * (f.col(i) - prev.col(i)).norm());
+    prev = f;  // the same size but after a fracture: no allocation
+  }
+  return e;
+}
+
+void World::stepExplicitControlled(double dt, ForceContext& ctx) {
+  const double tEnd = time_ + dt, tol = def_.integrator.errorTolerance;
+  const bool verlet = def_.integrator.scheme == ExplicitScheme::VelocityVerlet;
+  double start = time_, remaining = dt;
+  long taken = 0;
+  lastErrorEstimate_ = 0.0;
+  while (remaining > 0.0) {
+    const double hStable = substep();
+    const double h = errorStep_ > 0.0 ? std::min(hStable, errorStep_) : hStable;
+    const double count = std::ceil(remaining / h * (1.0 - 1e-12));
+    if (!(count + static_cast<double>(taken) <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
+      std::ostringstream s;
+      s << "World::step: " << count + static_cast<double>(taken) << " substeps of " << h << " s needed for "
+        << dt << " s, more than integrator.max_substeps = " << def_.integrator.maxSubstepsPerStep
+        << " (integrator.error_tolerance " << tol << " m/s)";
+      throw Error(s.str());
+    }
+    const double hs = remaining / std::max(1.0, count);
+    ctx.dt = hs;
+    const double t = start;
+    substepBodies(t, hs, [&](FemBody& b) { return b.substep(t, hs, def_.integrator.scheme, ctx); });
+    ++taken;
+    ++substeps_;
+    // Symplectic Euler's forces are those at the start of this substep, one substep after the
+    // last ones; velocity Verlet's are its closing ones, this substep after its opening ones.
+    const double between = verlet ? hs : lastSubstep_;
+    const double e = velocityErrorEstimate(between);  // (0 at the first substep: forces recorded)
+    lastSubstep_ = hs;
+    lastErrorEstimate_ = std::max(lastErrorEstimate_, e);
+    // e grows as h^2: the next substep from the one the estimate is of, within [0.2, 2] times it.
+    if (between > 0.0) errorStep_ = between * (e > 0.0 ? std::clamp(0.9 * std::sqrt(tol / e), 0.2, 2.0) : 2.0);
+    start += hs;
+    remaining = count <= 1.0 ? 0.0 : tEnd - start;
+  }
+  time_ = tEnd;
+}
+
 void World::stepExplicit(double dt, ForceContext& ctx) {
+  if (def_.integrator.errorTolerance > 0.0) {
+    stepExplicitControlled(dt, ctx);
+    return;
+  }
   const double tEnd = time_ + dt;
   const bool fixed = def_.integrator.fixedDt > 0.0;
   double start = time_, remaining = dt;

@@ -122,6 +122,9 @@ class World {
   const FemContactStats& contactStats() const { return contactStats_; }
   /// Where the last step's time went.
   const StepProfile& lastProfile() const { return profile_; }
+  /// Explicit error control (IntegratorDef::errorTolerance): the largest velocity error
+  /// estimate of the last step's substeps, m/s; 0 without error control.
+  double lastErrorEstimate() const { return lastErrorEstimate_; }
   /// Bodies, in the order they were added.
   const std::vector<std::unique_ptr<FemBody>>& bodies() const { return bodies_; }
 
@@ -129,6 +132,13 @@ class World {
   void requireStableFixedStep(double h) const;
   void stepImplicit(double dt, ForceContext& ctx);
   void stepExplicit(double dt, ForceContext& ctx);
+  // stepExplicit with error control: one substep at a time, each as long as the controller
+  // and the stability limit allow, over equal shares of what is left of dt.
+  void stepExplicitControlled(double dt, ForceContext& ctx);
+  // (h / 2) max |a - a_prev| over every body's nodes, a = f / m from the last force
+  // evaluation, m/s; the forces are kept for the next call. 0 for a body seen for the first
+  // time or whose node count changed.
+  double velocityErrorEstimate(double h);
   // One substep of every awake body from time t by h (s): the listener before and after, the
   // FEM-FEM contact, step(body) (true where it changed a mesh) and the sleep update, each timed
   // into the profile. True if any body changed its mesh.
@@ -147,6 +157,13 @@ class World {
   double time_ = 0.0;
   std::int64_t substeps_ = 0;
   std::int64_t skippedBodySubsteps_ = 0;
+  // Error control: each body's forces at the last estimate (as bodies_; reset when the bodies
+  // change), the substep the controller allows (0: not yet limited), the last substep taken
+  // and the last step's largest estimate.
+  std::vector<Points> errorForces_;
+  double errorStep_ = 0.0;
+  double lastSubstep_ = 0.0;
+  double lastErrorEstimate_ = 0.0;
 };
 
 }  // namespace bf

@@ -77,6 +77,15 @@ struct IntegratorDef {
   /// Newton matrix of a settled frame takes 1.4 ms instead of 4.2). 0: every element every
   /// Newton iteration.
   double stiffnessReuse = 1e-4;
+  /// Explicit, automatic substeps only: error control. The largest velocity error a substep
+  /// may make, m/s (>= 0; 0, the default: off). A substep's error is estimated from the
+  /// change of the accelerations a = f / m between two force evaluations h apart, as
+  /// (h / 2) max over nodes |a(t + h) - a(t)|: the difference between the Euler and the
+  /// trapezoidal velocity update, an upper estimate of either scheme's local error. The
+  /// substeps then shrink below safety times the stability limit where accelerations change
+  /// fast (an impact, a contact starting) and grow back (at most doubling each substep) to
+  /// that limit where they do not. World::lastErrorEstimate() reports the estimates.
+  double errorTolerance = 0.0;
 };
 
 /// Contact between FEM bodies and between the pieces of one body (method.md section 6): where
