@@ -20,6 +20,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 STYLE = {
     "explicit": ("tab:blue", "o", "explicit (this project)"),
+    "explicit_controlled": ("tab:purple", "v", "explicit, error control (this project)"),
     "implicit": ("tab:orange", "s", "implicit (this project)"),
     "implicit_corotational": ("tab:red", "D", "implicit, corotational element (this project)"),
     "bullet_neohookean": ("tab:green", "^", "Bullet 3.24 FEM (neo-Hookean, implicit)"),

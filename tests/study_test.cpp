@@ -60,6 +60,9 @@ std::vector<RunSpec> tinyPlan() {
   plan.push_back(unstable);
   plan.push_back(make(ProblemKind::Cantilever, {5, 1, 1}, "explicit", 0.0));
   plan.push_back(make(ProblemKind::Cantilever, {10, 1, 1}, "explicit", 0.0));
+  RunSpec controlled = make(ProblemKind::BarWave, {10, 1, 1}, "explicit_controlled", 0.0);
+  controlled.errorTolerance = 1e-3;
+  plan.push_back(controlled);
   return plan;
 }
 
@@ -104,6 +107,10 @@ TEST(Study, TinyPlanWritesOneFiniteRowPerRun) {
   EXPECT_LT(results[5].error, results[4].error);
   EXPECT_LT(results[4].measured, results[5].measured);
   EXPECT_LT(results[5].measured, results[5].referenceValue);
+  // Error control only ever shortens the substeps: as accurate, never fewer of them.
+  EXPECT_TRUE(results[6].stable);
+  EXPECT_LT(results[6].error, 0.01);
+  EXPECT_GE(results[6].steps, results[0].steps);
   fs::remove_all(dir);
 }
 
@@ -133,14 +140,19 @@ TEST(Study, BadOutputDirectoryIsRefusedByName) {
 TEST(Study, PlansAreWellFormed) {
   for (bool quick : {true, false}) {
     const std::vector<RunSpec> plan = studyPlan(quick);
-    int bullet = 0, unstable = 0, references = 0;
+    int bullet = 0, unstable = 0, references = 0, controlled = 0;
     for (const RunSpec& s : plan) {
       bullet += s.integrator == "bullet_neohookean";
       unstable += s.overLimit > 0;
       references += s.reference;
-      EXPECT_TRUE(s.integrator == "explicit" || s.integrator == "implicit" ||
-                  s.integrator == "implicit_corotational" || s.integrator == "bullet_neohookean");
-      if (s.integrator != "explicit") {
+      EXPECT_TRUE(s.integrator == "explicit" || s.integrator == "explicit_controlled" ||
+                  s.integrator == "implicit" || s.integrator == "implicit_corotational" ||
+                  s.integrator == "bullet_neohookean");
+      controlled += s.integrator == "explicit_controlled";
+      if (s.integrator == "explicit_controlled") {
+        EXPECT_GT(s.errorTolerance, 0.0);
+        EXPECT_EQ(s.dt, 0.0) << "error control needs automatic substeps";
+      } else if (s.integrator != "explicit") {
         EXPECT_GT(s.dt, 0.0);
       }
       if (s.integrator == "bullet_neohookean") {
@@ -148,6 +160,7 @@ TEST(Study, PlansAreWellFormed) {
       }
     }
     EXPECT_GT(bullet, 0);
+    EXPECT_GT(controlled, 0);
     EXPECT_EQ(unstable, 1);
     EXPECT_EQ(references, 2);  // the two slabs
   }

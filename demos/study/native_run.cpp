@@ -26,6 +26,7 @@ WorldDef worldDef(const ProblemSetup& p, const NativeConfig& c) {
     wd.integrator.fixedDt = c.dt;
     wd.integrator.safety = c.safety;
     wd.integrator.allowUnstableDt = c.allowUnstable;
+    wd.integrator.errorTolerance = c.errorTolerance;
   }
   return wd;
 }

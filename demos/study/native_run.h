@@ -16,6 +16,8 @@ struct NativeConfig {
   double safety = 0.5;          ///< explicit automatic: fraction of the stability limit
   bool allowUnstable = false;   ///< explicit fixed: run above the stability limit anyway
   int newtonIterations = 1;     ///< implicit: Newton iterations per substep
+  /// Explicit automatic: IntegratorDef::errorTolerance, m/s (0: no error control).
+  double errorTolerance = 0.0;
 };
 
 /// Runs `p` with `c`, one World::step per substep, observing after each. A bf::Error from the

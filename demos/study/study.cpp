@@ -69,8 +69,9 @@ RunResult runOne(const RunSpec& s, const std::map<ProblemKind, double>& referenc
     if (s.integrator == "implicit" || corotational) {
       c.type = IntegratorType::Implicit;
       c.dt = s.dt;
-    } else if (s.integrator == "explicit") {
+    } else if (s.integrator == "explicit" || s.integrator == "explicit_controlled") {
       c.safety = s.safety;
+      if (s.integrator == "explicit_controlled") c.errorTolerance = s.errorTolerance;
       if (s.overLimit > 0) {
         c.dt = s.overLimit * nativeStableStep(p);
         c.allowUnstable = true;
@@ -154,6 +155,14 @@ std::vector<RunSpec> studyPlan(bool quick) {
     plan.push_back(ref);
     for (const auto& c : slabs) {
       plan.push_back(spec(k, c, "explicit", 0.0, 0.5));
+      // The bounce is where the explicit substep's own error shows (the ground spring's onset):
+      // error control there, at half the stability limit.
+      if (k == K::SlabBounce)
+        for (double tol : quick ? std::vector<double>{1e-3} : std::vector<double>{1e-2, 1e-3, 1e-4}) {
+          RunSpec controlled = spec(k, c, "explicit_controlled", 0.0, 0.5);
+          controlled.errorTolerance = tol;
+          plan.push_back(controlled);
+        }
       for (double h : slabDt) plan.push_back(spec(k, c, "implicit", h));
       if (k == K::SlabBounce)  // Bullet has no fracture: no breakable rows
         for (double h : slabDt) plan.push_back(spec(k, c, "bullet_neohookean", h));

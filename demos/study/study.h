@@ -19,8 +19,9 @@ namespace bf::study {
 struct RunSpec {
   ProblemKind problem = ProblemKind::BarWave;  ///< which problem
   std::array<int, 3> cells{};  ///< box cells (bar: x, lateral, lateral; slab: x, y, z)
-  /// "explicit", "implicit", "implicit_corotational" (implicit with the corotational linear
-  /// element) or "bullet_neohookean"
+  /// "explicit", "explicit_controlled" (explicit with error control at `errorTolerance`),
+  /// "implicit", "implicit_corotational" (implicit with the corotational linear element) or
+  /// "bullet_neohookean"
   std::string integrator;
   /// Step, seconds: implicit and Bullet always; explicit 0 = automatic at `safety`.
   double dt = 0.0;
@@ -29,6 +30,8 @@ struct RunSpec {
   /// unstable (the study shows what an unstable run looks like).
   double overLimit = 0.0;
   bool reference = false;      ///< the reference run of a problem without an analytic answer
+  /// "explicit_controlled" only: IntegratorDef::errorTolerance, m/s (> 0).
+  double errorTolerance = 0.0;
 };
 
 /// One row of trade.csv.
