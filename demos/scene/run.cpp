@@ -230,10 +230,6 @@ void placeFrom(const btTransform& t, Mat3& rotation, Vec3& position) {
 }
 btVector3 toBt(const Vec3& v) { return btVector3(btScalar(v.x()), btScalar(v.y()), btScalar(v.z())); }
 
-// A scene with rigid bodies: a double-precision Bullet world, the scene's rigid bodies and
-// ground plane in it, and a FractureSystem holding the FEM bodies. Members are destroyed in
-// reverse order: the system first (it must go before the world), the rigid bodies (removed from
-// the world in the destructor) and their shapes, then the world.
 // The scene's bullet.shards overrides onto the system's shard settings (unset keys keep
 // ShardDef's defaults; FractureSystem validates the result again).
 void applyShardSettings(const ShardSettings& in, bf::bullet::ShardDef& out) {
@@ -260,6 +256,10 @@ void applyCouplingSettings(const CouplingSettings& in, bf::bullet::ContactDef& o
   if (in.supportDamping) out.supportDamping = *in.supportDamping;
 }
 
+// A scene with rigid bodies: a double-precision Bullet world, the scene's rigid bodies and
+// ground plane in it, and a FractureSystem holding the FEM bodies. Members are destroyed in
+// reverse order: the system first (it must go before the world), the rigid bodies (removed from
+// the world in the destructor) and their shapes, then the world.
 class BulletScene {
  public:
   BulletScene(const SceneDef& scene, const std::string& meshCache) : scene_(scene) {

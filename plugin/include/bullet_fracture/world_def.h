@@ -81,7 +81,8 @@ struct IntegratorDef {
   /// may make, m/s (>= 0; 0, the default: off). A substep's error is estimated from the
   /// change of the accelerations a = f / m between two force evaluations h apart, as
   /// (h / 2) max over nodes |a(t + h) - a(t)|: the difference between the Euler and the
-  /// trapezoidal velocity update, an upper estimate of either scheme's local error. The
+  /// trapezoidal velocity update (symplectic Euler's local velocity error; an upper estimate
+  /// of velocity Verlet's, which is of higher order). The
   /// substeps then shrink below safety times the stability limit where accelerations change
   /// fast (an impact, a contact starting) and grow back (at most doubling each substep) to
   /// that limit where they do not. World::lastErrorEstimate() reports the estimates.
