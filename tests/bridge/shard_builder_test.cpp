@@ -129,20 +129,28 @@ TEST(ShardBuilder, HandOffConservesMassCentreAndMomentum) {
   EXPECT_EQ(shard->surface().indices.size(), 3 * piece.surface.size());
 }
 
-TEST(ShardBuilder, ConvexPieceIsOneHull) {
-  TetMesh m = makeBoxMesh(Vec3(0.1, 0.2, 0.1), {1, 2, 1});
-  FemBody body(m, [] {
-    BodyDef d = defaultBodyDef();
-    d.material = materialFromYoung(1000, 1e6, 0.3);
-    return d;
-  }());
+// A 1 x 2 x 1 cell box (0.1 x 0.2 x 0.1 m, 1,000 kg/m^3) moving at `velocity`, and the whole of
+// it as one piece to hand on.
+FemBody boxBody(const Vec3& velocity) {
+  BodyDef d = defaultBodyDef();
+  d.material = materialFromYoung(1000, 1e6, 0.3);
+  d.velocity = velocity;
+  return FemBody(makeBoxMesh(Vec3(0.1, 0.2, 0.1), {1, 2, 1}), d);
+}
+ExtractedPiece wholePiece(const FemBody& body) {
   ExtractedPiece piece;
   piece.tets = body.rest().tets;
   piece.restPositions = body.nodes().restPositions;
   piece.positions = body.nodes().positions;
   piece.velocities = body.nodes().velocities;
   piece.mass = body.nodes().mass;
-  piece.density = 1000;
+  piece.density = body.material().density;
+  return piece;
+}
+
+TEST(ShardBuilder, ConvexPieceIsOneHull) {
+  const FemBody body = boxBody(Vec3::Zero());
+  const ExtractedPiece piece = wholePiece(body);
   ShardState st;
   auto shard = buildShard(piece, defaultFractureSystemDef().shards, 0.5, 0.0, nullptr, &st);
   EXPECT_FALSE(st.compound);
@@ -217,21 +225,10 @@ FractureBody& addBlockAndL(FractureSystem& system) {
   return system.addBody(m, def);
 }
 
-// A shard of a 1 x 2 x 1 cell box (0.1 x 0.2 x 0.1 m) moving at `velocity`, built with `def`
-// for `world` (not added to it).
+// The box of boxBody() moving at `velocity` as a shard built with `def` for `world` (not added
+// to it).
 std::unique_ptr<RigidShard> boxShard(const ShardDef& def, const Vec3& velocity, btDiscreteDynamicsWorld* world) {
-  BodyDef d = defaultBodyDef();
-  d.material = materialFromYoung(1000, 1e6, 0.3);
-  d.velocity = velocity;
-  FemBody body(makeBoxMesh(Vec3(0.1, 0.2, 0.1), {1, 2, 1}), d);
-  ExtractedPiece piece;
-  piece.tets = body.rest().tets;
-  piece.restPositions = body.nodes().restPositions;
-  piece.positions = body.nodes().positions;
-  piece.velocities = body.nodes().velocities;
-  piece.mass = body.nodes().mass;
-  piece.density = 1000;
-  return buildShard(piece, def, 0.5, 0.0, world, nullptr);
+  return buildShard(wholePiece(boxBody(velocity)), def, 0.5, 0.0, world, nullptr);
 }
 
 TEST(ShardBuilder, ShardsTakeBulletsDampingAndSleepingThresholdsFromTheDef) {
