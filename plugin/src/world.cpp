@@ -198,7 +198,7 @@ double World::velocityErrorEstimate(double h) {
     if (prev.cols() == f.cols())
       for (Eigen::Index i = 0; i < f.cols(); ++i)
         e = std::max(e, 0.5 * h * invMass[i] * (f.col(i) - prev.col(i)).norm());
-    prev = f;  // the same size but after a fracture: no allocation
+    prev = f;  // (reallocated only when a fracture changed the node count)
   }
   return e;
 }
