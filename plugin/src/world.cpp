@@ -188,6 +188,15 @@ StepProfile World::bodyTotals() const {
   return p;
 }
 
+void World::requireSubstepBudget(double substeps, double h, double dt, double tolerance) const {
+  if (substeps <= static_cast<double>(def_.integrator.maxSubstepsPerStep)) return;
+  std::ostringstream s;
+  s << "World::step: " << substeps << " substeps of " << h << " s needed for " << dt
+    << " s, more than integrator.max_substeps = " << def_.integrator.maxSubstepsPerStep;
+  if (tolerance > 0.0) s << " (integrator.error_tolerance " << tolerance << " m/s)";
+  throw Error(s.str());
+}
+
 double World::velocityErrorEstimate(double h) {
   if (errorForces_.size() != bodies_.size()) errorForces_.assign(bodies_.size(), Points());
   double e = 0.0;
@@ -213,13 +222,7 @@ void World::stepExplicitControlled(double dt, ForceContext& ctx) {
     const double hStable = substep();
     const double h = errorStep_ > 0.0 ? std::min(hStable, errorStep_) : hStable;
     const double count = std::ceil(remaining / h * (1.0 - 1e-12));
-    if (!(count + static_cast<double>(taken) <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
-      std::ostringstream s;
-      s << "World::step: " << count + static_cast<double>(taken) << " substeps of " << h << " s needed for "
-        << dt << " s, more than integrator.max_substeps = " << def_.integrator.maxSubstepsPerStep
-        << " (integrator.error_tolerance " << tol << " m/s)";
-      throw Error(s.str());
-    }
+    requireSubstepBudget(count + static_cast<double>(taken), h, dt, tol);
     const double hs = remaining / std::max(1.0, count);
     ctx.dt = hs;
     const double t = start;
@@ -255,13 +258,7 @@ void World::stepExplicit(double dt, ForceContext& ctx) {
     const double h = substep();
     // The small tolerance keeps an exact multiple of h from taking one extra substep.
     const double count = std::ceil(remaining / h * (1.0 - 1e-12));
-    if (!(count + static_cast<double>(taken) <= static_cast<double>(def_.integrator.maxSubstepsPerStep))) {
-      std::ostringstream s;
-      s << "World::step: " << count + static_cast<double>(taken) << " substeps of " << h
-        << " s needed for " << dt << " s, more than integrator.max_substeps = "
-        << def_.integrator.maxSubstepsPerStep;
-      throw Error(s.str());
-    }
+    requireSubstepBudget(count + static_cast<double>(taken), h, dt, 0.0);
     const long n = std::max(1L, static_cast<long>(count));
     const double hs = remaining / static_cast<double>(n);
     if (fixed) requireStableFixedStep(hs);

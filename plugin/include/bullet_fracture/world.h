@@ -130,6 +130,9 @@ class World {
 
  private:
   void requireStableFixedStep(double h) const;
+  // Throws bf::Error (naming integrator.max_substeps, and the error tolerance when > 0) if an
+  // explicit step of dt s needs more than that many substeps of h s in all.
+  void requireSubstepBudget(double substeps, double h, double dt, double tolerance) const;
   void stepImplicit(double dt, ForceContext& ctx);
   void stepExplicit(double dt, ForceContext& ctx);
   // stepExplicit with error control: one substep at a time, each as long as the controller
