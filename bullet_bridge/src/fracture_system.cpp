@@ -12,6 +12,7 @@
 #include "bullet_fracture/scoped_timer.h"
 #include "bullet_math.h"
 #include "multipoint_contact.h"
+#include "rest_mesh.h"
 #include "rigid_coupling.h"
 #include "shard_builder.h"
 #include "tick_hook.h"
@@ -77,6 +78,10 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
           "shards.linear_sleeping_threshold", "must be a speed >= 0, m/s", s.linearSleepingThreshold);
   require(std::isfinite(s.angularSleepingThreshold) && s.angularSleepingThreshold >= 0.0,
           "shards.angular_sleeping_threshold", "must be >= 0, rad/s", s.angularSleepingThreshold);
+  require(std::isfinite(s.sleepSpeed) && s.sleepSpeed >= 0.0, "shards.sleep_speed", "must be a speed >= 0, m/s",
+          s.sleepSpeed);
+  require(std::isfinite(s.sleepTime) && s.sleepTime > 0.0, "shards.sleep_time", "must be > 0, seconds",
+          s.sleepTime);
 }
 
 FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
@@ -90,7 +95,10 @@ FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSys
 
 FractureSystem::~FractureSystem() {
   hook_.reset();
-  for (const auto& b : bodies_) world_.removeCollisionObject(b->collisionObject());
+  for (const auto& b : bodies_) {
+    world_.removeCollisionObject(b->collisionObject());
+    b->rest_.reset();
+  }
   shards_.clear();  // each removes its body from the world
   multipoint_.reset();  // the world's manifold settings as they were
 }
@@ -114,6 +122,7 @@ void FractureSystem::removeBody(FractureBody& body) {
                                [&](const std::unique_ptr<FractureBody>& b) { return b.get() == &body; });
   if (it == bodies_.end()) throw Error("FractureSystem::removeBody: the body is not in this system");
   world_.removeCollisionObject(body.collisionObject());
+  body.rest_.reset();
   coupling_->forget(&body);
   marked_.erase(std::remove_if(marked_.begin(), marked_.end(), [&](const Marked& m) { return m.body == &body; }),
                 marked_.end());
@@ -169,6 +178,11 @@ void FractureSystem::step(double dt) {
     coupling_->gather(bodies_, dt, fem_.def().gravity, single);
     stats_.rigidInContact = coupling_->proxyCount();
     stats_.candidates = coupling_->candidateCount();
+    // Only here, before Bullet's collision detection: gather has woken the bodies a rigid body
+    // wakes, so a body that fell asleep at the last step gets its mesh once that has been
+    // decided, and one woken within the last step keeps it through Bullet's tick after that step
+    // (gather had left its rigid contacts out).
+    updateRestMeshes();
   }
   {
     const bf::ScopedTimer timer(stats_.femSeconds);
@@ -182,6 +196,18 @@ void FractureSystem::step(double dt) {
   for (const auto& b : bodies_) b->updateBounds();
   reportPieces();
   markShards(dt);
+}
+
+void FractureSystem::updateRestMeshes() {
+  for (const auto& b : bodies_) {
+    const bf::FemBody& fem = b->fem();
+    const bool rest = b->def().staticWhenAsleep && fem.isSleeping() && !fem.surface().empty();
+    if (rest && b->rest_ == nullptr)
+      b->rest_ = std::make_unique<RestMesh>(world_, fem, b->def().friction, b->def().restitution,
+                                            def_.collisionGroup, def_.collisionMask, b.get());
+    else if (!rest && b->rest_ != nullptr)
+      b->rest_.reset();
+  }
 }
 
 void FractureSystem::reportPieces() {
@@ -298,6 +324,7 @@ void FractureSystem::handOff(FractureBody& body, const bf::ExtractedPieces& extr
     shard->setSourceName(body.name());
     if (piece.mass.sum() > 0.0) shard->setRestCentroid(piece.restPositions * piece.mass / piece.mass.sum());
     world_.addRigidBody(shard->body(), def_.shards.collisionGroup, def_.shards.collisionMask);
+    if (def_.shards.sleepSpeed > 0.0) shard->addSleepTest(def_.shards.sleepSpeed, def_.shards.sleepTime);
     // stepSimulation applied gravity before its substeps; a body added now needs its own.
     shard->body()->applyGravity();
     ++shardCount_;

@@ -86,8 +86,9 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
   const double mRed = mNode / (1.0 + mNode * inverseMassAt(p, arm, n));
   const double damp = 2.0 * c.zeta * std::sqrt(k * mRed);
   const double vn = vRel.dot(n);
-  // Inside a dynamic rigid body, the depth the spring sees is capped (contact.maxPushVelocity).
-  const double depth = d < 0.0 && p.dynamic ? std::max(d, -def_.contact.maxPushVelocity * h) : d;
+  // Inside a dynamic rigid body (asleep too), the depth the spring sees is capped
+  // (contact.maxPushVelocity).
+  const double depth = d < 0.0 && p.movable ? std::max(d, -def_.contact.maxPushVelocity * h) : d;
   const double push = -k * depth - damp * vn;
   const double capped = k * (depth - d);  // >= 0
   const bf::Mat3 nn = n * n.transpose();
@@ -104,7 +105,13 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     // on the end state's depth, linear (the start part of its force may pull; the end force
     // pushes while the prediction holds). Friction only from the normal force predicted at
     // the end (an eliminated rigid body's, writeImplicitBody), none from the start force.
-    if (!(d + h * vn < 0.0)) return false;
+    // Just woken from resting as a static mesh (within kLandingTime), the rigid bodies on it
+    // rest on its surface, or a little above, where Bullet's contacts left them, not a little
+    // inside as on the coupling's springs: the prediction includes the substep's gravity
+    // (without it such a body fell a whole substep, h^2 g = 2.7 mm at 60 Hz, before a spring
+    // caught it, and the impact at 0.16 m/s broke a brittle slab).
+    const double fall = fromRest_[static_cast<std::size_t>(c.body)] ? h * h * p.gravity.dot(n) : 0.0;
+    if (!(d + h * vn - fall < 0.0)) return false;
     // Beyond the margin (contact.lookAhead) the spring is one-sided: where the prediction
     // overshoots (the rigid body is stopped sooner by others) its end force would pull, and
     // it is dropped after the solve (rewriteAfterSolve). And the linearisation along the start
@@ -172,8 +179,9 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   const Vec3 vr0 = p.v + p.w.cross(arm);
   const Vec3 vRel = vr0 - vFace;  // rigid point relative to the face
   const double vn = vRel.dot(hit.normal);
-  // Inside a dynamic rigid body, the depth the spring sees is capped (contact.maxPushVelocity).
-  const double depth = p.dynamic ? std::min(hit.depth, def_.contact.maxPushVelocity * hImplicit_) : hit.depth;
+  // Inside a dynamic rigid body (asleep too), the depth the spring sees is capped
+  // (contact.maxPushVelocity).
+  const double depth = p.movable ? std::min(hit.depth, def_.contact.maxPushVelocity * hImplicit_) : hit.depth;
   const double push = k * depth - damp * vn;
   if (!(push > 0.0)) return;
   const double capped = hit.fade * k * (hit.depth - depth);

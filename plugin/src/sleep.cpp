@@ -19,6 +19,11 @@ void FemBody::wake() {
   forcesValid_ = false;
 }
 
+void FemBody::restartRest() {
+  if (sleeping_) wake();
+  restingTime_ = 0.0;
+}
+
 void FemBody::sleep() {
   sleeping_ = true;
   asleepSince_ = lastStepEnd_;

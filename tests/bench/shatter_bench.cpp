@@ -155,21 +155,22 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       // The rigid shards' kinetic energy (translation and rotation) and fastest spin: a shard
       // left in the crater should come to rest, not spin up (README, "Still to come").
       double shardEnergy = 0.0, shardSpin = 0.0;
-      int asleep = 0;
+      int asleep = 0, settled = 0;
       for (const auto& shard : system.shards()) {
         asleep += shard->body()->isActive() ? 0 : 1;
+        settled += shard->sleepTestHolds() ? 1 : 0;
         shardEnergy += bf::test::rigidKineticEnergy(*shard->body());
         shardSpin = std::max(shardSpin, static_cast<double>(shard->body()->getAngularVelocity().length()));
       }
       std::fprintf(stderr,
-                   "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep), ball y %.4f m vy %.3f m/s, "
+                   "frame %2d: %9.1f ms, %6lld FEM substeps, %4d pieces, %4d shards (%d asleep, %d settled), ball y %.4f m vy %.3f m/s, "
                    "CG/solve %.1f (%ld solves, %ld unconverged, %ld coarse builds, %.0f%% blocks reused), KE slab %.3g J ball %.3g J shards %.3g J (spin up to %.0f rad/s), "
                    "elastic %.3g J, page faults %ld; ms: shards made %.1f, gather %.1f, coupling %.1f, finish %.1f, "
                    "FEM contact %.1f (%ld pairs tested, %ld overlapping, %ld lists, %ld trees), bodies %.1f (fracture %.1f, "
                    "assembly %.1f, CG %.1f)\n",
                    f + 1, 1e3 * frameSeconds,
                    static_cast<long long>(system.femWorld().substepCount() - s0), slab.fem().pieceCount(),
-                   system.rigidShardCount(), asleep, static_cast<double>(ball->getCenterOfMassPosition().y()),
+                   system.rigidShardCount(), asleep, settled, static_cast<double>(ball->getCenterOfMassPosition().y()),
                    static_cast<double>(ball->getLinearVelocity().y()),
                    is.newtonIterations > is0.newtonIterations
                        ? static_cast<double>(is.cgIterations - is0.cgIterations) /
@@ -232,6 +233,7 @@ BENCHMARK(BM_ShatterFrame)
     ->Args({1, 2, 15, 60})
     ->Args({1, 1, 120, 60})
     ->Args({1, 1, 120, 240})
+    ->Args({1, 1, 360, 60})
     ->ArgNames({"implicit", "threads", "frames", "tick"})
     ->UseManualTime()
     ->Iterations(1)

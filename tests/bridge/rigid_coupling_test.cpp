@@ -487,6 +487,9 @@ btRigidBody* boxOnLongSlab(test::BulletScene& s, FractureSystem& system) {
   s.ground();
   FractureBodyDef def = slabDef(5e6, 0.025, 200.0);
   def.friction = 1.0;
+  // These tests measure the coupling's friction: the slab, asleep once the box stops, keeps it
+  // (as a static mesh Bullet's float contacts let the box creep back at up to 1 mm/s).
+  def.staticWhenAsleep = false;
   system.addBody(makeBoxMesh(Vec3(1.2, 0.05, 0.4), {12, 1, 4}), def);
   btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.02), btScalar(0.05))),
                            0.5, btVector3(btScalar(-0.4), btScalar(0.05 + 0.02), 0));

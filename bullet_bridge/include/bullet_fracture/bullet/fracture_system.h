@@ -124,6 +124,14 @@ struct ShardDef {
   /// threshold of surface speed is r times this: a 2 cm shard turning at 1 rad/s moves its
   /// corners at 2 cm/s.
   double angularSleepingThreshold = 1.0;
+  /// The shard's own sleep test, besides Bullet's (RigidShard::addSleepTest): a shard whose
+  /// centre of mass and the ends of its two longest axes each stay within a sphere of radius
+  /// sleepSpeed * sleepTime for sleepTime wants sleep whatever its velocities (a shard jammed
+  /// among others is kicked to several rad/s every tick and goes nowhere). As Bullet's rule, it
+  /// sleeps only together with every body it touches. m/s (>= 0; 0 leaves the test out; Jolt
+  /// Physics' default point velocity 0.03 m/s).
+  double sleepSpeed = 0.03;
+  double sleepTime = 0.5;  ///< seconds (> 0; Jolt's default time before sleep 0.5 s)
   int collisionGroup = btBroadphaseProxy::DefaultFilter;  ///< broadphase group of shards
   int collisionMask = btBroadphaseProxy::AllFilter;       ///< broadphase mask of shards
 };
@@ -255,6 +263,9 @@ class FractureSystem {
   void handOff(FractureBody& body, const bf::ExtractedPieces& extracted);
   void markShards(double dt);
   void reportPieces();
+  // Gives each sleeping body with FractureBodyDef::staticWhenAsleep its static mesh in Bullet,
+  // and takes it from a body awake again.
+  void updateRestMeshes();
   void step(double dt);
 
   btDiscreteDynamicsWorld& world_;

@@ -13,6 +13,7 @@
 #include "bullet_fracture/bullet/precision.h"
 #include "bullet_fracture/types.h"
 
+class btActionInterface;
 class btCollisionShape;
 class btDiscreteDynamicsWorld;
 
@@ -56,8 +57,16 @@ class RigidShard {
   void setRestCentroid(const bf::Vec3& c) { restCentroid_ = c; }
   /// The world the body is in, or nullptr.
   btDiscreteDynamicsWorld* world() const { return world_; }
-  /// Removes the body from its world (if there) without destroying anything.
+  /// Removes the body from its world (if there), and its sleep test, without destroying
+  /// anything.
   void removeFromWorld();
+  /// Adds the shard's own sleep test (ShardDef::sleepSpeed) to its world as a Bullet action:
+  /// the centre of mass and the ends of the two longest axes each staying within a sphere of
+  /// radius `speed` * `time` (m/s, s; both > 0) for `time` make the body want sleep whatever
+  /// its velocities. The body must be in the world already. The system does it on creation.
+  void addSleepTest(double speed, double time);
+  /// The sleep test has held for its time (false without one).
+  bool sleepTestHolds() const;
 
  private:
   std::unique_ptr<btDefaultMotionState> motionState_;
@@ -65,6 +74,7 @@ class RigidShard {
   std::unique_ptr<btRigidBody> body_;
   ShardSurface surface_;
   btDiscreteDynamicsWorld* world_;
+  std::unique_ptr<btActionInterface> sleepTest_;  // in world_ while the body is
   std::string source_;
   bf::Vec3 restCentroid_{0.0, 0.0, 0.0};
 };
