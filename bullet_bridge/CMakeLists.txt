@@ -25,7 +25,6 @@ set(BF_BRIDGE_SOURCES
   src/tet_broadphase.cpp
   src/shard_builder.cpp
   src/shard_sleep.cpp
-  src/rest_mesh.cpp
 )
 
 # FCL stays PRIVATE; being static, the library still exports it as $<LINK_ONLY:fcl>, so the

@@ -1083,7 +1083,8 @@ TEST(Scene, BulletShardKeysOverrideOnlyWhatTheyName) {
                            {"convexity", 0.9},          {"tets_per_part", 4},
                            {"collision_margin", 0.002}, {"linear_damping", 0.1},
                            {"angular_damping", 0.2},    {"linear_sleeping_threshold", 0.05},
-                           {"angular_sleeping_threshold", 2.5}};
+                           {"angular_sleeping_threshold", 2.5}, {"sleep_speed", 0.05},
+                           {"sleep_time", 0.75}};
   const ShardSettings s = parseScene(j.dump(), "").shards;
   EXPECT_EQ(s.enabled, false);
   EXPECT_EQ(s.maxTets, 40);
@@ -1096,6 +1097,8 @@ TEST(Scene, BulletShardKeysOverrideOnlyWhatTheyName) {
   EXPECT_EQ(s.angularDamping, 0.2);
   EXPECT_EQ(s.linearSleepingThreshold, 0.05);
   EXPECT_EQ(s.angularSleepingThreshold, 2.5);
+  EXPECT_EQ(s.sleepSpeed, 0.05);
+  EXPECT_EQ(s.sleepTime, 0.75);
   j["bullet"]["shards"] = {{"max_tets", 0}};
   const ShardSettings one = parseScene(j.dump(), "").shards;
   EXPECT_EQ(one.maxTets, 0);
@@ -1244,6 +1247,10 @@ INSTANTIATE_TEST_SUITE_P(
         BadValueCase{"ShardsAngularSleepNotNumber",
                      [](json& j) { j["bullet"]["shards"]["angular_sleeping_threshold"] = true; },
                      "bullet.shards.angular_sleeping_threshold"},
+        BadValueCase{"ShardsSleepSpeedNegative", [](json& j) { j["bullet"]["shards"]["sleep_speed"] = -0.01; },
+                     "bullet.shards.sleep_speed"},
+        BadValueCase{"ShardsSleepTimeZero", [](json& j) { j["bullet"]["shards"]["sleep_time"] = 0; },
+                     "bullet.shards.sleep_time"},
         BadValueCase{"CouplingNotObject", [](json& j) { j["bullet"]["contact"] = "soft"; }, "bullet.contact"},
         BadValueCase{"CouplingTypo", [](json& j) { j["bullet"]["contact"]["stifness"] = 0.1; }, "bullet.contact.stifness"},
         BadValueCase{"CouplingStiffnessTooHigh", [](json& j) { j["bullet"]["contact"]["stiffness"] = 0.5; },

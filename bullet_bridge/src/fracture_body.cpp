@@ -1,6 +1,5 @@
 #include "bullet_fracture/bullet/fracture_body.h"
 
-#include "rest_mesh.h"
 #include "surface_shape.h"
 
 BF_BULLET_BEGIN
@@ -22,7 +21,5 @@ FractureBody::FractureBody(bf::FemBody& fem, const FractureBodyDef& def)
 FractureBody::~FractureBody() = default;
 
 void FractureBody::updateBounds() { shape_->updateBounds(); }
-
-btCollisionObject* FractureBody::restObject() const { return rest_ ? rest_->object() : nullptr; }
 
 BF_BULLET_END

@@ -12,7 +12,6 @@
 #include "bullet_fracture/scoped_timer.h"
 #include "bullet_math.h"
 #include "multipoint_contact.h"
-#include "rest_mesh.h"
 #include "rigid_coupling.h"
 #include "shard_builder.h"
 #include "tick_hook.h"
@@ -95,10 +94,7 @@ FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSys
 
 FractureSystem::~FractureSystem() {
   hook_.reset();
-  for (const auto& b : bodies_) {
-    world_.removeCollisionObject(b->collisionObject());
-    b->rest_.reset();
-  }
+  for (const auto& b : bodies_) world_.removeCollisionObject(b->collisionObject());
   shards_.clear();  // each removes its body from the world
   multipoint_.reset();  // the world's manifold settings as they were
 }
@@ -122,7 +118,6 @@ void FractureSystem::removeBody(FractureBody& body) {
                                [&](const std::unique_ptr<FractureBody>& b) { return b.get() == &body; });
   if (it == bodies_.end()) throw Error("FractureSystem::removeBody: the body is not in this system");
   world_.removeCollisionObject(body.collisionObject());
-  body.rest_.reset();
   coupling_->forget(&body);
   marked_.erase(std::remove_if(marked_.begin(), marked_.end(), [&](const Marked& m) { return m.body == &body; }),
                 marked_.end());
@@ -178,11 +173,6 @@ void FractureSystem::step(double dt) {
     coupling_->gather(bodies_, dt, fem_.def().gravity, single);
     stats_.rigidInContact = coupling_->proxyCount();
     stats_.candidates = coupling_->candidateCount();
-    // Only here, before Bullet's collision detection: gather has woken the bodies a rigid body
-    // wakes, so a body that fell asleep at the last step gets its mesh once that has been
-    // decided, and one woken within the last step keeps it through Bullet's tick after that step
-    // (gather had left its rigid contacts out).
-    updateRestMeshes();
   }
   {
     const bf::ScopedTimer timer(stats_.femSeconds);
@@ -196,18 +186,6 @@ void FractureSystem::step(double dt) {
   for (const auto& b : bodies_) b->updateBounds();
   reportPieces();
   markShards(dt);
-}
-
-void FractureSystem::updateRestMeshes() {
-  for (const auto& b : bodies_) {
-    const bf::FemBody& fem = b->fem();
-    const bool rest = b->def().staticWhenAsleep && fem.isSleeping() && !fem.surface().empty();
-    if (rest && b->rest_ == nullptr)
-      b->rest_ = std::make_unique<RestMesh>(world_, fem, b->def().friction, b->def().restitution,
-                                            def_.collisionGroup, def_.collisionMask, b.get());
-    else if (!rest && b->rest_ != nullptr)
-      b->rest_.reset();
-  }
 }
 
 void FractureSystem::reportPieces() {

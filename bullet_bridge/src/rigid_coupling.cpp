@@ -33,8 +33,6 @@ RigidCoupling::~RigidCoupling() = default;
 void RigidCoupling::forget(const FractureBody* body) {
   broadphase_.erase(body);
   explicitStep_.erase(body);
-  company_.erase(body);
-  landing_.erase(body);
   implicit_.clear();
   for (auto it = memory_.begin(); it != memory_.end();)
     it = std::get<0>(it->first) == body ? memory_.erase(it) : std::next(it);
@@ -258,63 +256,11 @@ bool RigidCoupling::canMove(const btCollisionObject& object) {
   return rb->isActive();
 }
 
-bool RigidCoupling::wakes(const FractureBody& body, double mass, const btCollisionObject& object, bool newcomer) {
-  if (!canMove(object)) return false;
-  const FractureBodyDef& def = body.def();
-  const btRigidBody* rb = btRigidBody::upcast(&object);
-  if (!def.staticWhenAsleep || rb->isKinematicObject() || !(rb->getInvMass() > 0.0)) return true;
-  const double v = body.fem().sleepDef().speed;
-  const double m = 1.0 / static_cast<double>(rb->getInvMass());
-  // Its kinetic energy, translation and rotation (about the principal axes of its frame).
-  const Vec3 w = toEigen(rb->getWorldTransform().getBasis()).transpose() * toEigen(rb->getAngularVelocity());
-  const Vec3 invI = toEigen(rb->getInvInertiaDiagLocal());
-  double energy = 0.5 * m * static_cast<double>(rb->getLinearVelocity().length2());
-  for (int k = 0; k < 3; ++k)
-    if (invI[k] > 0.0) energy += 0.5 * w[k] * w[k] / invI[k];
-  return newcomer || energy > 0.5 * mass * v * v;
-}
-
-void RigidCoupling::noteCompany() {
-  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
-    FractureBody* body = bodies_[bi];
-    if (!body->def().staticWhenAsleep || !gatheredAwake_[bi]) continue;
-    scratchIds_.clear();
-    const auto note = [&](int proxy) {
-      if (const btBroadphaseProxy* h = proxies_[static_cast<std::size_t>(proxy)].object->getBroadphaseHandle())
-        scratchIds_.push_back(h->m_uniqueId);
-    };
-    for (const Candidate& c : candidates_)
-      if (c.body == static_cast<int>(bi)) note(c.proxy);
-    for (const FaceCandidate& c : faces_)
-      if (c.body == static_cast<int>(bi)) note(c.proxy);
-    std::sort(scratchIds_.begin(), scratchIds_.end());
-    scratchIds_.erase(std::unique(scratchIds_.begin(), scratchIds_.end()), scratchIds_.end());
-    std::vector<std::pair<int, double>>& seen = company_[body];
-    const double forget = time_ - body->fem().sleepDef().time;
-    bool arrived = false;
-    for (int id : scratchIds_) {
-      const auto it = std::lower_bound(seen.begin(), seen.end(), std::make_pair(id, -1e300));
-      if (it != seen.end() && it->first == id) {
-        arrived = arrived || it->second < forget;
-        it->second = time_;
-      } else {
-        arrived = true;
-        seen.insert(it, {id, time_});
-      }
-    }
-    seen.erase(std::remove_if(seen.begin(), seen.end(), [&](const std::pair<int, double>& e) { return e.second < forget; }),
-               seen.end());
-    if (arrived) body->fem().restartRest();
-  }
-}
-
-bool RigidCoupling::keepsAwake(int bi, const Proxy& p) {
+bool RigidCoupling::keepsAwake(bf::FemBody& fem, const Proxy& p) {
   // A body fallen asleep within this tick (gather leaves sleeping bodies out, see there):
-  // nothing that does not wake it keeps it awake; a rigid body that does wakes it.
-  bf::FemBody& fem = bodies_[static_cast<std::size_t>(bi)]->fem();
+  // nothing that cannot move it keeps it awake; a rigid body that can wakes it.
   if (!fem.isSleeping()) return true;
-  if (!p.moves || !wakes(*bodies_[static_cast<std::size_t>(bi)], bodyMass_[static_cast<std::size_t>(bi)], *p.object, false))
-    return false;
+  if (!p.moves) return false;
   fem.wake();
   return true;
 }
@@ -361,8 +307,8 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
   for (std::size_t ci = 0; ci < candidates_.size(); ++ci) {
     Candidate& c = candidates_[ci];
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
-    if (!keepsAwake(c.body, p)) continue;
     bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
+    if (!keepsAwake(fem, p)) continue;
     const Vec3 x = fem.nodes().positions.col(c.node);
     double d;
     Vec3 n;
@@ -413,7 +359,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
   }
   for (FaceCandidate& c : faces_) {
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
-    if (!keepsAwake(c.body, p)) continue;
+    if (!keepsAwake(bodies_[static_cast<std::size_t>(c.body)]->fem(), p)) continue;
     const Primitive& prim = p.prims[static_cast<std::size_t>(c.prim)];
     const bf::Points& x = bodies_[static_cast<std::size_t>(c.body)]->fem().nodes().positions;
     const Vec3 a = x.col(c.nodes[0]);
@@ -527,7 +473,6 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
 }
 
 void RigidCoupling::finish(double dt) {
-  noteCompany();
   for (Proxy& p : proxies_) {
     if (!p.dynamic || (p.impulse.isZero(0.0) && p.angular.isZero(0.0))) continue;
     // An impulse, not a force: Bullet keeps forces until the end of stepSimulation, so a force

@@ -7,7 +7,6 @@
 #include <map>
 #include <memory>
 #include <tuple>
-#include <unordered_map>
 #include <vector>
 
 #include <Eigen/Geometry>
@@ -73,7 +72,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     btRigidBody* body = nullptr;  // null for a static collision object
     bool dynamic = false;         // sub-cycled under the contact forces
     // A dynamic rigid body, awake or asleep: its springs are sized by its mass and see its
-    // capped depth either way, so one falling asleep on a fracture body keeps its load.
+    // capped depth either way, so one falling asleep on a fracture body keeps its load (taken
+    // as static, a 4.1 kg ball asleep in the shatter benchmark's crater pushed its whole depth
+    // out of the slab in one tick and broke it again).
     bool movable = false;
     bool moves = false;           // canMove(): can push a sleeping fracture body
     double invMass = 0.0;
@@ -237,17 +238,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Whether `object` can move a fracture body it touches: an awake dynamic rigid body or a
   // moving kinematic one (not a static body, a kinematic one at rest or a sleeping one).
   static bool canMove(const btCollisionObject& object);
-  // Whether `object` wakes sleeping `body` of mass `mass` (kg) it reaches: canMove, and with
-  // FractureBodyDef::staticWhenAsleep also kinematic, a `newcomer` (not near it when it fell
-  // asleep), or with kinetic energy above (1/2) mass sleep.speed^2.
-  static bool wakes(const FractureBody& body, double mass, const btCollisionObject& object, bool newcomer);
-  // False for a sleeping body `bi` against a rigid body that does not wake it (wakes): that
-  // contact is left out. Otherwise true, and a sleeping body is woken.
-  bool keepsAwake(int bi, const Proxy& p);
-  // For each body with FractureBodyDef::staticWhenAsleep that was gathered awake: notes the
-  // rigid bodies near it (company_), and starts its time at rest again if one of them was not
-  // near it within its sleep time (so that it falls asleep only in settled company).
-  void noteCompany();
+  // False for a sleeping `fem` against a rigid body that cannot move it (canMove): that contact
+  // is left out. Otherwise true, and a sleeping `fem` is woken.
+  static bool keepsAwake(bf::FemBody& fem, const Proxy& p);
   // Implicit: the node side's spring stiffness per unit node mass, 1/s^2: the explicit
   // coupling's at the explicit substep the body would need (its longest seen).
   double implicitKappa(const FractureBody* body) const;
@@ -331,21 +324,6 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   btDiscreteDynamicsWorld& world_;
   FractureSystemDef def_;
   std::vector<FractureBody*> bodies_;
-  std::vector<double> bodyMass_;  // per body of bodies_ (gather), kg
-  // Per body of bodies_ (gather): it rested as a static mesh until less than kLandingTime ago
-  // (FractureSystem takes the mesh away after the gather that finds it awake), so rigid bodies
-  // may lie on its surface, or just above where Bullet's contacts pushed them.
-  std::vector<std::uint8_t> fromRest_;
-  std::unordered_map<const FractureBody*, double> landing_;  // seconds of the window left
-  static constexpr double kLandingTime = 0.1;
-  // Per body with FractureBodyDef::staticWhenAsleep: the broadphase ids of the rigid bodies
-  // gathered near it within its sleep time, sorted, each with the time it was last near (s).
-  // Frozen while it sleeps: those were near it as it settled (their loads are in its rest
-  // state); any other wakes it by reaching it.
-  std::unordered_map<const FractureBody*, std::vector<std::pair<int, double>>> company_;
-  std::vector<std::uint8_t> gatheredAwake_;  // per body of bodies_: gathered awake this tick
-  std::vector<int> scratchIds_;
-  double time_ = 0.0;  // seconds of ticks gathered
   std::map<const FractureBody*, std::unique_ptr<TetBroadphase>> broadphase_;
   // Per body of bodies_ (gather): its broadphase's TetBroadphase::surfaceFaces(), for faceHit.
   std::vector<const std::vector<std::uint8_t>*> surfaceFaces_;

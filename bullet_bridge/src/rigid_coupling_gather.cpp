@@ -16,7 +16,6 @@
 #include <LinearMath/btTransformUtil.h>
 
 #include "bullet_math.h"
-#include "rest_mesh.h"
 #include "surface_shape.h"
 
 BF_BULLET_BEGIN
@@ -124,19 +123,6 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     }
   }
   hadForces_.assign(bodies_.size(), 0);
-  bodyMass_.resize(bodies_.size());
-  fromRest_.resize(bodies_.size());
-  gatheredAwake_.assign(bodies_.size(), 0);
-  time_ += dt;
-  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
-    bodyMass_[bi] = bodies_[bi]->fem().totalMass();
-    fromRest_[bi] = 0;
-    if (bodies_[bi]->restObject() != nullptr) landing_[bodies_[bi]] = kLandingTime;
-    const auto it = landing_.find(bodies_[bi]);
-    if (it == landing_.end()) continue;
-    fromRest_[bi] = 1;
-    if ((it->second -= dt) < 0.0) landing_.erase(it);
-  }
   surfaceFaces_.assign(bodies_.size(), nullptr);
   {
     // Room for the face candidates that shards bring (their faces against the body they came
@@ -202,7 +188,6 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     ++geometryStamp_;  // this body's face geometry is computed afresh
     auto& tree = broadphase_[&body];
     const bool asleep = fem.isSleeping();
-    gatheredAwake_[bi] = !asleep;
     const bool fresh = !tree;
     if (fresh) tree = std::make_unique<TetBroadphase>();
     if (fresh || !asleep) tree->update(fem, reach);  // asleep, it has not moved since its last refit
@@ -220,9 +205,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     // The rigid body's bounds over the substep, grown by the margin; false if it cannot touch
     // this body (filtered, or its bounds miss the body's).
     auto sweptBounds = [&](const btCollisionObject* object, Vec3& sweptLo, Vec3& sweptHi) {
-      if (dynamic_cast<const FractureCollisionObject*>(object) != nullptr ||
-          dynamic_cast<const RestCollisionObject*>(object) != nullptr)
-        return false;
+      if (dynamic_cast<const FractureCollisionObject*>(object) != nullptr) return false;
       if (object->getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) return false;
       const btBroadphaseProxy* other = object->getBroadphaseHandle();
       if (own == nullptr || other == nullptr ||
@@ -260,11 +243,6 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
       // A sleeping body against static bodies, kinematic ones at rest and sleeping ones: nothing
       // can change, so it is left out (no forces written, so it stays asleep; Bullet's islands
       // do the same). One that something moving reaches wakes up and is coupled as usual.
-      // Resting as a static mesh (FractureBodyDef::staticWhenAsleep): the rigid bodies near it
-      // as it settled (noteCompany) wake it only with enough energy, any other by reaching it
-      // awake.
-      const auto company = company_.find(&body);
-      const std::vector<std::pair<int, double>>* touching = company != company_.end() ? &company->second : nullptr;
       bool reached = false;
       for (const btCollisionObject* object : scratchObjects_) {
         Vec3 sweptLo, sweptHi;
@@ -272,17 +250,10 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
         scratchFaces_.clear();
         scratchNodes_.clear();
         tree->queryFacesAndNodes(sweptLo.cwiseMax(lo), sweptHi.cwiseMin(hi), scratchFaces_, scratchNodes_);
-        if (scratchFaces_.empty()) continue;
-        const int id = object->getBroadphaseHandle()->m_uniqueId;
-        const bool newcomer =
-            touching == nullptr ||
-            !std::binary_search(touching->begin(), touching->end(), std::make_pair(id, 0.0),
-                                [](const std::pair<int, double>& a, const std::pair<int, double>& b) { return a.first < b.first; });
-        if ((reached = wakes(body, bodyMass_[bi], *object, newcomer))) break;
+        if ((reached = !scratchFaces_.empty())) break;
       }
       if (!reached) continue;
       body.fem().wake();
-      gatheredAwake_[bi] = 1;
     }
     for (const btCollisionObject* object : scratchObjects_) {
       Vec3 sweptLo, sweptHi;

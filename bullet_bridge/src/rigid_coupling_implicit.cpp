@@ -105,13 +105,7 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     // on the end state's depth, linear (the start part of its force may pull; the end force
     // pushes while the prediction holds). Friction only from the normal force predicted at
     // the end (an eliminated rigid body's, writeImplicitBody), none from the start force.
-    // Just woken from resting as a static mesh (within kLandingTime), the rigid bodies on it
-    // rest on its surface, or a little above, where Bullet's contacts left them, not a little
-    // inside as on the coupling's springs: the prediction includes the substep's gravity
-    // (without it such a body fell a whole substep, h^2 g = 2.7 mm at 60 Hz, before a spring
-    // caught it, and the impact at 0.16 m/s broke a brittle slab).
-    const double fall = fromRest_[static_cast<std::size_t>(c.body)] ? h * h * p.gravity.dot(n) : 0.0;
-    if (!(d + h * vn - fall < 0.0)) return false;
+    if (!(d + h * vn < 0.0)) return false;
     // Beyond the margin (contact.lookAhead) the spring is one-sided: where the prediction
     // overshoots (the rigid body is stopped sooner by others) its end force would pull, and
     // it is dropped after the solve (rewriteAfterSolve). And the linearisation along the start

@@ -244,6 +244,8 @@ void applyShardSettings(const ShardSettings& in, bf::bullet::ShardDef& out) {
   if (in.angularDamping) out.angularDamping = *in.angularDamping;
   if (in.linearSleepingThreshold) out.linearSleepingThreshold = *in.linearSleepingThreshold;
   if (in.angularSleepingThreshold) out.angularSleepingThreshold = *in.angularSleepingThreshold;
+  if (in.sleepSpeed) out.sleepSpeed = *in.sleepSpeed;
+  if (in.sleepTime) out.sleepTime = *in.sleepTime;
 }
 
 // The scene's bullet.contact overrides onto the coupling's settings (as applyShardSettings).

@@ -612,7 +612,7 @@ ShardSettings parseShards(const json& j) {
   checkKeys(j, path,
             {"enabled", "max_tets", "settle_energy", "settle_time", "convexity", "tets_per_part",
              "collision_margin", "linear_damping", "angular_damping", "linear_sleeping_threshold",
-             "angular_sleeping_threshold"});
+             "angular_sleeping_threshold", "sleep_speed", "sleep_time"});
   ShardSettings s;
   const auto key = [&](const char* k) { return join(path, k); };
   if (j.contains("enabled")) s.enabled = boolean(j["enabled"], key("enabled"));
@@ -632,6 +632,8 @@ ShardSettings parseShards(const json& j) {
     s.linearSleepingThreshold = nonNegative(j["linear_sleeping_threshold"], key("linear_sleeping_threshold"), "m/s");
   if (j.contains("angular_sleeping_threshold"))
     s.angularSleepingThreshold = nonNegative(j["angular_sleeping_threshold"], key("angular_sleeping_threshold"), "rad/s");
+  if (j.contains("sleep_speed")) s.sleepSpeed = nonNegative(j["sleep_speed"], key("sleep_speed"), "m/s");
+  if (j.contains("sleep_time")) s.sleepTime = positive(j["sleep_time"], key("sleep_time"), "seconds");
   return s;
 }
 

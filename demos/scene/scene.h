@@ -125,6 +125,8 @@ struct ShardSettings {
   std::optional<double> angularDamping;            ///< Bullet damping, fraction per second, [0, 1]
   std::optional<double> linearSleepingThreshold;   ///< Bullet sleeping threshold, m/s (>= 0)
   std::optional<double> angularSleepingThreshold;  ///< Bullet sleeping threshold, rad/s (>= 0)
+  std::optional<double> sleepSpeed;                ///< the shards' own sleep test, m/s (>= 0; 0 off)
+  std::optional<double> sleepTime;                 ///< its time, seconds (> 0)
 };
 
 /// bullet.contact: the FEM-rigid coupling's settings a scene overrides

@@ -19,11 +19,6 @@ void FemBody::wake() {
   forcesValid_ = false;
 }
 
-void FemBody::restartRest() {
-  if (sleeping_) wake();
-  restingTime_ = 0.0;
-}
-
 void FemBody::sleep() {
   sleeping_ = true;
   asleepSince_ = lastStepEnd_;

@@ -13,6 +13,9 @@
 // `--benchmark_filter=frames:1` times the impact frame only; `frames:120` runs on for 2 s, to see
 // whether the shards left in the crater come to rest (their kinetic energy in the progress lines,
 // and how many Bullet has put to sleep).
+// `frames:360` runs on for 6 s. BM_ShatterSettle/ballx_mm:X runs 360 frames at each impact point:
+// counter quiet_from_frame is the frame from which the slab, the ball and every shard stay
+// asleep (361: never), ms_last_second the mean frame time over the last 60 frames.
 // BM_ShatterImpactPoint/ballx_mm:X runs the implicit `tick:60` 15 frames with the ball striking
 // X mm off the slab's centre in x (-40 to 60; the figure's run strikes at 20): the figure holds
 // at that point only (README, "A 10k-tet slab shattered by a ball").
@@ -26,7 +29,9 @@
 // in the coupling (contact.supportDamping = 0), BF_CG_TOLERANCE=x sets integrator.cg_tolerance
 // (default 1e-4), BF_IMPLICIT_DT=x integrator.implicit_dt (default 1/60 s; 0.0041667 gives
 // four FEM substeps in each 1/60 s tick), BF_COARSE_REUSE=n integrator.coarse_reuse
-// (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration), and
+// (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration),
+// BF_SHARD_SLEEP_SPEED=x shards.sleepSpeed (default 0.03; 0 leaves the shards' own sleep test
+// out), and
 // BF_STIFFNESS_REUSE=x integrator.stiffness_reuse (default 1e-4; 0 computes every element's
 // Newton blocks every time). Each line
 // ends with the frame's minor page faults (fresh memory touched): on this machine's VM each
@@ -86,7 +91,8 @@ constexpr double kToughness = 5.0;  // newtons: the 10k-tet slab shatters (100 N
 // One run of `frames` timed frames: explicit or implicit, on `threads` threads, Bullet at
 // `ticks` ticks per second, the ball dropped at x = ballX (m) from the slab's centre.
 void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames, int ticks, double ballX) {
-  double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0, faults = 0.0;
+  double femSubsteps = 0.0, pieces = 0.0, shards = 0.0, tets = 0.0, faults = 0.0, quietFrom = 0.0, lastSecond = 0.0;
+  double awakeEnd = 0.0, slabAwakeEnd = 0.0, ballAwakeEnd = 0.0;
   for (auto _ : state) {
     bf::test::BulletScene scene;
     scene.ground(0.0);
@@ -118,6 +124,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
     def.body.fracture.qualityFloor = 0.3;
     def.friction = 0.5;
     def.restitution = 0.0;
+    if (const char* v = std::getenv("BF_SHARD_SLEEP_SPEED")) sd.shards.sleepSpeed = std::atof(v);
     bf::bullet::FractureBody& slab =
         system.addBody(bf::makeBoxMesh(bf::Vec3(0.4, 0.04, 0.4), {24, 3, 24}), def);
     btRigidBody* ball = scene.add(std::make_unique<btSphereShape>(btScalar(0.05)), 4.11,
@@ -138,6 +145,8 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
     FrameParts parts;
     parts.system = &system;
     scene.world.setInternalTickCallback(&FrameParts::tick, &parts, false);
+    int lastAwake = 0;  // the last frame that ended with anything awake (slab, ball or shard)
+    double lastSecondSeconds = 0.0;
     for (int f = 0; f < kFrames; ++f) {
       parts = FrameParts{};
       parts.system = &system;
@@ -149,6 +158,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       scene.world.stepSimulation(btScalar(1.0 / 60.0), 10, btScalar(1.0 / ticks));
       const double frameSeconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - a).count();
       stepSeconds += frameSeconds;
+      if (f >= kFrames - 60) lastSecondSeconds += frameSeconds;
       // Progress on stderr: a frame can take seconds.
       const bf::ImplicitStats& is = slab.fem().implicitStats();
       const bf::FemContactStats& cs = system.femWorld().contactStats();
@@ -159,6 +169,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       for (const auto& shard : system.shards()) {
         asleep += shard->body()->isActive() ? 0 : 1;
         settled += shard->sleepTestHolds() ? 1 : 0;
+        if (shard->body()->isActive()) lastAwake = f + 1;
         shardEnergy += bf::test::rigidKineticEnergy(*shard->body());
         shardSpin = std::max(shardSpin, static_cast<double>(shard->body()->getAngularVelocity().length()));
       }
@@ -186,7 +197,14 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                    cs.pairsTested - cs0.pairsTested, cs.contacts - cs0.contacts, cs.listBuilds - cs0.listBuilds,
                    cs.treeBuilds - cs0.treeBuilds, 1e3 * parts.bodies,
                    1e3 * parts.fracture, 1e3 * parts.assembly, 1e3 * parts.solve);
+      if (!slab.fem().isSleeping() || ball->isActive()) lastAwake = f + 1;
     }
+    quietFrom = lastAwake + 1;
+    awakeEnd = 0;
+    for (const auto& shard : system.shards()) awakeEnd += shard->body()->isActive() ? 1 : 0;
+    slabAwakeEnd = slab.fem().isSleeping() ? 0 : 1;
+    ballAwakeEnd = ball->isActive() ? 1 : 0;
+    lastSecond = 1e3 * lastSecondSeconds / std::min(60, kFrames);
     state.SetIterationTime(stepSeconds / kFrames);
     femSubsteps = static_cast<double>(system.femWorld().substepCount() - subBefore) / kFrames;
     faults = static_cast<double>(minorFaults() - faultsBefore) / kFrames;
@@ -200,6 +218,11 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
   state.counters["shards"] = shards;
   state.counters["tets_end"] = tets;
   state.counters["page_faults_per_frame"] = faults;
+  state.counters["quiet_from_frame"] = quietFrom;  // everything asleep from this frame to the end
+  state.counters["ms_last_second"] = lastSecond;   // mean frame time over the last 60 frames
+  state.counters["awake_shards_end"] = awakeEnd;   // at the end: shards awake, the slab, the ball
+  state.counters["slab_awake_end"] = slabAwakeEnd;
+  state.counters["ball_awake_end"] = ballAwakeEnd;
 }
 
 // The figure's run: state.range(0) = 0 explicit, 1 implicit; state.range(1) = threads;
@@ -218,6 +241,20 @@ void BM_ShatterFrame(benchmark::State& state) {
 void BM_ShatterImpactPoint(benchmark::State& state) {
   shatterRun(state, true, 1, 15, 60, 1e-3 * static_cast<double>(state.range(0)));
 }
+
+// The implicit run of BM_ShatterImpactPoint for 360 frames (6 s): whether the crater comes to
+// rest (counter quiet_from_frame: the slab, the ball and every shard asleep from that frame on;
+// past the end if never) and what a frame then costs (ms_last_second).
+void BM_ShatterSettle(benchmark::State& state) {
+  shatterRun(state, true, 1, 360, 60, 1e-3 * static_cast<double>(state.range(0)));
+}
+
+BENCHMARK(BM_ShatterSettle)
+    ->DenseRange(-40, 60, 10)
+    ->ArgName("ballx_mm")
+    ->UseManualTime()
+    ->Iterations(1)
+    ->Unit(benchmark::kMillisecond);
 
 BENCHMARK(BM_ShatterImpactPoint)
     ->DenseRange(-40, 60, 10)

@@ -487,9 +487,6 @@ btRigidBody* boxOnLongSlab(test::BulletScene& s, FractureSystem& system) {
   s.ground();
   FractureBodyDef def = slabDef(5e6, 0.025, 200.0);
   def.friction = 1.0;
-  // These tests measure the coupling's friction: the slab, asleep once the box stops, keeps it
-  // (as a static mesh Bullet's float contacts let the box creep back at up to 1 mm/s).
-  def.staticWhenAsleep = false;
   system.addBody(makeBoxMesh(Vec3(1.2, 0.05, 0.4), {12, 1, 4}), def);
   btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.02), btScalar(0.05))),
                            0.5, btVector3(btScalar(-0.4), btScalar(0.05 + 0.02), 0));
@@ -716,6 +713,40 @@ TEST(RigidCoupling, ImplicitRigidBoxOnASlabSleepsWithItAndWakesWhenTheSlabIsHit)
   EXPECT_TRUE(box->isActive()) << "the box slept through the hit";
   // And it still rests on the slab (it was not left hanging where it slept).
   EXPECT_NEAR(box->getCenterOfMassPosition().y(), y, 5e-3);
+}
+
+// A heavy ball resting on a slab that falls asleep (in Bullet) while the slab is awake keeps
+// its load: its springs see the same capped depth and the same effective mass as while it was
+// awake, so the slab under it stays at rest. Taken as a static body, its whole depth was pushed
+// out of the slab in one tick (in the shatter benchmark's crater a 4.1 kg ball falling asleep
+// broke the slab again).
+TEST(RigidCoupling, ImplicitBallFallingAsleepOnASlabKeepsItsLoad) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystemDef sd = systemDef(true);
+  // A cap well under the ball's resting depth (0.03 mm a tick), as in a crater where a ball
+  // rests millimetres deep: the springs carry the weight with the depth beyond the cap.
+  sd.contact.maxPushVelocity = 0.002;
+  FractureSystem system(s.world, sd);
+  FractureBody& slab =
+      system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));
+  btRigidBody* ball = s.add(std::make_unique<btSphereShape>(btScalar(0.05)), 4.0,
+                            btVector3(btScalar(0.03), btScalar(0.05 + 0.05 + 0.001), btScalar(0.02)));
+  stepFrames(s, 180);  // 3 s: settled
+  const double speed = slab.fem().sleepDef().speed;
+  ASSERT_LT(double(ball->getLinearVelocity().length()), speed);
+  const double y = ball->getCenterOfMassPosition().y();
+  ball->setActivationState(ISLAND_SLEEPING);  // as Bullet's islands would put it
+  slab.fem().wake();
+  double fastest = 0.0;
+  for (int f = 0; f < 30; ++f) {
+    stepFrames(s, 1);
+    ASSERT_FALSE(ball->isActive());
+    const bf::Points& v = slab.fem().nodes().velocities;
+    for (Eigen::Index i = 0; i < v.cols(); ++i) fastest = std::max(fastest, v.col(i).norm());
+  }
+  EXPECT_LT(fastest, speed) << "the slab moved under the sleeping ball";
+  EXPECT_EQ(double(ball->getCenterOfMassPosition().y()), y);
 }
 
 // A FEM plate resting on four small rigid boxes on the Bullet ground: the boxes carry it

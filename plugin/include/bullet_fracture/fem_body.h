@@ -265,10 +265,6 @@ class FemBody {
   /// plasticStrain(), splitNode() and extractPiece() wake it too. Cheap; for adapters (FEM-FEM
   /// contact, the Bullet bridge) that touch a body.
   void wake();
-  /// Starts the body's time at rest again (restingTime() becomes 0), waking it if it has just
-  /// fallen asleep: for adapters that see a change its velocities do not show yet (the Bullet
-  /// bridge, when a rigid body comes near it).
-  void restartRest();
   /// Puts the body to sleep now (tests and tools; World::step does it by SleepDef), whatever
   /// SleepDef says; forces written into externalForces() before this do not wake it.
   void sleep();

@@ -14,7 +14,6 @@ class btCollisionObject;
 BF_BULLET_BEGIN
 
 class FemSurfaceShape;
-class RestMesh;
 
 /// Settings of one fracture body in a Bullet world.
 struct FractureBodyDef {
@@ -25,15 +24,6 @@ struct FractureBodyDef {
   double restitution = 0.0;
   /// Hand small or settled pieces of this body to Bullet as rigid bodies (FractureSystemDef::shards).
   bool rigidShards = true;
-  /// While the FEM body sleeps (body.sleep), Bullet sees it as a static triangle mesh of its
-  /// surface (FractureBody::restObject()): rigid bodies resting on it are solved by Bullet
-  /// alone, in one solve with their other contacts, and can sleep with it. Resting so, it is
-  /// woken by a moving kinematic body, or by an awake dynamic rigid body reaching it that was
-  /// not near it when it fell asleep or has kinetic energy above (1/2) M body.sleep.speed^2
-  /// (M its mass: enough to give it its sleep speed); the others (its own shards jittering in
-  /// a crater, a ball at rest in it) rest on the mesh without waking it. false: a sleeping
-  /// body keeps its coupling, and any awake rigid body reaching it wakes it.
-  bool staticWhenAsleep = true;
 };
 
 /// Defaults.
@@ -66,10 +56,6 @@ class FractureBody {
   void updateBounds();
   /// Pieces handed to Bullet so far.
   int rigidShardCount() const { return rigidShards_; }
-  /// While the body sleeps as a static mesh (FractureBodyDef::staticWhenAsleep), the static
-  /// collision object Bullet resolves contacts with: its surface where it fell asleep, the
-  /// body's friction and restitution, its user pointer this FractureBody. nullptr otherwise.
-  btCollisionObject* restObject() const;
 
  private:
   friend class FractureSystem;
@@ -77,7 +63,6 @@ class FractureBody {
   FractureBodyDef def_;
   std::unique_ptr<FemSurfaceShape> shape_;
   std::unique_ptr<btCollisionObject> object_;
-  std::unique_ptr<RestMesh> rest_;  // while resting as a static mesh
   int rigidShards_ = 0;
   int lastPieceCount_ = 1;
 };

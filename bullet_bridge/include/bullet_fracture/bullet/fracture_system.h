@@ -263,9 +263,6 @@ class FractureSystem {
   void handOff(FractureBody& body, const bf::ExtractedPieces& extracted);
   void markShards(double dt);
   void reportPieces();
-  // Gives each sleeping body with FractureBodyDef::staticWhenAsleep its static mesh in Bullet,
-  // and takes it from a body awake again.
-  void updateRestMeshes();
   void step(double dt);
 
   btDiscreteDynamicsWorld& world_;
