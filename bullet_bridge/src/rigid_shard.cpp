@@ -38,7 +38,7 @@ void RigidShard::addSleepTest(double speed, double time) {
 }
 
 bool RigidShard::sleepTestHolds() const {
-  return sleepTest_ != nullptr && static_cast<const ShardSleepTest&>(*sleepTest_).settled();
+  return sleepTest_ != nullptr && sleepTest_->settled();
 }
 
 BF_BULLET_END

@@ -146,6 +146,7 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
     parts.system = &system;
     scene.world.setInternalTickCallback(&FrameParts::tick, &parts, false);
     int lastAwake = 0;  // the last frame that ended with anything awake (slab, ball or shard)
+    int asleep = 0;     // shards asleep at the end of the last frame
     double lastSecondSeconds = 0.0;
     for (int f = 0; f < kFrames; ++f) {
       parts = FrameParts{};
@@ -165,11 +166,11 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
       // The rigid shards' kinetic energy (translation and rotation) and fastest spin: a shard
       // left in the crater should come to rest, not spin up (README, "Still to come").
       double shardEnergy = 0.0, shardSpin = 0.0;
-      int asleep = 0, settled = 0;
+      int settled = 0;
+      asleep = 0;
       for (const auto& shard : system.shards()) {
         asleep += shard->body()->isActive() ? 0 : 1;
         settled += shard->sleepTestHolds() ? 1 : 0;
-        if (shard->body()->isActive()) lastAwake = f + 1;
         shardEnergy += bf::test::rigidKineticEnergy(*shard->body());
         shardSpin = std::max(shardSpin, static_cast<double>(shard->body()->getAngularVelocity().length()));
       }
@@ -197,11 +198,11 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
                    cs.pairsTested - cs0.pairsTested, cs.contacts - cs0.contacts, cs.listBuilds - cs0.listBuilds,
                    cs.treeBuilds - cs0.treeBuilds, 1e3 * parts.bodies,
                    1e3 * parts.fracture, 1e3 * parts.assembly, 1e3 * parts.solve);
-      if (!slab.fem().isSleeping() || ball->isActive()) lastAwake = f + 1;
+      if (asleep < static_cast<int>(system.shards().size()) || !slab.fem().isSleeping() || ball->isActive())
+        lastAwake = f + 1;
     }
     quietFrom = lastAwake + 1;
-    awakeEnd = 0;
-    for (const auto& shard : system.shards()) awakeEnd += shard->body()->isActive() ? 1 : 0;
+    awakeEnd = static_cast<double>(system.shards().size()) - asleep;
     slabAwakeEnd = slab.fem().isSleeping() ? 0 : 1;
     ballAwakeEnd = ball->isActive() ? 1 : 0;
     lastSecond = 1e3 * lastSecondSeconds / std::min(60, kFrames);

@@ -13,11 +13,12 @@
 #include "bullet_fracture/bullet/precision.h"
 #include "bullet_fracture/types.h"
 
-class btActionInterface;
 class btCollisionShape;
 class btDiscreteDynamicsWorld;
 
 BF_BULLET_BEGIN
+
+class ShardSleepTest;
 
 /// Surface of a shard for building a render mesh, in the rigid body's frame (its centre of
 /// mass, principal axes): apply the body's world transform to draw it.
@@ -74,7 +75,7 @@ class RigidShard {
   std::unique_ptr<btRigidBody> body_;
   ShardSurface surface_;
   btDiscreteDynamicsWorld* world_;
-  std::unique_ptr<btActionInterface> sleepTest_;  // in world_ while the body is
+  std::unique_ptr<ShardSleepTest> sleepTest_;  // an action in world_ while the body is there
   std::string source_;
   bf::Vec3 restCentroid_{0.0, 0.0, 0.0};
 };
