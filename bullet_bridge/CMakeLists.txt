@@ -24,6 +24,7 @@ set(BF_BRIDGE_SOURCES
   src/multipoint_contact.cpp
   src/tet_broadphase.cpp
   src/shard_builder.cpp
+  src/resting_contact.cpp
   src/shard_sleep.cpp
 )
 

@@ -1115,7 +1115,12 @@ TEST(Scene, BulletContactKeysOverrideOnlyWhatTheyName) {
                             {"look_ahead", true}, {"max_push_velocity", 0.1}, {"support_damping", 50}};
   j["bullet"]["multipoint_planes"] = false;
   j["bullet"]["multipoint_convex"] = true;
+  j["bullet"]["resting"] = {{"enabled", false}, {"rolling_friction", 0.004}};
+  EXPECT_FALSE(plain.resting.enabled.has_value());
+  EXPECT_FALSE(plain.resting.rollingFriction.has_value());
   const SceneDef s = parseScene(j.dump(), "");
+  EXPECT_EQ(s.resting.enabled, false);
+  EXPECT_EQ(s.resting.rollingFriction, 0.004);
   EXPECT_EQ(s.coupling.stiffness, 0.2);
   EXPECT_EQ(s.coupling.kineticRatio, 0.5);
   EXPECT_EQ(s.coupling.margin, 0.01);
@@ -1249,6 +1254,11 @@ INSTANTIATE_TEST_SUITE_P(
                      "bullet.shards.angular_sleeping_threshold"},
         BadValueCase{"ShardsSleepSpeedNegative", [](json& j) { j["bullet"]["shards"]["sleep_speed"] = -0.01; },
                      "bullet.shards.sleep_speed"},
+        BadValueCase{"RestingRollingFrictionNegative",
+                     [](json& j) { j["bullet"]["resting"]["rolling_friction"] = -0.001; },
+                     "bullet.resting.rolling_friction"},
+        BadValueCase{"RestingEnabledNotBool", [](json& j) { j["bullet"]["resting"]["enabled"] = 1; },
+                     "bullet.resting.enabled"},
         BadValueCase{"ShardsSleepTimeZero", [](json& j) { j["bullet"]["shards"]["sleep_time"] = 0; },
                      "bullet.shards.sleep_time"},
         BadValueCase{"CouplingNotObject", [](json& j) { j["bullet"]["contact"] = "soft"; }, "bullet.contact"},

@@ -12,6 +12,7 @@
 #include "bullet_fracture/scoped_timer.h"
 #include "bullet_math.h"
 #include "multipoint_contact.h"
+#include "resting_contact.h"
 #include "rigid_coupling.h"
 #include "shard_builder.h"
 #include "tick_hook.h"
@@ -81,6 +82,8 @@ void validateFractureSystemDef(const FractureSystemDef& def) {
           s.sleepSpeed);
   require(std::isfinite(s.sleepTime) && s.sleepTime > 0.0, "shards.sleep_time", "must be > 0, seconds",
           s.sleepTime);
+  require(std::isfinite(def.resting.rollingFriction) && def.resting.rollingFriction >= 0.0,
+          "resting.rolling_friction", "must be a length >= 0, metres", def.resting.rollingFriction);
 }
 
 FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
@@ -88,12 +91,14 @@ FractureSystem::FractureSystem(btDiscreteDynamicsWorld& world, const FractureSys
   if (def_.multipointPlanes || def_.multipointConvex)
     multipoint_ = std::make_unique<MultipointContact>(world_, def_.multipointPlanes, def_.multipointConvex);
   coupling_ = std::make_unique<RigidCoupling>(world_, def_);
+  if (def_.resting.enabled) resting_ = std::make_unique<RestingContact>(world_, def_);
   fem_.setSubstepListener(coupling_.get());
   hook_ = std::make_unique<TickHook>(world_, *this);
 }
 
 FractureSystem::~FractureSystem() {
   hook_.reset();
+  resting_.reset();  // its manifolds released, before the bodies they name leave
   for (const auto& b : bodies_) world_.removeCollisionObject(b->collisionObject());
   shards_.clear();  // each removes its body from the world
   multipoint_.reset();  // the world's manifold settings as they were
@@ -117,6 +122,7 @@ void FractureSystem::removeBody(FractureBody& body) {
   const auto it = std::find_if(bodies_.begin(), bodies_.end(),
                                [&](const std::unique_ptr<FractureBody>& b) { return b.get() == &body; });
   if (it == bodies_.end()) throw Error("FractureSystem::removeBody: the body is not in this system");
+  if (resting_) resting_->forget(&body);
   world_.removeCollisionObject(body.collisionObject());
   coupling_->forget(&body);
   marked_.erase(std::remove_if(marked_.begin(), marked_.end(), [&](const Marked& m) { return m.body == &body; }),
@@ -167,6 +173,7 @@ void FractureSystem::step(double dt) {
   }
   {
     const bf::ScopedTimer timer(stats_.gatherSeconds);
+    if (resting_) resting_->beforeStep(dt);
     // One implicit FEM substep for this Bullet substep (the count World::step takes; the
     // coupling sets no substep limit of its own, so gathering does not change it).
     const bool single = def_.integrator.type == bf::IntegratorType::Implicit && fem_.implicitSubsteps(dt) == 1.0;
@@ -186,6 +193,15 @@ void FractureSystem::step(double dt) {
   for (const auto& b : bodies_) b->updateBounds();
   reportPieces();
   markShards(dt);
+  if (resting_) {
+    resting_->afterStep(bodies_);
+    stats_.heldBodies = resting_->heldCount();
+    stats_.restingPoints = resting_->pointCount();
+  }
+}
+
+void FractureSystem::endTick() {
+  if (resting_) resting_->endTick();
 }
 
 void FractureSystem::reportPieces() {

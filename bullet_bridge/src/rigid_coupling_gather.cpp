@@ -172,7 +172,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi) {
     FractureBody& body = *bodies_[bi];
     const bf::FemBody& fem = body.fem();
-    if (fem.nodeCount() == 0) continue;
+    if (fem.nodeCount() == 0 || body.heldByBullet()) continue;  // Bullet's solver has its contacts
     const bf::Points& x = fem.nodes().positions;
     const bf::Points& v = fem.nodes().velocities;
     // Each node's speed, once per body: every rigid body's culls below read it.

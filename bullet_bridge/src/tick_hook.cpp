@@ -64,6 +64,7 @@ void TickHook::updateAction(btCollisionWorld*, btScalar dt) {
     system_.substep(static_cast<double>(dt));
   }
   ran_ = false;
+  system_.endTick();
 }
 
 BF_BULLET_END

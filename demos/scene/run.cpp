@@ -295,6 +295,8 @@ class BulletScene {
     def.threads = scene.world.threads;
     applyShardSettings(scene.shards, def.shards);
     applyCouplingSettings(scene.coupling, def.contact);
+    if (scene.resting.enabled) def.resting.enabled = *scene.resting.enabled;
+    if (scene.resting.rollingFriction) def.resting.rollingFriction = *scene.resting.rollingFriction;
     if (scene.multipointPlanes) def.multipointPlanes = *scene.multipointPlanes;
     if (scene.multipointConvex) def.multipointConvex = *scene.multipointConvex;
     system_ = std::make_unique<bf::bullet::FractureSystem>(world_, def);

@@ -655,11 +655,24 @@ CouplingSettings parseCoupling(const json& j) {
   return c;
 }
 
-// bullet: {substep, shards, contact, multipoint_planes, multipoint_convex}.
+RestingSettings parseResting(const json& j) {
+  const std::string path = "bullet.resting";
+  requireObject(j, path);
+  checkKeys(j, path, {"enabled", "rolling_friction"});
+  RestingSettings r;
+  const auto key = [&](const char* k) { return join(path, k); };
+  if (j.contains("enabled")) r.enabled = boolean(j["enabled"], key("enabled"));
+  if (j.contains("rolling_friction"))
+    r.rollingFriction = nonNegative(j["rolling_friction"], key("rolling_friction"), "metres");
+  return r;
+}
+
+// bullet: {substep, shards, contact, resting, multipoint_planes, multipoint_convex}.
 void parseBullet(const json& j, SceneDef& s) {
   requireObject(j, "bullet");
-  checkKeys(j, "bullet", {"substep", "shards", "contact", "multipoint_planes", "multipoint_convex"});
+  checkKeys(j, "bullet", {"substep", "shards", "contact", "resting", "multipoint_planes", "multipoint_convex"});
   if (j.contains("contact")) s.coupling = parseCoupling(j["contact"]);
+  if (j.contains("resting")) s.resting = parseResting(j["resting"]);
   if (j.contains("multipoint_planes")) s.multipointPlanes = boolean(j["multipoint_planes"], "bullet.multipoint_planes");
   if (j.contains("multipoint_convex")) s.multipointConvex = boolean(j["multipoint_convex"], "bullet.multipoint_convex");
   if (j.contains("substep")) {

@@ -140,6 +140,13 @@ struct CouplingSettings {
   std::optional<double> supportDamping;  ///< hold by ground contacts, dimensionless (>= 0)
 };
 
+/// bullet.resting: a sleeping fracture body held in Bullet's solver (bf::bullet::RestingDef,
+/// validated there as well); an empty field keeps its default.
+struct RestingSettings {
+  std::optional<bool> enabled;            ///< false: a sleeping body is never held
+  std::optional<double> rollingFriction;  ///< rolling friction of the held contacts, metres (>= 0)
+};
+
 /// A whole scene: how long, how finely sampled, the world settings and the bodies.
 struct SceneDef {
   double duration = 1.0;           ///< simulated time, seconds (> 0)
@@ -151,6 +158,7 @@ struct SceneDef {
   double bulletSubstep = 1.0 / 240.0;     ///< Bullet's fixed substep, seconds (bullet.substep)
   ShardSettings shards;            ///< bullet.shards: the rigid hand-off's overrides
   CouplingSettings coupling;       ///< bullet.contact: the FEM-rigid coupling's overrides
+  RestingSettings resting;         ///< bullet.resting: the held sleeping bodies' overrides
   /// bullet.multipoint_planes / multipoint_convex (FractureSystemDef); empty: the defaults.
   std::optional<bool> multipointPlanes, multipointConvex;
   OutputDef output;                ///< mesh output

@@ -31,7 +31,8 @@
 // four FEM substeps in each 1/60 s tick), BF_COARSE_REUSE=n integrator.coarse_reuse
 // (default 4; 1 rebuilds the preconditioner's coarse space every Newton iteration),
 // BF_SHARD_SLEEP_SPEED=x shards.sleepSpeed (default 0.03; 0 leaves the shards' own sleep test
-// out), and
+// out), BF_NO_RESTING=1 the sleeping slab held in Bullet's solver (FractureSystemDef::resting),
+// BF_ROLLING=x resting.rollingFriction (default 0.002 m), and
 // BF_STIFFNESS_REUSE=x integrator.stiffness_reuse (default 1e-4; 0 computes every element's
 // Newton blocks every time). Each line
 // ends with the frame's minor page faults (fresh memory touched): on this machine's VM each
@@ -105,6 +106,8 @@ void shatterRun(benchmark::State& state, bool implicit, int threads, int kFrames
     if (std::getenv("BF_NO_MULTIPOINT")) sd.multipointPlanes = false;
     if (std::getenv("BF_MULTIPOINT_CONVEX")) sd.multipointConvex = true;
     if (std::getenv("BF_NO_SUPPORTS")) sd.contact.supportDamping = 0.0;
+    if (std::getenv("BF_NO_RESTING")) sd.resting.enabled = false;
+    if (const char* r = std::getenv("BF_ROLLING")) sd.resting.rollingFriction = std::atof(r);
     if (const char* tol = std::getenv("BF_CG_TOLERANCE")) sd.integrator.cgTolerance = std::atof(tol);
     if (const char* dt = std::getenv("BF_IMPLICIT_DT")) sd.integrator.implicitDt = std::atof(dt);
     if (const char* k = std::getenv("BF_COARSE_REUSE")) sd.integrator.coarseReuse = std::atoi(k);

@@ -286,6 +286,14 @@ TEST(FractureSystem, BadSettingsAreNamed) {
       EXPECT_NE(std::string(e.what()).find(field), std::string::npos) << e.what();
     }
   }
+  def = defaultFractureSystemDef();
+  def.resting.rollingFriction = -0.001;
+  try {
+    FractureSystem system(s.world, def);
+    ADD_FAILURE() << "accepted resting.rolling_friction = -0.001";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("resting.rolling_friction"), std::string::npos) << e.what();
+  }
   FractureSystem system(s.world);
   FractureBodyDef body = softBox(0.0);
   body.friction = -1.0;

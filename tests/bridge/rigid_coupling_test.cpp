@@ -634,6 +634,10 @@ void overlapIsPushedOutNoFasterThanTheCap(bool implicit) {
   test::BulletScene s;
   s.ground();
   FractureSystemDef sd = systemDef(implicit);
+  // The coupling's push-out: the slab would fall asleep two frames after the box appears and be
+  // held in Bullet's solver, which leaves the overlap it then has as it is
+  // (RestingContact.AnOverlapTheSlabIsHeldWithIsLeftAsItIs).
+  sd.resting.enabled = false;
   FractureSystem system(s.world, sd);
   FractureBody& slab =
       system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), slabDef(2e6, 0.025, 200.0));

@@ -14,6 +14,7 @@ class btCollisionObject;
 BF_BULLET_BEGIN
 
 class FemSurfaceShape;
+class RestingContact;
 
 /// Settings of one fracture body in a Bullet world.
 struct FractureBodyDef {
@@ -56,15 +57,20 @@ class FractureBody {
   void updateBounds();
   /// Pieces handed to Bullet so far.
   int rigidShardCount() const { return rigidShards_; }
+  /// Asleep and held as a static body in Bullet's own solver (FractureSystemDef::resting):
+  /// its contacts with rigid bodies are Bullet contact points until it wakes.
+  bool heldByBullet() const { return heldByBullet_; }
 
  private:
   friend class FractureSystem;
+  friend class RestingContact;
   bf::FemBody& fem_;
   FractureBodyDef def_;
   std::unique_ptr<FemSurfaceShape> shape_;
   std::unique_ptr<btCollisionObject> object_;
   int rigidShards_ = 0;
   int lastPieceCount_ = 1;
+  bool heldByBullet_ = false;
 };
 
 BF_BULLET_END

@@ -44,6 +44,7 @@ BF_BULLET_BEGIN
 class TickHook;
 class RigidCoupling;
 class MultipointContact;
+class RestingContact;
 
 /// Penalty contact between FEM nodes and Bullet rigid bodies.
 struct ContactDef {
@@ -136,6 +137,31 @@ struct ShardDef {
   int collisionMask = btBroadphaseProxy::AllFilter;       ///< broadphase mask of shards
 };
 
+/// A fracture body asleep (bf::SleepDef) as a static body in Bullet's own solver, until it wakes.
+/// Awake, a fracture body's contacts with rigid bodies are the coupling's springs, and Bullet
+/// solves the rigid bodies' contacts with each other after them, apart: shards jammed in a
+/// crater were pushed out of its walls by the one and back by the other every tick, jittered
+/// for ever and kept everything awake (the shatter benchmark's slab slept at none of its eleven
+/// impact points, and its shards at five). Held, the body does not move; its contacts are Bullet
+/// contact points made every tick from the coupling's exact geometry (its surface nodes against
+/// the rigid shapes, the shapes' corners and the deepest points of their smooth parts under its
+/// surface faces), solved with everything else. An overlap a contact already has when the body
+/// is held is left as it is (a shard's hull covering part of its crater); only deeper is pushed
+/// out. It wakes when a rigid body that did not touch it when it was held comes within reach of
+/// it, when one that did moves where it touches (sliding, coming down; not rolling) with more
+/// kinetic energy than would give the whole body its sleep speed (1/2 M v_sleep^2), when a
+/// kinematic body moves against it, or when its FEM wakes (a constraint, a force, another
+/// fracture body). The FEM keeps the load it had when it fell asleep; what rests on it is
+/// carried by Bullet's solver. Manifolds live within a tick: Bullet's own manifold list never
+/// holds one between stepSimulation calls.
+struct RestingDef {
+  bool enabled = true;  ///< false: a sleeping body is woken by any awake rigid body within reach
+  /// Bullet's rolling friction (a lever arm, metres, >= 0; the larger of this and the rigid
+  /// body's own) of the held contacts. Awake, the body's viscosity damps what rolls on it; held
+  /// rigid, a ball rocks to and fro in a crater for ever (2-4 cm/s), and wakes it.
+  double rollingFriction = 0.002;
+};
+
 /// Settings of a FractureSystem, validated where it is made.
 struct FractureSystemDef {
   bf::IntegratorDef integrator;     ///< the FEM's substeps inside each Bullet substep
@@ -160,6 +186,7 @@ struct FractureSystemDef {
   /// by default, since every shard pair pays for it (about 1 ms of a 16 ms frame in the shatter
   /// benchmark, whose crater shards it did not calm).
   bool multipointConvex = false;
+  RestingDef resting;  ///< a sleeping fracture body in Bullet's own solver
 };
 
 /// Defaults, in the style of b2DefaultWorldDef().
@@ -188,6 +215,10 @@ struct StepStats {
   /// `listener` part is the coupling's contact forces and rigid bodies' sub-cycling),
   double femSeconds = 0.0;
   double finishSeconds = 0.0;  ///< the rigid bodies' impulses, bounds, piece events, shard marking
+  /// Fracture bodies held in Bullet's solver (RestingDef) for this substep, and the contact
+  /// points made for them.
+  int heldBodies = 0;
+  int restingPoints = 0;
 };
 
 /// Fracture bodies coupled to one btDiscreteDynamicsWorld. Destroy it before the world.
@@ -264,6 +295,8 @@ class FractureSystem {
   void markShards(double dt);
   void reportPieces();
   void step(double dt);
+  // After Bullet's solver, every tick (the hook's action): the resting contacts' manifolds go.
+  void endTick();
 
   btDiscreteDynamicsWorld& world_;
   FractureSystemDef def_;
@@ -271,6 +304,7 @@ class FractureSystem {
   std::vector<std::unique_ptr<FractureBody>> bodies_;
   std::unique_ptr<MultipointContact> multipoint_;  // null unless def_.multipointPlanes or Convex
   std::unique_ptr<RigidCoupling> coupling_;
+  std::unique_ptr<RestingContact> resting_;  // null unless def_.resting.enabled
   std::unique_ptr<TickHook> hook_;
   std::function<void(const PieceEvent&)> pieceCallback_;
   std::function<void(std::unique_ptr<RigidShard>)> shardCallback_;
