@@ -35,8 +35,8 @@ struct Scene {
   FractureBody* slab = nullptr;
   btRigidBody* box = nullptr;
 
-  explicit Scene(const RestingDef& resting = RestingDef{}, bool withBox = true)
-      : system(std::make_unique<FractureSystem>(s.world, systemDef(resting))) {
+  explicit Scene(const RestingDef& resting = RestingDef{}, bool withBox = true, bool implicit = true)
+      : system(std::make_unique<FractureSystem>(s.world, systemDef(resting, implicit))) {
     s.ground();
     FractureBodyDef def = defaultFractureBodyDef();
     def.body.material = materialFromYoung(kSlabDensity, 2e6, 0.3, 0.0, 200.0);
@@ -44,9 +44,9 @@ struct Scene {
     slab = &system->addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
     if (withBox) box = addBox(btVector3(btScalar(0.1), btScalar(0.05 + 0.03 + 0.002), btScalar(0.02)));
   }
-  static FractureSystemDef systemDef(const RestingDef& resting) {
+  static FractureSystemDef systemDef(const RestingDef& resting, bool implicit) {
     FractureSystemDef sd = defaultFractureSystemDef();
-    sd.integrator.type = IntegratorType::Implicit;
+    if (implicit) sd.integrator.type = IntegratorType::Implicit;
     sd.resting = resting;
     return sd;
   }
@@ -69,8 +69,9 @@ struct Scene {
 // The slab falls asleep under the box and is held; from then on the FEM is not stepped, the
 // box stays where the FEM left it (no sinking into the solver's contacts, no lift) and goes to
 // sleep by Bullet's rule, and nothing of the slab's contacts is left in Bullet between ticks.
-TEST(RestingContact, ABoxOnASleepingSlabStaysPutAndSleeps) {
-  Scene sc;
+// Implicit, and explicit (its substeps inside each 1/60 s tick).
+void staysPutAndSleeps(bool implicit) {
+  Scene sc(RestingDef{}, true, implicit);
   ASSERT_TRUE(sc.untilHeld(180)) << "the slab never fell asleep under the box";
   EXPECT_TRUE(sc.slab->fem().isSleeping());
   const long evaluations = sc.slab->fem().forceEvaluations();
@@ -99,6 +100,9 @@ TEST(RestingContact, ABoxOnASleepingSlabStaysPutAndSleeps) {
   EXPECT_LT(hi - y0, 1e-4);
   EXPECT_FALSE(sc.box->isActive()) << "the box never slept on the held slab";
 }
+
+TEST(RestingContact, ABoxOnASleepingSlabStaysPutAndSleeps) { staysPutAndSleeps(true); }
+TEST(RestingContact, ExplicitABoxOnASleepingSlabStaysPutAndSleeps) { staysPutAndSleeps(false); }
 
 // A ball thrown at the held slab is a body that did not touch it when it fell asleep: the slab
 // wakes before the ball arrives (by the ball's reach over the tick), so the coupling, not a
