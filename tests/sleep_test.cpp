@@ -171,6 +171,41 @@ TEST(Sleep, BadSettingsAreRefusedByName) {
   def = defaultBodyDef();
   def.sleep.time = -1.0;
   EXPECT_THROW(FemBody(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {1, 1, 1}), def), Error);
+  def = defaultBodyDef();
+  def.sleep.rmsSpeed = std::nan("");
+  try {
+    FemBody b(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {1, 1, 1}), def);
+    FAIL() << "sleep.rms_speed = NaN was accepted";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()).rfind("sleep.rms_speed:", 0), 0u) << e.what();
+  }
+}
+
+// SleepDef::rmsSpeed: a still body with one light node kept moving faster than SleepDef::speed
+// (a sliver's corner jostled by a shard) falls asleep when the nodes' mass-weighted rms speed,
+// v_node sqrt(m_node / M), is under rmsSpeed: at half of it after sleep.time, at twice never,
+// and with the criterion off (0) never either.
+TEST(Sleep, ALightNodeMovingInAStillBodyKeepsItAwakeOnlyAboveTheRmsSpeed) {
+  for (const double factor : {0.5, 2.0, -1.0}) {
+    BodyDef def = defaultBodyDef();
+    def.material = materialFromYoung(1000.0, 1e5, 0.3, 0.0, 5.0);
+    if (factor < 0.0) def.sleep.rmsSpeed = 0.0;
+    FemBody b(makeBoxMesh(Vec3(0.1, 0.1, 0.1), {5, 5, 5}), def);
+    const double rms = factor < 0.0 ? 0.001 : def.sleep.rmsSpeed;
+    const double m = b.nodes().mass[0], total = b.totalMass();  // node 0: a corner
+    const double v = std::abs(factor) * rms * std::sqrt(total / m);
+    ASSERT_GT(v, def.sleep.speed) << "the node must be too fast for the per-node test";
+    b.velocities().col(0) = Vec3(v, 0, 0);
+    const double h = 1.0 / 60.0;
+    double asleepAt = std::numeric_limits<double>::infinity();
+    for (int f = 0; f < 60 && !b.isSleeping(); ++f)
+      if (b.updateSleep(f * h, h)) asleepAt = (f + 1) * h;
+    if (factor == 0.5) {
+      EXPECT_NEAR(asleepAt, def.sleep.time, h + 1e-12) << factor;
+    } else {
+      EXPECT_FALSE(b.isSleeping()) << factor;
+    }
+  }
 }
 
 // damping = false is exactly a material without damping, and skips the term.
@@ -201,7 +236,7 @@ TEST(Switches, DampingOffEqualsAnUndampedMaterialBitForBit) {
 TEST(Switches, SceneKeysReachTheDefs) {
   const scene::SceneDef s = scene::parseScene(R"({"threads": 2, "bodies": [
       {"mesh": {"box": {"size": [0.1, 0.1, 0.1], "cells": [1, 1, 1]}},
-       "damping": false, "sleep": {"speed": 0.002, "time": 1.5}},
+       "damping": false, "sleep": {"speed": 0.002, "rms_speed": 0.0005, "time": 1.5}},
       {"mesh": {"box": {"size": [0.1, 0.1, 0.1], "cells": [1, 1, 1]}}, "sleep": false}]})",
                                               "");
   EXPECT_EQ(s.world.threads, 2);
@@ -209,6 +244,7 @@ TEST(Switches, SceneKeysReachTheDefs) {
   EXPECT_TRUE(s.bodies[0].def.sleep.enabled);
   EXPECT_EQ(s.bodies[0].def.sleep.speed, 0.002);
   EXPECT_EQ(s.bodies[0].def.sleep.time, 1.5);
+  EXPECT_EQ(s.bodies[0].def.sleep.rmsSpeed, 0.0005);
   EXPECT_FALSE(s.bodies[1].def.sleep.enabled);
   EXPECT_TRUE(s.bodies[1].def.damping);
   auto errorOf = [](const std::string& text) {
@@ -225,6 +261,9 @@ TEST(Switches, SceneKeysReachTheDefs) {
                 .find("bodies[0].sleep.speed"),
             std::string::npos);
   EXPECT_NE(errorOf(R"({"bodies": [{)" + box + R"(, "damping": 1}]})").find("bodies[0].damping"),
+            std::string::npos);
+  EXPECT_NE(errorOf(R"({"bodies": [{)" + box + R"(, "sleep": {"rms_speed": -0.001}}]})")
+                .find("bodies[0].sleep.rms_speed"),
             std::string::npos);
 }
 #endif

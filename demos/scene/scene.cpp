@@ -396,7 +396,7 @@ FractureDef parseFracture(const json& j, const std::string& path) {
   return f;
 }
 
-// "sleep": false, true, or {"enabled", "speed", "time"}.
+// "sleep": false, true, or {"enabled", "speed", "rms_speed", "time"}.
 SleepDef parseSleep(const json& j, const std::string& path) {
   SleepDef d;
   if (j.is_boolean()) {
@@ -404,9 +404,10 @@ SleepDef parseSleep(const json& j, const std::string& path) {
     return d;
   }
   if (!j.is_object()) failGot(path, "must be true, false or an object", j);
-  checkKeys(j, path, {"enabled", "speed", "time"});
+  checkKeys(j, path, {"enabled", "speed", "rms_speed", "time"});
   if (j.contains("enabled")) d.enabled = boolean(j["enabled"], join(path, "enabled"));
   if (j.contains("speed")) d.speed = positive(j["speed"], join(path, "speed"), "m/s");
+  if (j.contains("rms_speed")) d.rmsSpeed = nonNegative(j["rms_speed"], join(path, "rms_speed"), "m/s");
   if (j.contains("time")) d.time = positive(j["time"], join(path, "time"), "seconds");
   return d;
 }

@@ -48,6 +48,8 @@ void validateBodyDef(const BodyDef& def) {
     throw Error("sleep.speed: must be a positive speed, m/s");
   if (!std::isfinite(sl.time) || !(sl.time > 0.0))
     throw Error("sleep.time: must be a positive time, seconds");
+  if (!std::isfinite(sl.rmsSpeed) || !(sl.rmsSpeed >= 0.0))
+    throw Error("sleep.rms_speed: must be a speed >= 0, m/s");
   for (std::size_t c = 0; c < def.constraints.size(); ++c) {
     const NodeConstraintDef& k = def.constraints[c];
     const std::string where = "constraints[" + std::to_string(c) + "]";

@@ -1,6 +1,6 @@
 // Sleeping of bodies at rest (FemBody::isSleeping, SleepDef): a body whose nodes have all
-// stayed slower than SleepDef::speed for SleepDef::time is not stepped until something wakes
-// it. The test is on velocities, never on forces: the ground's penalty springs carry a resting
+// stayed slower than SleepDef::speed, or whose mass-weighted rms node speed has stayed under
+// SleepDef::rmsSpeed, for SleepDef::time is not stepped until something wakes it. The test is on velocities, never on forces: the ground's penalty springs carry a resting
 // body's weight for ever, but its velocities decay (the springs are damped).
 
 #include "bullet_fracture/fem_body.h"
@@ -35,13 +35,21 @@ bool FemBody::updateSleep(double t, double h) {
     }
   const double limit = sleepDef_.speed * sleepDef_.speed;
   const double* v = nodes_.velocities.data();
+  const double* m = nodes_.mass.data();
   const Eigen::Index n = nodes_.velocities.cols();
+  bool slow = true;
+  double mv2 = 0.0, mass = 0.0;  // sum m |v|^2 and sum m: 2 KE and M
   for (Eigen::Index i = 0; i < n; ++i) {
     const double* q = v + 3 * i;
-    if (!(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] < limit)) {  // NaN counts as moving
-      restingTime_ = 0.0;
-      return false;
-    }
+    const double s2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
+    if (!(s2 < limit)) slow = false;  // NaN counts as moving
+    mv2 += m[i] * s2;
+    mass += m[i];
+  }
+  const double rms2 = sleepDef_.rmsSpeed * sleepDef_.rmsSpeed;
+  if (!slow && !(mv2 < rms2 * mass)) {  // (NaN fails both)
+    restingTime_ = 0.0;
+    return false;
   }
   restingTime_ += h;
   if (restingTime_ >= sleepDef_.time) sleep();

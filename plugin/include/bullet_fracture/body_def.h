@@ -58,6 +58,11 @@ struct SleepDef {
   bool enabled = true;  ///< false: never sleeps
   /// A body whose every node is slower than this, m/s (> 0) ...
   double speed = 0.01;
+  /// ... or whose nodes' mass-weighted rms speed, sqrt(2 KE / M), is below this, m/s (>= 0;
+  /// 0: the first test alone). In the shatter benchmark's many-shard craters the fastest nodes,
+  /// jostled by shards jammed against them, were light ones (1/6 to 1/15 of the mean node mass)
+  /// at 2-7 cm/s while the slab's rms speed was 0.2-2 mm/s, and kept it awake for ever ...
+  double rmsSpeed = 0.001;
   /// ... for this long without a break, seconds (> 0), falls asleep. A body with an active
   /// constraint of non-zero velocity never does.
   double time = 0.5;

@@ -270,10 +270,11 @@ class FemBody {
   void sleep();
   /// Sleep settings.
   const SleepDef& sleepDef() const { return sleepDef_; }
-  /// Simulated time the body has spent below SleepDef::speed so far, seconds.
+  /// Simulated time the body has spent at rest (SleepDef) so far, seconds.
   double restingTime() const { return restingTime_; }
   /// After an awake substep of h seconds ending at time t: advances the resting time while
-  /// every node is slower than SleepDef::speed (and no driven constraint moves it), and puts
+  /// every node is slower than SleepDef::speed or the nodes' mass-weighted rms speed is under
+  /// SleepDef::rmsSpeed (and no driven constraint moves it), and puts
   /// the body to sleep once it reaches SleepDef::time. Returns whether it now sleeps. World::step
   /// calls it; it costs one pass over the velocities.
   bool updateSleep(double t, double h);
@@ -515,7 +516,7 @@ class FemBody {
   // Sleeping (sleep.cpp).
   SleepDef sleepDef_;
   bool sleeping_ = false;
-  double restingTime_ = 0.0;  // seconds below sleepDef_.speed so far
+  double restingTime_ = 0.0;  // seconds at rest (SleepDef) so far
   double asleepSince_ = 0.0;  // time the body fell asleep, seconds
   double lastStepEnd_ = 0.0;  // end time of the last substep updateSleep saw, seconds
   // Plasticity: one entry per element, allocated only when the material is plastic.
