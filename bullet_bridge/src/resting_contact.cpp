@@ -131,16 +131,9 @@ void RestingContact::near(const Held& h, std::vector<const btCollisionObject*>& 
   Collector collect;
   collect.out = &found_;
   world_.getBroadphase()->aabbTest(lo - grow, hi + grow, collect);
-  const btBroadphaseProxy* mine = own->getBroadphaseHandle();
   for (const btCollisionObject* o : found_) {
-    if (dynamic_cast<const FractureCollisionObject*>(o) != nullptr) continue;
-    if (o->getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) continue;
     const btRigidBody* rb = btRigidBody::upcast(o);
-    if (rb == nullptr || rb->isStaticObject()) continue;
-    const btBroadphaseProxy* other = o->getBroadphaseHandle();
-    if (mine == nullptr || other == nullptr || !(mine->m_collisionFilterGroup & other->m_collisionFilterMask) ||
-        !(other->m_collisionFilterGroup & mine->m_collisionFilterMask))
-      continue;
+    if (rb == nullptr || rb->isStaticObject() || !contactsFractureBody(own->getBroadphaseHandle(), *o)) continue;
     out.push_back(o);
   }
   // Deterministic order: the world's own.

@@ -205,13 +205,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     // The rigid body's bounds over the substep, grown by the margin; false if it cannot touch
     // this body (filtered, or its bounds miss the body's).
     auto sweptBounds = [&](const btCollisionObject* object, Vec3& sweptLo, Vec3& sweptHi) {
-      if (dynamic_cast<const FractureCollisionObject*>(object) != nullptr) return false;
-      if (object->getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) return false;
-      const btBroadphaseProxy* other = object->getBroadphaseHandle();
-      if (own == nullptr || other == nullptr ||
-          !(own->m_collisionFilterGroup & other->m_collisionFilterMask) ||
-          !(other->m_collisionFilterGroup & own->m_collisionFilterMask))
-        return false;
+      if (!contactsFractureBody(own, *object)) return false;
       const btRigidBody* rb = btRigidBody::upcast(object);
       const btTransform& t0 = object->getWorldTransform();
       btVector3 slo, shi, elo, ehi;

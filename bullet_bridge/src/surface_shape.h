@@ -3,6 +3,7 @@
 // coordinates, as a concave shape, so ray and convex-sweep tests hit the deformed, cracked
 // surface. Bullet never computes contacts with it (FractureCollisionObject refuses them).
 
+#include <BulletCollision/BroadphaseCollision/btBroadphaseProxy.h>
 #include <BulletCollision/CollisionDispatch/btCollisionObject.h>
 #include <BulletCollision/CollisionShapes/btConcaveShape.h>
 
@@ -39,5 +40,15 @@ class FractureCollisionObject : public btCollisionObject {
   FractureCollisionObject() { m_checkCollideWith = 1; }
   bool checkCollideWithOverride(const btCollisionObject*) const override { return false; }
 };
+
+// Whether `other` can be in contact with a fracture body whose broadphase handle is `own`: not
+// a fracture body itself, answering contacts, and passing both bodies' collision filters.
+inline bool contactsFractureBody(const btBroadphaseProxy* own, const btCollisionObject& other) {
+  if (dynamic_cast<const FractureCollisionObject*>(&other) != nullptr) return false;
+  if (other.getCollisionFlags() & btCollisionObject::CF_NO_CONTACT_RESPONSE) return false;
+  const btBroadphaseProxy* handle = other.getBroadphaseHandle();
+  return own != nullptr && handle != nullptr && (own->m_collisionFilterGroup & handle->m_collisionFilterMask) &&
+         (handle->m_collisionFilterGroup & own->m_collisionFilterMask);
+}
 
 BF_BULLET_END
