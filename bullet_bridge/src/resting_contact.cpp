@@ -155,6 +155,7 @@ bool RestingContact::touches(Held& h, const btCollisionObject& object, double re
 
 bool RestingContact::wakes(Held& h, const btCollisionObject& object, double dt) {
   const btRigidBody& rb = *btRigidBody::upcast(&object);
+  if (!rb.isKinematicObject() && !rb.isActive()) return false;
   // How far it can come within this tick (a body more than the margin away now can be inside
   // the held body by the time Bullet's solver runs, with no contact point made for it).
   btVector3 centre;
@@ -165,7 +166,6 @@ bool RestingContact::wakes(Held& h, const btCollisionObject& object, double dt) 
                        static_cast<double>(rb.getGravity().length()) * dt * dt;
   if (rb.isKinematicObject())
     return (!rb.getLinearVelocity().isZero() || !rb.getAngularVelocity().isZero()) && touches(h, object, reach);
-  if (!rb.isActive()) return false;
   if (!std::binary_search(h.onset.begin(), h.onset.end(), keyOf(object))) return touches(h, object, reach);  // a newcomer
   // One that touched it when it fell asleep: by the energy of its motion where it touches.
   const auto pair = h.pairs.find(keyOf(object));
@@ -261,9 +261,11 @@ void RestingContact::afterStep(const std::vector<std::unique_ptr<FractureBody>>&
     Held& h = held_[i];
     near(h, objects_);
     bool wake = false;
+    touched_.clear();
     for (const btCollisionObject* o : objects_) {
       if (o->isKinematicObject()) continue;  // at rest (a moving one woke the body)
       Pair& pair = h.pairs[keyOf(*o)];
+      touched_.emplace_back(o, &pair);
       pair.used = true;
       update(h, *o, pair);
       // Also when it is just held, with the velocities Bullet's solver starts from (this tick's
@@ -281,8 +283,7 @@ void RestingContact::afterStep(const std::vector<std::unique_ptr<FractureBody>>&
       release(h, true);
       continue;
     }
-    for (const btCollisionObject* o : objects_)
-      if (!o->isKinematicObject()) makeManifolds(h, *o, h.pairs[keyOf(*o)]);
+    for (const auto& [o, pair] : touched_) makeManifolds(h, *o, *pair);
     for (auto it = h.pairs.begin(); it != h.pairs.end();) {
       if (!it->second.used) {
         it = h.pairs.erase(it);

@@ -133,6 +133,7 @@ class RestingContact {
   std::vector<Made> manifolds_;
   HullCache hulls_;
   std::vector<const btCollisionObject*> objects_, found_;
+  std::vector<std::pair<const btCollisionObject*, Pair*>> touched_;  // afterStep: this tick's pairs of a body
   std::vector<std::int32_t> faces_, nodes_;
   struct Probe {
     bf::Vec3 local, world;  // a corner of the rigid shape: its frame, the world (m)
