@@ -201,6 +201,7 @@ void FractureSystem::step(double dt) {
 }
 
 void FractureSystem::endTick() {
+  coupling_->endTick();
   if (resting_) resting_->endTick();
 }
 

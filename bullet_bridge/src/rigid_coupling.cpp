@@ -28,9 +28,14 @@ RigidCoupling::Mat36 RigidCoupling::pointMap(const Vec3& arm) {
 RigidCoupling::RigidCoupling(btDiscreteDynamicsWorld& world, const FractureSystemDef& def)
     : world_(world), def_(def) {}
 
-RigidCoupling::~RigidCoupling() = default;
+RigidCoupling::~RigidCoupling() { endTick(); }
 
 void RigidCoupling::forget(const FractureBody* body) {
+  nodeLoads_.erase(std::remove_if(nodeLoads_.begin(), nodeLoads_.end(), [&](const NodeLoad& l) { return l.body == body; }),
+                   nodeLoads_.end());
+  for (auto& [key, points] : stackPoints_)
+    points.erase(std::remove_if(points.begin(), points.end(), [&](const StackPoint& p) { return p.at.body == body; }),
+                 points.end());
   broadphase_.erase(body);
   explicitStep_.erase(body);
   implicit_.clear();
@@ -59,6 +64,13 @@ void RigidCoupling::remapNodes(const FractureBody* body, const std::vector<std::
     kept.emplace(ContactKey{body, a, b, c, std::get<4>(key), std::get<5>(key), std::get<6>(key)}, memory);
   }
   memory_ = std::move(kept);
+  // The stacked bodies' loads and points under the new numbers (-1: gone, left out).
+  for (NodeLoad& l : nodeLoads_)
+    if (l.body == body) l.node = mapped(l.node);
+  for (auto& [key, points] : stackPoints_)
+    for (StackPoint& sp : points)
+      if (sp.at.body == body)
+        for (std::int32_t& n : sp.at.nodes) n = mapped(n);
   candidates_.clear();
   implicit_.clear();
 }
@@ -156,7 +168,8 @@ double RigidCoupling::inverseMassAt(const Proxy& p, const Vec3& arm, const Vec3&
   // much lighter there than its mass says, and the contact spring must be sized for that.
   if (!p.movable) return 0.0;
   const Vec3 a = p.r.transpose() * arm.cross(n);
-  return p.invMass + a.dot(p.invInertiaLocal.cwiseProduct(a));
+  const double un = p.up.dot(n);
+  return p.invMass * (1.0 - p.carriedShare * un * un) + a.dot(p.invInertiaLocal.cwiseProduct(a));
 }
 
 bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& hit) const {
@@ -244,6 +257,7 @@ void RigidCoupling::faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& h
   }
   p.force += f;
   p.torque += arm.cross(f);
+  if (fn > 0.0) noteStacked(p, c.proxy, arm, hit.normal, {bodies_[static_cast<std::size_t>(c.body)], 3, c.nodes, hit.weights});
   for (int i = 0; i < 3; ++i) fem.externalForces().col(c.nodes[i]) -= hit.weights[i] * f;
   hadForces_[static_cast<std::size_t>(c.body)] = 1;
   ++active_;
@@ -304,6 +318,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     }
   }
   active_ = 0;
+  stackContacts_.clear();
   for (std::size_t ci = 0; ci < candidates_.size(); ++ci) {
     Candidate& c = candidates_[ci];
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
@@ -356,6 +371,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     hadForces_[static_cast<std::size_t>(c.body)] = 1;
     p.force -= f;
     p.torque -= arm.cross(f);
+    if (fn > 0.0) noteStacked(p, c.proxy, arm, -n, {bodies_[static_cast<std::size_t>(c.body)], 1, {c.node, c.node, c.node}, Vec3(1, 0, 0)});
   }
   for (FaceCandidate& c : faces_) {
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
@@ -385,7 +401,11 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
       }
     }
   }
-  if (implicit) writeImplicit(h);
+  if (implicit) {
+    writeImplicit(h);
+  } else {
+    for (std::size_t bi = 0; bi < bodies_.size(); ++bi) addStackLoads(bi);
+  }
 }
 
 bool RigidCoupling::stickFriction(Candidate& c, const Proxy& p, const Vec3& x, const Vec3& arm,
@@ -423,6 +443,8 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   for (FractureBody* b : bodies_) b->fem().setExternalEndCheck(nullptr);
   for (const ImplicitContact& ic : implicit_) {
     if (!ic.active) continue;  // a look-ahead spring the FEM's last solve went without
+    noteStacked(proxies_[static_cast<std::size_t>(ic.proxy)], ic.proxy, ic.arm, -ic.normal,
+                {bodies_[static_cast<std::size_t>(ic.body)], ic.count, ic.nodes, ic.weights});
     const bf::Points& v = bodies_[static_cast<std::size_t>(ic.body)]->fem().nodes().velocities;
     Vec3 vbar = Vec3::Zero();
     for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * v.col(ic.nodes[static_cast<std::size_t>(i)]);
@@ -456,7 +478,7 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
     if (p.dynamic) {
       p.impulse += h * p.force;
       p.angular += h * p.torque;
-      p.v += h * (p.gravity + p.invMass * p.force).cwiseProduct(p.linearFactor);
+      p.v += h * (p.gravity + p.invMass * (p.force - p.carriedShare * p.up.dot(p.force) * p.up)).cwiseProduct(p.linearFactor);
       const bf::Mat3 invI = p.r * p.invInertiaLocal.asDiagonal() * p.r.transpose();
       p.w += h * (invI * p.torque).cwiseProduct(p.angularFactor);
     }
@@ -482,7 +504,9 @@ void RigidCoupling::finish(double dt) {
     p.body->applyTorqueImpulse(toBullet(p.angular));
     // Bullet then moves the body by its end-of-substep velocity times dt; start it where that
     // lands it on the sub-cycled path, so position and momentum both follow the contact.
-    const Vec3 v = toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity());
+    // (Carrying a passenger, Bullet's solver gives it its share: the body ends at the
+    // coupling's velocity for both.)
+    const Vec3 v = p.carried > 0.0 ? p.v : Vec3(toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity()));
     const Vec3 w = toEigen(p.body->getAngularVelocity());
     Eigen::Quaterniond q = p.q;
     const double angle = w.norm() * dt;
@@ -492,6 +516,7 @@ void RigidCoupling::finish(double dt) {
     // Not activate(): that restarts Bullet's deactivation timer, so a body resting on a
     // fracture body would never sleep. Bullet's own velocity test decides (the impulse is in).
   }
+  supportStacked(dt);
   for (const Candidate& c : candidates_) {
     if (!c.anchored && c.allowance < 0.0) continue;  // nothing to carry
     ContactMemory m;

@@ -20,7 +20,9 @@
 #include "tet_broadphase.h"
 
 class btCollisionObject;
+class btCollisionShape;
 class btDiscreteDynamicsWorld;
+class btPersistentManifold;
 class btRigidBody;
 
 BF_BULLET_BEGIN
@@ -57,6 +59,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   bool rewriteAfterSolve(bf::FemBody& body, int round) override;
   // After the FEM advanced: each dynamic rigid body gets its net contact impulse.
   void finish(double dt);
+  // After Bullet's solver (the tick hook's action): what the stacked bodies' supports took is
+  // kept as their next tick's load, and the supports' manifolds are released.
+  void endTick();
   // A body is going away, or its nodes were renumbered (old -> new, -1 gone).
   void forget(const FractureBody* body);
   void remapNodes(const FractureBody* body, const std::vector<std::int32_t>& nodeMap);
@@ -81,6 +86,16 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Vec3 invInertiaLocal{0, 0, 0};
     bf::Vec3 linearFactor{1, 1, 1}, angularFactor{1, 1, 1};
     bf::Vec3 gravity{0, 0, 0};
+    // Stacked: Bullet has a contact manifold between it and a dynamic body the coupling does
+    // not move (a box on this box). Its contacts with the fracture bodies are then also
+    // supports in Bullet's solver (RigidCoupling::supportStacked): what those supports take
+    // the fracture bodies carry in the next tick, at the contacts' nodes.
+    bool stacked = false;
+    // The mass of what rests on it, kg (RigidCoupling::gatherPassengers), moved with it along
+    // `up` in the coupling: its linear inverse mass is invMass (1 - carriedShare up up^T), with
+    // carriedShare = carried / (own + carried); it leaves the coupling at their common velocity.
+    double carried = 0.0, carriedShare = 0.0;
+    bf::Vec3 up{0, 0, 0};
     bf::Vec3 x{0, 0, 0};                   // centre of mass (the collision object's origin)
     Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
     bf::Mat3 r = bf::Mat3::Identity();
@@ -220,7 +235,63 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Support s's force on proxy p (N, world) at p's velocity change dv over a substep of h.
   bf::Vec3 supportForce(const Support& s, const Proxy& p, const Vec6& dv, double h) const;
   // The supports of the dynamic proxies, from Bullet's manifolds (their order within a proxy).
-  void gatherSupports();
+  void gatherSupports(double dt);
+  // The dynamic bodies the coupling does not move that rest on one it does (a box on a box on
+  // a slab), by Bullet's manifolds of the last tick: their mass is added to the one they rest
+  // on. Bullet's solver, after the coupling, would otherwise push it into the FEM under their
+  // weight every tick (a 0.5 kg box under 0.3-1.5 kg sank through a 5 cm slab at 5-30 cm/s).
+  void gatherPassengers();
+  std::vector<std::pair<const btCollisionObject*, const btCollisionObject*>> rests_;  // (upper, lower)
+  double supportedMass(const btCollisionObject* body, int depth) const;
+  int supportCount(const btCollisionObject* body) const;
+  // Where a contact acts on a fracture body: a node (count 1) or a face's nodes and weights.
+  struct NodeSet {
+    const FractureBody* body = nullptr;
+    int count = 1;
+    std::array<std::int32_t, 3> nodes{0, 0, 0};
+    bf::Vec3 weights{1, 0, 0};
+  };
+  // The contacts of each stacked rigid body with the fracture bodies this substep (finish
+  // makes them supports in Bullet's solver): the point from its centre, world, m, the normal
+  // from the fracture body towards it, and where it acts on the fracture body.
+  struct StackContact {
+    int proxy;
+    bf::Vec3 arm, normal;
+    NodeSet at;
+  };
+  std::vector<StackContact> stackContacts_;
+  void noteStacked(const Proxy& p, int proxy, const bf::Vec3& arm, const bf::Vec3& normal, const NodeSet& at);
+  // The stand-ins' impulses of the last tick on the nodes under them (N s), carried by the FEM
+  // as constant forces over this tick (addStackLoads, in each substep's external forces).
+  struct NodeLoad {
+    const FractureBody* body;
+    std::int32_t node;
+    bf::Vec3 impulse;
+  };
+  std::vector<NodeLoad> nodeLoads_;
+  double tick_ = 0.0;  // this Bullet substep, s
+  void addStackLoads(std::size_t bi);
+  // finish: each stacked rigid body's contacts with the fracture bodies as contacts with a
+  // static stand-in in Bullet's solver, which hold it where the coupling moves it (no deeper),
+  // under what is stacked on it.
+  void supportStacked(double dt);
+  struct StandIn {
+    btPersistentManifold* manifold;
+    const btCollisionObject* object;
+    std::pair<const btCollisionObject*, int> key;
+  };
+  std::vector<StandIn> standIns_;
+  std::unique_ptr<btCollisionObject> standIn_;  // static, not in the world
+  std::unique_ptr<btCollisionShape> standInShape_;
+  // Each stacked body's last stand-in points (its frame; world; normal), kept while it has no
+  // contact with the FEM (a box pushed out of the slab is just above it for a tick).
+  struct StackPoint {
+    bf::Vec3 local, world, normal;
+    NodeSet at;
+  };
+  std::map<std::pair<const btCollisionObject*, int>, std::vector<StackPoint>> stackPoints_;
+  std::vector<StackPoint> stackScratch_;
+  std::vector<std::pair<const btCollisionObject*, int>> stackUsed_;
   // Support s's damper on proxy p over a substep of h (s), N s/m, world.
   bf::Mat3 supportDamper(const Support& s, const Proxy& p, double h) const;
   // Proxy pi's change of (linear, angular) velocity over a substep of h under the wrench `load`

@@ -452,7 +452,8 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     }
   }
   memory_.clear();
-  gatherSupports();
+  gatherSupports(dt);
+  gatherPassengers();
 }
 
 BF_BULLET_END

@@ -447,6 +447,7 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
   std::vector<bf::ExternalRigidLink>& links = fem.externalRigidLinks();
   if (links.size() > linksUsed_[bi]) links.resize(linksUsed_[bi]);  // unused ones drop
   writeSprings(bi, h);
+  addStackLoads(bi);
 }
 
 RigidCoupling::Vec6 RigidCoupling::linkVelocityChange(std::size_t pi) const {

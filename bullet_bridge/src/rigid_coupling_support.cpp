@@ -1,5 +1,6 @@
 // What holds a rigid body up while the coupling moves it: its Bullet contacts with static and
-// kinematic bodies (ContactDef::supportDamping).
+// kinematic bodies (ContactDef::supportDamping); and what presses on it: its Bullet contacts
+// with dynamic bodies the coupling does not move (Proxy::stacked).
 //
 // The coupling moves a rigid body under the FEM's contact forces before Bullet's solver sees
 // its other contacts. A small box under an FEM plate was driven into the ground by the plate's
@@ -11,6 +12,7 @@
 #include <algorithm>
 
 #include <BulletCollision/BroadphaseCollision/btDispatcher.h>
+#include <BulletCollision/CollisionShapes/btEmptyShape.h>
 #include <BulletCollision/NarrowPhaseCollision/btPersistentManifold.h>
 #include <BulletDynamics/Dynamics/btDiscreteDynamicsWorld.h>
 #include <BulletDynamics/Dynamics/btRigidBody.h>
@@ -23,22 +25,32 @@ BF_BULLET_BEGIN
 
 using bf::Vec3;
 
-void RigidCoupling::gatherSupports() {
+void RigidCoupling::gatherSupports(double dt) {
   foundSupports_.clear();
   foundProxy_.clear();
   // (The world's manifolds are walked only when some dynamic rigid body is near a fracture body.)
   const bool any = std::any_of(proxies_.begin(), proxies_.end(), [](const Proxy& p) { return p.dynamic; });
-  if (any && def_.contact.supportDamping > 0.0) {
+  if (any) {
     btDispatcher* dispatcher = world_.getDispatcher();
     for (int m = 0; m < dispatcher->getNumManifolds(); ++m) {
       const btPersistentManifold* mf = dispatcher->getManifoldByIndexInternal(m);
       for (int side = 0; side < 2; ++side) {
         const btCollisionObject* self = side == 0 ? mf->getBody0() : mf->getBody1();
         const btCollisionObject* other = side == 0 ? mf->getBody1() : mf->getBody0();
-        if (!other->isStaticOrKinematicObject() || !other->hasContactResponse()) continue;
+        if (!other->hasContactResponse()) continue;
         const auto it = proxyIndex_.find(self);
         if (it == proxyIndex_.end() || !proxies_[static_cast<std::size_t>(it->second)].dynamic) continue;
-        const Proxy& p = proxies_[static_cast<std::size_t>(it->second)];
+        Proxy& p = proxies_[static_cast<std::size_t>(it->second)];
+        if (!other->isStaticOrKinematicObject()) {
+          // A body the coupling moves too is held by its own contacts; one it does not (on this
+          // one, touching no fracture body) presses this one into the FEM in Bullet's solver,
+          // after the coupling (gatherPassengers, supportStacked). (Any manifold: Bullet makes
+          // one when the bounds meet, a tick or more before the contact.)
+          const auto o = proxyIndex_.find(other);
+          if (o == proxyIndex_.end() || !proxies_[static_cast<std::size_t>(o->second)].dynamic) p.stacked = true;
+          continue;
+        }
+        if (!(def_.contact.supportDamping > 0.0)) continue;
         const btRigidBody* otherBody = btRigidBody::upcast(other);
         for (int i = 0; i < mf->getNumContacts(); ++i) {
           const btManifoldPoint& pt = mf->getContactPoint(i);
@@ -56,6 +68,7 @@ void RigidCoupling::gatherSupports() {
       }
     }
   }
+  tick_ = dt;
   // Contiguous per proxy, each proxy's in the manifolds' order (Bullet's, deterministic).
   groupByKey(foundSupports_.size(), proxies_.size(), [&](std::size_t k) { return foundProxy_[k]; }, supportBegin_,
              foundOrder_, groupNext_);
@@ -66,7 +79,7 @@ void RigidCoupling::gatherSupports() {
 
 RigidCoupling::Mat66 RigidCoupling::inverseMassMatrix(const Proxy& p) {
   Mat66 minv = Mat66::Zero();
-  minv.topLeftCorner<3, 3>() = p.invMass * bf::Mat3::Identity();
+  minv.topLeftCorner<3, 3>() = p.invMass * (bf::Mat3::Identity() - p.carriedShare * p.up * p.up.transpose());
   minv.bottomRightCorner<3, 3>() = p.r * p.invInertiaLocal.asDiagonal() * p.r.transpose();
   return minv;
 }
@@ -153,6 +166,181 @@ RigidCoupling::Vec6 RigidCoupling::supportWrench(std::size_t pi, const Vec6& dv,
     w.tail<3>() += (p.r * s.local).cross(f);
   }
   return w;
+}
+
+void RigidCoupling::noteStacked(const Proxy& p, int proxy, const Vec3& arm, const Vec3& normal, const NodeSet& at) {
+  if (p.stacked) stackContacts_.push_back({proxy, arm, normal, at});
+}
+
+void RigidCoupling::supportStacked(double dt) {
+  // The coupling moved each rigid body before Bullet's solver sees its other contacts, and
+  // Bullet's solver does not see the fracture bodies: what rests on a rigid body the FEM holds
+  // up pushes it into the FEM there. gatherPassengers has the coupling carry their weight; what
+  // it does not (a landing, a tick the body's corners are just out of the slab) would still
+  // push it in. So each of its contacts with the FEM becomes a contact with a static stand-in
+  // that lets the point go as far into the FEM as the coupling moves it and no further. What a
+  // stand-in takes the FEM carries over the next tick, on the nodes under it (addStackLoads):
+  // momentum reaches the FEM a tick late, all of it. (As a load on the rigid body instead, it
+  // drove the body into the slab in a tick its corners were just out and had no contact.)
+  if (stackPoints_.empty() && stackContacts_.empty()) return;
+  if (!standIn_) {
+    standInShape_ = std::make_unique<btEmptyShape>();
+    standIn_ = std::make_unique<btCollisionObject>();  // static (Bullet's default flags)
+    standIn_->setCollisionShape(standInShape_.get());
+  }
+  btDispatcher* dispatcher = world_.getDispatcher();
+  std::vector<std::pair<const btCollisionObject*, int>>& used = stackUsed_;
+  used.clear();
+  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
+    const Proxy& p = proxies_[pi];
+    if (!p.stacked || !p.dynamic) continue;
+    const btBroadphaseProxy* handle = p.object->getBroadphaseHandle();
+    const std::pair<const btCollisionObject*, int> key{p.object, handle != nullptr ? handle->m_uniqueId : -1};
+    // This substep's contacts, at the coupling's end state; else the last ones, while the
+    // body is within the margin of them (their gap along the normal, m).
+    stackScratch_.clear();
+    for (const StackContact& c : stackContacts_)
+      if (c.proxy == static_cast<int>(pi)) stackScratch_.push_back({p.r.transpose() * c.arm, p.x + c.arm, c.normal, c.at});
+    std::vector<StackPoint>& points = stackPoints_[key];
+    used.push_back(key);
+    // The last points where this substep has none near (a corner of a rocking box just out of
+    // the slab), while within the margin: without them the box turned about the edge still in
+    // contact and dug the other into the slab, a millimetre in a tick.
+    const std::size_t fresh = stackScratch_.size();
+    for (const StackPoint& old : points) {
+      bool near = false;
+      for (std::size_t k = 0; k < fresh && !near; ++k)
+        near = (stackScratch_[k].local - old.local).norm() < def_.contact.margin;
+      if (!near && (p.x + p.r * old.local - old.world).dot(old.normal) < def_.contact.margin) stackScratch_.push_back(old);
+    }
+    points.swap(stackScratch_);
+    const btTransform& t = p.object->getWorldTransform();
+    // (Carrying a passenger, it ends at the coupling's velocity for both after Bullet's solver.)
+    const Vec3 v = p.carried > 0.0 ? p.v : Vec3(toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity()));
+    const Vec3 w = toEigen(p.body->getAngularVelocity());
+    btPersistentManifold* manifold = nullptr;
+    for (std::size_t k = 0; k < points.size(); ++k) {
+      const StackPoint& sp = points[k];
+      const double gap = k < fresh ? 0.0 : (p.x + p.r * sp.local - sp.world).dot(sp.normal);
+      if (manifold == nullptr) {
+        manifold = dispatcher->getNewManifold(p.object, standIn_.get());
+        standIns_.push_back({manifold, p.object, key});
+      }
+      // Bullet moves the point from where the coupling started it, gap + approach dt above the
+      // contact, by its velocity times dt: as far as the coupling's end state and no further.
+      const btVector3 at = t * toBullet(sp.local);
+      const double approach = -(v + w.cross(toEigen(t.getBasis()) * sp.local)).dot(sp.normal);
+      btManifoldPoint cp(toBullet(sp.local), at, toBullet(sp.normal), btScalar(gap + approach * dt));
+      cp.m_positionWorldOnA = at;
+      cp.m_positionWorldOnB = at;
+      // With the contact's friction: what rests on the body does not slide it over the FEM in
+      // Bullet's solver either (frictionless, a box under a box wobbled sideways at 1-2 cm/s).
+      cp.m_combinedFriction = btScalar(sp.at.body->def().friction * static_cast<double>(p.object->getFriction()));
+      cp.m_combinedRestitution = 0;
+      cp.m_index1 = static_cast<int>(k);  // its point, for endTick
+      manifold->addManifoldPoint(cp, true);
+    }
+  }
+  // Bodies no longer stacked (or gone) keep no points.
+  std::sort(used.begin(), used.end());
+  for (auto it = stackPoints_.begin(); it != stackPoints_.end();)
+    it = std::binary_search(used.begin(), used.end(), it->first) ? std::next(it) : stackPoints_.erase(it);
+}
+
+void RigidCoupling::endTick() {
+  nodeLoads_.clear();
+  if (standIns_.empty()) return;
+  btDispatcher* dispatcher = world_.getDispatcher();
+  for (const StandIn& s : standIns_) {
+    const auto found = stackPoints_.find(s.key);
+    for (int i = 0; i < s.manifold->getNumContacts() && found != stackPoints_.end(); ++i) {
+      const btManifoldPoint& cp = s.manifold->getContactPoint(i);
+      if (!(cp.m_appliedImpulse > 0)) continue;
+      if (cp.m_index1 < 0 || static_cast<std::size_t>(cp.m_index1) >= found->second.size()) continue;
+      const StackPoint& sp = found->second[static_cast<std::size_t>(cp.m_index1)];
+      // The rigid body pressed on the stand-in with the opposite of its push and friction: the
+      // FEM's load.
+      const Vec3 j = -(static_cast<double>(cp.m_appliedImpulse) * toEigen(cp.m_normalWorldOnB) +
+                       static_cast<double>(cp.m_appliedImpulseLateral1) * toEigen(cp.m_lateralFrictionDir1) +
+                       static_cast<double>(cp.m_appliedImpulseLateral2) * toEigen(cp.m_lateralFrictionDir2));
+      for (int n = 0; n < sp.at.count; ++n)
+        nodeLoads_.push_back({sp.at.body, sp.at.nodes[static_cast<std::size_t>(n)], sp.at.weights[n] * j});
+    }
+    dispatcher->releaseManifold(s.manifold);
+  }
+  standIns_.clear();
+}
+
+void RigidCoupling::addStackLoads(std::size_t bi) {
+  if (nodeLoads_.empty() || !(tick_ > 0.0)) return;
+  bf::FemBody& fem = bodies_[bi]->fem();
+  if (fem.isSleeping()) return;
+  for (const NodeLoad& l : nodeLoads_) {
+    if (l.body != bodies_[bi] || l.node < 0 || l.node >= fem.nodeCount()) continue;
+    fem.externalForces().col(l.node) += l.impulse / tick_;
+    hadForces_[bi] = 1;
+  }
+}
+
+void RigidCoupling::gatherPassengers() {
+  rests_.clear();
+  const bool any = std::any_of(proxies_.begin(), proxies_.end(), [](const Proxy& p) { return p.stacked; });
+  const Vec3 g = toEigen(world_.getGravity());
+  if (!any || !(g.norm() > 0.0)) return;
+  const Vec3 up = -g.normalized();
+  // Resting: a contact point within the margin whose normal is within 60 degrees of up.
+  btDispatcher* dispatcher = world_.getDispatcher();
+  for (int m = 0; m < dispatcher->getNumManifolds(); ++m) {
+    const btPersistentManifold* mf = dispatcher->getManifoldByIndexInternal(m);
+    const btCollisionObject* a = mf->getBody0();
+    const btCollisionObject* b = mf->getBody1();
+    if (!a->hasContactResponse() || !b->hasContactResponse()) continue;
+    for (int i = 0; i < mf->getNumContacts(); ++i) {
+      const btManifoldPoint& pt = mf->getContactPoint(i);
+      if (!(pt.getDistance() < def_.contact.margin)) continue;
+      const double along = toEigen(pt.m_normalWorldOnB).dot(up);  // from b towards a
+      const btCollisionObject* upper = along > 0.5 ? a : along < -0.5 ? b : nullptr;
+      if (upper == nullptr) continue;
+      const btRigidBody* rb = btRigidBody::upcast(upper);
+      if (rb == nullptr || upper->isStaticOrKinematicObject() || !(rb->getInvMass() > 0)) break;
+      rests_.emplace_back(upper, upper == a ? b : a);
+      break;
+    }
+  }
+  if (rests_.empty()) return;
+  for (Proxy& p : proxies_) {
+    if (!p.stacked || !(p.invMass > 0.0)) continue;
+    double carried = 0.0;
+    for (const auto& [upper, lower] : rests_) {
+      if (lower != p.object) continue;
+      const auto o = proxyIndex_.find(upper);
+      if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;  // its own contacts
+      carried += supportedMass(upper, 0) / supportCount(upper);
+    }
+    if (!(carried > 0.0)) continue;
+    // Their weight moves with it: their mass is added along up only. (Added in every direction,
+    // the coupling's friction stopped both sideways through the lower body alone, and Bullet's
+    // friction between them passed it on late: a box carrying a box shook to and fro at
+    // 5 cm/s. With their inertia too, it rocked at up to 5 rad/s.)
+    p.up = up;
+    p.carriedShare = carried / (1.0 / p.invMass + carried);
+    p.carried = carried;
+  }
+}
+
+double RigidCoupling::supportedMass(const btCollisionObject* body, int depth) const {
+  // Its own mass and its share of what rests on it, a few bodies up.
+  double m = 1.0 / static_cast<double>(btRigidBody::upcast(body)->getInvMass());
+  if (depth >= 4) return m;
+  for (const auto& [upper, lower] : rests_)
+    if (lower == body && upper != body) m += supportedMass(upper, depth + 1) / supportCount(upper);
+  return m;
+}
+
+int RigidCoupling::supportCount(const btCollisionObject* body) const {
+  int n = 0;
+  for (const auto& [upper, lower] : rests_) n += upper == body ? 1 : 0;
+  return std::max(1, n);
 }
 
 BF_BULLET_END

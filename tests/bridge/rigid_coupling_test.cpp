@@ -8,6 +8,7 @@
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <BulletCollision/CollisionShapes/btBoxShape.h>
 #include <BulletCollision/CollisionShapes/btCompoundShape.h>
 #include <BulletCollision/CollisionShapes/btStaticPlaneShape.h>
 
@@ -217,6 +218,105 @@ TEST(RigidCoupling, OneImplicitSubstepCullsFacesToTheContactsItFinds) {
   EXPECT_EQ(single, moving);
   EXPECT_LT(facesSingle, facesMoving);
 }
+
+// A box on a box on the slab: Bullet's solver, after the coupling, would push the lower box
+// into the slab under the upper one's weight every tick (it sank through the 5 cm slab within a
+// second), unless the coupling moves the lower box with the mass of what rests on it. The lower
+// box stays on the surface, where it was put, at rest, and the slab carries the whole stack: for
+// a layer on a rigid base the mean displacement of its top is h F / (E' A) whatever the load's
+// distribution (Betti's reciprocal theorem against a uniform pressure, which compresses it
+// uniformly), so it grows with the stack's weight in proportion against the lower box alone's.
+struct StackResult {
+  double depth = 0.0;  // the lower box's bottom below the slab's top under it at the end, m
+  double mean = 0.0;   // the slab's top nodes' mean height over the last second, m
+  double speed = 0.0;  // the lower box's largest speed over the last second / Bullet's sleep speed
+  double moved = 0.0;  // how far the lower box moved along the surface, m
+};
+
+// top: the upper box's mass, kg (0: the lower box alone; < 0: no box).
+StackResult stack(double top, bool implicit) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystemDef sd = systemDef(implicit);
+  sd.resting.enabled = false;  // the coupling throughout (held, the slab is Bullet's to solve)
+  FractureSystem system(s.world, sd);
+  FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
+  def.body.sleep.enabled = false;
+  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
+  const btVector3 half(btScalar(0.03), btScalar(0.03), btScalar(0.03));
+  btRigidBody* lower = nullptr;
+  if (top >= 0.0) {
+    lower = s.add(std::make_unique<btBoxShape>(half), 0.5, btVector3(btScalar(0.1), btScalar(0.05 + 0.03), btScalar(0.02)));
+    // Awake throughout: asleep, Bullet takes a body as fixed, and a fixed body does not load
+    // the slab with its weight.
+    lower->setActivationState(DISABLE_DEACTIVATION);
+  }
+  // The lower box settles first; the upper one is put 5 mm above it.
+  stepAs(s, implicit, 60);
+  const btVector3 start = lower != nullptr ? lower->getCenterOfMassPosition() : btVector3(0, 0, 0);
+  if (top > 0.0) {
+    btRigidBody* upper = s.add(std::make_unique<btBoxShape>(half), top,
+                               lower->getCenterOfMassPosition() + btVector3(0, btScalar(0.06 + 0.005), 0));
+    upper->setActivationState(DISABLE_DEACTIVATION);
+  }
+  for (int f = 0; f < 120; ++f) {
+    stepAs(s, implicit, 1);
+  }
+  StackResult r;
+  const bf::Points& x = slab.fem().nodes().positions;
+  for (int f = 0; f < 60; ++f) {
+    stepAs(s, implicit, 1);
+    if (lower != nullptr) r.speed = std::max(r.speed, double(lower->getLinearVelocity().length()));
+    double sum = 0.0;
+    int n = 0;
+    for (Eigen::Index i = 0; i < x.cols(); ++i)
+      if (x(1, i) > 0.04) {
+        sum += x(1, i);
+        ++n;
+      }
+    r.mean += sum / n / 60.0;
+  }
+  if (lower != nullptr) {
+    // The slab's top under the box: its nodes within the box's footprint (and the margin).
+    double under = -1.0;
+    for (Eigen::Index i = 0; i < x.cols(); ++i)
+      if (x(1, i) > 0.04 && std::abs(x(0, i) - 0.1) < 0.035 && std::abs(x(2, i) - 0.02) < 0.035)
+        under = std::max(under, x(1, i));
+    EXPECT_GT(under, 0.0);
+    r.depth = under - (double(lower->getCenterOfMassPosition().y()) - 0.03);
+    r.moved = std::hypot(double(lower->getCenterOfMassPosition().x() - start.x()), double(lower->getCenterOfMassPosition().z() - start.z()));
+    r.speed /= double(lower->getLinearSleepingThreshold());
+  }
+  return r;
+}
+
+void stackedBoxes(bool implicit) {
+  const StackResult none = stack(-1.0, implicit), alone = stack(0.0, implicit);
+  for (const double top : {0.5, 1.5}) {
+    const StackResult r = stack(top, implicit);
+    // On the surface: within half a millimetre (the contact's capped push-out is 0.83 mm a
+    // tick at 1/60 s), and slow enough for Bullet to put the stack to sleep.
+    EXPECT_LT(r.depth, 5e-4) << top << " kg on the box";
+    EXPECT_GT(r.depth, -1e-3) << top << " kg on the box";
+    EXPECT_LT(r.speed, 1.0) << top << " kg on the box";
+    if (!implicit) {
+      // Where it was put, to a twelfth of its size. (Implicit, the lower box rocks and walks
+      // 1-2 cm in these 2 s in the double-precision build: README, session 31.)
+      EXPECT_LT(r.moved, 5e-3) << top << " kg on the box";
+      continue;
+    }
+    // The slab carries the stack: at least 85 % of it (the mean moves with the load, within
+    // the 6 % this measure has for the box alone), and no more than twice it (the rocking's
+    // extra impulses, which the double-precision build's ratios of 1.2-1.7 show).
+    // (Explicit, the slab rings at the micrometre its mean moves by here: implicit only.)
+    const double ratio = (none.mean - r.mean) / (none.mean - alone.mean), expected = (0.5 + top) / 0.5;
+    EXPECT_GT(ratio, 0.85 * expected) << top << " kg on the box";
+    EXPECT_LT(ratio, 2.0 * expected) << top << " kg on the box";
+  }
+}
+
+TEST(RigidCoupling, ImplicitABoxStackedOnABoxOnASlabStaysOnTopAndTheSlabCarriesIt) { stackedBoxes(true); }
+TEST(RigidCoupling, ABoxStackedOnABoxOnASlabStaysOnTop) { stackedBoxes(false); }
 
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {
   restsOnSlab(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.03), btScalar(0.05))), 0.03);
