@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
 #include <BulletCollision/BroadphaseCollision/btBroadphaseInterface.h>
@@ -64,6 +65,10 @@ int RestingContact::pointCount() const {
 }
 
 void RestingContact::endTick() {
+  if (solving_) {
+    solving_ = false;
+    load();
+  }
   btDispatcher* dispatcher = world_.getDispatcher();
   for (const Made& m : manifolds_) {
     // Each point's index in its pair is in m_index1: the solver's impulses go back to it.
@@ -77,6 +82,43 @@ void RestingContact::endTick() {
     dispatcher->releaseManifold(m.manifold);
   }
   manifolds_.clear();
+}
+
+void RestingContact::load() {
+  for (Held& h : held_) h.impulse = h.angular = Vec3::Zero();
+  for (const Made& m : manifolds_) {
+    Held* h = nullptr;
+    for (Held& g : held_)
+      if (g.body == m.body) h = &g;
+    if (h == nullptr) continue;
+    for (int i = 0; i < m.manifold->getNumContacts(); ++i) {
+      // Bullet's impulses act on the rigid body (A) along the normal and the friction
+      // directions, and on the held body (B) against them.
+      const btManifoldPoint& cp = m.manifold->getContactPoint(i);
+      const Vec3 j = -(static_cast<double>(cp.m_appliedImpulse) * toEigen(cp.m_normalWorldOnB) +
+                       static_cast<double>(cp.m_appliedImpulseLateral1) * toEigen(cp.m_lateralFrictionDir1) +
+                       static_cast<double>(cp.m_appliedImpulseLateral2) * toEigen(cp.m_lateralFrictionDir2));
+      h->impulse += j;
+      h->angular += (toEigen(cp.m_positionWorldOnB) - h->centre).cross(j);
+    }
+  }
+  for (Held& h : held_) {
+    ++h.solvedTicks;
+    // In the tick it was held the FEM's contact forces still carried what rests on it (they
+    // acted on the rigid bodies before the solver ran); from the next, Bullet's solver alone.
+    if (h.solvedTicks == 1) continue;
+    if (h.solvedTicks == 2) {
+      h.baseImpulse = h.impulse;
+      h.baseAngular = h.angular;
+      continue;
+    }
+    // A change of load wakes the body when, acting on it free for one tick, it would give it
+    // more kinetic energy than its sleep speed (the measure of the other rules): a box stacked
+    // on one that rests on it, which touches only the box below.
+    const Vec3 dp = h.impulse - h.baseImpulse, dl = h.angular - h.baseAngular;
+    const double energy = 0.5 * (dp.squaredNorm() / h.mass + dl.dot(h.invInertia * dl));
+    if (energy > h.wakeEnergy) h.loaded = true;
+  }
 }
 
 void RestingContact::forget(const FractureBody* body) {
@@ -110,6 +152,24 @@ void RestingContact::hold(FractureBody& body) {
   std::sort(h.onset.begin(), h.onset.end());
   const double v = body.fem().sleepDef().speed;
   h.wakeEnergy = 0.5 * body.fem().totalMass() * v * v;
+  {
+    const bf::Points& x = body.fem().nodes().positions;
+    const Eigen::VectorXd& mass = body.fem().nodes().mass;
+    h.mass = mass.sum();
+    h.centre = (x * mass) / h.mass;
+    bf::Mat3 inertia = bf::Mat3::Zero();
+    for (Eigen::Index i = 0; i < x.cols(); ++i) {
+      const Vec3 r = x.col(i) - h.centre;
+      inertia += mass[i] * (r.squaredNorm() * bf::Mat3::Identity() - r * r.transpose());
+    }
+    // Inverted on its eigenvalues, a zero one (all nodes on a line) left out.
+    const Eigen::SelfAdjointEigenSolver<bf::Mat3> eig(inertia);
+    const Vec3 ev = eig.eigenvalues();
+    Vec3 inv = Vec3::Zero();
+    for (int k = 0; k < 3; ++k)
+      if (ev[k] > 1e-12 * ev.maxCoeff()) inv[k] = 1.0 / ev[k];
+    h.invInertia = eig.eigenvectors() * inv.asDiagonal() * eig.eigenvectors().transpose();
+  }
   btCollisionObject* object = body.collisionObject();
   // A static body in the solver: it answers contacts, and, asleep, wakes nothing it touches
   // (Bullet's islands wake every body a kinematic object touches unless it sleeps).
@@ -240,6 +300,10 @@ void RestingContact::beforeStep(double dt) {
       release(h, false);
       continue;
     }
+    if (h.loaded) {
+      release(h, true);
+      continue;
+    }
     near(h, objects_);
     const bool wake = std::any_of(objects_.begin(), objects_.end(),
                                   [&](const btCollisionObject* o) { return wakes(h, *o, dt); });
@@ -294,6 +358,7 @@ void RestingContact::afterStep(const std::vector<std::unique_ptr<FractureBody>>&
     }
     ++i;
   }
+  solving_ = true;
 }
 
 void RestingContact::update(Held& h, const btCollisionObject& object, Pair& pair) {
@@ -523,7 +588,7 @@ void RestingContact::makeManifolds(const Held& h, const btCollisionObject& objec
       if (count < kMaxManifoldsPerPair) {
         made[count] = dispatcher->getNewManifold(&object, slab);
         normal[count] = p.normalB;
-        manifolds_.push_back({made[count], &pair});
+        manifolds_.push_back({made[count], &pair, h.body});
         ++count;
       } else {
         k = 0;  // the nearest normal's

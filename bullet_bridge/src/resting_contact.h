@@ -95,10 +95,23 @@ class RestingContact {
     std::vector<ObjectKey> onset;  // the rigid bodies touching it when it fell asleep (sorted)
     double wakeEnergy = 0.0;       // J
     bool fresh = false;            // held in this tick's afterStep
+    // The body as one rigid body (at its hold): for the energy a change of its load gives it.
+    double mass = 0.0;                          // kg
+    bf::Vec3 centre{0, 0, 0};                   // centre of mass, m
+    bf::Mat3 invInertia = bf::Mat3::Zero();     // about the centre, world, 1/(kg m^2)
+    // What Bullet's solver put on it in the last tick (linear, N s; angular about the centre,
+    // N m s), and in the first tick Bullet alone carried what rests on it (RestingContact::load).
+    bf::Vec3 impulse{0, 0, 0}, angular{0, 0, 0};
+    bf::Vec3 baseImpulse{0, 0, 0}, baseAngular{0, 0, 0};
+    int solvedTicks = 0;  // Bullet solves since the hold
+    bool loaded = false;  // the load changed enough to wake it (beforeStep lets it go)
     std::map<ObjectKey, Pair> pairs;  // lookup only; iterated only to drop unused entries
   };
 
   void hold(FractureBody& body);
+  // After Bullet's solver: the impulses it gave each held body, and whether they changed
+  // enough since the body was held to wake it.
+  void load();
   void release(Held& h, bool wakeFem);
   // The dynamic and kinematic rigid bodies whose bounds meet h's body's bounds (grown by the
   // margin), passing the collision filters, in the world's object order.
@@ -128,9 +141,11 @@ class RestingContact {
   std::vector<Held> held_;  // in the order the bodies fell asleep
   struct Made {
     btPersistentManifold* manifold;
-    Pair* pair;  // whose points' impulses it reports back
+    Pair* pair;                // whose points' impulses it reports back
+    const FractureBody* body;  // the held body it touches
   };
   std::vector<Made> manifolds_;
+  bool solving_ = false;  // afterStep made this tick's manifolds (or none): Bullet's solver is next
   HullCache hulls_;
   std::vector<const btCollisionObject*> objects_, found_;
   std::vector<std::pair<const btCollisionObject*, Pair*>> touched_;  // afterStep: this tick's pairs of a body

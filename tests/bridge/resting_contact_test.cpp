@@ -50,8 +50,8 @@ struct Scene {
     sd.resting = resting;
     return sd;
   }
-  btRigidBody* addBox(const btVector3& at) {
-    btRigidBody* b = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.03), btScalar(0.03), btScalar(0.03))), 0.5, at);
+  btRigidBody* addBox(const btVector3& at, double mass = 0.5) {
+    btRigidBody* b = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.03), btScalar(0.03), btScalar(0.03))), mass, at);
     b->setDamping(0, 0);
     return b;
   }
@@ -151,6 +151,58 @@ TEST(RestingContact, ABoxSlidingOnAHeldSlabWakesItAboveTheEnergyOfItsSleepSpeed)
     EXPECT_EQ(sc.slab->heldByBullet(), factor < 1.0) << factor << " times the threshold";
     EXPECT_EQ(sc.slab->fem().isSleeping(), factor < 1.0) << factor << " times the threshold";
   }
+}
+
+// A box stacked on the box the slab fell asleep under touches only that box, yet loads the
+// slab. The load Bullet's solver puts on the held slab wakes it when its change, acting on the
+// free slab for one tick, would give it more than the energy of its sleep speed:
+// 1/2 (P^2 / M + L . I^-1 L) > 1/2 M v_sleep^2, with P = m g dt the added weight's impulse and
+// L = r x P its moment about the slab's centre. A box of half the threshold mass (a quarter of
+// the energy) leaves it held; one of twice the mass wakes it, and the FEM then carries the stack
+// where it does with the slab never held.
+double stackedBoxHeight(const RestingDef& resting, double mass, int& heldAfter) {
+  Scene sc(resting);
+  for (int f = 0; f < 240 && !sc.slab->fem().isSleeping(); ++f) frames(sc.s, 1);
+  EXPECT_TRUE(sc.slab->fem().isSleeping());
+  frames(sc.s, 5);
+  const double y = sc.box->getCenterOfMassPosition().y();
+  // Just touching the lower box: its weight, not a landing, is the change.
+  sc.addBox(btVector3(btScalar(0.1), btScalar(y + 0.06), btScalar(0.02)), mass);
+  heldAfter = 0;
+  for (int f = 0; f < 10; ++f) {
+    frames(sc.s, 1);
+    heldAfter += sc.slab->heldByBullet() ? 1 : 0;
+  }
+  frames(sc.s, 110);
+  return sc.box->getCenterOfMassPosition().y();
+}
+
+TEST(RestingContact, ALoadStackedOnWhatRestsOnAHeldSlabWakesItAboveTheEnergyOfItsSleepSpeed) {
+  // The threshold mass, from the slab (0.4 x 0.05 x 0.4 m, 8 kg, centre 2.5 cm up) and the box's
+  // place (x 0.1, z 0.02 m): I = M/12 (0.05^2 + 0.4^2) about x and z, and L = r x P has x and z
+  // parts r_z P and r_x P.
+  const double M = kSlabDensity * 0.4 * 0.05 * 0.4, v = defaultBodyDef().sleep.speed;
+  const double i = M / 12.0 * (0.05 * 0.05 + 0.4 * 0.4);
+  const double perP2 = 1.0 / M + (0.02 * 0.02 + 0.1 * 0.1) / i;  // 2 E / P^2
+  const double threshold = std::sqrt(M * v * v / perP2) / (9.81 * kFrame);
+  for (const double factor : {0.5, 2.0}) {
+    int held = 0;
+    stackedBoxHeight(RestingDef{}, factor * threshold, held);
+    if (factor < 1.0) {
+      EXPECT_EQ(held, 10) << "a box of " << factor * threshold << " kg stacked woke the slab";
+    } else {
+      EXPECT_LT(held, 3) << "a box of " << factor * threshold << " kg stacked left the slab held";
+    }
+  }
+  // Woken, the FEM carries the stack (RigidCoupling's stand-in supports) where it does when the
+  // slab is never held: the lower box as high, to a tenth of a millimetre, on the surface.
+  RestingDef off;
+  off.enabled = false;
+  int held = 0;
+  const double woken = stackedBoxHeight(RestingDef{}, 2 * threshold, held);
+  const double never = stackedBoxHeight(off, 2 * threshold, held);
+  EXPECT_NEAR(woken, never, 1e-4);
+  EXPECT_GT(woken, 0.05 + 0.03 - 5e-4) << "the lower box sank into the slab";
 }
 
 // A kinematic body at rest on the slab lets it be held; moved against it, it wakes it.
