@@ -247,8 +247,8 @@ StackResult stack(double top, bool implicit) {
   btRigidBody* lower = nullptr;
   if (top >= 0.0) {
     lower = s.add(std::make_unique<btBoxShape>(half), 0.5, btVector3(btScalar(0.1), btScalar(0.05 + 0.03), btScalar(0.02)));
-    // Awake throughout: asleep, Bullet takes a body as fixed, and a fixed body does not load
-    // the slab with its weight.
+    // Awake throughout: what is measured is the coupling carrying the stack, not Bullet's
+    // sleeping.
     lower->setActivationState(DISABLE_DEACTIVATION);
   }
   // The lower box settles first; the upper one is put 5 mm above it.
@@ -308,7 +308,8 @@ void stackedBoxes(bool implicit) {
     // The slab carries the stack: at least 85 % of it (the mean moves with the load, within
     // the 6 % this measure has for the box alone), and no more than twice it (the rocking's
     // extra impulses, which the double-precision build's ratios of 1.2-1.7 show).
-    // (Explicit, the slab rings at the micrometre its mean moves by here: implicit only.)
+    // (Explicit, the mean moves 1.4 times the stack's weight in both builds, the box alone's
+    // as the analytic value; why is open: implicit only.)
     const double ratio = (none.mean - r.mean) / (none.mean - alone.mean), expected = (0.5 + top) / 0.5;
     EXPECT_GT(ratio, 0.85 * expected) << top << " kg on the box";
     EXPECT_LT(ratio, 2.0 * expected) << top << " kg on the box";
