@@ -308,8 +308,8 @@ void stackedBoxes(bool implicit) {
     // The slab carries the stack: at least 85 % of it (the mean moves with the load, within
     // the 6 % this measure has for the box alone), and no more than twice it (the rocking's
     // extra impulses, which the double-precision build's ratios of 1.2-1.7 show).
-    // (Explicit, the mean moves 1.4 times the stack's weight in both builds, the box alone's
-    // as the analytic value; why is open: implicit only.)
+    // (Explicit, the mean moves 1.4 times the stack's weight in both builds, though the
+    // impulses the slab gets sum to 1.05 times it: implicit only.)
     const double ratio = (none.mean - r.mean) / (none.mean - alone.mean), expected = (0.5 + top) / 0.5;
     EXPECT_GT(ratio, 0.85 * expected) << top << " kg on the box";
     EXPECT_LT(ratio, 2.0 * expected) << top << " kg on the box";
