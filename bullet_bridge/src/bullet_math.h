@@ -1,6 +1,7 @@
 #pragma once
 // Conversions between Bullet's and the core's types: the only place btScalar meets double.
 
+#include <BulletCollision/NarrowPhaseCollision/btManifoldPoint.h>
 #include <Eigen/Geometry>
 #include <LinearMath/btTransform.h>
 
@@ -32,6 +33,13 @@ inline Eigen::Isometry3d toEigen(const btTransform& t) {
 }
 inline btTransform toBullet(const Eigen::Isometry3d& t) {
   return btTransform(toBullet(bf::Mat3(t.linear())), toBullet(bf::Vec3(t.translation())));
+}
+// The impulse Bullet's last solve gave a contact point's body B, N s: its normal and friction
+// impulses act on body A along the normal and the friction directions, on B against them.
+inline bf::Vec3 impulseOnB(const btManifoldPoint& cp) {
+  return -(static_cast<double>(cp.m_appliedImpulse) * toEigen(cp.m_normalWorldOnB) +
+           static_cast<double>(cp.m_appliedImpulseLateral1) * toEigen(cp.m_lateralFrictionDir1) +
+           static_cast<double>(cp.m_appliedImpulseLateral2) * toEigen(cp.m_lateralFrictionDir2));
 }
 
 BF_BULLET_END

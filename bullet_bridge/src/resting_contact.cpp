@@ -92,12 +92,8 @@ void RestingContact::load() {
       if (g.body == m.body) h = &g;
     if (h == nullptr) continue;
     for (int i = 0; i < m.manifold->getNumContacts(); ++i) {
-      // Bullet's impulses act on the rigid body (A) along the normal and the friction
-      // directions, and on the held body (B) against them.
       const btManifoldPoint& cp = m.manifold->getContactPoint(i);
-      const Vec3 j = -(static_cast<double>(cp.m_appliedImpulse) * toEigen(cp.m_normalWorldOnB) +
-                       static_cast<double>(cp.m_appliedImpulseLateral1) * toEigen(cp.m_lateralFrictionDir1) +
-                       static_cast<double>(cp.m_appliedImpulseLateral2) * toEigen(cp.m_lateralFrictionDir2));
+      const Vec3 j = impulseOnB(cp);  // the held body is B
       h->impulse += j;
       h->angular += (toEigen(cp.m_positionWorldOnB) - h->centre).cross(j);
     }

@@ -260,9 +260,7 @@ void RigidCoupling::endTick() {
       const StackPoint& sp = found->second[static_cast<std::size_t>(cp.m_index1)];
       // The rigid body pressed on the stand-in with the opposite of its push and friction: the
       // FEM's load.
-      const Vec3 j = -(static_cast<double>(cp.m_appliedImpulse) * toEigen(cp.m_normalWorldOnB) +
-                       static_cast<double>(cp.m_appliedImpulseLateral1) * toEigen(cp.m_lateralFrictionDir1) +
-                       static_cast<double>(cp.m_appliedImpulseLateral2) * toEigen(cp.m_lateralFrictionDir2));
+      const Vec3 j = impulseOnB(cp);
       for (int n = 0; n < sp.at.count; ++n)
         nodeLoads_.push_back({sp.at.body, sp.at.nodes[static_cast<std::size_t>(n)], sp.at.weights[n] * j});
     }
