@@ -1,6 +1,11 @@
 #pragma once
 // Conversions between Bullet's and the core's types: the only place btScalar meets double.
+// And two readings of Bullet's state the bridge's parts share.
 
+#include <utility>
+
+#include <BulletCollision/BroadphaseCollision/btBroadphaseProxy.h>
+#include <BulletCollision/CollisionDispatch/btCollisionObject.h>
 #include <BulletCollision/NarrowPhaseCollision/btManifoldPoint.h>
 #include <Eigen/Geometry>
 #include <LinearMath/btTransform.h>
@@ -40,6 +45,13 @@ inline bf::Vec3 impulseOnB(const btManifoldPoint& cp) {
   return -(static_cast<double>(cp.m_appliedImpulse) * toEigen(cp.m_normalWorldOnB) +
            static_cast<double>(cp.m_appliedImpulseLateral1) * toEigen(cp.m_lateralFrictionDir1) +
            static_cast<double>(cp.m_appliedImpulseLateral2) * toEigen(cp.m_lateralFrictionDir2));
+}
+// A collision object as kept from one tick to the next: its address and its broadphase proxy's
+// unique id (an object the game deletes and another made at its address differ).
+using ObjectKey = std::pair<const btCollisionObject*, int>;
+inline ObjectKey objectKey(const btCollisionObject& object) {
+  const btBroadphaseProxy* proxy = object.getBroadphaseHandle();
+  return {&object, proxy != nullptr ? proxy->m_uniqueId : -1};
 }
 
 BF_BULLET_END

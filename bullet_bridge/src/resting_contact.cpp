@@ -53,11 +53,6 @@ RestingContact::RestingContact(btDiscreteDynamicsWorld& world, const FractureSys
 
 RestingContact::~RestingContact() { endTick(); }
 
-RestingContact::ObjectKey RestingContact::keyOf(const btCollisionObject& object) {
-  const btBroadphaseProxy* proxy = object.getBroadphaseHandle();
-  return {&object, proxy != nullptr ? proxy->m_uniqueId : -1};
-}
-
 int RestingContact::pointCount() const {
   int n = 0;
   for (const Made& m : manifolds_) n += m.manifold->getNumContacts();
@@ -144,7 +139,7 @@ void RestingContact::hold(FractureBody& body) {
   h.faces.assign(body.fem().surface().size(), Face{});
   near(h, objects_);
   for (const btCollisionObject* o : objects_)
-    if (!o->isStaticOrKinematicObject() && touches(h, *o, 0.0)) h.onset.push_back(keyOf(*o));
+    if (!o->isStaticOrKinematicObject() && touches(h, *o, 0.0)) h.onset.push_back(objectKey(*o));
   std::sort(h.onset.begin(), h.onset.end());
   const double v = body.fem().sleepDef().speed;
   h.wakeEnergy = 0.5 * body.fem().totalMass() * v * v;
@@ -222,9 +217,9 @@ bool RestingContact::wakes(Held& h, const btCollisionObject& object, double dt) 
                        static_cast<double>(rb.getGravity().length()) * dt * dt;
   if (rb.isKinematicObject())
     return (!rb.getLinearVelocity().isZero() || !rb.getAngularVelocity().isZero()) && touches(h, object, reach);
-  if (!std::binary_search(h.onset.begin(), h.onset.end(), keyOf(object))) return touches(h, object, reach);  // a newcomer
+  if (!std::binary_search(h.onset.begin(), h.onset.end(), objectKey(object))) return touches(h, object, reach);  // a newcomer
   // One that touched it when it fell asleep: by the energy of its motion where it touches.
-  const auto pair = h.pairs.find(keyOf(object));
+  const auto pair = h.pairs.find(objectKey(object));
   if (pair != h.pairs.end() && !pair->second.points.empty())
     return contactEnergy(object, pair->second, false) > h.wakeEnergy;
   return kineticEnergy(rb) > h.wakeEnergy && touches(h, object, reach);
@@ -324,7 +319,7 @@ void RestingContact::afterStep(const std::vector<std::unique_ptr<FractureBody>>&
     touched_.clear();
     for (const btCollisionObject* o : objects_) {
       if (o->isKinematicObject()) continue;  // at rest (a moving one woke the body)
-      Pair& pair = h.pairs[keyOf(*o)];
+      Pair& pair = h.pairs[objectKey(*o)];
       touched_.emplace_back(o, &pair);
       pair.used = true;
       update(h, *o, pair);
@@ -332,7 +327,7 @@ void RestingContact::afterStep(const std::vector<std::unique_ptr<FractureBody>>&
       // forces in: the FEM's last substep put its contact impulses on a body it fell asleep
       // under, up against gravity for a resting one). A box sliding on it then has the FEM's
       // friction next tick again, not the solver's.
-      if (h.fresh && o->isActive() && std::binary_search(h.onset.begin(), h.onset.end(), keyOf(*o)) &&
+      if (h.fresh && o->isActive() && std::binary_search(h.onset.begin(), h.onset.end(), objectKey(*o)) &&
           contactEnergy(*o, pair, true) > h.wakeEnergy) {
         wake = true;
         break;

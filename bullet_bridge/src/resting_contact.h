@@ -16,6 +16,7 @@
 #include "bullet_fracture/bullet/fracture_body.h"
 #include "bullet_fracture/bullet/fracture_system.h"
 #include "bullet_fracture/bullet/precision.h"
+#include "bullet_math.h"
 #include "shape_geometry.h"
 #include "tet_broadphase.h"
 
@@ -76,7 +77,6 @@ class RestingContact {
     bool used = false;
     bool computed = false;
   };
-  using ObjectKey = std::pair<const btCollisionObject*, int>;  // the object and its proxy's unique id
   // A surface face of a held body (which does not move): its plane, and the inverse of its
   // owning tet's edge matrix (barycentric coordinates of a point inside it). Made at first use.
   struct Face {
@@ -133,7 +133,6 @@ class RestingContact {
   // Recomputes pair `pair` of h's body against `object` at its transform now.
   void computePoints(Held& h, const btCollisionObject& object, Pair& pair);
   void makeManifolds(const Held& h, const btCollisionObject& object, Pair& pair);
-  static ObjectKey keyOf(const btCollisionObject& object);
 
   btDiscreteDynamicsWorld& world_;
   FractureSystemDef def_;

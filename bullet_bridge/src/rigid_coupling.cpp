@@ -494,6 +494,13 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   }
 }
 
+bf::Vec3 RigidCoupling::velocityAfterSolver(const Proxy& p, double dt) {
+  // Carrying passengers, Bullet's solver gives them their share of the impulse: the body ends
+  // at the coupling's velocity for all of them.
+  if (p.carriedShare > 0.0) return p.v;
+  return toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity());
+}
+
 void RigidCoupling::finish(double dt) {
   for (Proxy& p : proxies_) {
     if (!p.dynamic || (p.impulse.isZero(0.0) && p.angular.isZero(0.0))) continue;
@@ -504,9 +511,7 @@ void RigidCoupling::finish(double dt) {
     p.body->applyTorqueImpulse(toBullet(p.angular));
     // Bullet then moves the body by its end-of-substep velocity times dt; start it where that
     // lands it on the sub-cycled path, so position and momentum both follow the contact.
-    // (Carrying a passenger, Bullet's solver gives it its share: the body ends at the
-    // coupling's velocity for both.)
-    const Vec3 v = p.carried > 0.0 ? p.v : Vec3(toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity()));
+    const Vec3 v = velocityAfterSolver(p, dt);
     const Vec3 w = toEigen(p.body->getAngularVelocity());
     Eigen::Quaterniond q = p.q;
     const double angle = w.norm() * dt;

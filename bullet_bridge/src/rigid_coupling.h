@@ -16,6 +16,7 @@
 #include "bullet_fracture/bullet/precision.h"
 #include "bullet_fracture/page_populate.h"
 #include "bullet_fracture/world.h"
+#include "bullet_math.h"
 #include "shape_geometry.h"
 #include "tet_broadphase.h"
 
@@ -91,10 +92,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     // supports in Bullet's solver (RigidCoupling::supportStacked): what those supports take
     // the fracture bodies carry in the next tick, at the contacts' nodes.
     bool stacked = false;
-    // The mass of what rests on it, kg (RigidCoupling::gatherPassengers), moved with it along
-    // `up` in the coupling: its linear inverse mass is invMass (1 - carriedShare up up^T), with
-    // carriedShare = carried / (own + carried); it leaves the coupling at their common velocity.
-    double carried = 0.0, carriedShare = 0.0;
+    // What rests on it (RigidCoupling::gatherPassengers) is moved with it along `up` in the
+    // coupling: its linear inverse mass is invMass (1 - carriedShare up up^T), carriedShare their
+    // mass over its own and theirs (0: nothing); it leaves the coupling at their common velocity.
+    double carriedShare = 0.0;
     bf::Vec3 up{0, 0, 0};
     bf::Vec3 x{0, 0, 0};                   // centre of mass (the collision object's origin)
     Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
@@ -235,7 +236,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Support s's force on proxy p (N, world) at p's velocity change dv over a substep of h.
   bf::Vec3 supportForce(const Support& s, const Proxy& p, const Vec6& dv, double h) const;
   // The supports of the dynamic proxies, from Bullet's manifolds (their order within a proxy).
-  void gatherSupports(double dt);
+  void gatherSupports();
+  // The velocity Bullet's solver leaves proxy p with after the impulse finish applies (its own
+  // gravity in; carrying passengers, the coupling's velocity for both), m/s.
+  static bf::Vec3 velocityAfterSolver(const Proxy& p, double dt);
   // The dynamic bodies the coupling does not move that rest on one it does (a box on a box on
   // a slab), by Bullet's manifolds of the last tick: their mass is added to the one they rest
   // on. Bullet's solver, after the coupling, would otherwise push it into the FEM under their
@@ -278,7 +282,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   struct StandIn {
     btPersistentManifold* manifold;
     const btCollisionObject* object;
-    std::pair<const btCollisionObject*, int> key;
+    ObjectKey key;
   };
   std::vector<StandIn> standIns_;
   std::unique_ptr<btCollisionObject> standIn_;  // static, not in the world
@@ -289,9 +293,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Vec3 local, world, normal;
     NodeSet at;
   };
-  std::map<std::pair<const btCollisionObject*, int>, std::vector<StackPoint>> stackPoints_;
+  std::map<ObjectKey, std::vector<StackPoint>> stackPoints_;
   std::vector<StackPoint> stackScratch_;
-  std::vector<std::pair<const btCollisionObject*, int>> stackUsed_;
+  std::vector<ObjectKey> stackUsed_;
   // Support s's damper on proxy p over a substep of h (s), N s/m, world.
   bf::Mat3 supportDamper(const Support& s, const Proxy& p, double h) const;
   // Proxy pi's change of (linear, angular) velocity over a substep of h under the wrench `load`

@@ -103,6 +103,7 @@ bool exactBodyBox(const std::vector<Primitive>& prims, Vec3& lo, Vec3& hi) {
 
 void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bodies, double dt,
                            const Vec3& gravity, bool singleSubstep) {
+  tick_ = dt;
   proxies_.clear();
   proxyIndex_.clear();
   hulls_.prune();  // the hulls of shapes the last substep did not flatten
@@ -452,7 +453,7 @@ void RigidCoupling::gather(const std::vector<std::unique_ptr<FractureBody>>& bod
     }
   }
   memory_.clear();
-  gatherSupports(dt);
+  gatherSupports();
   gatherPassengers();
 }
 

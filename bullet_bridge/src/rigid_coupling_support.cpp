@@ -25,7 +25,7 @@ BF_BULLET_BEGIN
 
 using bf::Vec3;
 
-void RigidCoupling::gatherSupports(double dt) {
+void RigidCoupling::gatherSupports() {
   foundSupports_.clear();
   foundProxy_.clear();
   // (The world's manifolds are walked only when some dynamic rigid body is near a fracture body.)
@@ -68,7 +68,6 @@ void RigidCoupling::gatherSupports(double dt) {
       }
     }
   }
-  tick_ = dt;
   // Contiguous per proxy, each proxy's in the manifolds' order (Bullet's, deterministic).
   groupByKey(foundSupports_.size(), proxies_.size(), [&](std::size_t k) { return foundProxy_[k]; }, supportBegin_,
              foundOrder_, groupNext_);
@@ -189,13 +188,12 @@ void RigidCoupling::supportStacked(double dt) {
     standIn_->setCollisionShape(standInShape_.get());
   }
   btDispatcher* dispatcher = world_.getDispatcher();
-  std::vector<std::pair<const btCollisionObject*, int>>& used = stackUsed_;
+  std::vector<ObjectKey>& used = stackUsed_;
   used.clear();
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
     const Proxy& p = proxies_[pi];
     if (!p.stacked || !p.dynamic) continue;
-    const btBroadphaseProxy* handle = p.object->getBroadphaseHandle();
-    const std::pair<const btCollisionObject*, int> key{p.object, handle != nullptr ? handle->m_uniqueId : -1};
+    const ObjectKey key = objectKey(*p.object);
     // This substep's contacts, at the coupling's end state; else the last ones, while the
     // body is within the margin of them (their gap along the normal, m).
     stackScratch_.clear();
@@ -215,8 +213,7 @@ void RigidCoupling::supportStacked(double dt) {
     }
     points.swap(stackScratch_);
     const btTransform& t = p.object->getWorldTransform();
-    // (Carrying a passenger, it ends at the coupling's velocity for both after Bullet's solver.)
-    const Vec3 v = p.carried > 0.0 ? p.v : Vec3(toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity()));
+    const Vec3 v = velocityAfterSolver(p, dt);
     const Vec3 w = toEigen(p.body->getAngularVelocity());
     btPersistentManifold* manifold = nullptr;
     for (std::size_t k = 0; k < points.size(); ++k) {
@@ -322,7 +319,6 @@ void RigidCoupling::gatherPassengers() {
     // 5 cm/s. With their inertia too, it rocked at up to 5 rad/s.)
     p.up = up;
     p.carriedShare = carried / (1.0 / p.invMass + carried);
-    p.carried = carried;
   }
 }
 
