@@ -304,7 +304,9 @@ void FractureSystem::handOffMarked() {
       listed[static_cast<std::size_t>(piece)] = 1;
       pieces.push_back(piece);
     }
-    if (!pieces.empty()) handOff(body, fem.extractPieces(pieces));
+    if (pieces.empty()) continue;
+    coupling_->handOverLoads(&body, listed);
+    handOff(body, fem.extractPieces(pieces));
   }
   for (const auto& b : bodies_) b->updateBounds();
 }

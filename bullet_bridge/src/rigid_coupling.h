@@ -66,6 +66,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // A body is going away, or its nodes were renumbered (old -> new, -1 gone).
   void forget(const FractureBody* body);
   void remapNodes(const FractureBody* body, const std::vector<std::int32_t>& nodeMap);
+  // Pieces are about to leave `body` (leavingPiece[piece] != 0, by its pieceOf() labels): the
+  // loads the stand-ins left for this tick on their nodes become those nodes' velocity change
+  // now, so the shards take that momentum with them instead of it being lost.
+  void handOverLoads(FractureBody* body, const std::vector<std::uint8_t>& leavingPiece);
 
   int proxyCount() const { return static_cast<int>(proxies_.size()); }
   int candidateCount() const { return static_cast<int>(candidates_.size()); }
@@ -273,6 +277,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Vec3 impulse;
   };
   std::vector<NodeLoad> nodeLoads_;
+  std::vector<std::uint8_t> leavingScratch_;  // handOverLoads: per node, whether it leaves
   double tick_ = 0.0;  // this Bullet substep, s
   void addStackLoads(std::size_t bi);
   // finish: each stacked rigid body's contacts with the fracture bodies as contacts with a

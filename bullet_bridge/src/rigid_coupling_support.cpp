@@ -206,6 +206,9 @@ void RigidCoupling::supportStacked(double dt) {
     // contact and dug the other into the slab, a millimetre in a tick.
     const std::size_t fresh = stackScratch_.size();
     for (const StackPoint& old : points) {
+      // Not where the FEM under it has left as a shard: nothing would take its load.
+      if (std::any_of(old.at.nodes.begin(), old.at.nodes.begin() + old.at.count, [](std::int32_t n) { return n < 0; }))
+        continue;
       bool near = false;
       for (std::size_t k = 0; k < fresh && !near; ++k)
         near = (stackScratch_[k].local - old.local).norm() < def_.contact.margin;
@@ -274,6 +277,31 @@ void RigidCoupling::addStackLoads(std::size_t bi) {
     if (l.body != bodies_[bi] || l.node < 0 || l.node >= fem.nodeCount()) continue;
     fem.externalForces().col(l.node) += l.impulse / tick_;
     hadForces_[bi] = 1;
+  }
+}
+
+void RigidCoupling::handOverLoads(FractureBody* body, const std::vector<std::uint8_t>& leavingPiece) {
+  if (std::none_of(nodeLoads_.begin(), nodeLoads_.end(), [&](const NodeLoad& l) { return l.body == body; })) return;
+  bf::FemBody& fem = body->fem();
+  std::vector<std::uint8_t>& leaving = leavingScratch_;
+  leaving.assign(static_cast<std::size_t>(fem.nodeCount()), 0);
+  const std::vector<std::int32_t>& piece = fem.pieceOf();
+  const std::vector<bf::Tet>& tets = fem.rest().tets;
+  for (std::size_t e = 0; e < tets.size() && e < piece.size(); ++e) {
+    const auto p = static_cast<std::size_t>(piece[e]);
+    if (p < leavingPiece.size() && leavingPiece[p])
+      for (const std::int32_t n : tets[e]) leaving[static_cast<std::size_t>(n)] = 1;
+  }
+  bool any = false;
+  for (const NodeLoad& l : nodeLoads_)
+    any = any || (l.body == body && l.node >= 0 && l.node < fem.nodeCount() && leaving[static_cast<std::size_t>(l.node)]);
+  if (!any) return;
+  bf::Points& v = fem.velocities();
+  for (NodeLoad& l : nodeLoads_) {
+    if (l.body != body || l.node < 0 || l.node >= fem.nodeCount() || !leaving[static_cast<std::size_t>(l.node)]) continue;
+    const double m = fem.nodes().mass[l.node];
+    if (m > 0.0) v.col(l.node) += l.impulse / m;
+    l.node = -1;  // handed over (remapNodes drops it)
   }
 }
 
