@@ -1112,7 +1112,7 @@ TEST(Scene, BulletContactKeysOverrideOnlyWhatTheyName) {
   EXPECT_FALSE(plain.coupling.margin.has_value());
   EXPECT_FALSE(plain.multipointPlanes.has_value());
   j["bullet"]["contact"] = {{"stiffness", 0.2},  {"kinetic_ratio", 0.5},      {"margin", 0.01},
-                            {"look_ahead", true}, {"max_push_velocity", 0.1}, {"support_damping", 50}};
+                            {"look_ahead", true}, {"speculative", false}, {"max_push_velocity", 0.1}, {"support_damping", 50}};
   j["bullet"]["multipoint_planes"] = false;
   j["bullet"]["multipoint_convex"] = true;
   j["bullet"]["resting"] = {{"enabled", false}, {"rolling_friction", 0.004}};
@@ -1125,6 +1125,7 @@ TEST(Scene, BulletContactKeysOverrideOnlyWhatTheyName) {
   EXPECT_EQ(s.coupling.kineticRatio, 0.5);
   EXPECT_EQ(s.coupling.margin, 0.01);
   EXPECT_EQ(s.coupling.lookAhead, true);
+  EXPECT_EQ(s.coupling.speculative, false);
   EXPECT_EQ(s.coupling.maxPushVelocity, 0.1);
   EXPECT_EQ(s.coupling.supportDamping, 50.0);
   EXPECT_EQ(s.multipointPlanes, false);

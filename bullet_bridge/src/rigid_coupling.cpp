@@ -172,7 +172,7 @@ double RigidCoupling::inverseMassAt(const Proxy& p, const Vec3& arm, const Vec3&
   return p.invMass * (1.0 - p.carriedShare * un * un) + a.dot(p.invInertiaLocal.cwiseProduct(a));
 }
 
-bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& hit) const {
+bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& hit, double above) const {
   const bf::FemBody& fem = bodies_[static_cast<std::size_t>(c.body)]->fem();
   const bf::Points& x = fem.nodes().positions;
   const Vec3 a = x.col(c.nodes[0]), b = x.col(c.nodes[1]), d = x.col(c.nodes[2]);
@@ -182,7 +182,7 @@ bool RigidCoupling::faceHit(const FaceCandidate& c, const Vec3& point, FaceHit& 
   const Vec3 n = cross / area2;
   const double depth = n.dot(a - point);
   // Deeper than the owning tet is thick cannot be a contact through this face.
-  if (depth <= 0.0 || depth > fem.rest().minAltitude[static_cast<std::size_t>(c.element)]) return false;
+  if (depth <= -above || depth > fem.rest().minAltitude[static_cast<std::size_t>(c.element)]) return false;
   // Barycentric weights of the projection onto the face.
   const Vec3 q = point + depth * n;
   const double w1 = (q - a).cross(d - a).dot(n) / area2;
@@ -307,7 +307,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     for (FractureBody* b : bodies_) {
       // One-sided look-ahead contacts (rewriteAfterSolve); without them nothing is ever dropped,
       // so the solver is not asked.
-      b->fem().setExternalEndCheck(def_.contact.lookAhead ? this : nullptr);
+      b->fem().setExternalEndCheck(def_.contact.lookAhead || def_.contact.speculative ? this : nullptr);
       b->fem().externalJacobian().clear();
       // Links are reused (their node lists keep their capacity): writeImplicit trims them.
       for (bf::ExternalRigidLink& l : b->fem().externalRigidLinks()) {
@@ -373,6 +373,8 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     p.torque -= arm.cross(f);
     if (fn > 0.0) noteStacked(p, c.proxy, arm, -n, {bodies_[static_cast<std::size_t>(c.body)], 1, {c.node, c.node, c.node}, Vec3(1, 0, 0)});
   }
+  // Implicit: a face's speculative contacts too, up to the margin above it (implicitFace).
+  const double above = implicit && def_.contact.speculative ? def_.contact.margin : 0.0;
   for (FaceCandidate& c : faces_) {
     Proxy& p = proxies_[static_cast<std::size_t>(c.proxy)];
     if (!keepsAwake(bodies_[static_cast<std::size_t>(c.body)]->fem(), p)) continue;
@@ -387,7 +389,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     if (!(n.dot(centre - a) > 0.0)) continue;
     FaceHit hit;
     if (prim.probes.empty()) {
-      if (faceHit(c, centre + toWorld * support(prim, toWorld.transpose() * (-n)), hit)) {
+      if (faceHit(c, centre + toWorld * support(prim, toWorld.transpose() * (-n)), hit, above)) {
         if (implicit) implicitFace(c, p, hit, kinetic);
         else faceForce(c, p, hit, kappa, kinetic, h, c.allowance);
       }
@@ -395,7 +397,7 @@ void RigidCoupling::beforeSubstep(bf::World&, double, double h) {
     }
     for (int k = c.probeBegin; k < c.probeEnd; ++k) {
       const Vec3& probe = prim.probes[static_cast<std::size_t>(faceProbes_[static_cast<std::size_t>(k)])];
-      if (faceHit(c, centre + toWorld * probe, hit)) {
+      if (faceHit(c, centre + toWorld * probe, hit, above)) {
         if (implicit) implicitFace(c, p, hit, kinetic);
         else faceForce(c, p, hit, kappa, kinetic, h, probeAllowance_[static_cast<std::size_t>(k)]);
       }

@@ -157,7 +157,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     double fade;        // 1 inside the face, falling to 0 at its corners
   };
   // Contact of `point` (world) with the face; false if it is not below the face's interior.
-  bool faceHit(const FaceCandidate& c, const bf::Vec3& point, FaceHit& hit) const;
+  // above > 0 (metres): also a point up to that far above the face (hit.depth >= -above).
+  bool faceHit(const FaceCandidate& c, const bf::Vec3& point, FaceHit& hit, double above = 0.0) const;
   // Explicit integrator: the face contact's force over substep h (seconds); `allowance` is the
   // contact's (Candidate::allowance).
   void faceForce(const FaceCandidate& c, Proxy& p, const FaceHit& hit, double kappa, double kinetic,
@@ -194,7 +195,13 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     // start velocities would carry in. Its spring may only push: it is in the system only
     // while its end force along `normal` pushes.
     bool lookAhead = false;
-    bool active = true;     // in the FEM's system (always, unless lookAhead)
+    // Speculative: a node or face within the margin that the start velocities do not carry
+    // in (a body at rest on another that gravity or a third body presses onto it within the
+    // substep). One-sided like a look-ahead spring, but out of the system until an end state
+    // would go in.
+    bool speculative = false;
+    double gap0 = 0.0;  // speculative: the start gap along `normal`, m (>= 0)
+    bool active = true;     // in the FEM's system (always, unless lookAhead or speculative)
     bool wanted = true;     // rewriteAfterSolve's verdict at the last end state
     int candidate = -1;     // node contacts: index into candidates_
     bf::Vec3 normal{0, 0, 0};  // the direction the contact pushes the nodes, world
@@ -208,6 +215,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     // (writeImplicitBody decides: only where the push-out would not fling the body).
     double capped = 0.0;
     bool uncapped = false;
+    bool oneSided() const { return lookAhead || speculative; }
   };
   // Gives contact ic its depth beyond the cap back (true) or takes it away (false).
   static void setUncapped(ImplicitContact& ic, bool on);
@@ -278,6 +286,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   };
   std::vector<NodeLoad> nodeLoads_;
   std::vector<std::uint8_t> leavingScratch_;  // handOverLoads: per node, whether it leaves
+  std::vector<std::uint8_t> predictTried_;    // predictSpeculative: per contact of the proxy, whether it joined
   double tick_ = 0.0;  // this Bullet substep, s
   void addStackLoads(std::size_t bi);
   // finish: each stacked rigid body's contacts with the fracture bodies as contacts with a
@@ -339,7 +348,14 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // The same for body bi alone, from scratch (its forces, blocks and links), with the active
   // contacts only: for each eliminated rigid body decideUncapped, limitSlides, writeLink; then
   // writeSprings.
-  void writeImplicitBody(std::size_t bi, double h);
+  // first: the substep's first write (predictSpeculative), not a rewrite after a solve.
+  void writeImplicitBody(std::size_t bi, double h, bool first = false);
+  // Eliminated proxy pi's speculative contacts that its own backward-Euler step (the FEM nodes
+  // moving on at their start velocities, as limitSlides predicts) puts inside join the system
+  // from the first solve; so a body landing or set down needs no second solve.
+  void predictSpeculative(std::size_t pi, double h);
+  // How deep an end state must put a speculative contact inside for it to join, m.
+  double speculativeEntry(double h) const { return def_.contact.maxPushVelocity * h; }
   // Proxy pi's backward-Euler terms from its active contacts and supports over a substep of h:
   // hj = h sum J^T B J (+ the supports'), rhs = h sum J^T (-B vr0 - e) (+ the supports').
   void assembleRigid(std::size_t pi, double h, Mat66& hj, Vec6& rhs) const;
@@ -358,6 +374,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Whether look-ahead contact ic pushes at the FEM's end state (rigid body's end velocity
   // change dv).
   bool pushesAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const;
+  // Speculative contact ic's gap at the end state (negative: inside), the rigid body changing
+  // its velocity by dv over substep h, m.
+  double gapAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const;
   // Whether node candidate c at x (m) moving at vNode (m/s) comes inside proxy p within a
   // substep of h (s), both moving freely (p at its velocities and under gravity), sampled
   // along the substep.
@@ -447,6 +466,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     const int* last;
     const int* begin() const { return first; }
     const int* end() const { return last; }
+    std::size_t size() const { return static_cast<std::size_t>(last - first); }
+    int operator[](std::size_t k) const { return first[k]; }
   };
   ContactRange contactsOf(std::size_t pi) const {
     return {contactOrder_.data() + contactBegin_[pi], contactOrder_.data() + contactBegin_[pi + 1]};

@@ -105,7 +105,10 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     // on the end state's depth, linear (the start part of its force may pull; the end force
     // pushes while the prediction holds). Friction only from the normal force predicted at
     // the end (an eliminated rigid body's, writeImplicitBody), none from the start force.
-    if (!(d + h * vn < 0.0)) return false;
+    // Within the margin but not carried in, the same spring is speculative: out of the system
+    // unless the end state goes in (rewriteAfterSolve).
+    const bool carried = d + h * vn < 0.0;
+    if (!carried && !(def_.contact.speculative && d <= def_.contact.margin)) return false;
     // Beyond the margin (contact.lookAhead) the spring is one-sided: where the prediction
     // overshoots (the rigid body is stopped sooner by others) its end force would pull, and
     // it is dropped after the solve (rewriteAfterSolve). And the linearisation along the start
@@ -118,6 +121,10 @@ bool RigidCoupling::implicitNode(int candidate, Proxy& p, const Vec3& startNorma
     ic.c = damp * nn;
     ic.f0 = push * n;
     ic.lookAhead = ahead;
+    ic.speculative = !carried;
+    ic.gap0 = d;
+    ic.active = carried;
+    ic.wanted = carried;
     ic.candidate = candidate;
     ic.normal = n;
     c.anchored = false;
@@ -177,7 +184,11 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   // (contact.maxPushVelocity).
   const double depth = p.movable ? std::min(hit.depth, def_.contact.maxPushVelocity * hImplicit_) : hit.depth;
   const double push = k * depth - damp * vn;
-  if (!(push > 0.0)) return;
+  // Above the face (within the margin, faceHit): a spring on the end state's depth, linear, in
+  // the system from the start where the start velocities carry the point in within the
+  // substep, and otherwise speculative (as implicitNode's).
+  const bool speculative = hit.depth <= 0.0;
+  if (!speculative && !(push > 0.0)) return;
   const double capped = hit.fade * k * (hit.depth - depth);
   const double fn = hit.fade * push;
   const bf::Mat3 nn = hit.normal * hit.normal.transpose();
@@ -193,7 +204,15 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   ic.f0 = -fn * hit.normal;  // on the nodes
   ic.normal = -hit.normal;
   ic.capped = capped;
-  if (c.mu > 0.0) {
+  if (speculative) {
+    ic.speculative = true;
+    ic.gap0 = -hit.depth;
+    ic.active = ic.wanted = hit.depth - hImplicit_ * vn > 0.0;
+    ic.capped = 0.0;
+    // Friction only from the end force an eliminated rigid body's step predicts.
+    if (c.mu > 0.0 && p.dynamic && linkBody_[static_cast<std::size_t>(c.proxy)] == c.body)
+      startSlide(ic, -(vRel - vn * hit.normal), kinetic * c.mu, damp);
+  } else if (c.mu > 0.0) {
     // The damper from the start normal force; writeImplicitBody may set it again from the
     // predicted end force (not at rest: there it is the cap either way).
     startSlide(ic, -(vRel - vn * hit.normal), kinetic * c.mu, damp);
@@ -238,7 +257,51 @@ void RigidCoupling::writeImplicit(double h) {
   // body's contacts a dozen times. The list itself does not change until afterSubstep.
   groupByKey(implicit_.size(), proxies_.size(), [&](std::size_t k) { return implicit_[k].proxy; }, contactBegin_,
              contactOrder_, groupNext_);
-  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) writeImplicitBody(bi, h);
+  for (std::size_t bi = 0; bi < bodies_.size(); ++bi) writeImplicitBody(bi, h, true);
+}
+
+void RigidCoupling::predictSpeculative(std::size_t pi, double h) {
+  const auto group = contactsOf(pi);
+  if (std::none_of(group.begin(), group.end(), [&](int c) {
+        const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+        return ic.speculative && !ic.active;
+      }))
+    return;
+  const Proxy& p = proxies_[pi];
+  const Mat66 minv = inverseMassMatrix(p);
+  const Vec6 grav = gravityChange(p, h);
+  const double enter = speculativeEntry(h);
+  // A small active set on the rigid body alone: each round joins the contacts its predicted
+  // step puts inside and drops those it joined that would pull; one that was dropped does not
+  // join again, so the rounds end.
+  std::vector<std::uint8_t>& tried = predictTried_;
+  tried.assign(group.size(), 0);
+  for (int round = 0; round < 8; ++round) {
+    Mat66 hj;
+    Vec6 rhs;
+    assembleRigid(pi, h, hj, rhs);
+    for (const int c : group) {
+      const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+      if (ic.active) rhs.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
+    }
+    const Vec6 dv = Eigen::PartialPivLU<Mat66>(Mat66::Identity() + minv * hj).solve(minv * rhs + grav);
+    bool changed = false;
+    for (std::size_t k = 0; k < group.size(); ++k) {
+      ImplicitContact& ic = implicit_[static_cast<std::size_t>(group[k])];
+      if (!ic.speculative) continue;
+      const Vec3 vr1 = ic.vr0 + pointMap(ic.arm) * dv;
+      if (!ic.active && !tried[k] && ic.gap0 + h * ic.normal.dot(ic.vbar0 - vr1) < -enter) {
+        ic.active = ic.wanted = true;
+        tried[k] = 1;
+        changed = true;
+      } else if (ic.active && tried[k] &&
+                 !(ic.normal.dot(ic.f0 + ic.c * (ic.vbar0 - ic.vr0) - (h * ic.k + ic.c) * (ic.vbar0 - vr1)) > 0.0)) {
+        ic.active = ic.wanted = false;
+        changed = true;
+      }
+    }
+    if (!changed) break;
+  }
 }
 
 void RigidCoupling::assembleRigid(std::size_t pi, double h, Mat66& hj, Vec6& rhs) const {
@@ -416,7 +479,7 @@ void RigidCoupling::writeSprings(std::size_t bi, double h) {
   }
 }
 
-void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
+void RigidCoupling::writeImplicitBody(std::size_t bi, double h, bool first) {
   // A contact's force on its nodes at the end of the substep, u = vbar - vr the relative
   // velocity, B = h k + c:  F = f0 - k h u1 - c (u1 - u0) = e - B u1, e = f0 + c u0.
   // A dynamic rigid body touching one FEM body is eliminated from that body's system
@@ -437,6 +500,7 @@ void RigidCoupling::writeImplicitBody(std::size_t bi, double h) {
     if (linkBody_[pi] != static_cast<int>(bi)) continue;
     linkOf_[pi] = -1;
     if (!proxies_[pi].dynamic) continue;
+    if (first && def_.contact.speculative) predictSpeculative(pi, h);
     const auto group = contactsOf(pi);
     if (std::none_of(group.begin(), group.end(), [&](int c) { return implicit_[static_cast<std::size_t>(c)].active; }))
       continue;  // no contact in the system this substep
@@ -456,9 +520,18 @@ RigidCoupling::Vec6 RigidCoupling::linkVelocityChange(std::size_t pi) const {
   return fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])].velocityChange(fem.nodes().velocities);
 }
 
+double RigidCoupling::gapAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const {
+  const bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
+  Vec3 vbar = Vec3::Zero();
+  for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * fem.nodes().velocities.col(ic.nodes[static_cast<std::size_t>(i)]);
+  // The nodes moving along `normal` (away from the rigid body) open the gap.
+  return ic.gap0 + h * ic.normal.dot(vbar - (ic.vr0 + pointMap(ic.arm) * dv));
+}
+
 bool RigidCoupling::pushesAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const {
   const bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
-  const Vec3 vbar = fem.nodes().velocities.col(ic.nodes[0]);
+  Vec3 vbar = Vec3::Zero();
+  for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * fem.nodes().velocities.col(ic.nodes[static_cast<std::size_t>(i)]);
   const Vec3 vr1 = ic.vr0 + pointMap(ic.arm) * dv;
   // The linear spring's force at the end state (what afterSubstep would exchange). The same
   // linear model as the solve's: with the exact geometry instead, the set need not settle.
@@ -492,28 +565,45 @@ bool RigidCoupling::rewriteAfterSolve(bf::FemBody& body, int round) {
   while (bi < bodies_.size() && &bodies_[bi]->fem() != &body) ++bi;
   if (bi == bodies_.size()) return false;
   const bool any = std::any_of(implicit_.begin(), implicit_.end(), [&](const ImplicitContact& ic) {
-    return ic.body == static_cast<int>(bi) && ic.lookAhead;
+    return ic.body == static_cast<int>(bi) && ic.oneSided();
   });
   if (!any) return false;  // nothing one-sided on this body
   const double h = hImplicit_;
   linkDv_.assign(proxies_.size(), Vec6::Zero());
-  for (std::size_t pi = 0; pi < proxies_.size(); ++pi)
-    if (linkBody_[pi] == static_cast<int>(bi)) linkDv_[pi] = linkVelocityChange(pi);
+  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
+    if (linkBody_[pi] != static_cast<int>(bi)) continue;
+    // A dynamic body with no contact in the system yet takes its step without the FEM: under
+    // gravity and its supports (a box set down on a slab falls onto it within the substep).
+    if (linkOf_[pi] < 0 && proxies_[pi].dynamic)
+      linkDv_[pi] = held(pi) ? supportedChange(pi, Vec6::Zero(), h) : gravityChange(proxies_[pi], h);
+    else
+      linkDv_[pi] = linkVelocityChange(pi);
+  }
   // An active set: a look-ahead spring is in the system where it pushes at the end state.
   // A dropped one is asked again at the next end state (the rigid body
   // may go deeper without it).
   bool changed = false;
+  // A speculative one joins where the end state would put it inside by more than the capped
+  // push-out removes in two substeps (three where predictSpeculative already took the rigid
+  // body's own step with the FEM's start velocities: what that missed by less, the next
+  // substeps push out), and stays for the substep: contacts only accumulate, as the solver's
+  // own ground contacts do, so the set settles in a round or two instead of cycling. (At one
+  // substep's push-out the shatter benchmark's crater took a second solve in most frames, 19
+  // % more time a frame; at these bounds one in fifteen, the same time.)
   for (ImplicitContact& ic : implicit_) {
-    if (ic.body != static_cast<int>(bi) || !ic.lookAhead) continue;
-    ic.wanted = pushesAtEnd(ic, linkDv_[static_cast<std::size_t>(ic.proxy)], h);
+    if (ic.body != static_cast<int>(bi) || !ic.oneSided()) continue;
+    const Vec6& dv = linkDv_[static_cast<std::size_t>(ic.proxy)];
+    const double enter = (linkOf_[static_cast<std::size_t>(ic.proxy)] >= 0 ? 3.0 : 2.0) * speculativeEntry(h);
+    ic.wanted = ic.speculative ? ic.active || gapAtEnd(ic, dv, h) < -enter : pushesAtEnd(ic, dv, h);
     changed = changed || ic.wanted != ic.active;
   }
   if (!changed) return false;
   // The last solve the substep allows must not pull: if the set has not settled by then, it
   // goes without look-ahead springs (the penetrating contacts catch the rigid body next).
+  // Speculative ones keep the last verdict: dropping them all would let what rests go in.
   const bool last = round + 1 >= bf::ExternalEndCheck::kMaxRounds;
   for (ImplicitContact& ic : implicit_)
-    if (ic.body == static_cast<int>(bi) && ic.lookAhead) ic.active = ic.wanted && !last;
+    if (ic.body == static_cast<int>(bi) && ic.oneSided()) ic.active = ic.wanted && !(last && ic.lookAhead);
   writeImplicitBody(bi, h);
   return true;
 }

@@ -254,6 +254,7 @@ void applyCouplingSettings(const CouplingSettings& in, bf::bullet::ContactDef& o
   if (in.kineticRatio) out.kineticRatio = *in.kineticRatio;
   if (in.margin) out.margin = *in.margin;
   if (in.lookAhead) out.lookAhead = *in.lookAhead;
+  if (in.speculative) out.speculative = *in.speculative;
   if (in.maxPushVelocity) out.maxPushVelocity = *in.maxPushVelocity;
   if (in.supportDamping) out.supportDamping = *in.supportDamping;
 }

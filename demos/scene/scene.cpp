@@ -641,7 +641,8 @@ ShardSettings parseShards(const json& j) {
 CouplingSettings parseCoupling(const json& j) {
   const std::string path = "bullet.contact";
   requireObject(j, path);
-  checkKeys(j, path, {"stiffness", "kinetic_ratio", "margin", "look_ahead", "max_push_velocity", "support_damping"});
+  checkKeys(j, path,
+            {"stiffness", "kinetic_ratio", "margin", "look_ahead", "speculative", "max_push_velocity", "support_damping"});
   CouplingSettings c;
   const auto key = [&](const char* k) { return join(path, k); };
   if (j.contains("stiffness")) c.stiffness = inRange(j["stiffness"], key("stiffness"), 0.0, true, 0.25, false, "(0, 0.25]");
@@ -649,6 +650,7 @@ CouplingSettings parseCoupling(const json& j) {
     c.kineticRatio = inRange(j["kinetic_ratio"], key("kinetic_ratio"), 0.0, true, 1.0, false, "(0, 1]");
   if (j.contains("margin")) c.margin = nonNegative(j["margin"], key("margin"), "metres");
   if (j.contains("look_ahead")) c.lookAhead = boolean(j["look_ahead"], key("look_ahead"));
+  if (j.contains("speculative")) c.speculative = boolean(j["speculative"], key("speculative"));
   if (j.contains("max_push_velocity"))
     c.maxPushVelocity = positive(j["max_push_velocity"], key("max_push_velocity"), "m/s");
   if (j.contains("support_damping"))

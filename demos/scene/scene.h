@@ -136,6 +136,7 @@ struct CouplingSettings {
   std::optional<double> kineticRatio;    ///< kinetic over static friction, (0, 1]
   std::optional<double> margin;          ///< candidate distance, metres (>= 0)
   std::optional<bool> lookAhead;         ///< implicit: one-sided springs beyond the margin
+  std::optional<bool> speculative;       ///< implicit: one-sided springs within the margin
   std::optional<double> maxPushVelocity; ///< fastest push-out of an overlap, m/s (> 0)
   std::optional<double> supportDamping;  ///< hold by ground contacts, dimensionless (>= 0)
 };

@@ -118,17 +118,18 @@ TEST(RestingContact, ABallThrownAtAHeldSlabWakesItBeforeItArrives) {
   const double r = 0.03;
   btRigidBody* ball = sc.s.add(std::make_unique<btSphereShape>(btScalar(r)), 2.0,
                                btVector3(btScalar(-0.05), btScalar(top + r + 0.05), 0), btVector3(0, -1, 0));
-  double lowest = 1e9;
+  double lowest = 1e9, moved = 0.0;
   for (int f = 0; f < 60; ++f) {
     sc.s.world.stepSimulation(btScalar(1.0 / 240.0), 1, btScalar(1.0 / 240.0));
     const double bottom = double(ball->getCenterOfMassPosition().y()) - r;
     lowest = std::min(lowest, bottom);
+    moved = std::max(moved, (sc.slab->fem().nodes().positions - rest).colwise().norm().maxCoeff());
     if (bottom < top + 0.005) {
       EXPECT_FALSE(sc.slab->heldByBullet()) << "held with the ball on it, tick " << f;
     }
   }
   EXPECT_FALSE(sc.slab->fem().isSleeping());
-  const double moved = (sc.slab->fem().nodes().positions - rest).colwise().norm().maxCoeff();
+  // Under the impact (1.2 mm at its deepest; resting, the ball leaves 0.07 mm).
   EXPECT_GT(moved, 1e-4) << "the slab did not give under the ball";
   // No deeper than the coupling's springs let a ball in: its margin.
   EXPECT_GT(lowest, top - 0.005);
@@ -270,9 +271,9 @@ TEST(RestingContact, RemovingAHeldSlabOrItsSystemLeavesNoContactBehind) {
 // so it makes no energy, and it comes to rest at once.
 TEST(RestingContact, AnOverlapTheSlabIsHeldWithIsLeftAsItIs) {
   Scene sc(RestingDef{}, false);
-  // The slab starts at rest: it falls asleep after its sleep time and a little (32 frames), two frames
-  // after the box appears, while the coupling pushes it out at contact.maxPushVelocity.
-  frames(sc.s, 30);
+  // The slab starts at rest: it falls asleep after its sleep time (30-31 frames), two or three
+  // frames after the box appears, while the coupling pushes it out at contact.maxPushVelocity.
+  frames(sc.s, 28);
   ASSERT_FALSE(sc.slab->fem().isSleeping());
   const double half = 0.01, overlap = 0.004;
   btRigidBody* small = sc.s.add(std::make_unique<btBoxShape>(btVector3(btScalar(half), btScalar(half), btScalar(half))),

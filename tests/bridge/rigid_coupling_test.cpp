@@ -300,24 +300,61 @@ void stackedBoxes(bool implicit) {
     EXPECT_GT(r.depth, -1e-3) << top << " kg on the box";
     EXPECT_LT(r.speed, 1.0) << top << " kg on the box";
     if (!implicit) {
-      // Where it was put, to a twelfth of its size. (Implicit, the lower box rocks and walks
-      // 1-2 cm in these 2 s in the double-precision build: README, session 31.)
+      // Where it was put, to a twelfth of its size.
       EXPECT_LT(r.moved, 5e-3) << top << " kg on the box";
       continue;
     }
-    // The slab carries the stack: at least 85 % of it (the mean moves with the load, within
-    // the 6 % this measure has for the box alone), and no more than twice it (the rocking's
-    // extra impulses, which the double-precision build's ratios of 1.2-1.7 show).
-    // (Explicit, the mean moves 1.4 times the stack's weight in both builds, though the
+    // Implicit, to a sixth of its size: in the double-precision build the lower box under
+    // 1.5 kg still walks 8 mm in these 2 s (README, session 32; 1-2 cm before).
+    EXPECT_LT(r.moved, 1e-2) << top << " kg on the box";
+    // The slab carries the stack: the mean of its top moves by h F / (E' A) whatever the
+    // load's distribution (Betti's reciprocal theorem for a layer on a rigid base, E' the
+    // constrained modulus), within the 12 % this measure reads for the box alone (1.11-1.12).
+    // (Explicit, the mean moves 1.35-1.41 times the stack's weight in both builds, though the
     // impulses the slab gets sum to 1.05 times it: implicit only.)
-    const double ratio = (none.mean - r.mean) / (none.mean - alone.mean), expected = (0.5 + top) / 0.5;
-    EXPECT_GT(ratio, 0.85 * expected) << top << " kg on the box";
-    EXPECT_LT(ratio, 2.0 * expected) << top << " kg on the box";
+    const double ep = 2e6 * (1.0 - 0.3) / ((1.0 + 0.3) * (1.0 - 2.0 * 0.3));
+    const double analytic = 0.05 * (0.5 + top) * 9.81 / (ep * 0.4 * 0.4);
+    EXPECT_NEAR((none.mean - r.mean) / analytic, 1.0, 0.15) << top << " kg on the box";
+    (void)alone;
   }
 }
 
 TEST(RigidCoupling, ImplicitABoxStackedOnABoxOnASlabStaysOnTopAndTheSlabCarriesIt) { stackedBoxes(true); }
 TEST(RigidCoupling, ABoxStackedOnABoxOnASlabStaysOnTop) { stackedBoxes(false); }
+
+// A box set down at rest on a slab that rests on the ground (both touching, neither moving),
+// implicit at one 1/60 s tick: no contact is inside at the start, so each starts speculative,
+// and the substep's end state brings them in. Without that the slab fell g h^2 = 2.7 mm into
+// the ground in the first tick and the box twice that into the slab, and the push-out on the
+// box's corners, uneven across the slab's faces, spun it up to 8 rad/s and slid it 4 mm. Now
+// neither goes in by more than the contact's own give (a tenth of a millimetre), the box does
+// not turn (under 0.05 rad/s, a corner speed of 1.5 mm/s) and stays where it was put.
+TEST(RigidCoupling, ImplicitBoxSetDownOnASlabStaysWhereItIsPut) {
+  test::BulletScene s;
+  s.ground();
+  FractureSystemDef sd = systemDef(true);
+  sd.resting.enabled = false;
+  FractureSystem system(s.world, sd);
+  FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
+  def.body.sleep.enabled = false;
+  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
+  // Off the slab's node lines: its corners are over face interiors (face contacts only).
+  const btVector3 at(btScalar(0.1), btScalar(0.05 + 0.03), btScalar(0.02));
+  btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.03), btScalar(0.03), btScalar(0.03))), 0.5, at);
+  box->setActivationState(DISABLE_DEACTIVATION);
+  double deepest = 0.0, lowestNode = 0.0, spin = 0.0;
+  for (int f = 0; f < 60; ++f) {
+    stepFrames(s, 1);
+    deepest = std::max(deepest, double(at.y() - box->getCenterOfMassPosition().y()));
+    lowestNode = std::min(lowestNode, slab.fem().nodes().positions.row(1).minCoeff());
+    spin = std::max(spin, double(box->getAngularVelocity().length()));
+  }
+  EXPECT_LT(deepest, 1e-4) << "the box went into the slab";
+  EXPECT_GT(lowestNode, -1e-4) << "the slab went into the ground";
+  EXPECT_LT(spin, 0.05);
+  const btVector3 d = box->getCenterOfMassPosition() - at;
+  EXPECT_LT(std::hypot(double(d.x()), double(d.z())), 1e-4);
+}
 
 TEST(RigidCoupling, BoxRestsOnASlabWithoutJitter) {
   restsOnSlab(std::make_unique<btBoxShape>(btVector3(btScalar(0.05), btScalar(0.03), btScalar(0.05))), 0.03);
@@ -466,6 +503,8 @@ struct LookAheadScene {
     FractureBodyDef def = defaultFractureBodyDef();
     def.body.material = materialFromYoung(1000, 2e6, 0.0, 0.0, 200.0);
     def.body.position = Vec3(0, 0.025, 0);
+    // Awake throughout: the scene and its control (the ball far away) must step alike.
+    def.body.sleep.enabled = false;
     slab = &system->addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {12, 2, 12}), def);
     // The ball waits far above until the slab has settled on the ground.
     ball = s.add(std::make_unique<btSphereShape>(btScalar(r)), mass, btVector3(0, 5, 0));

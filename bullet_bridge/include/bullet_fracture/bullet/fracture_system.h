@@ -64,6 +64,13 @@ struct ContactDef {
   /// now: the changed impacts can leave new shards overlapping the body they came from, and
   /// the contact pushing them out makes energy (README, "Still to come").
   bool lookAhead = false;
+  /// Implicit integrator only: a node or rigid corner within `margin` of the other side that
+  /// the start velocities do not carry in is a one-sided spring out of the system unless the
+  /// substep's end state would put it inside; then the substep is solved again with it (at
+  /// most bf::ExternalEndCheck::kMaxRounds solves). Without it a body set down at rest on
+  /// another falls through one long tick's worth of gravity before any contact acts (2.7 mm
+  /// at 1/60 s), and a box landing on a slab's faces spins up on the uneven push-out.
+  bool speculative = true;
   /// The fastest a node or face is pushed out of a dynamic rigid body it overlaps, m/s (> 0)
   /// (PhysX's maxDepenetrationVelocity is the same bound). The approach velocity is still
   /// stopped in full; only the depth already there is removed at this speed. Static and
