@@ -191,6 +191,12 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   if (!speculative && !(push > 0.0)) return;
   const double capped = hit.fade * k * (hit.depth - depth);
   const double fn = hit.fade * push;
+  // A face contact has no stick spring (the probe's anchor on the face is not kept from tick to
+  // tick): its sliding damper is capped at what the node's stick spring gives over one substep,
+  // k h, where that is more than the contact's own damping. Below Coulomb's limit it holds a
+  // body about as well within the substep; at the damping alone a 0.5 kg box carrying 1.5 kg on
+  // the slab's faces crept 8 mm in 2 s (1.3 mm at this cap). At the limit nothing changes.
+  const double slideCap = std::max(damp, hImplicit_ * k);
   const bf::Mat3 nn = hit.normal * hit.normal.transpose();
   ImplicitContact ic;
   ic.body = c.body;
@@ -215,8 +221,8 @@ void RigidCoupling::implicitFace(const FaceCandidate& c, Proxy& p, const FaceHit
   } else if (c.mu > 0.0) {
     // The damper from the start normal force; writeImplicitBody may set it again from the
     // predicted end force (not at rest: there it is the cap either way).
-    startSlide(ic, -(vRel - vn * hit.normal), kinetic * c.mu, damp);
-    setSlide(ic, slidingDamper(ic.u0t, kinetic * c.mu * fn, damp));
+    startSlide(ic, -(vRel - vn * hit.normal), kinetic * c.mu, slideCap);
+    setSlide(ic, slidingDamper(ic.u0t, kinetic * c.mu * fn, slideCap));
   }
   ic.vr0 = vr0;
   ic.vbar0 = vFace;

@@ -299,14 +299,11 @@ void stackedBoxes(bool implicit) {
     EXPECT_LT(r.depth, 5e-4) << top << " kg on the box";
     EXPECT_GT(r.depth, -1e-3) << top << " kg on the box";
     EXPECT_LT(r.speed, 1.0) << top << " kg on the box";
-    if (!implicit) {
-      // Where it was put, to a twelfth of its size.
-      EXPECT_LT(r.moved, 5e-3) << top << " kg on the box";
-      continue;
-    }
-    // Implicit, to a sixth of its size: in the double-precision build the lower box under
-    // 1.5 kg still walks 8 mm in these 2 s (README, session 32; 1-2 cm before).
-    EXPECT_LT(r.moved, 1e-2) << top << " kg on the box";
+    // Where it was put, to a twelfth of its size. (Implicit, the box's corners are over the
+    // slab's faces: with their friction damper at its own damping the lower box crept 8 mm in
+    // these 2 s in the double-precision build, 1-2 cm before the speculative contacts.)
+    EXPECT_LT(r.moved, 5e-3) << top << " kg on the box";
+    if (!implicit) continue;
     // The slab carries the stack: the mean of its top moves by h F / (E' A) whatever the
     // load's distribution (Betti's reciprocal theorem for a layer on a rigid base, E' the
     // constrained modulus), within the 12 % this measure reads for the box alone (1.11-1.12).
