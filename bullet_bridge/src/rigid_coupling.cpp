@@ -447,9 +447,7 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
     if (!ic.active) continue;  // a look-ahead spring the FEM's last solve went without
     noteStacked(proxies_[static_cast<std::size_t>(ic.proxy)], ic.proxy, ic.arm, -ic.normal,
                 {bodies_[static_cast<std::size_t>(ic.body)], ic.count, ic.nodes, ic.weights});
-    const bf::Points& v = bodies_[static_cast<std::size_t>(ic.body)]->fem().nodes().velocities;
-    Vec3 vbar = Vec3::Zero();
-    for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * v.col(ic.nodes[static_cast<std::size_t>(i)]);
+    const Vec3 vbar = contactVelocity(ic);
     const auto pi = static_cast<std::size_t>(ic.proxy);
     Vec3 vr1 = ic.vr0;
     if (linkOf_[pi] >= 0) vr1 += pointMap(ic.arm) * linkDv_[pi];

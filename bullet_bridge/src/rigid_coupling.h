@@ -374,6 +374,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Whether look-ahead contact ic pushes at the FEM's end state (rigid body's end velocity
   // change dv).
   bool pushesAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const;
+  // The FEM side of contact ic at its nodes' current velocities (its node, or its face's point
+  // by the contact's weights), m/s.
+  bf::Vec3 contactVelocity(const ImplicitContact& ic) const;
   // Speculative contact ic's gap at the end state (negative: inside), the rigid body changing
   // its velocity by dv over substep h, m.
   double gapAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const;

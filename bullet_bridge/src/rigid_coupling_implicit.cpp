@@ -526,18 +526,20 @@ RigidCoupling::Vec6 RigidCoupling::linkVelocityChange(std::size_t pi) const {
   return fem.externalRigidLinkList()[static_cast<std::size_t>(linkOf_[pi])].velocityChange(fem.nodes().velocities);
 }
 
-double RigidCoupling::gapAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const {
-  const bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
+Vec3 RigidCoupling::contactVelocity(const ImplicitContact& ic) const {
+  const bf::Points& v = bodies_[static_cast<std::size_t>(ic.body)]->fem().nodes().velocities;
   Vec3 vbar = Vec3::Zero();
-  for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * fem.nodes().velocities.col(ic.nodes[static_cast<std::size_t>(i)]);
+  for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * v.col(ic.nodes[static_cast<std::size_t>(i)]);
+  return vbar;
+}
+
+double RigidCoupling::gapAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const {
   // The nodes moving along `normal` (away from the rigid body) open the gap.
-  return ic.gap0 + h * ic.normal.dot(vbar - (ic.vr0 + pointMap(ic.arm) * dv));
+  return ic.gap0 + h * ic.normal.dot(contactVelocity(ic) - (ic.vr0 + pointMap(ic.arm) * dv));
 }
 
 bool RigidCoupling::pushesAtEnd(const ImplicitContact& ic, const Vec6& dv, double h) const {
-  const bf::FemBody& fem = bodies_[static_cast<std::size_t>(ic.body)]->fem();
-  Vec3 vbar = Vec3::Zero();
-  for (int i = 0; i < ic.count; ++i) vbar += ic.weights[i] * fem.nodes().velocities.col(ic.nodes[static_cast<std::size_t>(i)]);
+  const Vec3 vbar = contactVelocity(ic);
   const Vec3 vr1 = ic.vr0 + pointMap(ic.arm) * dv;
   // The linear spring's force at the end state (what afterSubstep would exchange). The same
   // linear model as the solve's: with the exact geometry instead, the set need not settle.
