@@ -10,6 +10,7 @@
 #include <vector>
 
 #include <Eigen/Geometry>
+#include <Eigen/LU>
 
 #include "bullet_fracture/bullet/fracture_body.h"
 #include "bullet_fracture/bullet/fracture_system.h"
@@ -354,6 +355,10 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // moving on at their start velocities, as limitSlides predicts) puts inside join the system
   // from the first solve; so a body landing or set down needs no second solve.
   void predictSpeculative(std::size_t pi, double h);
+  // Proxy pi's backward-Euler velocity change over substep h under its active contacts and
+  // supports, the FEM nodes moving on at their start velocities (limitSlides,
+  // predictSpeculative); minv its inverse mass matrix, lu left holding I + minv hJ factorised.
+  Vec6 predictedChange(std::size_t pi, double h, const Mat66& minv, Eigen::PartialPivLU<Mat66>& lu) const;
   // How deep an end state must put a speculative contact inside for it to join, m.
   double speculativeEntry(double h) const { return def_.contact.maxPushVelocity * h; }
   // Proxy pi's backward-Euler terms from its active contacts and supports over a substep of h:

@@ -266,6 +266,19 @@ void RigidCoupling::writeImplicit(double h) {
   for (std::size_t bi = 0; bi < bodies_.size(); ++bi) writeImplicitBody(bi, h, true);
 }
 
+RigidCoupling::Vec6 RigidCoupling::predictedChange(std::size_t pi, double h, const Mat66& minv,
+                                                  Eigen::PartialPivLU<Mat66>& lu) const {
+  Mat66 hj;
+  Vec6 rhsNodes;  // + h sum J^T B vbar, the nodes at their start velocities
+  assembleRigid(pi, h, hj, rhsNodes);
+  for (const int c : contactsOf(pi)) {
+    const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
+    if (ic.active) rhsNodes.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
+  }
+  lu.compute(Mat66::Identity() + minv * hj);
+  return lu.solve(minv * rhsNodes + gravityChange(proxies_[pi], h));
+}
+
 void RigidCoupling::predictSpeculative(std::size_t pi, double h) {
   const auto group = contactsOf(pi);
   if (std::none_of(group.begin(), group.end(), [&](int c) {
@@ -273,24 +286,16 @@ void RigidCoupling::predictSpeculative(std::size_t pi, double h) {
         return ic.speculative && !ic.active;
       }))
     return;
-  const Proxy& p = proxies_[pi];
-  const Mat66 minv = inverseMassMatrix(p);
-  const Vec6 grav = gravityChange(p, h);
+  const Mat66 minv = inverseMassMatrix(proxies_[pi]);
   const double enter = speculativeEntry(h);
   // A small active set on the rigid body alone: each round joins the contacts its predicted
   // step puts inside and drops those it joined that would pull; one that was dropped does not
   // join again, so the rounds end.
   std::vector<std::uint8_t>& tried = predictTried_;
   tried.assign(group.size(), 0);
+  Eigen::PartialPivLU<Mat66> lu;
   for (int round = 0; round < 8; ++round) {
-    Mat66 hj;
-    Vec6 rhs;
-    assembleRigid(pi, h, hj, rhs);
-    for (const int c : group) {
-      const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
-      if (ic.active) rhs.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
-    }
-    const Vec6 dv = Eigen::PartialPivLU<Mat66>(Mat66::Identity() + minv * hj).solve(minv * rhs + grav);
+    const Vec6 dv = predictedChange(pi, h, minv, lu);
     bool changed = false;
     for (std::size_t k = 0; k < group.size(); ++k) {
       ImplicitContact& ic = implicit_[static_cast<std::size_t>(group[k])];
@@ -377,18 +382,9 @@ bool RigidCoupling::limitSlides(std::size_t pi, double h) {
     }
   }
   if (!slides) return false;
-  const Proxy& p = proxies_[pi];
-  const Mat66 minv = inverseMassMatrix(p);
-  const Vec6 grav = gravityChange(p, h);
-  Mat66 hj;
-  Vec6 rhsNodes;  // + h sum J^T B vbar, the nodes at their start velocities
-  assembleRigid(pi, h, hj, rhsNodes);
-  for (const int c : contactsOf(pi)) {
-    const ImplicitContact& ic = implicit_[static_cast<std::size_t>(c)];
-    if (ic.active) rhsNodes.noalias() += h * (pointMap(ic.arm).transpose() * ((h * ic.k + ic.c) * ic.vbar0));
-  }
-  const Eigen::PartialPivLU<Mat66> lu(Mat66::Identity() + minv * hj);
-  const Vec6 dv = lu.solve(minv * rhsNodes + grav);
+  const Mat66 minv = inverseMassMatrix(proxies_[pi]);
+  Eigen::PartialPivLU<Mat66> lu;
+  const Vec6 dv = predictedChange(pi, h, minv, lu);
   // Each sliding contact's limit, and the rigid body's further change under those limits
   // as constant forces along the slides (on the rigid body, with the relative slide).
   Vec6 rhsSlide = Vec6::Zero();
