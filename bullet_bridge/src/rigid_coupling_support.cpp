@@ -292,15 +292,12 @@ void RigidCoupling::handOverLoads(FractureBody* body, const std::vector<std::uin
     if (p < leavingPiece.size() && leavingPiece[p])
       for (const std::int32_t n : tets[e]) leaving[static_cast<std::size_t>(n)] = 1;
   }
-  bool any = false;
-  for (const NodeLoad& l : nodeLoads_)
-    any = any || (l.body == body && l.node >= 0 && l.node < fem.nodeCount() && leaving[static_cast<std::size_t>(l.node)]);
-  if (!any) return;
-  bf::Points& v = fem.velocities();
+  bf::Points* v = nullptr;  // taken only where a load is handed over (taking it wakes the body)
   for (NodeLoad& l : nodeLoads_) {
     if (l.body != body || l.node < 0 || l.node >= fem.nodeCount() || !leaving[static_cast<std::size_t>(l.node)]) continue;
+    if (v == nullptr) v = &fem.velocities();
     const double m = fem.nodes().mass[l.node];
-    if (m > 0.0) v.col(l.node) += l.impulse / m;
+    if (m > 0.0) v->col(l.node) += l.impulse / m;
     l.node = -1;  // handed over (remapNodes drops it)
   }
 }
