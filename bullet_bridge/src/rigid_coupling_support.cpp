@@ -255,12 +255,14 @@ void RigidCoupling::endTick() {
     const auto found = stackPoints_.find(s.key);
     for (int i = 0; i < s.manifold->getNumContacts() && found != stackPoints_.end(); ++i) {
       const btManifoldPoint& cp = s.manifold->getContactPoint(i);
-      if (!(cp.m_appliedImpulse > 0)) continue;
+      // The rigid body pressed on the stand-in with the opposite of its push and friction: the
+      // FEM's load. (Friction too where the push ended at zero: Bullet's solver keeps a
+      // friction row's impulse from the iterations where the push was positive. Taken only
+      // with a push, a shattering slab in zero gravity lost 0.13 % of its momentum.)
+      const Vec3 j = impulseOnB(cp);
+      if (j.isZero(0.0)) continue;
       if (cp.m_index1 < 0 || static_cast<std::size_t>(cp.m_index1) >= found->second.size()) continue;
       const StackPoint& sp = found->second[static_cast<std::size_t>(cp.m_index1)];
-      // The rigid body pressed on the stand-in with the opposite of its push and friction: the
-      // FEM's load.
-      const Vec3 j = impulseOnB(cp);
       for (int n = 0; n < sp.at.count; ++n)
         nodeLoads_.push_back({sp.at.body, sp.at.nodes[static_cast<std::size_t>(n)], sp.at.weights[n] * j});
     }

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <vector>
 
@@ -401,7 +402,7 @@ TEST(RigidCoupling, HeadOnCollisionInZeroGravityConservesMomentumAndSlowsTheBall
 TEST(RigidCoupling, ImplicitHeadOnCollisionConservesMomentumAndSlowsTheBall) { headOn(true); }
 
 // A ball shatters a weak slab in zero gravity, with pieces handed to Bullet as they come off:
-// linear momentum of ball, FEM and shards stays within 1 %, and no energy is made (kinetic
+// linear momentum of ball, FEM and shards is kept (below), and no energy is made (kinetic
 // energy at the end at most what the ball brought, plus the round-off of the hand-offs).
 void shatterInZeroGravity(bool implicit) {
   test::BulletScene s(btVector3(0, 0, 0));
@@ -437,7 +438,13 @@ void shatterInZeroGravity(bool implicit) {
   totals(p1, ke1);
   EXPECT_GT(slab.fem().fractureStats().events, 10) << "the slab did not break";
   EXPECT_GT(system.shards().size(), 3u) << "no shards were handed to Bullet";
-  EXPECT_LT((p1 - p0).norm(), 0.01 * p0.norm());
+  // Every exchange is equal and opposite: explicit, to Bullet's round-off (a thousand of its
+  // epsilons); implicit, to what CG leaves of each solve's residual (cgTolerance of it, ten
+  // times over). Measured: explicit 1e-7 (float) and 2e-16 (double), implicit 1.1e-5; before the
+  // stand-ins passed on friction without a push, 1.4e-3 in the float build.
+  const double tolerance = implicit ? 10.0 * systemDef(true).integrator.cgTolerance
+                                    : 1000.0 * double(std::numeric_limits<btScalar>::epsilon());
+  EXPECT_LT((p1 - p0).norm(), tolerance * p0.norm());
   EXPECT_LT(ke1, ke0 * 1.01);
 }
 
