@@ -21,6 +21,7 @@ set(BF_BRIDGE_SOURCES
   src/rigid_coupling_gather.cpp
   src/rigid_coupling_implicit.cpp
   src/rigid_coupling_support.cpp
+  src/rigid_coupling_riders.cpp
   src/multipoint_contact.cpp
   src/tet_broadphase.cpp
   src/shard_builder.cpp

@@ -459,16 +459,20 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   implicit_.clear();
   for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
     Proxy& p = proxies_[pi];
-    if (!p.dynamic || !held(pi)) continue;
+    if (!p.dynamic || !(held(pi) || carriesRiders(pi))) continue;
     Vec6 dv;
     if (implicitMode() && linkOf_[pi] >= 0) {
       dv = linkDv_[pi];  // solved in: the supports as the FEM's solve had them
     } else {
-      if (p.force.isZero(0.0) && p.torque.isZero(0.0)) continue;  // the coupling does not move it
+      if (p.force.isZero(0.0) && p.torque.isZero(0.0)) {  // the coupling does not move it
+        advanceRiders(pi, Vec6::Zero(), h, true);
+        continue;
+      }
       Vec6 load;
       load << p.force, p.torque;
       dv = supportedChange(pi, load, h);
     }
+    advanceRiders(pi, dv, h, false);
     const Vec6 w = supportWrench(pi, dv, h);
     p.force += w.head<3>();
     p.torque += w.tail<3>();
@@ -520,6 +524,16 @@ void RigidCoupling::finish(double dt) {
     p.body->setCenterOfMassTransform(t);
     // Not activate(): that restarts Bullet's deactivation timer, so a body resting on a
     // fracture body would never sleep. Bullet's own velocity test decides (the impulse is in).
+  }
+  for (Rider& q : riders_) {
+    if (q.impulse.isZero(0.0) && q.angular.isZero(0.0)) continue;
+    // Its share of the stack's step, placed as finish places the proxies.
+    q.body->applyCentralImpulse(toBullet(q.impulse));
+    q.body->applyTorqueImpulse(toBullet(q.angular));
+    Eigen::Quaterniond back = q.q;
+    const double angle = q.w.norm() * dt;
+    if (angle > 0.0) back = (Eigen::Quaterniond(Eigen::AngleAxisd(-angle, q.w.normalized())) * back).normalized();
+    q.body->setCenterOfMassTransform(btTransform(toBullet(bf::Mat3(back.toRotationMatrix())), toBullet(Vec3(q.x - dt * q.v))));
   }
   supportStacked(dt);
   for (const Candidate& c : candidates_) {

@@ -9,6 +9,7 @@
 #include <tuple>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 
@@ -258,7 +259,12 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // on. Bullet's solver, after the coupling, would otherwise push it into the FEM under their
   // weight every tick (a 0.5 kg box under 0.3-1.5 kg sank through a 5 cm slab at 5-30 cm/s).
   void gatherPassengers();
-  std::vector<std::pair<const btCollisionObject*, const btCollisionObject*>> rests_;  // (upper, lower)
+  struct Rest {
+    const btCollisionObject* upper;
+    const btCollisionObject* lower;
+    bool touching;  // in contact over the tick, not just within the margin
+  };
+  std::vector<Rest> rests_;
   double supportedMass(const btCollisionObject* body, int depth) const;
   int supportCount(const btCollisionObject* body) const;
   // Where a contact acts on a fracture body: a node (count 1) or a face's nodes and weights.
@@ -313,6 +319,60 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<ObjectKey> stackUsed_;
   // Support s's damper on proxy p over a substep of h (s), N s/m, world.
   bf::Mat3 supportDamper(const Support& s, const Proxy& p, double h) const;
+  // A dynamic body resting on one proxy alone that touches no fracture body (a box on a box
+  // on the slab): a rider. Its contact points with the proxy are stiff dampers like the
+  // supports, and its own backward-Euler step under them is eliminated into the proxy's (the
+  // Schur complement), so that the coupling moves the stack with its whole inertia; the
+  // rider takes its velocity change itself (finish). (Carried through Bullet's solver, a box
+  // twenty times heavier than the one under it, explicit, rocked on the slab until it was
+  // thrown off.)
+  struct Rider {
+    btRigidBody* body = nullptr;
+    double invMass = 0.0;
+    bf::Vec3 invInertiaLocal{0, 0, 0};
+    bf::Vec3 x{0, 0, 0};  // centre of mass, m
+    Eigen::Quaterniond q = Eigen::Quaterniond::Identity();
+    bf::Mat3 r = bf::Mat3::Identity();
+    bf::Vec3 v{0, 0, 0}, w{0, 0, 0}, gravity{0, 0, 0};
+    bf::Vec3 impulse{0, 0, 0}, angular{0, 0, 0};  // the contacts', this Bullet substep
+    int contactBegin = 0, contactEnd = 0;         // into riderContacts_
+  };
+  struct RiderContact {
+    bf::Vec3 onProxy{0, 0, 0};  // the point from the proxy's centre of mass, its frame, m
+    bf::Vec3 onRider{0, 0, 0};  // from the rider's, its frame, m
+    bf::Vec3 normal{0, 0, 0};   // from the proxy towards the rider, world
+    double gap = 0.0;           // apart (> 0) closed over the tick; inside (< 0) opened by erp of it, m
+    double mu = 0.0;            // Bullet's combined friction
+    double tangent = 1.0;       // as Support::tangent
+    bool active = true;
+  };
+  std::vector<Rider> riders_;
+  std::vector<RiderContact> riderContacts_;
+  std::vector<int> riderBegin_;  // per proxy pi: riders_[riderBegin_[pi], riderBegin_[pi + 1])
+  bool carriesRiders(std::size_t pi) const {
+    return pi + 1 < riderBegin_.size() && riderBegin_[pi + 1] > riderBegin_[pi];
+  }
+  // The riders of the proxies, from rests_ (gatherPassengers): an upper body touching only its
+  // lower one, a stacked proxy, and no fracture body. Explicit integrator only (below).
+  void gatherRiders();
+  // Rider k's step over a substep of h with its proxy's velocity change dv: (M + h H) du =
+  // e + C dv, H its active contacts' dampers, e its gravity and the dampers at the start
+  // velocities; out: the factorised S = M + h H, C and e.
+  void riderSystem(std::size_t k, double h, Eigen::LDLT<Mat66>& s, Mat66& c, Vec6& e) const;
+  // Adds proxy pi's riders, eliminated, to its step's hs and r (as addSupports).
+  void addRiders(std::size_t pi, double h, Mat66& hs, Vec6& r) const;
+  // Rider k's velocity change for its proxy's change dv.
+  Vec6 riderChange(std::size_t k, const Vec6& dv, double h) const;
+  // Contact c of rider k (its proxy p, its change du, the proxy's dv): the force on the proxy, N.
+  bf::Vec3 riderForce(const RiderContact& c, const Rider& q, const Proxy& p, const Vec6& du, const Vec6& dv,
+                      double h) const;
+  bf::Mat3 riderDamper(const RiderContact& c, const Rider& q, const Proxy& p, double h) const;
+  // Makes proxy pi's rider contacts push within Coulomb's limit at dv; whether any changed.
+  bool decideRiders(std::size_t pi, const Vec6& dv, double h);
+  // The riders' wrench on proxy pi at its change dv.
+  Vec6 riderWrench(std::size_t pi, const Vec6& dv, double h) const;
+  // Steps proxy pi's riders with its change dv (their impulses accumulate); free: gravity only.
+  void advanceRiders(std::size_t pi, const Vec6& dv, double h, bool free);
   // Proxy pi's change of (linear, angular) velocity over a substep of h under the wrench `load`
   // (N, N m; gravity is added) and its supports, which it first makes push, within Coulomb's
   // limit, at that change (their `active` and `tangent`).

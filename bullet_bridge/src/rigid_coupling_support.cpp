@@ -100,6 +100,7 @@ void RigidCoupling::addSupports(std::size_t pi, double h, Mat66& hs, Vec6& r) co
     hs.noalias() += h * (j.transpose() * d * j);
     r.noalias() += h * (j.transpose() * (d * (s.vOther - (p.v + p.w.cross(arm)))));
   }
+  addRiders(pi, h, hs, r);
 }
 
 Vec3 RigidCoupling::supportForce(const Support& s, const Proxy& p, const Vec6& dv, double h) const {
@@ -125,6 +126,13 @@ RigidCoupling::Vec6 RigidCoupling::supportedChange(std::size_t pi, const Vec6& l
     s->active = true;
     s->tangent = 1.0;
   }
+  for (int k = carriesRiders(pi) ? riderBegin_[pi] : 0; carriesRiders(pi) && k < riderBegin_[pi + 1]; ++k) {
+    const Rider& q = riders_[static_cast<std::size_t>(k)];
+    for (int i = q.contactBegin; i < q.contactEnd; ++i) {
+      riderContacts_[static_cast<std::size_t>(i)].active = true;
+      riderContacts_[static_cast<std::size_t>(i)].tangent = 1.0;
+    }
+  }
   Vec6 dv = Vec6::Zero();
   // Each round only drops supports or softens their tangential dampers: a few settle it.
   for (int round = 0; round < 8; ++round) {
@@ -149,6 +157,7 @@ RigidCoupling::Vec6 RigidCoupling::supportedChange(std::size_t pi, const Vec6& l
         changed = true;
       }
     }
+    if (decideRiders(pi, dv, h)) changed = true;
     if (!changed) break;
   }
   return dv;
@@ -164,7 +173,7 @@ RigidCoupling::Vec6 RigidCoupling::supportWrench(std::size_t pi, const Vec6& dv,
     w.head<3>() += f;
     w.tail<3>() += (p.r * s.local).cross(f);
   }
-  return w;
+  return w + riderWrench(pi, dv, h);
 }
 
 void RigidCoupling::noteStacked(const Proxy& p, int proxy, const Vec3& arm, const Vec3& normal, const NodeSet& at) {
@@ -306,6 +315,9 @@ void RigidCoupling::handOverLoads(FractureBody* body, const std::vector<std::uin
 
 void RigidCoupling::gatherPassengers() {
   rests_.clear();
+  riders_.clear();
+  riderContacts_.clear();
+  riderBegin_.clear();
   const bool any = std::any_of(proxies_.begin(), proxies_.end(), [](const Proxy& p) { return p.stacked; });
   const Vec3 g = toEigen(world_.getGravity());
   if (!any || !(g.norm() > 0.0)) return;
@@ -317,6 +329,7 @@ void RigidCoupling::gatherPassengers() {
     const btCollisionObject* a = mf->getBody0();
     const btCollisionObject* b = mf->getBody1();
     if (!a->hasContactResponse() || !b->hasContactResponse()) continue;
+    const std::size_t before = rests_.size();
     for (int i = 0; i < mf->getNumContacts(); ++i) {
       const btManifoldPoint& pt = mf->getContactPoint(i);
       if (!(pt.getDistance() < def_.contact.margin)) continue;
@@ -325,19 +338,32 @@ void RigidCoupling::gatherPassengers() {
       if (upper == nullptr) continue;
       const btRigidBody* rb = btRigidBody::upcast(upper);
       if (rb == nullptr || upper->isStaticOrKinematicObject() || !(rb->getInvMass() > 0)) break;
-      rests_.emplace_back(upper, upper == a ? b : a);
+      rests_.push_back({upper, upper == a ? b : a, false});
       break;
     }
+    if (rests_.size() == before) continue;
+    // Touching: some point of the manifold stays within a hundredth of the margin of contact
+    // over the tick at the bodies' relative velocity along up (a body lifting off, or one
+    // just above, is not carried).
+    Rest& rest = rests_.back();
+    const btRigidBody* ub = btRigidBody::upcast(rest.upper);
+    const btRigidBody* lb = btRigidBody::upcast(rest.lower);
+    double apart = toEigen(ub->getLinearVelocity()).dot(up);
+    if (lb != nullptr) apart -= toEigen(lb->getLinearVelocity()).dot(up);
+    for (int i = 0; i < mf->getNumContacts() && !rest.touching; ++i)
+      rest.touching = mf->getContactPoint(i).getDistance() + tick_ * apart < 0.01 * def_.contact.margin;
   }
   if (rests_.empty()) return;
+  gatherRiders();
   for (Proxy& p : proxies_) {
     if (!p.stacked || !(p.invMass > 0.0)) continue;
     double carried = 0.0;
-    for (const auto& [upper, lower] : rests_) {
-      if (lower != p.object) continue;
-      const auto o = proxyIndex_.find(upper);
+    for (const Rest& rest : rests_) {
+      if (rest.lower != p.object) continue;
+      const auto o = proxyIndex_.find(rest.upper);
       if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;  // its own contacts
-      carried += supportedMass(upper, 0) / supportCount(upper);
+      if (std::any_of(riders_.begin(), riders_.end(), [&](const Rider& q) { return q.body == rest.upper; })) continue;
+      carried += supportedMass(rest.upper, 0) / supportCount(rest.upper);
     }
     if (!(carried > 0.0)) continue;
     // Their weight moves with it: their mass is added along up only. (Added in every direction,
@@ -353,14 +379,14 @@ double RigidCoupling::supportedMass(const btCollisionObject* body, int depth) co
   // Its own mass and its share of what rests on it, a few bodies up.
   double m = 1.0 / static_cast<double>(btRigidBody::upcast(body)->getInvMass());
   if (depth >= 4) return m;
-  for (const auto& [upper, lower] : rests_)
-    if (lower == body && upper != body) m += supportedMass(upper, depth + 1) / supportCount(upper);
+  for (const Rest& rest : rests_)
+    if (rest.lower == body && rest.upper != body) m += supportedMass(rest.upper, depth + 1) / supportCount(rest.upper);
   return m;
 }
 
 int RigidCoupling::supportCount(const btCollisionObject* body) const {
   int n = 0;
-  for (const auto& [upper, lower] : rests_) n += upper == body ? 1 : 0;
+  for (const Rest& rest : rests_) n += rest.upper == body ? 1 : 0;
   return std::max(1, n);
 }
 

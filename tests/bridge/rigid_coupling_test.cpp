@@ -291,19 +291,24 @@ StackResult stack(double top, bool implicit) {
   return r;
 }
 
+// The lower box of a stack with `top` kg on it stays on the slab's surface, where it was put.
+void expectStaysOnTop(const StackResult& r, double top) {
+  // On the surface: within half a millimetre (the contact's capped push-out is 0.83 mm a
+  // tick at 1/60 s), and slow enough for Bullet to put the stack to sleep.
+  EXPECT_LT(r.depth, 5e-4) << top << " kg on the box";
+  EXPECT_GT(r.depth, -1e-3) << top << " kg on the box";
+  EXPECT_LT(r.speed, 1.0) << top << " kg on the box";
+  // Where it was put, to a twelfth of its size. (Implicit, the box's corners are over the
+  // slab's faces: with their friction damper at its own damping the lower box crept 8 mm in
+  // these 2 s in the double-precision build, 1-2 cm before the speculative contacts.)
+  EXPECT_LT(r.moved, 5e-3) << top << " kg on the box";
+}
+
 void stackedBoxes(bool implicit) {
   const StackResult none = stack(-1.0, implicit), alone = stack(0.0, implicit);
   for (const double top : {0.5, 1.5}) {
     const StackResult r = stack(top, implicit);
-    // On the surface: within half a millimetre (the contact's capped push-out is 0.83 mm a
-    // tick at 1/60 s), and slow enough for Bullet to put the stack to sleep.
-    EXPECT_LT(r.depth, 5e-4) << top << " kg on the box";
-    EXPECT_GT(r.depth, -1e-3) << top << " kg on the box";
-    EXPECT_LT(r.speed, 1.0) << top << " kg on the box";
-    // Where it was put, to a twelfth of its size. (Implicit, the box's corners are over the
-    // slab's faces: with their friction damper at its own damping the lower box crept 8 mm in
-    // these 2 s in the double-precision build, 1-2 cm before the speculative contacts.)
-    EXPECT_LT(r.moved, 5e-3) << top << " kg on the box";
+    expectStaysOnTop(r, top);
     if (!implicit) continue;
     // The slab carries the stack: the mean of its top moves by h F / (E' A) whatever the
     // load's distribution (Betti's reciprocal theorem for a layer on a rigid base, E' the
@@ -318,6 +323,14 @@ void stackedBoxes(bool implicit) {
 }
 
 TEST(RigidCoupling, ImplicitABoxStackedOnABoxOnASlabStaysOnTopAndTheSlabCarriesIt) { stackedBoxes(true); }
+// Explicit, a box ten and twenty times heavier than the one it rests on: the upper box is a
+// rider of the lower one (its contacts and inertia in the lower one's step), and the stack
+// stays where it was put, as the lighter stacks above. (Carried through Bullet's solver
+// instead, 10 kg on the 0.5 kg box walked 10 mm in the float build and 30 mm in the double
+// one, 5 kg 14 mm in the double one; measured: at most 2.4 mm.)
+TEST(RigidCoupling, AHeavyBoxOnALightBoxOnASlabStaysWhereItIsPut) {
+  for (const double top : {5.0, 10.0}) expectStaysOnTop(stack(top, false), top);
+}
 TEST(RigidCoupling, ABoxStackedOnABoxOnASlabStaysOnTop) { stackedBoxes(false); }
 
 // A box set down at rest on a slab that rests on the ground (both touching, neither moving),
