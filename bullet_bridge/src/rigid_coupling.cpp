@@ -465,15 +465,14 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
       dv = linkDv_[pi];  // solved in: the supports as the FEM's solve had them
     } else {
       if (p.force.isZero(0.0) && p.torque.isZero(0.0)) {  // the coupling does not move it
-        advanceRiders(pi, Vec6::Zero(), h, true);
+        freeRiders(pi, h);
         continue;
       }
       Vec6 load;
       load << p.force, p.torque;
       dv = supportedChange(pi, load, h);
     }
-    advanceRiders(pi, dv, h, false);
-    const Vec6 w = supportWrench(pi, dv, h);
+    const Vec6 w = supportWrench(pi, dv, h) + stepRiders(pi, dv, h);
     p.force += w.head<3>();
     p.torque += w.tail<3>();
   }

@@ -369,10 +369,12 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   bf::Mat3 riderDamper(const RiderContact& c, const Rider& q, const Proxy& p, double h) const;
   // Makes proxy pi's rider contacts push within Coulomb's limit at dv; whether any changed.
   bool decideRiders(std::size_t pi, const Vec6& dv, double h);
-  // The riders' wrench on proxy pi at its change dv.
-  Vec6 riderWrench(std::size_t pi, const Vec6& dv, double h) const;
-  // Steps proxy pi's riders with its change dv (their impulses accumulate); free: gravity only.
-  void advanceRiders(std::size_t pi, const Vec6& dv, double h, bool free);
+  // The riders' wrench on proxy pi at its change dv over a substep of h; then steps them
+  // (their impulses accumulate).
+  Vec6 stepRiders(std::size_t pi, const Vec6& dv, double h);
+  // Steps proxy pi's riders under gravity alone (a substep the coupling does not move it).
+  void freeRiders(std::size_t pi, double h);
+  static void moveRider(Rider& q, const Vec6& du, double h);
   // Proxy pi's change of (linear, angular) velocity over a substep of h under the wrench `load`
   // (N, N m; gravity is added) and its supports, which it first makes push, within Coulomb's
   // limit, at that change (their `active` and `tangent`).

@@ -202,44 +202,48 @@ bool RigidCoupling::decideRiders(std::size_t pi, const Vec6& dv, double h) {
   return changed;
 }
 
-RigidCoupling::Vec6 RigidCoupling::riderWrench(std::size_t pi, const Vec6& dv, double h) const {
-  Vec6 w = Vec6::Zero();
-  if (!carriesRiders(pi)) return w;
+RigidCoupling::Vec6 RigidCoupling::stepRiders(std::size_t pi, const Vec6& dv, double h) {
+  Vec6 wrench = Vec6::Zero();
+  if (!carriesRiders(pi)) return wrench;
   const Proxy& p = proxies_[pi];
   for (int k = riderBegin_[pi]; k < riderBegin_[pi + 1]; ++k) {
-    const Rider& q = riders_[static_cast<std::size_t>(k)];
+    Rider& q = riders_[static_cast<std::size_t>(k)];
+    // The contacts' forces at the start state (the same ones the rider's step takes, so they
+    // are equal and opposite), then the step.
     const Vec6 du = riderChange(static_cast<std::size_t>(k), dv, h);
     for (int i = q.contactBegin; i < q.contactEnd; ++i) {
       const RiderContact& rc = riderContacts_[static_cast<std::size_t>(i)];
       if (!rc.active) continue;
       const Vec3 f = riderForce(rc, q, p, du, dv, h);
-      w.head<3>() += f;
-      w.tail<3>() += (p.r * rc.onProxy).cross(f);
+      wrench.head<3>() += f;
+      wrench.tail<3>() += (p.r * rc.onProxy).cross(f);
     }
+    // The contacts' impulse: all but gravity's part, which Bullet applies itself.
+    q.impulse += (du.head<3>() - h * q.gravity) / q.invMass;
+    q.angular += q.r * q.invInertiaLocal.cwiseInverse().asDiagonal() * q.r.transpose() * du.tail<3>();
+    moveRider(q, du, h);
   }
-  return w;
+  return wrench;
 }
 
-void RigidCoupling::advanceRiders(std::size_t pi, const Vec6& dv, double h, bool free) {
+void RigidCoupling::freeRiders(std::size_t pi, double h) {
   if (!carriesRiders(pi)) return;
   for (int k = riderBegin_[pi]; k < riderBegin_[pi + 1]; ++k) {
     Rider& q = riders_[static_cast<std::size_t>(k)];
     Vec6 du = Vec6::Zero();
     du.head<3>() = h * q.gravity;
-    if (!free) {
-      du = riderChange(static_cast<std::size_t>(k), dv, h);
-      // The contacts' impulse: all but gravity's part, which Bullet applies itself.
-      q.impulse += (du.head<3>() - h * q.gravity) / q.invMass;
-      q.angular += q.r * q.invInertiaLocal.cwiseInverse().asDiagonal() * q.r.transpose() * du.tail<3>();
-    }
-    q.v += du.head<3>();
-    q.w += du.tail<3>();
-    q.x += h * q.v;
-    const double angle = q.w.norm() * h;
-    if (angle > 0.0) {
-      q.q = (Eigen::Quaterniond(Eigen::AngleAxisd(angle, q.w.normalized())) * q.q).normalized();
-      q.r = q.q.toRotationMatrix();
-    }
+    moveRider(q, du, h);
+  }
+}
+
+void RigidCoupling::moveRider(Rider& q, const Vec6& du, double h) {
+  q.v += du.head<3>();
+  q.w += du.tail<3>();
+  q.x += h * q.v;
+  const double angle = q.w.norm() * h;
+  if (angle > 0.0) {
+    q.q = (Eigen::Quaterniond(Eigen::AngleAxisd(angle, q.w.normalized())) * q.q).normalized();
+    q.r = q.q.toRotationMatrix();
   }
 }
 

@@ -173,7 +173,7 @@ RigidCoupling::Vec6 RigidCoupling::supportWrench(std::size_t pi, const Vec6& dv,
     w.head<3>() += f;
     w.tail<3>() += (p.r * s.local).cross(f);
   }
-  return w + riderWrench(pi, dv, h);
+  return w;
 }
 
 void RigidCoupling::noteStacked(const Proxy& p, int proxy, const Vec3& arm, const Vec3& normal, const NodeSet& at) {
