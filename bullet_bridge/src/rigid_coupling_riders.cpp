@@ -59,6 +59,10 @@ void RigidCoupling::gatherRiders() {
         return r.upper == other && r.lower == p.object;
       });
       if (rest == rests_.end() || !rest->touching || supportCount(other) != 1) continue;
+      // Nothing resting on it in turn: such a column is carried by its mass along up instead
+      // (a 2 kg box on a rider of a 0.5 kg one was carried by neither, and the lowest box
+      // walked 8 mm, against 1.5 mm so).
+      if (std::any_of(rests_.begin(), rests_.end(), [&](const Rest& r) { return r.lower == other; })) continue;
       if (proxyIndex_.find(other) != proxyIndex_.end()) continue;
       btRigidBody* body = const_cast<btRigidBody*>(btRigidBody::upcast(other));
       if (body == nullptr || !body->isActive() || !(body->getInvMass() > 0) ||
