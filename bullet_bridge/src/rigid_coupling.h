@@ -367,6 +367,8 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   bf::Vec3 riderForce(const RiderContact& c, const Rider& q, const Proxy& p, const Vec6& du, const Vec6& dv,
                       double h) const;
   bf::Mat3 riderDamper(const RiderContact& c, const Rider& q, const Proxy& p, double h) const;
+  // Makes all of proxy pi's rider contacts active and their tangential dampers whole again.
+  void resetRiders(std::size_t pi);
   // Makes proxy pi's rider contacts push within Coulomb's limit at dv; whether any changed.
   bool decideRiders(std::size_t pi, const Vec6& dv, double h);
   // The riders' wrench on proxy pi at its change dv over a substep of h; then steps them

@@ -180,10 +180,22 @@ Vec3 RigidCoupling::riderForce(const RiderContact& c, const Rider& q, const Prox
          ((q.v + q.w.cross(aq) + pointMap(aq) * du) - (p.v + p.w.cross(ap) + pointMap(ap) * dv) + (c.gap / tick_) * c.normal);
 }
 
+void RigidCoupling::resetRiders(std::size_t pi) {
+  if (!carriesRiders(pi)) return;
+  for (int k = riderBegin_[pi]; k < riderBegin_[pi + 1]; ++k) {
+    const Rider& q = riders_[static_cast<std::size_t>(k)];
+    for (int i = q.contactBegin; i < q.contactEnd; ++i) {
+      riderContacts_[static_cast<std::size_t>(i)].active = true;
+      riderContacts_[static_cast<std::size_t>(i)].tangent = 1.0;
+    }
+  }
+}
+
 bool RigidCoupling::decideRiders(std::size_t pi, const Vec6& dv, double h) {
+  if (!carriesRiders(pi)) return false;
   bool changed = false;
   const Proxy& p = proxies_[pi];
-  for (int k = carriesRiders(pi) ? riderBegin_[pi] : 0; carriesRiders(pi) && k < riderBegin_[pi + 1]; ++k) {
+  for (int k = riderBegin_[pi]; k < riderBegin_[pi + 1]; ++k) {
     const Rider& q = riders_[static_cast<std::size_t>(k)];
     const Vec6 du = riderChange(static_cast<std::size_t>(k), dv, h);
     for (int i = q.contactBegin; i < q.contactEnd; ++i) {

@@ -126,13 +126,7 @@ RigidCoupling::Vec6 RigidCoupling::supportedChange(std::size_t pi, const Vec6& l
     s->active = true;
     s->tangent = 1.0;
   }
-  for (int k = carriesRiders(pi) ? riderBegin_[pi] : 0; carriesRiders(pi) && k < riderBegin_[pi + 1]; ++k) {
-    const Rider& q = riders_[static_cast<std::size_t>(k)];
-    for (int i = q.contactBegin; i < q.contactEnd; ++i) {
-      riderContacts_[static_cast<std::size_t>(i)].active = true;
-      riderContacts_[static_cast<std::size_t>(i)].tangent = 1.0;
-    }
-  }
+  resetRiders(pi);
   Vec6 dv = Vec6::Zero();
   // Each round only drops supports or softens their tangential dampers: a few settle it.
   for (int round = 0; round < 8; ++round) {
