@@ -498,8 +498,8 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
 }
 
 bf::Vec3 RigidCoupling::velocityAfterSolver(const Proxy& p, double dt) {
-  // Carrying passengers, Bullet's solver gives them their share of the impulse: the body ends
-  // at the coupling's velocity for all of them.
+  // Carrying passengers, they have their share of the impulse (finish): the body ends at the
+  // coupling's velocity for all of them.
   if (p.carriedShare > 0.0) return p.v;
   return toEigen(p.body->getLinearVelocity()) + dt * toEigen(p.body->getGravity());
 }
@@ -510,7 +510,12 @@ void RigidCoupling::finish(double dt) {
     // An impulse, not a force: Bullet keeps forces until the end of stepSimulation, so a force
     // would act again in the later substeps. Applied before Bullet integrates this substep,
     // the velocity change is the same as a force's.
-    p.body->applyCentralImpulse(toBullet(p.impulse));
+    // What it carried takes its share here (shareCarried), not through Bullet's contacts: the
+    // light box under a heavy one entered Bullet's solver with the whole stack's impulse, and
+    // the solver's passes over their contact turned it into spin.
+    Vec3 own = p.impulse;
+    if (p.carriedShare > 0.0) own -= shareCarried(p, p.up.dot(p.impulse), dt);
+    p.body->applyCentralImpulse(toBullet(own));
     p.body->applyTorqueImpulse(toBullet(p.angular));
     // Bullet then moves the body by its end-of-substep velocity times dt; start it where that
     // lands it on the sub-cycled path, so position and momentum both follow the contact.

@@ -263,9 +263,21 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     const btCollisionObject* upper;
     const btCollisionObject* lower;
     bool touching;  // in contact over the tick, not just within the margin
+    double friction;  // the contact's combined friction (Bullet's, of its first resting point)
   };
   std::vector<Rest> rests_;
   double supportedMass(const btCollisionObject* body, int depth) const;
+  // A proxy carrying passengers got the impulse `along` (N s along up) in the coupling, moving
+  // them with it: their share goes to them by mass (shareCarried), so that in Bullet's solver
+  // the stack already moves together along up and their contacts need not pass it on. Returns
+  // what they took from it (N s, world; dt the tick, s).
+  bf::Vec3 shareCarried(const Proxy& p, double along, double dt);
+  struct Carried {
+    double normal = 0.0;        // along up, N s (this body and those on it)
+    bf::Vec3 friction{0, 0, 0};  // this body's from the one below, N s
+  };
+  Carried giveCarried(const Proxy& p, const Rest& rest, double belowMass, double perMass, double weight, double dt,
+                      int depth);
   int supportCount(const btCollisionObject* body) const;
   // Where a contact acts on a fracture body: a node (count 1) or a face's nodes and weights.
   struct NodeSet {

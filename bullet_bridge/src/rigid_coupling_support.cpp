@@ -332,7 +332,7 @@ void RigidCoupling::gatherPassengers() {
       if (upper == nullptr) continue;
       const btRigidBody* rb = btRigidBody::upcast(upper);
       if (rb == nullptr || upper->isStaticOrKinematicObject() || !(rb->getInvMass() > 0)) break;
-      rests_.push_back({upper, upper == a ? b : a, false});
+      rests_.push_back({upper, upper == a ? b : a, false, static_cast<double>(pt.m_combinedFriction)});
       break;
     }
     if (rests_.size() == before) continue;
@@ -376,6 +376,53 @@ double RigidCoupling::supportedMass(const btCollisionObject* body, int depth) co
   for (const Rest& rest : rests_)
     if (rest.lower == body && rest.upper != body) m += supportedMass(rest.upper, depth + 1) / supportCount(rest.upper);
   return m;
+}
+
+Vec3 RigidCoupling::shareCarried(const Proxy& p, double along, double dt) {
+  // The impulse per kilogram along up as the coupling moved them all: carriedShare is their
+  // mass over the stack's, so the stack's mass is the proxy's over 1 - carriedShare.
+  const double perMass = along * (p.invMass * (1.0 - p.carriedShare));
+  Vec3 taken = Vec3::Zero();
+  for (const Rest& rest : rests_) {
+    if (rest.lower != p.object || !rest.touching) continue;
+    const auto o = proxyIndex_.find(rest.upper);
+    if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;
+    if (std::any_of(riders_.begin(), riders_.end(), [&](const Rider& q) { return q.body == rest.upper; })) continue;
+    const Carried c = giveCarried(p, rest, 1.0 / p.invMass, perMass, 1.0 / supportCount(rest.upper), dt, 0);
+    taken += c.normal * p.up + c.friction;
+  }
+  return taken;
+}
+
+RigidCoupling::Carried RigidCoupling::giveCarried(const Proxy& p, const Rest& rest, double belowMass, double perMass,
+                                                  double weight, double dt, int depth) {
+  // As supportedMass counts it: its own mass, and what rests on it, a few bodies up. Along up
+  // only as much as a contact would push: up to the coupling's end velocity there (a body
+  // moving up off it, pushed out of an overlap by Bullet, is not thrown; one landing gets its
+  // share, and Bullet's contact the rest). Bullet's contact under it then carries next to
+  // nothing, and so its friction could hold nothing: the friction that share allows is
+  // applied here too, towards the stack's motion (with the pair's reduced mass), and the body
+  // below takes the opposite.
+  btRigidBody* rb = const_cast<btRigidBody*>(btRigidBody::upcast(rest.upper));
+  const double m = 1.0 / static_cast<double>(rb->getInvMass());
+  const Vec3 at = toEigen(rb->getCenterOfMassPosition());
+  const Vec3 target = p.v + p.w.cross(at - p.x);  // the stack's velocity there
+  const Vec3 free = toEigen(rb->getLinearVelocity()) + dt * toEigen(rb->getGravity());
+  Carried out;
+  out.normal = std::min(weight * m * perMass, std::max(0.0, m * p.up.dot(target - free)));
+  const Vec3 slip = (bf::Mat3::Identity() - p.up * p.up.transpose()) * (free - target);
+  out.friction = -(m * belowMass / (m + belowMass)) * slip;
+  const double limit = rest.friction * out.normal;
+  if (out.friction.norm() > limit) out.friction *= limit / out.friction.norm();
+  rb->applyCentralImpulse(toBullet(Vec3(out.normal * p.up + out.friction)));
+  if (depth >= 4) return out;
+  for (const Rest& on : rests_) {
+    if (on.lower != rest.upper || on.upper == rest.upper || !on.touching) continue;
+    const Carried c = giveCarried(p, on, m, perMass, weight / supportCount(on.upper), dt, depth + 1);
+    out.normal += c.normal;
+    rb->applyCentralImpulse(toBullet(Vec3(-c.friction)));
+  }
+  return out;
 }
 
 int RigidCoupling::supportCount(const btCollisionObject* body) const {

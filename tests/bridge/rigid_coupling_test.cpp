@@ -232,13 +232,16 @@ struct StackResult {
   double mean = 0.0;   // the slab's top nodes' mean height over the last second, m
   double speed = 0.0;  // the lower box's largest speed over the last second / Bullet's sleep speed
   double moved = 0.0;  // how far the lower box moved along the surface, m
+  double slid = 0.0;   // how far the upper box moved along the surface from over the lower one, m
 };
 
-// top: the upper box's mass, kg (0: the lower box alone; < 0: no box).
-StackResult stack(double top, bool implicit) {
+// top: the upper box's mass, kg (0: the lower box alone; < 0: no box). implicitDt: the
+// implicit substep, s (0: one a tick).
+StackResult stack(double top, bool implicit, double implicitDt = 0.0) {
   test::BulletScene s;
   s.ground();
   FractureSystemDef sd = systemDef(implicit);
+  if (implicitDt > 0.0) sd.integrator.implicitDt = implicitDt;
   sd.resting.enabled = false;  // the coupling throughout (held, the slab is Bullet's to solve)
   FractureSystem system(s.world, sd);
   FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
@@ -255,8 +258,9 @@ StackResult stack(double top, bool implicit) {
   // The lower box settles first; the upper one is put 5 mm above it.
   stepAs(s, implicit, 60);
   const btVector3 start = lower != nullptr ? lower->getCenterOfMassPosition() : btVector3(0, 0, 0);
+  btRigidBody* upper = nullptr;
   if (top > 0.0) {
-    btRigidBody* upper = s.add(std::make_unique<btBoxShape>(half), top,
+    upper = s.add(std::make_unique<btBoxShape>(half), top,
                                lower->getCenterOfMassPosition() + btVector3(0, btScalar(0.06 + 0.005), 0));
     upper->setActivationState(DISABLE_DEACTIVATION);
   }
@@ -288,6 +292,10 @@ StackResult stack(double top, bool implicit) {
     r.moved = std::hypot(double(lower->getCenterOfMassPosition().x() - start.x()), double(lower->getCenterOfMassPosition().z() - start.z()));
     r.speed /= double(lower->getLinearSleepingThreshold());
   }
+  if (upper != nullptr) {
+    const btVector3 d = upper->getCenterOfMassPosition() - lower->getCenterOfMassPosition();
+    r.slid = std::hypot(double(d.x()), double(d.z()));
+  }
   return r;
 }
 
@@ -303,6 +311,8 @@ void expectStaysOnTop(const StackResult& r, double top, double moved = 5e-3) {
   // slab's faces: with their friction damper at its own damping the lower box crept 8 mm in
   // these 2 s in the double-precision build, 1-2 cm before the speculative contacts.)
   EXPECT_LT(r.moved, moved) << top << " kg on the box";
+  // And the upper box stays on it as put (it lands square on the lower one).
+  EXPECT_LT(r.slid, moved) << top << " kg on the box";
 }
 
 void stackedBoxes(bool implicit) {
@@ -324,6 +334,20 @@ void stackedBoxes(bool implicit) {
 }
 
 TEST(RigidCoupling, ImplicitABoxStackedOnABoxOnASlabStaysOnTopAndTheSlabCarriesIt) { stackedBoxes(true); }
+// Implicit, a box ten times heavier than the one it rests on at one substep a tick, and the
+// stacks at two and four substeps a tick (integrator.implicit_dt 1/120 and 1/240 s). The lower
+// box takes the coupling's impulse for the whole stack; the upper one takes its share of it
+// before Bullet's solver (RigidCoupling::shareCarried), not through Bullet's contact between
+// them, whose passes turned the light box's impulse into spin. (Through the contact, 3 kg was
+// thrown off the lower box at one substep a tick, and at two or four even 0.5 kg.)
+TEST(RigidCoupling, ImplicitAHeavyBoxOnALightBoxStaysWhereItIsPut) { expectStaysOnTop(stack(5.0, true), 5.0); }
+TEST(RigidCoupling, ImplicitStackedBoxesStayOnTopAtSeveralSubstepsATick) {
+  for (const double dt : {1.0 / 120.0, 1.0 / 240.0})
+    for (const double top : {0.5, 2.0}) {
+      SCOPED_TRACE(testing::Message() << "implicit_dt " << dt << " s");
+      expectStaysOnTop(stack(top, true, dt), top);
+    }
+}
 // Explicit, a box twenty and forty times heavier than the one it rests on: the upper box is a
 // rider of the lower one (its contacts and inertia in the lower one's step), and the stack
 // stays on the surface, at rest, where it was put. Measured: 3.7-10.7 mm. (Carried through
