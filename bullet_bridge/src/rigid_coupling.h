@@ -264,6 +264,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     const btCollisionObject* lower;
     bool touching;  // in contact over the tick, not just within the margin
     double friction;  // the contact's combined friction (Bullet's, of its first resting point)
+    bool rider = false;  // the upper body rides the lower (gatherRiders)
   };
   std::vector<Rest> rests_;
   double supportedMass(const btCollisionObject* body, int depth) const;
@@ -348,6 +349,17 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bf::Vec3 v{0, 0, 0}, w{0, 0, 0}, gravity{0, 0, 0};
     bf::Vec3 impulse{0, 0, 0}, angular{0, 0, 0};  // the contacts', this Bullet substep
     int contactBegin = 0, contactEnd = 0;         // into riderContacts_
+    // Its step's system (riderSystem) at this state, contact set and substep; `cached` is
+    // false once any of them changed. (Rebuilt and factorised on every call, it was made three
+    // times a substep: adding the rider, deciding its contacts and stepping it.)
+    struct System {
+      Eigen::LDLT<Mat66> s;
+      Mat66 c = Mat66::Zero();
+      Vec6 e = Vec6::Zero();
+      double h = 0.0;
+      bool cached = false;
+    };
+    mutable System system;
   };
   struct RiderContact {
     bf::Vec3 onProxy{0, 0, 0};  // the point from the proxy's centre of mass, its frame, m
@@ -361,6 +373,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   std::vector<Rider> riders_;
   std::vector<RiderContact> riderContacts_;
   std::vector<int> riderBegin_;  // per proxy pi: riders_[riderBegin_[pi], riderBegin_[pi + 1])
+  std::vector<Rider> riderFound_;     // gatherRiders' scratch: in the manifolds' order,
+  std::vector<int> riderFoundProxy_;  // their proxies,
+  std::vector<int> riderOrder_;       // and their order by proxy
   bool carriesRiders(std::size_t pi) const {
     return pi + 1 < riderBegin_.size() && riderBegin_[pi + 1] > riderBegin_[pi];
   }
@@ -370,7 +385,7 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // Rider k's step over a substep of h with its proxy's velocity change dv: (M + h H) du =
   // e + C dv, H its active contacts' dampers, e its gravity and the dampers at the start
   // velocities; out: the factorised S = M + h H, C and e.
-  void riderSystem(std::size_t k, double h, Eigen::LDLT<Mat66>& s, Mat66& c, Vec6& e) const;
+  const Rider::System& riderSystem(std::size_t k, double h) const;
   // Adds proxy pi's riders, eliminated, to its step's hs and r (as addSupports).
   void addRiders(std::size_t pi, double h, Mat66& hs, Vec6& r) const;
   // Rider k's velocity change for its proxy's change dv.

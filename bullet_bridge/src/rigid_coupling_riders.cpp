@@ -39,73 +39,84 @@ double inverseMassAlong(double invMass, const Vec3& invInertiaLocal, const bf::M
 void RigidCoupling::gatherRiders() {
   riders_.clear();
   riderContacts_.clear();
-  riderBegin_.assign(proxies_.size() + 1, 0);
+  riderFound_.clear();
+  riderFoundProxy_.clear();
   // Explicit only. Implicit at one 1/60 s substep a tick, riders made a 0.5 kg box carrying
   // another rock and throw it off, where the passengers' mass along up (gatherPassengers)
   // holds up to 2 kg; the cause was not found (README, "Session 33").
-  if (implicitMode()) return;
-  btDispatcher* dispatcher = world_.getDispatcher();
-  for (std::size_t pi = 0; pi < proxies_.size(); ++pi) {
-    riderBegin_[pi] = static_cast<int>(riders_.size());
-    const Proxy& p = proxies_[pi];
-    if (!p.stacked || !p.dynamic || p.body == nullptr || !(p.invMass > 0.0)) continue;
+  if (!implicitMode()) {
+    // One walk over the world's manifolds for all proxies.
+    btDispatcher* dispatcher = world_.getDispatcher();
     for (int m = 0; m < dispatcher->getNumManifolds(); ++m) {
       const btPersistentManifold* mf = dispatcher->getManifoldByIndexInternal(m);
-      const bool proxyIsB = mf->getBody1() == p.object;
-      if (!proxyIsB && mf->getBody0() != p.object) continue;
-      const btCollisionObject* other = proxyIsB ? mf->getBody0() : mf->getBody1();
-      // Resting on this body alone (gatherPassengers' rests), touching no fracture body.
-      const auto rest = std::find_if(rests_.begin(), rests_.end(), [&](const Rest& r) {
-        return r.upper == other && r.lower == p.object;
-      });
-      if (rest == rests_.end() || !rest->touching || supportCount(other) != 1) continue;
-      // Nothing resting on it in turn: such a column is carried by its mass along up instead
-      // (a 2 kg box on a rider of a 0.5 kg one was carried by neither, and the lowest box
-      // walked 8 mm, against 1.5 mm so).
-      if (std::any_of(rests_.begin(), rests_.end(), [&](const Rest& r) { return r.lower == other; })) continue;
-      if (proxyIndex_.find(other) != proxyIndex_.end()) continue;
-      btRigidBody* body = const_cast<btRigidBody*>(btRigidBody::upcast(other));
-      if (body == nullptr || !body->isActive() || !(body->getInvMass() > 0) ||
-          body->getLinearFactor() != btVector3(1, 1, 1) || body->getAngularFactor() != btVector3(1, 1, 1))
-        continue;
-      const Vec3 inertia = toEigen(body->getInvInertiaDiagLocal());
-      if (!(inertia.minCoeff() > 0.0)) continue;
-      Rider q;
-      q.body = body;
-      q.invMass = body->getInvMass();
-      q.invInertiaLocal = inertia;
-      const btTransform& t = body->getCenterOfMassTransform();
-      q.x = toEigen(t.getOrigin());
-      q.r = toEigen(t.getBasis());
-      q.q = Eigen::Quaterniond(q.r).normalized();
-      q.v = toEigen(body->getLinearVelocity());
-      q.w = toEigen(body->getAngularVelocity());
-      q.gravity = toEigen(body->getGravity());
-      q.contactBegin = static_cast<int>(riderContacts_.size());
-      for (int i = 0; i < mf->getNumContacts(); ++i) {
-        const btManifoldPoint& pt = mf->getContactPoint(i);
-        // Where the point is now: the manifold's distances are from the last collision pass, a
-        // tick's motion ago.
-        const Vec3 a = toEigen(mf->getBody0()->getWorldTransform() * pt.m_localPointA);
-        const Vec3 b = toEigen(mf->getBody1()->getWorldTransform() * pt.m_localPointB);
-        const double d = (a - b).dot(toEigen(pt.m_normalWorldOnB));
-        if (!(d < def_.contact.margin)) continue;
-        const Vec3 at = 0.5 * (a + b);
-        RiderContact c;
-        c.onProxy = p.r.transpose() * (at - p.x);
-        c.onRider = q.r.transpose() * (at - q.x);
-        c.normal = (proxyIsB ? 1.0 : -1.0) * toEigen(pt.m_normalWorldOnB);  // B towards A
-        // Apart: closed over the tick. Inside: opened as Bullet's solver would open it (its own
-        // pass over the contact then has nothing to do), by erp of the depth a tick.
-        c.gap = d >= 0.0 ? d : static_cast<double>(world_.getSolverInfo().m_erp) * d;
-        c.mu = pt.m_combinedFriction;
-        riderContacts_.push_back(c);
+      for (int side = 0; side < 2; ++side) {
+        const bool proxyIsB = side == 1;
+        const btCollisionObject* self = proxyIsB ? mf->getBody1() : mf->getBody0();
+        const btCollisionObject* other = proxyIsB ? mf->getBody0() : mf->getBody1();
+        const auto it = proxyIndex_.find(self);
+        if (it == proxyIndex_.end()) continue;
+        const Proxy& p = proxies_[static_cast<std::size_t>(it->second)];
+        if (!p.stacked || !p.dynamic || p.body == nullptr || !(p.invMass > 0.0)) continue;
+        // Resting on this body alone (gatherPassengers' rests), touching no fracture body.
+        const auto rest = std::find_if(rests_.begin(), rests_.end(), [&](const Rest& r) {
+          return r.upper == other && r.lower == p.object;
+        });
+        if (rest == rests_.end() || !rest->touching || supportCount(other) != 1) continue;
+        // Nothing resting on it in turn: such a column is carried by its mass along up instead
+        // (a 2 kg box on a rider of a 0.5 kg one was carried by neither, and the lowest box
+        // walked 8 mm, against 1.5 mm so).
+        if (std::any_of(rests_.begin(), rests_.end(), [&](const Rest& r) { return r.lower == other; })) continue;
+        if (proxyIndex_.find(other) != proxyIndex_.end()) continue;
+        btRigidBody* body = const_cast<btRigidBody*>(btRigidBody::upcast(other));
+        if (body == nullptr || !body->isActive() || !(body->getInvMass() > 0) ||
+            body->getLinearFactor() != btVector3(1, 1, 1) || body->getAngularFactor() != btVector3(1, 1, 1))
+          continue;
+        const Vec3 inertia = toEigen(body->getInvInertiaDiagLocal());
+        if (!(inertia.minCoeff() > 0.0)) continue;
+        Rider q;
+        q.body = body;
+        q.invMass = body->getInvMass();
+        q.invInertiaLocal = inertia;
+        const btTransform& t = body->getCenterOfMassTransform();
+        q.x = toEigen(t.getOrigin());
+        q.r = toEigen(t.getBasis());
+        q.q = Eigen::Quaterniond(q.r).normalized();
+        q.v = toEigen(body->getLinearVelocity());
+        q.w = toEigen(body->getAngularVelocity());
+        q.gravity = toEigen(body->getGravity());
+        q.contactBegin = static_cast<int>(riderContacts_.size());
+        for (int i = 0; i < mf->getNumContacts(); ++i) {
+          const btManifoldPoint& pt = mf->getContactPoint(i);
+          // Where the point is now: the manifold's distances are from the last collision pass,
+          // a tick's motion ago.
+          const Vec3 a = toEigen(mf->getBody0()->getWorldTransform() * pt.m_localPointA);
+          const Vec3 b = toEigen(mf->getBody1()->getWorldTransform() * pt.m_localPointB);
+          const double d = (a - b).dot(toEigen(pt.m_normalWorldOnB));
+          if (!(d < def_.contact.margin)) continue;
+          const Vec3 at = 0.5 * (a + b);
+          RiderContact c;
+          c.onProxy = p.r.transpose() * (at - p.x);
+          c.onRider = q.r.transpose() * (at - q.x);
+          c.normal = (proxyIsB ? 1.0 : -1.0) * toEigen(pt.m_normalWorldOnB);  // B towards A
+          // Apart: closed over the tick. Inside: opened as Bullet's solver would open it (its
+          // own pass over the contact then has nothing to do), by erp of the depth a tick.
+          c.gap = d >= 0.0 ? d : static_cast<double>(world_.getSolverInfo().m_erp) * d;
+          c.mu = pt.m_combinedFriction;
+          riderContacts_.push_back(c);
+        }
+        q.contactEnd = static_cast<int>(riderContacts_.size());
+        if (q.contactEnd == q.contactBegin) continue;
+        rest->rider = true;
+        riderFound_.push_back(q);
+        riderFoundProxy_.push_back(it->second);
       }
-      q.contactEnd = static_cast<int>(riderContacts_.size());
-      if (q.contactEnd > q.contactBegin) riders_.push_back(q);
     }
   }
-  riderBegin_[proxies_.size()] = static_cast<int>(riders_.size());
+  // Grouped by proxy, each proxy's in the manifolds' order (as a walk per proxy had them).
+  groupByKey(riderFound_.size(), proxies_.size(), [&](std::size_t k) { return riderFoundProxy_[k]; }, riderBegin_,
+             riderOrder_, groupNext_);
+  riders_.reserve(riderFound_.size());
+  for (const int k : riderOrder_) riders_.push_back(riderFound_[static_cast<std::size_t>(k)]);
 }
 
 bf::Mat3 RigidCoupling::riderDamper(const RiderContact& c, const Rider& q, const Proxy& p, double h) const {
@@ -117,8 +128,12 @@ bf::Mat3 RigidCoupling::riderDamper(const RiderContact& c, const Rider& q, const
   return b * nn + (c.tangent * b) * (bf::Mat3::Identity() - nn);
 }
 
-void RigidCoupling::riderSystem(std::size_t k, double h, Eigen::LDLT<Mat66>& s, Mat66& c, Vec6& e) const {
+const RigidCoupling::Rider::System& RigidCoupling::riderSystem(std::size_t k, double h) const {
   const Rider& q = riders_[k];
+  Rider::System& sys = q.system;
+  if (sys.cached && sys.h == h) return sys;
+  Mat66& c = sys.c;
+  Vec6& e = sys.e;
   const std::size_t pi = static_cast<std::size_t>(
       std::upper_bound(riderBegin_.begin(), riderBegin_.end(), static_cast<int>(k)) - riderBegin_.begin() - 1);
   const Proxy& p = proxies_[pi];
@@ -138,18 +153,18 @@ void RigidCoupling::riderSystem(std::size_t k, double h, Eigen::LDLT<Mat66>& s, 
     c.noalias() += h * (ju.transpose() * d * jp);
     e.noalias() += h * (ju.transpose() * (d * ((p.v + p.w.cross(ap)) - (q.v + q.w.cross(aq)) - (rc.gap / tick_) * rc.normal)));
   }
-  s.compute(m);
+  sys.s.compute(m);
+  sys.h = h;
+  sys.cached = true;
+  return sys;
 }
 
 void RigidCoupling::addRiders(std::size_t pi, double h, Mat66& hs, Vec6& r) const {
   if (!carriesRiders(pi)) return;
   const Proxy& p = proxies_[pi];
-  Eigen::LDLT<Mat66> s;
-  Mat66 c;
-  Vec6 e;
   for (int k = riderBegin_[pi]; k < riderBegin_[pi + 1]; ++k) {
     const Rider& q = riders_[static_cast<std::size_t>(k)];
-    riderSystem(static_cast<std::size_t>(k), h, s, c, e);
+    const Rider::System& sys = riderSystem(static_cast<std::size_t>(k), h);
     for (int i = q.contactBegin; i < q.contactEnd; ++i) {
       const RiderContact& rc = riderContacts_[static_cast<std::size_t>(i)];
       if (!rc.active) continue;
@@ -159,17 +174,14 @@ void RigidCoupling::addRiders(std::size_t pi, double h, Mat66& hs, Vec6& r) cons
       hs.noalias() += h * (jp.transpose() * d * jp);
       r.noalias() += h * (jp.transpose() * (d * ((q.v + q.w.cross(aq)) - (p.v + p.w.cross(ap)) + (rc.gap / tick_) * rc.normal)));
     }
-    hs.noalias() -= c.transpose() * s.solve(c);
-    r.noalias() += c.transpose() * s.solve(e);
+    hs.noalias() -= sys.c.transpose() * sys.s.solve(sys.c);
+    r.noalias() += sys.c.transpose() * sys.s.solve(sys.e);
   }
 }
 
 RigidCoupling::Vec6 RigidCoupling::riderChange(std::size_t k, const Vec6& dv, double h) const {
-  Eigen::LDLT<Mat66> s;
-  Mat66 c;
-  Vec6 e;
-  riderSystem(k, h, s, c, e);
-  return s.solve(e + c * dv);
+  const Rider::System& sys = riderSystem(k, h);
+  return sys.s.solve(sys.e + sys.c * dv);
 }
 
 Vec3 RigidCoupling::riderForce(const RiderContact& c, const Rider& q, const Proxy& p, const Vec6& du, const Vec6& dv,
@@ -185,8 +197,10 @@ void RigidCoupling::resetRiders(std::size_t pi) {
   for (int k = riderBegin_[pi]; k < riderBegin_[pi + 1]; ++k) {
     const Rider& q = riders_[static_cast<std::size_t>(k)];
     for (int i = q.contactBegin; i < q.contactEnd; ++i) {
-      riderContacts_[static_cast<std::size_t>(i)].active = true;
-      riderContacts_[static_cast<std::size_t>(i)].tangent = 1.0;
+      RiderContact& rc = riderContacts_[static_cast<std::size_t>(i)];
+      if (!rc.active || rc.tangent != 1.0) q.system.cached = false;
+      rc.active = true;
+      rc.tangent = 1.0;
     }
   }
 }
@@ -205,12 +219,14 @@ bool RigidCoupling::decideRiders(std::size_t pi, const Vec6& dv, double h) {
       const double fn = -f.dot(rc.normal);  // the rider pressing on the proxy
       if (!(fn > 0.0)) {
         rc.active = false;
+        q.system.cached = false;
         changed = true;
         continue;
       }
       const double ft = (f + fn * rc.normal).norm();
       if (ft > 1.01 * rc.mu * fn) {
         rc.tangent *= rc.mu * fn / ft;
+        q.system.cached = false;
         changed = true;
       }
     }
@@ -253,6 +269,7 @@ void RigidCoupling::freeRiders(std::size_t pi, double h) {
 }
 
 void RigidCoupling::moveRider(Rider& q, const Vec6& du, double h) {
+  q.system.cached = false;
   q.v += du.head<3>();
   q.w += du.tail<3>();
   q.x += h * q.v;

@@ -356,7 +356,7 @@ void RigidCoupling::gatherPassengers() {
       if (rest.lower != p.object) continue;
       const auto o = proxyIndex_.find(rest.upper);
       if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;  // its own contacts
-      if (std::any_of(riders_.begin(), riders_.end(), [&](const Rider& q) { return q.body == rest.upper; })) continue;
+      if (rest.rider) continue;
       carried += supportedMass(rest.upper, 0) / supportCount(rest.upper);
     }
     if (!(carried > 0.0)) continue;
@@ -387,7 +387,7 @@ Vec3 RigidCoupling::shareCarried(const Proxy& p, double along, double dt) {
     if (rest.lower != p.object || !rest.touching) continue;
     const auto o = proxyIndex_.find(rest.upper);
     if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;
-    if (std::any_of(riders_.begin(), riders_.end(), [&](const Rider& q) { return q.body == rest.upper; })) continue;
+    if (rest.rider) continue;
     const Carried c = giveCarried(p, rest, 1.0 / p.invMass, perMass, 1.0 / supportCount(rest.upper), dt, 0);
     taken += c.normal * p.up + c.friction;
   }
