@@ -410,18 +410,21 @@ RigidCoupling::Carried RigidCoupling::giveCarried(const Proxy& p, const Rest& re
   const Vec3 free = toEigen(rb->getLinearVelocity()) + dt * toEigen(rb->getGravity());
   Carried out;
   out.normal = std::min(weight * m * perMass, std::max(0.0, m * p.up.dot(target - free)));
-  const Vec3 slip = (bf::Mat3::Identity() - p.up * p.up.transpose()) * (free - target);
+  rb->applyCentralImpulse(toBullet(Vec3(out.normal * p.up)));
+  // What rests on it first: their friction pushes it too, and their share presses it on the
+  // body below (the friction there is limited by all of it).
+  if (depth < 4)
+    for (const Rest& on : rests_) {
+      if (on.lower != rest.upper || on.upper == rest.upper || !on.touching) continue;
+      const Carried c = giveCarried(p, on, m, perMass, weight / supportCount(on.upper), dt, depth + 1);
+      out.normal += c.normal;
+      rb->applyCentralImpulse(toBullet(Vec3(-c.friction)));
+    }
+  const Vec3 slip = (bf::Mat3::Identity() - p.up * p.up.transpose()) * (toEigen(rb->getLinearVelocity()) - target);
   out.friction = -(m * belowMass / (m + belowMass)) * slip;
   const double limit = rest.friction * out.normal;
   if (out.friction.norm() > limit) out.friction *= limit / out.friction.norm();
-  rb->applyCentralImpulse(toBullet(Vec3(out.normal * p.up + out.friction)));
-  if (depth >= 4) return out;
-  for (const Rest& on : rests_) {
-    if (on.lower != rest.upper || on.upper == rest.upper || !on.touching) continue;
-    const Carried c = giveCarried(p, on, m, perMass, weight / supportCount(on.upper), dt, depth + 1);
-    out.normal += c.normal;
-    rb->applyCentralImpulse(toBullet(Vec3(-c.friction)));
-  }
+  rb->applyCentralImpulse(toBullet(out.friction));
   return out;
 }
 

@@ -360,6 +360,69 @@ TEST(RigidCoupling, AHeavyBoxOnALightBoxOnASlabStaysWhereItIsPut) {
 }
 TEST(RigidCoupling, ABoxStackedOnABoxOnASlabStaysOnTop) { stackedBoxes(false); }
 
+// A column of three boxes on the slab: a 0.5 kg box, then `middle` kg, then `top` kg, each put
+// 5 mm above the one below once that one has settled. The middle box carries one and so rides
+// no one: the column is carried by its mass along up, and the boxes above take their share of
+// the lowest one's impulse before Bullet's solver, with its friction (shareCarried). Each box
+// ends on the one below, square (within 1 mm of its height above it, 5 mm across), and the
+// lowest where it was put (within 5 mm), on the surface and at rest. (With the share passed on
+// by Bullet's contacts, implicit, 1 kg on 1 kg on the box threw both off the lowest box, and
+// explicit, a 0.5 kg middle box under 2 kg moved 6 mm over the lowest; with the friction
+// between the middle and lowest boxes limited by the middle one's own share, not what presses
+// through it, that middle box moved 5.3 mm implicit.)
+void expectColumnStands(double middle, double top, bool implicit) {
+  SCOPED_TRACE(testing::Message() << middle << " kg then " << top << " kg on the box, "
+                                  << (implicit ? "implicit" : "explicit"));
+  test::BulletScene s;
+  s.ground();
+  FractureSystemDef sd = systemDef(implicit);
+  sd.resting.enabled = false;
+  FractureSystem system(s.world, sd);
+  FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
+  def.body.sleep.enabled = false;
+  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
+  const btVector3 half(btScalar(0.03), btScalar(0.03), btScalar(0.03));
+  const auto box = [&](double mass, const btVector3& at) {
+    btRigidBody* b = s.add(std::make_unique<btBoxShape>(half), mass, at);
+    b->setActivationState(DISABLE_DEACTIVATION);  // the coupling carrying it, not Bullet's sleep
+    return b;
+  };
+  btRigidBody* lower = box(0.5, btVector3(btScalar(0.1), btScalar(0.05 + 0.03), btScalar(0.02)));
+  stepAs(s, implicit, 60);
+  const btVector3 start = lower->getCenterOfMassPosition();
+  btRigidBody* mid = box(middle, start + btVector3(0, btScalar(0.065), 0));
+  stepAs(s, implicit, 30);
+  btRigidBody* upper = box(top, mid->getCenterOfMassPosition() + btVector3(0, btScalar(0.065), 0));
+  stepAs(s, implicit, 120);
+  double speed = 0.0;
+  for (int f = 0; f < 60; ++f) {
+    stepAs(s, implicit, 1);
+    for (const btRigidBody* b : {lower, mid, upper}) speed = std::max(speed, double(b->getLinearVelocity().length()));
+  }
+  EXPECT_LT(speed, double(lower->getLinearSleepingThreshold()));
+  const btVector3 moved = lower->getCenterOfMassPosition() - start;
+  EXPECT_LT(std::hypot(double(moved.x()), double(moved.z())), 5e-3);
+  // On the surface (the slab's top under it within half a millimetre, as expectStaysOnTop).
+  const bf::Points& x = slab.fem().nodes().positions;
+  double under = -1.0;
+  const btVector3 at = lower->getCenterOfMassPosition();
+  for (Eigen::Index i = 0; i < x.cols(); ++i)
+    if (x(1, i) > 0.04 && std::abs(x(0, i) - at.x()) < 0.035 && std::abs(x(2, i) - at.z()) < 0.035)
+      under = std::max(under, x(1, i));
+  EXPECT_NEAR(under - (double(at.y()) - 0.03), 0.0, 5e-4);
+  for (const auto& pair : {std::make_pair(lower, mid), std::make_pair(mid, upper)}) {
+    const btVector3 d = pair.second->getCenterOfMassPosition() - pair.first->getCenterOfMassPosition();
+    EXPECT_NEAR(double(d.y()), 0.06, 1e-3);
+    EXPECT_LT(std::hypot(double(d.x()), double(d.z())), 5e-3);
+  }
+}
+
+TEST(RigidCoupling, AColumnOfThreeBoxesOnASlabStands) {
+  for (const bool implicit : {false, true})
+    for (const auto& masses : {std::make_pair(1.0, 1.0), std::make_pair(0.5, 2.0)})
+      expectColumnStands(masses.first, masses.second, implicit);
+}
+
 // A box set down at rest on a slab that rests on the ground (both touching, neither moving),
 // implicit at one 1/60 s tick: no contact is inside at the start, so each starts speculative,
 // and the substep's end state brings them in. Without that the slab fell g h^2 = 2.7 mm into
