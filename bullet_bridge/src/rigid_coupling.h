@@ -353,6 +353,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     // false once any of them changed. (Rebuilt and factorised on every call, it was made three
     // times a substep: adding the rider, deciding its contacts and stepping it.)
     struct System {
+      // Factorised once so that its state is defined: a default LDLT leaves its info unset,
+      // and copying the rider copied that (UndefinedBehaviorSanitizer: an invalid enum load).
+      System() { s.compute(Mat66::Identity()); }
       Eigen::LDLT<Mat66> s;
       Mat66 c = Mat66::Zero();
       Vec6 e = Vec6::Zero();
