@@ -227,6 +227,41 @@ TEST(RigidCoupling, OneImplicitSubstepCullsFacesToTheContactsItFinds) {
 // a layer on a rigid base the mean displacement of its top is h F / (E' A) whatever the load's
 // distribution (Betti's reciprocal theorem against a uniform pressure, which compresses it
 // uniformly), so it grows with the stack's weight in proportion against the lower box alone's.
+// The stack tests' scene: a Bullet ground, and on it a slab 0.4 x 0.05 x 0.4 m, E = 2 MPa,
+// never asleep, coupled throughout (no resting hand-off: held, the slab is Bullet's to solve;
+// what is measured is the coupling). implicitDt: the implicit substep, s (0: one a tick).
+struct StackScene {
+  explicit StackScene(bool implicit, double implicitDt = 0.0)
+      : ground(s.ground()), system(s.world, def(implicit, implicitDt)), slab(addSlab(system)) {}
+  static FractureSystemDef def(bool implicit, double implicitDt) {
+    FractureSystemDef sd = systemDef(implicit);
+    if (implicitDt > 0.0) sd.integrator.implicitDt = implicitDt;
+    sd.resting.enabled = false;
+    return sd;
+  }
+  static FractureBody& addSlab(FractureSystem& system) {
+    FractureBodyDef d = slabDef(2e6, 0.025, 200.0);
+    d.body.sleep.enabled = false;
+    return system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), d);
+  }
+  test::BulletScene s;
+  btRigidBody* ground;
+  FractureSystem system;
+  FractureBody& slab;
+};
+
+// How far the bottom of a 6 cm box centred at `at` is above the slab's top under it (its nodes
+// within the box's footprint and the margin), m; < 0 inside.
+double gapOverSlab(const FractureBody& slab, const btVector3& at) {
+  const bf::Points& x = slab.fem().nodes().positions;
+  double under = -1.0;
+  for (Eigen::Index i = 0; i < x.cols(); ++i)
+    if (x(1, i) > 0.04 && std::abs(x(0, i) - at.x()) < 0.035 && std::abs(x(2, i) - at.z()) < 0.035)
+      under = std::max(under, x(1, i));
+  EXPECT_GT(under, 0.0) << "no slab under the box";
+  return double(at.y()) - 0.03 - under;
+}
+
 struct StackResult {
   double depth = 0.0;  // the lower box's bottom below the slab's top under it at the end, m
   double mean = 0.0;   // the slab's top nodes' mean height over the last second, m
@@ -238,15 +273,9 @@ struct StackResult {
 // top: the upper box's mass, kg (0: the lower box alone; < 0: no box). implicitDt: the
 // implicit substep, s (0: one a tick).
 StackResult stack(double top, bool implicit, double implicitDt = 0.0) {
-  test::BulletScene s;
-  s.ground();
-  FractureSystemDef sd = systemDef(implicit);
-  if (implicitDt > 0.0) sd.integrator.implicitDt = implicitDt;
-  sd.resting.enabled = false;  // the coupling throughout (held, the slab is Bullet's to solve)
-  FractureSystem system(s.world, sd);
-  FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
-  def.body.sleep.enabled = false;
-  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
+  StackScene scene(implicit, implicitDt);
+  test::BulletScene& s = scene.s;
+  FractureBody& slab = scene.slab;
   const btVector3 half(btScalar(0.03), btScalar(0.03), btScalar(0.03));
   btRigidBody* lower = nullptr;
   if (top >= 0.0) {
@@ -282,13 +311,7 @@ StackResult stack(double top, bool implicit, double implicitDt = 0.0) {
     r.mean += sum / n / 60.0;
   }
   if (lower != nullptr) {
-    // The slab's top under the box: its nodes within the box's footprint (and the margin).
-    double under = -1.0;
-    for (Eigen::Index i = 0; i < x.cols(); ++i)
-      if (x(1, i) > 0.04 && std::abs(x(0, i) - 0.1) < 0.035 && std::abs(x(2, i) - 0.02) < 0.035)
-        under = std::max(under, x(1, i));
-    EXPECT_GT(under, 0.0);
-    r.depth = under - (double(lower->getCenterOfMassPosition().y()) - 0.03);
+    r.depth = -gapOverSlab(slab, lower->getCenterOfMassPosition());
     r.moved = std::hypot(double(lower->getCenterOfMassPosition().x() - start.x()), double(lower->getCenterOfMassPosition().z() - start.z()));
     r.speed /= double(lower->getLinearSleepingThreshold());
   }
@@ -373,14 +396,8 @@ TEST(RigidCoupling, ABoxStackedOnABoxOnASlabStaysOnTop) { stackedBoxes(false); }
 void expectColumnStands(double middle, double top, bool implicit) {
   SCOPED_TRACE(testing::Message() << middle << " kg then " << top << " kg on the box, "
                                   << (implicit ? "implicit" : "explicit"));
-  test::BulletScene s;
-  s.ground();
-  FractureSystemDef sd = systemDef(implicit);
-  sd.resting.enabled = false;
-  FractureSystem system(s.world, sd);
-  FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
-  def.body.sleep.enabled = false;
-  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
+  StackScene scene(implicit);
+  test::BulletScene& s = scene.s;
   const btVector3 half(btScalar(0.03), btScalar(0.03), btScalar(0.03));
   const auto box = [&](double mass, const btVector3& at) {
     btRigidBody* b = s.add(std::make_unique<btBoxShape>(half), mass, at);
@@ -403,13 +420,7 @@ void expectColumnStands(double middle, double top, bool implicit) {
   const btVector3 moved = lower->getCenterOfMassPosition() - start;
   EXPECT_LT(std::hypot(double(moved.x()), double(moved.z())), 5e-3);
   // On the surface (the slab's top under it within half a millimetre, as expectStaysOnTop).
-  const bf::Points& x = slab.fem().nodes().positions;
-  double under = -1.0;
-  const btVector3 at = lower->getCenterOfMassPosition();
-  for (Eigen::Index i = 0; i < x.cols(); ++i)
-    if (x(1, i) > 0.04 && std::abs(x(0, i) - at.x()) < 0.035 && std::abs(x(2, i) - at.z()) < 0.035)
-      under = std::max(under, x(1, i));
-  EXPECT_NEAR(under - (double(at.y()) - 0.03), 0.0, 5e-4);
+  EXPECT_NEAR(gapOverSlab(scene.slab, lower->getCenterOfMassPosition()), 0.0, 5e-4);
   for (const auto& pair : {std::make_pair(lower, mid), std::make_pair(mid, upper)}) {
     const btVector3 d = pair.second->getCenterOfMassPosition() - pair.first->getCenterOfMassPosition();
     EXPECT_NEAR(double(d.y()), 0.06, 1e-3);
@@ -431,14 +442,9 @@ TEST(RigidCoupling, AColumnOfThreeBoxesOnASlabStands) {
 // neither goes in by more than the contact's own give (a tenth of a millimetre), the box does
 // not turn (under 0.05 rad/s, a corner speed of 1.5 mm/s) and stays where it was put.
 TEST(RigidCoupling, ImplicitBoxSetDownOnASlabStaysWhereItIsPut) {
-  test::BulletScene s;
-  s.ground();
-  FractureSystemDef sd = systemDef(true);
-  sd.resting.enabled = false;
-  FractureSystem system(s.world, sd);
-  FractureBodyDef def = slabDef(2e6, 0.025, 200.0);
-  def.body.sleep.enabled = false;
-  FractureBody& slab = system.addBody(makeBoxMesh(Vec3(0.4, 0.05, 0.4), {6, 2, 6}), def);
+  StackScene scene(true);
+  test::BulletScene& s = scene.s;
+  FractureBody& slab = scene.slab;
   // Off the slab's node lines: its corners are over face interiors (face contacts only).
   const btVector3 at(btScalar(0.1), btScalar(0.05 + 0.03), btScalar(0.02));
   btRigidBody* box = s.add(std::make_unique<btBoxShape>(btVector3(btScalar(0.03), btScalar(0.03), btScalar(0.03))), 0.5, at);
