@@ -267,6 +267,9 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bool rider = false;  // the upper body rides the lower (gatherRiders)
   };
   std::vector<Rest> rests_;
+  // Whether p moves `rest`'s upper body with it in the coupling (gatherPassengers): it rests on
+  // p, rides no one and is no dynamic proxy itself.
+  bool carries(const Proxy& p, const Rest& rest) const;
   double supportedMass(const btCollisionObject* body, int depth) const;
   // A proxy carrying passengers got the impulse `along` (N s along up) in the coupling, moving
   // them with it: their share goes to them by mass (shareCarried), so that in Bullet's solver

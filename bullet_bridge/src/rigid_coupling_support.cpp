@@ -353,10 +353,7 @@ void RigidCoupling::gatherPassengers() {
     if (!p.stacked || !(p.invMass > 0.0)) continue;
     double carried = 0.0;
     for (const Rest& rest : rests_) {
-      if (rest.lower != p.object) continue;
-      const auto o = proxyIndex_.find(rest.upper);
-      if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;  // its own contacts
-      if (rest.rider) continue;
+      if (!carries(p, rest)) continue;
       carried += supportedMass(rest.upper, 0) / supportCount(rest.upper);
     }
     if (!(carried > 0.0)) continue;
@@ -367,6 +364,13 @@ void RigidCoupling::gatherPassengers() {
     p.up = up;
     p.carriedShare = carried / (1.0 / p.invMass + carried);
   }
+}
+
+bool RigidCoupling::carries(const Proxy& p, const Rest& rest) const {
+  if (rest.lower != p.object || rest.rider) return false;
+  // A body the coupling moves too is held by its own contacts.
+  const auto o = proxyIndex_.find(rest.upper);
+  return o == proxyIndex_.end() || !proxies_[static_cast<std::size_t>(o->second)].dynamic;
 }
 
 double RigidCoupling::supportedMass(const btCollisionObject* body, int depth) const {
@@ -384,10 +388,7 @@ Vec3 RigidCoupling::shareCarried(const Proxy& p, double along, double dt) {
   const double perMass = along * (p.invMass * (1.0 - p.carriedShare));
   Vec3 taken = Vec3::Zero();
   for (const Rest& rest : rests_) {
-    if (rest.lower != p.object || !rest.touching) continue;
-    const auto o = proxyIndex_.find(rest.upper);
-    if (o != proxyIndex_.end() && proxies_[static_cast<std::size_t>(o->second)].dynamic) continue;
-    if (rest.rider) continue;
+    if (!rest.touching || !carries(p, rest)) continue;
     const Carried c = giveCarried(p, rest, 1.0 / p.invMass, perMass, 1.0 / supportCount(rest.upper), dt, 0);
     taken += c.normal * p.up + c.friction;
   }
