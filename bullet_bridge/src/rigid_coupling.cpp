@@ -497,6 +497,21 @@ void RigidCoupling::afterSubstep(bf::World&, double, double h) {
   }
 }
 
+namespace {
+
+// Bullet moves a body by its end-of-substep velocities (v, w) times dt after the coupling;
+// start it where that lands it at the end of the coupling's sub-cycled path (x, q), so that
+// position and momentum both follow the contact.
+void placeBack(btRigidBody& body, const Vec3& x, const Eigen::Quaterniond& q, const Vec3& v, const Vec3& w,
+               double dt) {
+  Eigen::Quaterniond back = q;
+  const double angle = w.norm() * dt;
+  if (angle > 0.0) back = (Eigen::Quaterniond(Eigen::AngleAxisd(-angle, w.normalized())) * back).normalized();
+  body.setCenterOfMassTransform(btTransform(toBullet(bf::Mat3(back.toRotationMatrix())), toBullet(Vec3(x - dt * v))));
+}
+
+}  // namespace
+
 bf::Vec3 RigidCoupling::velocityAfterSolver(const Proxy& p, double dt) {
   // Carrying passengers, they have their share of the impulse (finish): the body ends at the
   // coupling's velocity for all of them.
@@ -517,27 +532,16 @@ void RigidCoupling::finish(double dt) {
     if (p.carriedShare > 0.0) own -= shareCarried(p, p.up.dot(p.impulse), dt);
     p.body->applyCentralImpulse(toBullet(own));
     p.body->applyTorqueImpulse(toBullet(p.angular));
-    // Bullet then moves the body by its end-of-substep velocity times dt; start it where that
-    // lands it on the sub-cycled path, so position and momentum both follow the contact.
-    const Vec3 v = velocityAfterSolver(p, dt);
-    const Vec3 w = toEigen(p.body->getAngularVelocity());
-    Eigen::Quaterniond q = p.q;
-    const double angle = w.norm() * dt;
-    if (angle > 0.0) q = (Eigen::Quaterniond(Eigen::AngleAxisd(-angle, w.normalized())) * q).normalized();
-    btTransform t(toBullet(bf::Mat3(q.toRotationMatrix())), toBullet(Vec3(p.x - dt * v)));
-    p.body->setCenterOfMassTransform(t);
+    placeBack(*p.body, p.x, p.q, velocityAfterSolver(p, dt), toEigen(p.body->getAngularVelocity()), dt);
     // Not activate(): that restarts Bullet's deactivation timer, so a body resting on a
     // fracture body would never sleep. Bullet's own velocity test decides (the impulse is in).
   }
   for (Rider& q : riders_) {
     if (q.impulse.isZero(0.0) && q.angular.isZero(0.0)) continue;
-    // Its share of the stack's step, placed as finish places the proxies.
+    // Its share of the stack's step, placed as the proxies are.
     q.body->applyCentralImpulse(toBullet(q.impulse));
     q.body->applyTorqueImpulse(toBullet(q.angular));
-    Eigen::Quaterniond back = q.q;
-    const double angle = q.w.norm() * dt;
-    if (angle > 0.0) back = (Eigen::Quaterniond(Eigen::AngleAxisd(-angle, q.w.normalized())) * back).normalized();
-    q.body->setCenterOfMassTransform(btTransform(toBullet(bf::Mat3(back.toRotationMatrix())), toBullet(Vec3(q.x - dt * q.v))));
+    placeBack(*q.body, q.x, q.q, q.v, q.w, dt);
   }
   supportStacked(dt);
   for (const Candidate& c : candidates_) {
