@@ -22,6 +22,7 @@ add_library(bullet_fracture STATIC
   src/geometry/aabb_tree.cpp
   src/plasticity.cpp
   src/sleep.cpp
+  src/owner_plan.cpp
   src/page_populate.cpp
 )
 target_include_directories(bullet_fracture PUBLIC
