@@ -1,6 +1,7 @@
 // The hand-written force loop against the reference composition of element_kernels.h.
 #include "force_loop.h"
 
+#include <algorithm>
 #include <cstring>
 #include <random>
 #include <vector>
@@ -118,10 +119,24 @@ TEST(ForceLoop, OwnerSplitGivesTheSerialForcesWhereverTheCutsFall) {
   detail::accumulateForces<true, false>(in, serial.data(), one);
   std::vector<double> deferred(16 * ne);
   in.deferred = deferred.data();
+  // The node tail sees each node once, after its sum is finished (its deferred corners added):
+  // what it copies out is the serial force too.
+  Points tailSaw;
+  std::vector<int> tailVisits;
   const auto owned = [&](const detail::OwnerPlan& plan) {
     Points f = Points::Constant(3, b.nodeCount(), 1e300);  // every entry must be written
+    tailSaw = Points::Constant(3, b.nodeCount(), 1e300);
+    tailVisits.assign(nn, 0);
     in.deferMask = plan.deferMask.data();
-    detail::accumulateForcesOwned<true, false, false>(in, f.data(), plan, [](std::size_t, std::size_t) {});
+    detail::accumulateForcesOwned<true, false, false>(in, f.data(), plan, [&](std::size_t, std::size_t i0, std::size_t i1) {
+      for (std::size_t i = i0; i < i1; ++i) {
+        ++tailVisits[i];
+        tailSaw.col(static_cast<Eigen::Index>(i)) = f.col(static_cast<Eigen::Index>(i));
+      }
+    });
+    EXPECT_EQ(std::count(tailVisits.begin(), tailVisits.end(), 1), static_cast<std::ptrdiff_t>(nn)) << "a node's tail not run once";
+    EXPECT_EQ(std::memcmp(tailSaw.data(), serial.data(), sizeof(double) * static_cast<std::size_t>(f.size())), 0)
+        << "a node's tail ran before its sum was finished";
     return f;
   };
   const auto same = [&](const Points& f) {

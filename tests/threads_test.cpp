@@ -179,8 +179,10 @@ TEST(Threads, VerletStepIsBitIdenticalOnTwoAndFourThreads) {
 
 // The owner split: every node is owned by exactly one part, the one holding its first element;
 // a corner is deferred exactly when an earlier part owns its node; every deferred corner is in
-// the lists once, all of a node's in one part's run and in ascending element order there; and
-// the runs are even (each within the largest count of one node of an equal share).
+// the lists once, all of a node's in one part's run and in ascending element order there; the
+// runs are even (each within the largest count of one node of an equal share); the same holds
+// for the lists by writer, where a node's corners go to the part of its first deferring
+// element; and the node tails' runs cover every node once, each with the part that adds it.
 TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
   const TetMesh mesh = test::irregularBox(Vec3(0.1, 0.1, 0.1), {6, 5, 7}, 0.2, 3);
   const auto nn = static_cast<std::size_t>(mesh.nodes.cols());
@@ -254,6 +256,48 @@ TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
         EXPECT_LT(lastSlot[v], plan.deferSlot[a]) << "a node's corners out of element order";
         lastSlot[v] = plan.deferSlot[a];
       }
+    }
+    // The same corners by writer: each node's in the list of the part of its first deferring
+    // element, each corner once, in element order.
+    ASSERT_EQ(plan.writerBegin.back(), deferred);
+    std::vector<int> firstWriter(nn, -1);
+    for (int k = 0; k < parts; ++k)
+      for (std::size_t e = plan.elementBegin[k]; e < plan.elementBegin[k + 1]; ++e)
+        for (int c = 0; c < 4; ++c)
+          if (((plan.deferMask[e] >> c) & 1u) && firstWriter[mesh.tets[e][c]] < 0) firstWriter[mesh.tets[e][c]] = k;
+    std::fill(lastSlot.begin(), lastSlot.end(), -1);
+    std::fill(seen.begin(), seen.end(), 0);
+    for (int k = 0; k < parts; ++k)
+      for (std::size_t a = plan.writerBegin[k]; a < plan.writerBegin[k + 1]; ++a) {
+        const auto v = static_cast<std::size_t>(plan.writerNode[a]);
+        const auto slot = static_cast<std::size_t>(plan.writerSlot[a]);
+        EXPECT_EQ(static_cast<std::size_t>(mesh.tets[slot / 4][slot % 4]), v);
+        EXPECT_TRUE((plan.deferMask[slot / 4] >> (slot % 4)) & 1u);
+        EXPECT_EQ(seen[slot]++, 0) << "a corner listed twice";
+        EXPECT_EQ(firstWriter[v], k) << "a node's corners not with the part of its first deferring element";
+        EXPECT_LT(lastSlot[v], plan.writerSlot[a]) << "a node's corners out of element order";
+        lastSlot[v] = plan.writerSlot[a];
+      }
+    // The tails' runs: every node in exactly one part's runs, a node with deferred corners in
+    // its writer's, any other in the part whose share of the node numbers holds it; each part's
+    // runs non-empty and ascending.
+    std::vector<int> tailOf(nn, -1);
+    for (int k = 0; k < parts; ++k) {
+      std::size_t last = 0;
+      for (std::size_t a = plan.tailBegin[k]; a < plan.tailBegin[k + 1]; ++a) {
+        const std::size_t r0 = plan.tailRuns[2 * a], r1 = plan.tailRuns[2 * a + 1];
+        ASSERT_TRUE(r0 < r1 && r1 <= nn && r0 >= last) << parts << " parts, part " << k << ", run " << a;
+        last = r1;
+        for (std::size_t v = r0; v < r1; ++v) {
+          EXPECT_EQ(tailOf[v], -1) << "node " << v << " in two runs";
+          tailOf[v] = k;
+        }
+      }
+    }
+    for (std::size_t v = 0; v < nn; ++v) {
+      int share = 0;
+      while (v >= plan.ownedBegin[static_cast<std::size_t>(share) + 1]) ++share;
+      EXPECT_EQ(tailOf[v], firstWriter[v] >= 0 ? firstWriter[v] : share) << "node " << v;
     }
   }
 }

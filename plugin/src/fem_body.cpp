@@ -352,7 +352,8 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   in.deferMask = ownerPlan_->deferMask.data();
   in.deferred = deferredScratch_.data();
   if (!fractureActive_) {
-    guarded_ = plastic_ ? accumulateOwned<true>(in, fData, nodeTail) : accumulateOwned<false>(in, fData, nodeTail);
+    const auto tail = [&](std::size_t, std::size_t b, std::size_t e) { nodeTail(b, e); };
+    guarded_ = plastic_ ? accumulateOwned<true>(in, fData, tail) : accumulateOwned<false>(in, fData, tail);
     return;
   }
   // The fracture pass's candidate filter (fracturePass), on each share of the nodes right
@@ -361,13 +362,10 @@ void FemBody::forcesAndUpdate(const ForceContext& ctx, NodeUpdate update, double
   // the next one (stats_.passes + 1), as the filter there would see it.
   const long pass = stats_.passes + 1;
   candidateShares_.resize(static_cast<std::size_t>(plan.threads));
-  auto tailAndFilter = [&](std::size_t b, std::size_t e) {
+  for (std::vector<std::int32_t>& share : candidateShares_) share.clear();
+  auto tailAndFilter = [&](std::size_t k, std::size_t b, std::size_t e) {
     nodeTail(b, e);
-    const auto k = static_cast<std::size_t>(std::lower_bound(plan.ownedBegin.begin(), plan.ownedBegin.end(), b) -
-                                            plan.ownedBegin.begin());
-    std::vector<std::int32_t>& out = candidateShares_[k];
-    out.clear();
-    filterCandidates(b, e, pass, out);
+    filterCandidates(b, e, pass, candidateShares_[k]);
   };
   guarded_ = plastic_ ? accumulateOwned<true>(in, fData, tailAndFilter) : accumulateOwned<false>(in, fData, tailAndFilter);
   candidatesFresh_ = true;

@@ -260,9 +260,9 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
 /// accumulateElementForces over all elements on plan.threads threads with the owner split
 /// (parallel.h, OwnerPlan, ownerRegionRanges): in one parallel region the threads zero f (and
 /// in.nodeBound) over contiguous node ranges, scatter their element ranges, add the deferred
-/// contributions to the nodes they own in element order, and then call nodeTail(begin, end)
-/// on contiguous node ranges (gravity, ground, kick, drift: anything that reads and writes the
-/// nodes of the range only). The force at every node is the one-thread scatter's, bit for bit.
+/// contributions they wrote in element order, and then call nodeTail(part, begin, end) on
+/// their runs of nodes (gravity, ground, kick, drift: anything that reads and writes the
+/// nodes of the range only; `part` names the caller's own output for that part). The force at every node is the one-thread scatter's, bit for bit.
 /// `deferred` must hold 16 nTets. Returns the number of guarded elements.
 template <bool Damped, bool Bound, bool Plastic, class NodeTail>
 int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const OwnerPlan& plan,
@@ -284,9 +284,9 @@ int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const 
         [&](std::size_t b, std::size_t e) { return accumulateElementForces<Damped, Bound, Plastic, false, true>(in, f, b, e); });
   };
   const auto gather = [&](std::size_t uk) {
-    for (std::size_t a = plan.deferBegin[uk]; a < plan.deferBegin[uk + 1]; ++a) {
-      const auto i = static_cast<std::size_t>(plan.deferNode[a]);
-      const double* d = in.deferred + 4 * static_cast<std::size_t>(plan.deferSlot[a]);
+    for (std::size_t a = plan.writerBegin[uk]; a < plan.writerBegin[uk + 1]; ++a) {
+      const auto i = static_cast<std::size_t>(plan.writerNode[a]);
+      const double* d = in.deferred + 4 * static_cast<std::size_t>(plan.writerSlot[a]);
       f[3 * i] += d[0];
       f[3 * i + 1] += d[1];
       f[3 * i + 2] += d[2];

@@ -228,10 +228,12 @@ int FemBody::fracturePass() {
   }
   candidates_.clear();
   if (prefiltered) {
-    // The threaded force loop filtered its shares already (forcesAndUpdate): in share order,
-    // the same ascending list.
+    // The threaded force loop filtered its parts' node runs already (forcesAndUpdate), each
+    // part's in ascending order; the parts' runs may interleave (a part takes the nodes whose
+    // deferred corners it adds), so the joined list is sorted into the one-thread order.
     for (const std::vector<std::int32_t>& share : candidateShares_)
       candidates_.insert(candidates_.end(), share.begin(), share.end());
+    if (!std::is_sorted(candidates_.begin(), candidates_.end())) std::sort(candidates_.begin(), candidates_.end());
   } else {
     filterCandidates(0, static_cast<std::size_t>(n), stats_.passes, candidates_);
   }

@@ -453,7 +453,7 @@ void ImplicitSolver::internalForcesLoop(FemBody& b, const ForceContext& ctx, dou
     in.deferMask = split->deferMask.data();
     in.deferred = b.deferredScratch_.data();
     const OwnerPlan& plan = *split;
-    const auto none = [](std::size_t, std::size_t) {};
+    const auto none = [](std::size_t, std::size_t, std::size_t) {};
     if (b.fractureActive_)
       b.guarded_ = b.damped_ ? accumulateForcesOwned<true, true, false>(in, f, plan, none)
                              : accumulateForcesOwned<false, true, false>(in, f, plan, none);

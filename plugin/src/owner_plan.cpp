@@ -75,6 +75,8 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
   timedRegions = 0;
   std::vector<std::int32_t>& owner = owner_;
   owner.assign(nn, -1);
+  std::vector<std::int32_t>& writer = writer_;  // per node: the part of its first deferring element
+  writer.assign(nn, -1);
   deferMask.assign(ne, 0);
   std::vector<std::size_t>& nodeDeferred = count_;  // per node: its deferred corners
   nodeDeferred.assign(nn, 0);
@@ -89,6 +91,7 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
         const auto v = static_cast<std::size_t>(tets[e][static_cast<std::size_t>(c)]);
         if (owner[v] < 0) owner[v] = static_cast<std::int32_t>(k);
         if (owner[v] != static_cast<std::int32_t>(k)) {
+          if (writer[v] < 0) writer[v] = static_cast<std::int32_t>(k);
           deferMask[e] = static_cast<std::uint8_t>(deferMask[e] | (1u << c));
           ++nodeDeferred[v];
           ++deferredTotal;
@@ -139,6 +142,50 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
       deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
       deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
     }
+  // The same corners by writer: each node's in the list of the part that deferred its first.
+  writerBegin.assign(T + 1, 0);
+  for (std::size_t v = 0; v < nn; ++v)
+    if (writer[v] >= 0) writerBegin[static_cast<std::size_t>(writer[v]) + 1] += nodeDeferred[v];
+  for (std::size_t k = 0; k < T; ++k) writerBegin[k + 1] += writerBegin[k];
+  writerNode.resize(writerBegin[T]);
+  writerSlot.resize(writerBegin[T]);
+  fill.assign(writerBegin.begin(), writerBegin.end() - 1);
+  for (std::size_t e = 0; e < ne; ++e)
+    for (int c = 0; c < 4; ++c) {
+      if (!(deferMask[e] & (1u << c))) continue;
+      const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
+      const std::size_t at = fill[static_cast<std::size_t>(writer[static_cast<std::size_t>(v)])]++;
+      writerNode[at] = v;
+      writerSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
+    }
+  // The tails' node runs: node v goes to its writer if it has one, else to the part whose share
+  // [ownedBegin[k], ownedBegin[k + 1]) of the node numbers holds it. Counted, then written.
+  const auto tailPart = [&](std::size_t v) {
+    if (writer[v] >= 0) return static_cast<std::size_t>(writer[v]);
+    return static_cast<std::size_t>(std::upper_bound(ownedBegin.begin() + 1, ownedBegin.end() - 1, v) -
+                                    (ownedBegin.begin() + 1));
+  };
+  tailBegin.assign(T + 1, 0);
+  for (int pass = 0; pass < 2; ++pass) {
+    if (pass == 1) {
+      for (std::size_t k = 0; k < T; ++k) tailBegin[k + 1] += tailBegin[k];
+      tailRuns.resize(2 * tailBegin[T]);
+      fill.assign(tailBegin.begin(), tailBegin.end() - 1);
+    }
+    for (std::size_t v = 0; v < nn;) {
+      const std::size_t k = tailPart(v);
+      std::size_t end = v + 1;
+      while (end < nn && tailPart(end) == k) ++end;
+      if (pass == 0) {
+        ++tailBegin[k + 1];
+      } else {
+        const std::size_t at = fill[k]++;
+        tailRuns[2 * at] = v;
+        tailRuns[2 * at + 1] = end;
+      }
+      v = end;
+    }
+  }
 }
 
 }  // namespace bf::detail

@@ -17,9 +17,11 @@ namespace bf::detail {
 /// contributions straight into the nodes it owns, in ascending element order, exactly as the
 /// one-thread scatter does; a corner whose node an earlier thread owns is "deferred": written
 /// to its slot of a buffer instead. After one barrier the deferred contributions are added in
-/// ascending element order, each node's by one part (the nodes with deferred corners cut into
-/// one run per part of about equal counts, since on two threads the first owns them all, and
-/// the other would wait while it adds them). Every node therefore receives the
+/// ascending element order, each node's by one part: either by runs of about equal counts
+/// (deferBegin: the Newton matrix's deferred rows, 36 numbers a corner, too many for one
+/// thread to add while the other waits) or by the part that wrote them (writerBegin: the force
+/// loops' corners, 3-4 numbers each, added from the writer's own cache, which then runs the
+/// node tail of those nodes too; tailBegin). Every node therefore receives the
 /// same additions in the same order as on one thread (bit-identical), whatever the thread
 /// count, and only the few elements along the range boundaries touch the buffer.
 /// Built once per topology (and thread count), never inside a step that changed nothing; its
@@ -39,6 +41,21 @@ struct OwnerPlan {
   std::vector<std::int32_t> deferNode;    // per part's run of nodes: (node, slot 4 e + c), ascending e
   std::vector<std::int32_t> deferSlot;
   std::vector<std::int32_t> deferIndex;   // per slot 4 e + c: its index in deferSlot, -1 if not deferred
+  // The same corners by the part that deferred them (each node's by the part of its first
+  // deferring element; on two threads part 1 has them all), each node's in ascending element
+  // order: for the loops whose corners are a few numbers, which the part that wrote them then
+  // adds from its own cache instead of the other core reading them over (the 24k-tet explicit
+  // step on two threads: 457-463 us with the equal runs, 444-446 us by writer).
+  std::vector<std::size_t> writerBegin;   // threads + 1 offsets into writerNode / writerSlot
+  std::vector<std::int32_t> writerNode;   // (node, slot 4 e + c) per part, ascending e
+  std::vector<std::int32_t> writerSlot;
+  // Per part k: the node runs [tailRuns[2 a], tailRuns[2 a + 1]) for a in [tailBegin[k],
+  // tailBegin[k + 1]), ascending, on which ownerRegionRanges runs its per-node work: the part's
+  // share [ownedBegin[k], ownedBegin[k + 1]) of the node numbers, less the nodes whose corners
+  // another part adds (writer lists), plus those whose corners this part adds. Every node is
+  // in exactly one part's runs.
+  std::vector<std::size_t> tailBegin;
+  std::vector<std::size_t> tailRuns;
   // Per part k: [splitBegin[k], splitEnd[k]), the batches of 8 of its range that hold all its
   // elements with deferred corners (empty if none; on two threads part 0 has none, part 1 the
   // layer along the cut). Outside it the part's elements write only nodes it owns, and the loops
@@ -86,7 +103,7 @@ struct OwnerPlan {
  private:
   // Reused by build(), rebalance() and cut(), so that a rebalance between steps allocates
   // nothing once the plan has been built.
-  std::vector<std::int32_t> owner_;
+  std::vector<std::int32_t> owner_, writer_;
   std::vector<std::size_t> count_, fill_, cuts_;
   std::vector<double> seconds_;
 };

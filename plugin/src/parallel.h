@@ -189,31 +189,30 @@ long ownerRegion(const OwnerPlan& plan, Scatter&& scatter, Gather&& gather) {
   return total;
 }
 
-/// The owner split's region with per-node work on contiguous node ranges, which vectorises
+/// The owner split's region with per-node work on contiguous node runs, which vectorises
 /// where the owned-node lists of ownerRegion do not: one fork and join on plan.threads threads,
-/// and for every part k with its share [begin, end) = [k n / parts, (k + 1) n / parts) of the
-/// plan's nodes:
-///   1. before(begin, end), e.g. zeroing the sums; barrier;
+/// and for every part k:
+///   1. before(begin, end) on its share [begin, end) = [ownedBegin[k], ownedBegin[k + 1]) of the
+///      node numbers, e.g. zeroing the sums; barrier;
 ///   2. scatter(k); barrier;
-///   3. gather(k) (the deferred corners of part k's nodes); barrier;
-///   4. after(begin, end): anything per node that needs its finished sum.
+///   3. gather(k): the deferred corners that part k wrote (the plan's writer lists), then
+///      after(k, begin, end) for each of its tail runs (OwnerPlan::tailRuns): anything per
+///      node that needs its finished sum. A node's run belongs to the part that adds its
+///      deferred corners, so no barrier is needed between the two.
 /// Each node's result is computed by the same operations whoever runs it, so the outcome does
-/// not depend on the team size. Steps 2 and 3 are timed into the plan's clock as in
+/// not depend on the team size. Steps 2 and 3's gather are timed into the plan's clock as in
 /// ownerRegion. Returns the sum of what scatter() returned.
 template <class Before, class Scatter, class Gather, class After>
 long ownerRegionRanges(const OwnerPlan& plan, Before&& before, Scatter&& scatter, Gather&& gather,
                        After&& after) {
   long total = 0;
   const int parts = plan.threads;
-  // The node shares follow the ownership (the nodes of part k are mostly those it owns, and
-  // their number follows the element cuts, which follow the parts' measured speeds).
-  const auto share = [&](std::size_t k) { return plan.ownedBegin[k]; };
   OwnerPlan::PartClock* clock = plan.clock.data();
 #ifdef _OPENMP
 #pragma omp parallel num_threads(parts) reduction(+ : total)
 #endif
   {
-    forThreadParts(parts, [&](std::size_t k) { before(share(k), share(k + 1)); });
+    forThreadParts(parts, [&](std::size_t k) { before(plan.ownedBegin[k], plan.ownedBegin[k + 1]); });
     regionBarrier();
     forThreadParts(parts, [&](std::size_t k) {
       const double t0 = partClockNow();
@@ -225,9 +224,9 @@ long ownerRegionRanges(const OwnerPlan& plan, Before&& before, Scatter&& scatter
       const double t0 = partClockNow();
       gather(k);
       clock[k].seconds += partClockNow() - t0;
+      for (std::size_t a = plan.tailBegin[k]; a < plan.tailBegin[k + 1]; ++a)
+        after(k, plan.tailRuns[2 * a], plan.tailRuns[2 * a + 1]);
     });
-    regionBarrier();
-    forThreadParts(parts, [&](std::size_t k) { after(share(k), share(k + 1)); });
   }
   ++plan.timedRegions;
   return total;
