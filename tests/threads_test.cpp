@@ -241,21 +241,58 @@ TEST(Threads, OwnerPlanOwnsEveryNodeOnceAndDefersInElementOrder) {
     std::vector<std::int32_t> lastSlot(nn, -1);
     std::vector<int> seen(4 * mesh.tets.size(), 0);
     const std::size_t most = *std::max_element(deferredOf.begin(), deferredOf.end());
-    for (int k = 0; k < parts; ++k) {
-      const std::size_t size = plan.deferBegin[k + 1] - plan.deferBegin[k];
-      EXPECT_LE(static_cast<double>(size), static_cast<double>(deferred) / parts + static_cast<double>(most)) << parts << " parts, run " << k;
-      for (std::size_t a = plan.deferBegin[k]; a < plan.deferBegin[k + 1]; ++a) {
-        const auto v = static_cast<std::size_t>(plan.deferNode[a]);
-        const auto slot = static_cast<std::size_t>(plan.deferSlot[a]);
-        EXPECT_EQ(static_cast<std::size_t>(mesh.tets[slot / 4][slot % 4]), v);
-        EXPECT_TRUE((plan.deferMask[slot / 4] >> (slot % 4)) & 1u);
-        EXPECT_EQ(plan.deferIndex[slot], static_cast<std::int32_t>(a));
-        EXPECT_EQ(seen[slot]++, 0) << "a corner listed twice";
-        if (run[v] < 0) run[v] = k;
-        EXPECT_EQ(run[v], k) << "a node's corners in two runs";
-        EXPECT_LT(lastSlot[v], plan.deferSlot[a]) << "a node's corners out of element order";
-        lastSlot[v] = plan.deferSlot[a];
+    // The equal runs: every corner once, a node's in one run and in element order, each run's
+    // size within one node's corners of its share (runBoundary) of all corners.
+    const auto checkRuns = [&](const char* when) {
+      std::fill(run.begin(), run.end(), -1);
+      std::fill(lastSlot.begin(), lastSlot.end(), -1);
+      std::fill(seen.begin(), seen.end(), 0);
+      ASSERT_EQ(plan.deferBegin.back(), deferred) << when;
+      for (int k = 0; k < parts; ++k) {
+        const auto size = static_cast<double>(plan.deferBegin[k + 1] - plan.deferBegin[k]);
+        const double share = (plan.runBoundary[k + 1] - plan.runBoundary[k]) * static_cast<double>(deferred);
+        EXPECT_LE(std::abs(size - share), static_cast<double>(most) + 1.0) << when << ", " << parts << " parts, run " << k;
+        for (std::size_t a = plan.deferBegin[k]; a < plan.deferBegin[k + 1]; ++a) {
+          const auto v = static_cast<std::size_t>(plan.deferNode[a]);
+          const auto slot = static_cast<std::size_t>(plan.deferSlot[a]);
+          EXPECT_EQ(static_cast<std::size_t>(mesh.tets[slot / 4][slot % 4]), v);
+          EXPECT_TRUE((plan.deferMask[slot / 4] >> (slot % 4)) & 1u);
+          EXPECT_EQ(plan.deferIndex[slot], static_cast<std::int32_t>(a));
+          EXPECT_EQ(seen[slot]++, 0) << when << ": a corner listed twice";
+          if (run[v] < 0) run[v] = k;
+          EXPECT_EQ(run[v], k) << when << ": a node's corners in two runs";
+          EXPECT_LT(lastSlot[v], plan.deferSlot[a]) << when << ": a node's corners out of element order";
+          lastSlot[v] = plan.deferSlot[a];
+        }
       }
+    };
+    for (int k = 0; k <= parts; ++k) EXPECT_DOUBLE_EQ(plan.runBoundary[k], static_cast<double>(k) / parts);
+    checkRuns("built");
+    if (parts > 1) {
+      // The last run's gathers took three times as long a corner as the others': its
+      // boundary moves halfway towards the even time (its share from 1/P to (1/P + 1/(1 +
+      // 3 (P - 1))) / 2), the element cuts stay (their clocks even), and the runs are whole
+      // again. Two plans from the same cuts with the same boundaries: the same lists.
+      const std::vector<std::size_t> cutsBefore = plan.elementBegin;
+      for (int k = 0; k < parts; ++k) {
+        const double corners = static_cast<double>(plan.deferBegin[k + 1] - plan.deferBegin[k]);
+        plan.runClock[k].seconds = (k == parts - 1 ? 3.0 : 1.0) * corners;
+        plan.clock[k].seconds = 1.0;
+      }
+      plan.timedRegions = detail::OwnerPlan::kRebalanceRegions;
+      const double lastBefore = static_cast<double>(plan.deferBegin[parts] - plan.deferBegin[parts - 1]);
+      ASSERT_TRUE(plan.rebalance(mesh.tets));
+      EXPECT_EQ(plan.elementBegin, cutsBefore);
+      const double P = parts, even = 1.0 / (1.0 + 3.0 * (P - 1.0));
+      const double want = 0.5 * (lastBefore / static_cast<double>(deferred) + even);
+      EXPECT_NEAR(1.0 - plan.runBoundary[parts - 1], want, 1.0 / static_cast<double>(deferred)) << parts << " parts";
+      checkRuns("rebalanced");
+      detail::OwnerPlan again;
+      again.build(parts, mesh.tets, nn, 0);
+      again.runBoundary = plan.runBoundary;
+      again.cut(mesh.tets, plan.elementBegin);
+      EXPECT_EQ(again.deferNode, plan.deferNode);
+      EXPECT_EQ(again.deferSlot, plan.deferSlot);
     }
     // The same corners by writer: each node's in the list of the part of its first deferring
     // element, each corner once, in element order.

@@ -361,7 +361,7 @@ void ImplicitSolver::prepare(const FemBody& b, double h, const ForceContext& ctx
       }
       return 0;
     };
-    reused = ownerRegion(*plan, scatter, gather);
+    reused = ownerRegion(*plan, scatter, gather, true);
   }
   blocksReused_ += reused;
   blocksComputed_ += static_cast<long>(ne) - reused;

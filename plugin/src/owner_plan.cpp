@@ -17,6 +17,8 @@ void OwnerPlan::build(int t, const std::vector<Tet>& tets, std::size_t nn, std::
   // force loop and in the Newton matrix, measured). Where the cut falls changes no result.
   std::vector<std::size_t> begin(T + 1, ne);
   for (std::size_t k = 0; k < T; ++k) begin[k] = (k * ne / T) & ~std::size_t{7};
+  runBoundary.assign(T + 1, 1.0);
+  for (std::size_t k = 0; k < T; ++k) runBoundary[k] = static_cast<double>(k) / static_cast<double>(T);
   cut(tets, begin);
   if (T > 1) {
     std::vector<double> weight(T);
@@ -32,19 +34,37 @@ bool OwnerPlan::rebalance(const std::vector<Tet>& tets) {
   if (threads < 2 || timedRegions < kRebalanceRegions || tets.size() != elements) return false;
   const auto T = static_cast<std::size_t>(threads);
   seconds_.resize(T);  // the plan's own buffers: no allocation after the first time
-  double mean = 0.0, slowest = 0.0;
-  for (std::size_t k = 0; k < T; ++k) {
-    seconds_[k] = clock[k].seconds;
-    mean += seconds_[k] / static_cast<double>(T);
-    slowest = std::max(slowest, seconds_[k]);
-  }
-  for (PartClock& c : clock) c.seconds = 0.0;
+  // Whether the clocks `c` say the parts are uneven (then seconds_ holds their times); the
+  // clocks start again.
+  const auto uneven = [&](std::vector<PartClock>& c) {
+    double mean = 0.0, slowest = 0.0;
+    for (std::size_t k = 0; k < T; ++k) {
+      seconds_[k] = c[k].seconds;
+      mean += seconds_[k] / static_cast<double>(T);
+      slowest = std::max(slowest, seconds_[k]);
+      c[k].seconds = 0.0;
+    }
+    return mean > 0.0 && slowest > (1.0 + kRebalanceTolerance) * mean;
+  };
   timedRegions = 0;
-  if (!(mean > 0.0) || slowest <= (1.0 + kRebalanceTolerance) * mean) return false;
-  rebalancedBoundaries(elementBegin, seconds_, 0.5, cuts_);
-  if (cuts_ == elementBegin) return false;
-  cut(tets, cuts_);
-  return true;
+  // The equal runs by their gathers' times (the other core's rows cost a part more to add
+  // into than its own), in corners.
+  bool runsMoved = false;
+  if (deferredTotal_ > 0 && uneven(runClock)) {
+    rebalancedBoundaries(deferBegin, seconds_, 0.5, cuts_, 1);
+    for (std::size_t k = 1; k < T; ++k)
+      runBoundary[k] = static_cast<double>(cuts_[k]) / static_cast<double>(deferredTotal_);
+    runsMoved = true;
+  }
+  if (uneven(clock)) {
+    rebalancedBoundaries(elementBegin, seconds_, 0.5, cuts_);
+    if (cuts_ != elementBegin) {
+      cut(tets, cuts_);  // (with the runs' new boundaries)
+      return true;
+    }
+  }
+  if (runsMoved) segmentRuns(tets);
+  return runsMoved;
 }
 
 void OwnerPlan::rebalancedBoundaries(const std::vector<std::size_t>& begin, const std::vector<double>& cost,
@@ -72,6 +92,7 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
   const auto T = static_cast<std::size_t>(threads);
   elementBegin = begin;
   clock.assign(T, PartClock{});
+  runClock.assign(T, PartClock{});
   timedRegions = 0;
   std::vector<std::int32_t>& owner = owner_;
   owner.assign(nn, -1);
@@ -80,7 +101,8 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
   deferMask.assign(ne, 0);
   std::vector<std::size_t>& nodeDeferred = count_;  // per node: its deferred corners
   nodeDeferred.assign(nn, 0);
-  std::size_t deferredTotal = 0;
+  std::size_t& deferredTotal = deferredTotal_;
+  deferredTotal = 0;
   splitBegin.assign(T, 0);
   splitEnd.assign(T, 0);
   for (std::size_t k = 0; k < T; ++k) {
@@ -114,34 +136,7 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
   fill.assign(ownedBegin.begin(), ownedBegin.end() - 1);
   for (std::size_t v = 0; v < nn; ++v)
     ownedNodes[fill[static_cast<std::size_t>(owner[v])]++] = static_cast<std::int32_t>(v);
-  // The deferred corners all belong to nodes of the earlier parts (of part 0 on two
-  // threads), but after the barrier any part may add them: the nodes that have some, in
-  // ascending order, are cut into one run per part of about equal corner counts, and part
-  // k adds the corners of its run (segment k of the lists). Each node's corners stay in
-  // ascending element order, so every node's sum is still the one-thread one.
-  std::vector<std::int32_t>& segment = owner;  // (the owners are not needed further)
-  deferBegin.assign(T + 1, 0);
-  std::size_t before = 0;
-  for (std::size_t v = 0; v < nn; ++v) {
-    const auto seg = deferredTotal == 0 ? std::size_t{0} : std::min(T - 1, (before + nodeDeferred[v] / 2) * T / deferredTotal);
-    segment[v] = static_cast<std::int32_t>(seg);
-    before += nodeDeferred[v];
-    deferBegin[seg + 1] += nodeDeferred[v];
-  }
-  for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] += deferBegin[k];
-  deferNode.resize(deferBegin[T]);
-  deferSlot.resize(deferBegin[T]);
-  deferIndex.assign(4 * ne, -1);
-  fill.assign(deferBegin.begin(), deferBegin.end() - 1);
-  for (std::size_t e = 0; e < ne; ++e)  // ascending e: each segment's list in element order
-    for (int c = 0; c < 4; ++c) {
-      if (!(deferMask[e] & (1u << c))) continue;
-      const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
-      const std::size_t at = fill[static_cast<std::size_t>(segment[static_cast<std::size_t>(v)])]++;
-      deferNode[at] = v;
-      deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
-      deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
-    }
+  segmentRuns(tets);
   // The same corners by writer: each node's in the list of the part that deferred its first.
   writerBegin.assign(T + 1, 0);
   for (std::size_t v = 0; v < nn; ++v)
@@ -186,6 +181,46 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
       v = end;
     }
   }
+}
+
+void OwnerPlan::segmentRuns(const std::vector<Tet>& tets) {
+  const std::size_t ne = elements, nn = nodes;
+  const auto T = static_cast<std::size_t>(threads);
+  const std::vector<std::size_t>& nodeDeferred = count_;  // (from cut())
+  const std::size_t deferredTotal = deferredTotal_;
+  // The deferred corners all belong to nodes of the earlier parts (of part 0 on two
+  // threads), but after the barrier any part may add them: the nodes that have some, in
+  // ascending order, are cut into one run per part, part k's run the nodes whose corners'
+  // middle falls in [runBoundary[k], runBoundary[k + 1]) of all corners (equal shares at
+  // first), and part k adds the corners of its run (segment k of the lists). Each node's
+  // corners stay in ascending element order, so every node's sum is still the one-thread one.
+  std::vector<std::int32_t>& segment = owner_;  // (the owners are not needed after cut())
+  deferBegin.assign(T + 1, 0);
+  std::size_t before = 0, seg = 0;
+  for (std::size_t v = 0; v < nn; ++v) {
+    if (deferredTotal > 0) {
+      const double middle = static_cast<double>(before + nodeDeferred[v] / 2) / static_cast<double>(deferredTotal);
+      while (seg + 1 < T && middle >= runBoundary[seg + 1]) ++seg;  // (middle grows with v)
+    }
+    segment[v] = static_cast<std::int32_t>(seg);
+    before += nodeDeferred[v];
+    deferBegin[seg + 1] += nodeDeferred[v];
+  }
+  for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] += deferBegin[k];
+  deferNode.resize(deferBegin[T]);
+  deferSlot.resize(deferBegin[T]);
+  deferIndex.assign(4 * ne, -1);
+  std::vector<std::size_t>& fill = fill_;
+  fill.assign(deferBegin.begin(), deferBegin.end() - 1);
+  for (std::size_t e = 0; e < ne; ++e)  // ascending e: each segment's list in element order
+    for (int c = 0; c < 4; ++c) {
+      if (!(deferMask[e] & (1u << c))) continue;
+      const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
+      const std::size_t at = fill[static_cast<std::size_t>(segment[static_cast<std::size_t>(v)])]++;
+      deferNode[at] = v;
+      deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
+      deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
+    }
 }
 
 }  // namespace bf::detail

@@ -74,6 +74,14 @@ struct OwnerPlan {
   };
   mutable std::vector<PartClock> clock;
   mutable long timedRegions = 0;
+  /// Per part: seconds of gathers over the equal runs (deferBegin) since the last rebalance,
+  /// from the regions that use them (the Newton matrix's): part 1 adds into rows part 0 wrote,
+  /// and took about twice as long a corner as part 0 (24k tets, two threads).
+  mutable std::vector<PartClock> runClock;
+  /// The equal runs' boundaries: part k's run holds the nodes whose corners' middle falls in
+  /// [runBoundary[k], runBoundary[k + 1]) of all deferred corners (threads + 1 fractions from
+  /// 0 to 1; k / threads after build(), then moved by rebalance()).
+  std::vector<double> runBoundary;
 
   /// Regions timed before a rebalance is considered, and the imbalance (slowest part's time
   /// over the mean, less one) it must exceed.
@@ -83,9 +91,9 @@ struct OwnerPlan {
   void build(int t, const std::vector<Tet>& tets, std::size_t nn, std::uint64_t rev);
 
   /// Moves the cuts between the parts when the timed work says they are uneven (a core slowed
-  /// by another process, or parts whose data sit farther from their core). Called between
-  /// steps; the results do not change, only which thread computes what. Returns whether the
-  /// cuts moved.
+  /// by another process, or parts whose data sit farther from their core), and the equal runs'
+  /// boundaries when their gathers' times do. Called between steps; the results do not
+  /// change, only which thread computes what. Returns whether the cuts or the runs moved.
   bool rebalance(const std::vector<Tet>& tets);
 
   /// New cuts `out` for parts whose current ranges `begin` (parts + 1 offsets) cost `cost` each
@@ -104,8 +112,13 @@ struct OwnerPlan {
   // Reused by build(), rebalance() and cut(), so that a rebalance between steps allocates
   // nothing once the plan has been built.
   std::vector<std::int32_t> owner_, writer_;
-  std::vector<std::size_t> count_, fill_, cuts_;
+  std::vector<std::size_t> count_, fill_, cuts_;  // count_: per node its deferred corners
   std::vector<double> seconds_;
+  std::size_t deferredTotal_ = 0;
+
+  /// The equal runs' lists (deferBegin, deferNode, deferSlot, deferIndex) from the last cut's
+  /// deferred corners and runBoundary.
+  void segmentRuns(const std::vector<Tet>& tets);
 };
 
 }  // namespace bf::detail

@@ -164,11 +164,14 @@ inline double partClockNow() {
 /// gather(k) for every part (the deferred corners of its nodes, and anything per node). A team
 /// smaller than asked for takes several parts per thread; the result does not change. Each
 /// part's scatter and gather time goes to the plan's clock (OwnerPlan::rebalance). Returns the
-/// sum of what scatter() returned (an integer, so the sum is order-independent).
+/// sum of what scatter() returned (an integer, so the sum is order-independent). With
+/// `equalRuns` the gathers add the equal runs' corners (deferBegin), and their times also go
+/// to the plan's runClock, which moves the runs' boundaries.
 template <class Scatter, class Gather>
-long ownerRegion(const OwnerPlan& plan, Scatter&& scatter, Gather&& gather) {
+long ownerRegion(const OwnerPlan& plan, Scatter&& scatter, Gather&& gather, bool equalRuns = false) {
   long total = 0;
   OwnerPlan::PartClock* clock = plan.clock.data();
+  OwnerPlan::PartClock* runClock = plan.runClock.data();
 #ifdef _OPENMP
 #pragma omp parallel num_threads(plan.threads) reduction(+ : total)
 #endif
@@ -182,7 +185,9 @@ long ownerRegion(const OwnerPlan& plan, Scatter&& scatter, Gather&& gather) {
     forThreadParts(plan.threads, [&](std::size_t k) {
       const double t0 = partClockNow();
       gather(k);
-      clock[k].seconds += partClockNow() - t0;
+      const double dt = partClockNow() - t0;
+      clock[k].seconds += dt;
+      if (equalRuns) runClock[k].seconds += dt;
     });
   }
   ++plan.timedRegions;
