@@ -164,6 +164,100 @@ TEST(Implicit, BlockedSolveIsTheSameOnOneTwoAndThreeThreadsAndMeetsItsTolerance)
   EXPECT_LT((xOne - xPlain).norm(), 1e-5 * xPlain.norm());
 }
 
+// A blocked solve's start runs in one parallel region (ImplicitSolver::teamStart). From a
+// guess near the answer the same bits on one, two and three threads, meeting the tolerance,
+// and the plain solve's answer; from a guess that is zero wherever the right-hand side is
+// not (r.x = 0 exactly, so its best multiple is 0), exactly the cold solve, iterations and
+// bits. With and without the coarse space, with adapter springs and an eliminated rigid body.
+TEST(Implicit, BlockedSolveWarmStartIsTheSameOnOneTwoAndThreeThreads) {
+  ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
+  FemBody& b = box.body;
+  const double h = 1.0 / 60.0;
+  addExternalSprings(b);
+  addRigidLink(b, {3, 40, 41, static_cast<std::int32_t>(b.nodeCount()) - 2}, 2e4, h);
+  std::mt19937 rng(29);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  Points rhs(3, b.nodeCount()), guess(3, b.nodeCount()), orthogonal = Points::Zero(3, b.nodeCount());
+  for (Eigen::Index i = 0; i < rhs.size(); ++i) rhs.data()[i] = u(rng);
+  for (Eigen::Index i = 0; i < guess.size(); ++i) guess.data()[i] = 1e-6 * u(rng);
+  for (int i = 0; i < b.nodeCount(); ++i) {
+    if (box.driven[static_cast<std::size_t>(i)]) {
+      rhs.col(i).setZero();
+      guess.col(i).setZero();
+    } else if (i % 7 == 0) {
+      rhs.col(i).setZero();
+      orthogonal.col(i) = guess.col(i);
+    }
+  }
+  const double tolerance = 1e-8;
+  for (const bool coarse : {false, true}) {
+    // The preconditioned residual r.z from zero and from the guess x at its best multiple,
+    // as the start computes them (Eigen's sums here).
+    auto startResiduals = [&](const Points& x0, double& fromZero, double& fromGuess) {
+      ForceContext ctx;
+      ctx.ground = &box.ground;
+      detail::ImplicitSolver s;
+      if (coarse) s.forceCoarse();
+      s.prepare(b, h, ctx, box.driven);
+      Points x = x0, q(3, b.nodeCount()), z(3, b.nodeCount());
+      for (int i = 0; i < b.nodeCount(); ++i)
+        if (box.driven[static_cast<std::size_t>(i)]) x.col(i).setZero();
+      s.applyPreconditioner(b, rhs.data(), z.data());
+      fromZero = rhs.cwiseProduct(z).sum();
+      s.apply(b, x.data(), q.data());
+      const Points r = rhs - (rhs.cwiseProduct(x).sum() / x.cwiseProduct(q).sum()) * q;
+      s.applyPreconditioner(b, r.data(), z.data());
+      fromGuess = r.cwiseProduct(z).sum();
+    };
+    // One solve by a fresh solver on `threads` threads from x (warm, else from zero), blocked
+    // or plain; its iterations.
+    auto solveFrom = [&](int threads, Points& x, bool warm, bool blocked = true) {
+      ForceContext ctx;
+      ctx.ground = &box.ground;
+      ctx.threads = threads;
+      detail::ImplicitSolver s;
+      if (coarse) s.forceCoarse();
+      if (blocked) s.setBlockedSolveNodes(1);
+      s.prepare(b, h, ctx, box.driven);
+      bool converged = false;
+      double relative = 0.0;
+      const int it = s.solve(b, rhs.data(), x.data(), tolerance, 500, converged, relative, warm);
+      EXPECT_TRUE(converged);
+      EXPECT_LE(relative, tolerance);
+      Points ax(3, b.nodeCount());
+      s.apply(b, x.data(), ax.data());
+      EXPECT_LT((ax - rhs).norm() / rhs.norm(), 1e-5);
+      return it;
+    };
+    const auto same = [](const Points& a, const Points& c) {
+      return std::memcmp(a.data(), c.data(), sizeof(double) * static_cast<std::size_t>(a.size())) == 0;
+    };
+    Points cold = Points::Zero(3, b.nodeCount());
+    const int itCold = solveFrom(1, cold, false);
+    // A guess near the answer (as the last substep's change is): kept, and scaled.
+    const Points near = 0.7 * cold + (1e-2 * cold.cwiseAbs().maxCoeff() / 1e-6) * guess;
+    Points warmOne = near;
+    const int itWarm = solveFrom(1, warmOne, true);
+    EXPECT_FALSE(same(warmOne, cold)) << "the guess was not kept";
+    // The plain solve from the same guess (Eigen's dot products: other bits, the same answer).
+    Points warmPlain = near;
+    EXPECT_NEAR(solveFrom(1, warmPlain, true, false), itWarm, 2);
+    EXPECT_LT((warmPlain - warmOne).norm(), 1e-5 * warmPlain.norm());
+    // (The near guess lowers the preconditioned residual, as the start computes it.)
+    double rzZero = 0.0, rzGuess = 0.0;
+    startResiduals(near, rzZero, rzGuess);
+    ASSERT_LT(rzGuess, rzZero * (1.0 - 1e-6)) << "the near guess does not lower r.z";
+    for (int threads : {1, 2, 3}) {
+      Points x = near;
+      EXPECT_EQ(solveFrom(threads, x, true), itWarm) << threads << " threads, coarse " << coarse;
+      EXPECT_TRUE(same(x, warmOne)) << threads << " threads, coarse " << coarse << ": from the guess";
+      x = orthogonal;
+      EXPECT_EQ(solveFrom(threads, x, true), itCold) << threads << " threads, coarse " << coarse;
+      EXPECT_TRUE(same(x, cold)) << threads << " threads, coarse " << coarse << ": back to zero";
+    }
+  }
+}
+
 // The blocked dot product in AVX2 is the four scalar lanes' sums: the same bits, over ranges
 // whose ends are not multiples of four, and within the rounding bound of the exact sum
 // (n eps sum |a_i c_i|, here against a long double sum of the products).

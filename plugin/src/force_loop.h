@@ -262,8 +262,9 @@ int accumulateForces(const ForceLoopInput& in, double* __restrict f, const Force
 /// in.nodeBound) over contiguous node ranges, scatter their element ranges, add the deferred
 /// contributions they wrote in element order, and then call nodeTail(part, begin, end) on
 /// their runs of nodes (gravity, ground, kick, drift: anything that reads and writes the
-/// nodes of the range only; `part` names the caller's own output for that part). The force at every node is the one-thread scatter's, bit for bit.
-/// `deferred` must hold 16 nTets. Returns the number of guarded elements.
+/// nodes of the range only; `part` names the caller's own output for that part). The force
+/// at every node is the one-thread scatter's, bit for bit. `deferred` must hold 16 nTets.
+/// Returns the number of guarded elements.
 template <bool Damped, bool Bound, bool Plastic, class NodeTail>
 int accumulateForcesOwned(const ForceLoopInput& in, double* __restrict f, const OwnerPlan& plan,
                           NodeTail&& nodeTail) {

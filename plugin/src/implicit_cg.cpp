@@ -252,6 +252,133 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
   return result;
 }
 
+double ImplicitSolver::teamStart(const FemBody& b, const double* rhs, double* x, bool warmStart, double& rz) {
+  const auto N = static_cast<std::size_t>(b.nodes_.positions.cols());
+  const std::size_t blocks = (N + kDotBlockNodes - 1) / kDotBlockNodes;
+  const int parts = std::max(1, std::min(rowParts(b), static_cast<int>(blocks)));
+  const auto P = static_cast<std::size_t>(parts);
+  if (teamCut_.size() != P + 1 || teamCut_.back() != blocks) balanceTeam(parts, blocks);  // (fresh cuts)
+  growResize(dotPartial_, blocks);
+  growResize(dotPartial2_, blocks);
+  growResize(dotPartial3_, blocks);
+  BlockProduct prod = productOf(pattern_, blockValues_.data(), b.nodes_.mass.data(), fixed_.data(), groundCoef_.data());
+  for (int k = 0; k < 3; ++k) prod.normal[k] = groundNormal_[k];
+  const bool external = !extLoose_.empty() || !b.externalRigid_.empty();
+  const bool coarse = coarseActive_;
+  const auto G = static_cast<std::size_t>(aggregates_);
+  const std::size_t* cut = teamCut_.data();
+  // Three buffers of partial sums, so that no thread writes one that another may still be
+  // summing (each is written again only after a barrier that follows every sum of it).
+  double* p1 = dotPartial_.data();
+  double* p2 = dotPartial2_.data();
+  double* p3 = dotPartial3_.data();
+  double* r = r_.data();
+  double* z = z_.data();
+  double* q = q_.data();
+  double* p = p_.data();
+  double* y = coarse ? coarseY_.data() : nullptr;
+  const std::uint8_t* fixed = fixed_.data();
+  OwnerPlan::PartClock* clock = teamClock_.data();
+  const auto onRows = [&](auto&& work) {
+    forThreadParts(parts, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      work(k, std::min(cut[k] * kDotBlockNodes, N), std::min(cut[k + 1] * kDotBlockNodes, N));
+      clock[k].seconds += partClockNow() - t0;
+    });
+  };
+  // r = rhs, zero in constrained rows; x zero, or the guess zero there.
+  const auto startRows = [&](bool keepGuess) {
+    onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
+      for (std::size_t i = r0; i < r1; ++i)
+        for (std::size_t c = 0; c < 3; ++c) {
+          r[3 * i + c] = fixed[i] ? 0.0 : rhs[3 * i + c];
+          if (!keepGuess || fixed[i]) x[3 * i + c] = 0.0;
+        }
+    });
+  };
+  // z = M^-1 r (applyPreconditioner's operations) and, into `partial`, r.z by block.
+  const auto precondition = [&](double* partial, bool lead) {
+    if (coarse) {
+      regionBarrier();  // the restriction reads r across the parts
+      forThreadParts(parts, [&](std::size_t k) {
+        restrictRows(true, r, coarseD_.data(), aggList_.data(), aggListBegin_.data(), y, k * G / P, (k + 1) * G / P, N);
+      });
+      regionBarrier();
+      if (lead) coarseChol_.solveInPlace(coarseY_);
+      regionBarrier();
+    }
+    onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
+      preconditionRows(true, diagInv_.data(), r, coarseD_.data(), aggregate_.data(), fixed, y, z, r0, r1, N);
+      blockPartials(r, z, cut[k], cut[k + 1], N, partial);
+    });
+  };
+  double rz0 = 0.0, rzEnd = 0.0;
+#ifdef _OPENMP
+#pragma omp parallel num_threads(parts) if (parts > 1)
+#endif
+  {
+    // Every thread takes the same decisions: each sums the same partials in the same order.
+#ifdef _OPENMP
+    const bool lead = omp_get_thread_num() == 0;
+#else
+    const bool lead = true;
+#endif
+    startRows(warmStart);
+    precondition(p1, lead);
+    regionBarrier();
+    const double rzStart = sumInOrder(dotPartial_, blocks);
+    double rzAt = rzStart;
+    if (!(rzStart > 0.0)) {
+      onRows([&](std::size_t, std::size_t r0, std::size_t r1) { std::fill(x + 3 * r0, x + 3 * r1, 0.0); });
+    } else {
+      if (warmStart) {
+        // q = A x (apply()'s operations; x's rows were written before the last barrier).
+        onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
+          blockRows(prod, x, q, r0, r1);
+          if (!external) {
+            blockPartials(x, q, cut[k], cut[k + 1], N, p2);
+            blockPartials(r, x, cut[k], cut[k + 1], N, p3);
+          }
+        });
+        if (external) {
+          regionBarrier();
+          if (lead) applyExternal(b, x, q, false);
+          regionBarrier();
+          forThreadParts(parts, [&](std::size_t k) {
+            blockPartials(x, q, cut[k], cut[k + 1], N, p2);
+            blockPartials(r, x, cut[k], cut[k + 1], N, p3);
+          });
+        }
+        regionBarrier();
+        const double xax = sumInOrder(dotPartial2_, blocks);
+        const double a = xax > 0.0 ? sumInOrder(dotPartial3_, blocks) / xax : 0.0;
+        onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
+          for (std::size_t i = 3 * r0; i < 3 * r1; ++i) {
+            x[i] *= a;
+            r[i] -= a * q[i];
+          }
+        });
+        precondition(p1, lead);
+        regionBarrier();
+        rzAt = sumInOrder(dotPartial_, blocks);
+        if (!(rzAt < rzStart)) {
+          regionBarrier();  // (every thread has summed p1 before the start writes it again)
+          startRows(false);
+          precondition(p1, lead);
+          rzAt = rzStart;
+        }
+      }
+      onRows([&](std::size_t, std::size_t r0, std::size_t r1) { std::copy(z + 3 * r0, z + 3 * r1, p + 3 * r0); });
+    }
+    if (lead) {
+      rz0 = rzStart;
+      rzEnd = rzAt;
+    }
+  }
+  rz = rzEnd;
+  return rz0;
+}
+
 int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double tolerance,
                           int maxIterations, bool& converged, double& relativeResidual,
                           bool warmStart) {
@@ -273,41 +400,49 @@ int ImplicitSolver::solve(const FemBody& b, const double* rhs, double* x, double
     for (Eigen::Index i = 0; i < n; ++i)
       if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
   };
-  // r = b first (x is the guess when warm-starting, so it is kept until used).
-  r_ = bvec;
-  for (Eigen::Index i = 0; i < n; ++i)
-    if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
-  if (!warmStart) xv.setZero();
-  precondition();
-  // rz0: the right-hand side's preconditioned norm squared, what the tolerance is relative to.
-  const double rz0 = dot(r_, z_);
+  double rz0 = 0.0, rz = 0.0;
   converged = true;
   relativeResidual = 0.0;
-  if (!(rz0 > 0.0)) {
-    xv.setZero();
-    return 0;
-  }
-  double rz = rz0;
-  if (warmStart) {
-    // The guess scaled by its best multiple a = (b.x) / (x.A x) (which minimises the error
-    // in the A-norm along x, so it is never worse than zero in that norm), r = b - a A x;
-    // kept only if the preconditioned residual is below that of zero.
+  if (blocked) {
+    // The same start in one parallel region (teamStart), instead of seven and the serial
+    // vector operations between them.
+    rz0 = teamStart(b, rhs, x, warmStart, rz);
+    if (!(rz0 > 0.0)) return 0;
+  } else {
+    // r = b first (x is the guess when warm-starting, so it is kept until used).
+    r_ = bvec;
     for (Eigen::Index i = 0; i < n; ++i)
-      if (fixed_[static_cast<std::size_t>(i)]) xv.col(i).setZero();
-    apply(b, x, q_.data());
-    const double xax = dot(xv, q_);
-    const double a = xax > 0.0 ? dot(r_, xv) / xax : 0.0;
-    xv *= a;
-    r_ -= a * q_;
+      if (fixed_[static_cast<std::size_t>(i)]) r_.col(i).setZero();
+    if (!warmStart) xv.setZero();
     precondition();
-    rz = dot(r_, z_);
-    if (!(rz < rz0)) {
-      startAtZero();
-      precondition();
-      rz = rz0;
+    // rz0: the right-hand side's preconditioned norm squared, what the tolerance is relative to.
+    rz0 = dot(r_, z_);
+    if (!(rz0 > 0.0)) {
+      xv.setZero();
+      return 0;
     }
+    rz = rz0;
+    if (warmStart) {
+      // The guess scaled by its best multiple a = (b.x) / (x.A x) (which minimises the error
+      // in the A-norm along x, so it is never worse than zero in that norm), r = b - a A x;
+      // kept only if the preconditioned residual is below that of zero.
+      for (Eigen::Index i = 0; i < n; ++i)
+        if (fixed_[static_cast<std::size_t>(i)]) xv.col(i).setZero();
+      apply(b, x, q_.data());
+      const double xax = dot(xv, q_);
+      const double a = xax > 0.0 ? dot(r_, xv) / xax : 0.0;
+      xv *= a;
+      r_ -= a * q_;
+      precondition();
+      rz = dot(r_, z_);
+      if (!(rz < rz0)) {
+        startAtZero();
+        precondition();
+        rz = rz0;
+      }
+    }
+    p_ = z_;
   }
-  p_ = z_;
   double stop = tolerance * tolerance * rz0;
   relativeResidual = std::sqrt(std::max(rz, 0.0) / rz0);
   if (rz <= stop) return 0;

@@ -183,7 +183,7 @@ class ImplicitSolver {
   // used; per block the partial sums of CG's two dot products; per part its first block
   // (parts + 1 offsets, balanced by balanceTeam) and its seconds of work since the last balance.
   std::size_t blockedSolveNodes_ = kBlockedSolveNodes;
-  std::vector<double> dotPartial_, dotPartial2_;
+  std::vector<double> dotPartial_, dotPartial2_, dotPartial3_;
   std::vector<std::size_t> teamCut_, teamCutNew_;
   std::vector<OwnerPlan::PartClock> teamClock_;
   std::vector<double> teamSeconds_;  // balanceTeam's scratch
@@ -195,6 +195,12 @@ class ImplicitSolver {
   // solve() returns if the solve ends within them, else -1 (rz carried over).
   int teamIterations(const FemBody& b, double* x, int itFrom, int itTo, double& rz, double stop, double tolerance,
                      bool& converged, double& relativeResidual);
+  // A blocked solve's start in one parallel region, the same operations as solve()'s plain
+  // start: r = rhs (zero in constrained rows), x zero or (warmStart) the guess there; z and
+  // rz0 = r.z; with the guess, q = A x, x scaled by a = (r.x) / (x.q), r -= a q, z and rz
+  // again, and back to the start from zero where that is not below rz0; p = z. Returns rz0
+  // (x zero if it is not positive) and sets rz to the start's r.z.
+  double teamStart(const FemBody& b, const double* rhs, double* x, bool warmStart, double& rz);
   // The body's owner split for `threads` if it is current, else null (parallel.h).
   static const OwnerPlan* ownerPlan(const FemBody& b, int threads);
   // out += (h^2 K + h C) in over the adapters' implicit springs (FemBody::externalJacobian):
