@@ -100,6 +100,27 @@ void addRigidLink(FemBody& b, const std::vector<std::int32_t>& nodes, double k, 
   b.externalRigidLinks().push_back(link);
 }
 
+// The clamped box with adapter springs (some outside the element pattern) and an eliminated
+// rigid body, which add across rows after the product: the blocked solve's fullest case.
+struct LinkedBox {
+  ClampedBox box{damped(1e6, 0.3, 5.0, 20.0)};
+  FemBody& b = box.body;
+  const double h = 1.0 / 60.0;
+  LinkedBox() {
+    addExternalSprings(b);
+    addRigidLink(b, {3, 40, 41, static_cast<std::int32_t>(b.nodeCount()) - 2}, 2e4, h);
+  }
+  // A right-hand side uniform in [-1, 1], zero in the clamped rows.
+  Points randomRhs(std::mt19937& rng) const {
+    std::uniform_real_distribution<double> u(-1.0, 1.0);
+    Points rhs(3, b.nodeCount());
+    for (Eigen::Index i = 0; i < rhs.size(); ++i) rhs.data()[i] = u(rng);
+    for (int i = 0; i < b.nodeCount(); ++i)
+      if (box.driven[static_cast<std::size_t>(i)]) rhs.col(i).setZero();
+    return rhs;
+  }
+};
+
 TEST(Implicit, BlockedSolveIsTheSameOnOneTwoAndThreeThreadsAndMeetsItsTolerance) {
   // A large body's solve (ImplicitSolver::kBlockedSolveNodes; here from one node on) sums
   // its dot products per block of kDotBlockNodes nodes and runs each CG iteration in one
@@ -107,18 +128,13 @@ TEST(Implicit, BlockedSolveIsTheSameOnOneTwoAndThreeThreadsAndMeetsItsTolerance)
   // iterations and solution bits, with the coarse space, adapter springs (some outside the
   // element pattern) and an eliminated rigid body, which add across rows after the product.
   // The solution meets the tolerance in the true residual, as the plain solve's does.
-  ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
-  FemBody& b = box.body;
-  const double h = 1.0 / 60.0;
-  addExternalSprings(b);
-  addRigidLink(b, {3, 40, 41, static_cast<std::int32_t>(b.nodeCount()) - 2}, 2e4, h);
+  LinkedBox linked;
+  ClampedBox& box = linked.box;
+  FemBody& b = linked.b;
+  const double h = linked.h;
   ASSERT_GT(static_cast<std::size_t>(b.nodeCount()), 5 * detail::ImplicitSolver::kDotBlockNodes);
   std::mt19937 rng(11);
-  std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Points rhs(3, b.nodeCount());
-  for (Eigen::Index i = 0; i < rhs.size(); ++i) rhs.data()[i] = u(rng);
-  for (int i = 0; i < b.nodeCount(); ++i)
-    if (box.driven[static_cast<std::size_t>(i)]) rhs.col(i).setZero();
+  const Points rhs = linked.randomRhs(rng);
   const double tolerance = 1e-8;
   auto run = [&](int threads, bool blocked, Points& x, int& iterations, double& trueResidual) {
     ForceContext ctx;
@@ -170,19 +186,17 @@ TEST(Implicit, BlockedSolveIsTheSameOnOneTwoAndThreeThreadsAndMeetsItsTolerance)
 // not (r.x = 0 exactly, so its best multiple is 0), exactly the cold solve, iterations and
 // bits. With and without the coarse space, with adapter springs and an eliminated rigid body.
 TEST(Implicit, BlockedSolveWarmStartIsTheSameOnOneTwoAndThreeThreads) {
-  ClampedBox box(damped(1e6, 0.3, 5.0, 20.0));
-  FemBody& b = box.body;
-  const double h = 1.0 / 60.0;
-  addExternalSprings(b);
-  addRigidLink(b, {3, 40, 41, static_cast<std::int32_t>(b.nodeCount()) - 2}, 2e4, h);
+  LinkedBox linked;
+  ClampedBox& box = linked.box;
+  FemBody& b = linked.b;
+  const double h = linked.h;
   std::mt19937 rng(29);
   std::uniform_real_distribution<double> u(-1.0, 1.0);
-  Points rhs(3, b.nodeCount()), guess(3, b.nodeCount()), orthogonal = Points::Zero(3, b.nodeCount());
-  for (Eigen::Index i = 0; i < rhs.size(); ++i) rhs.data()[i] = u(rng);
+  Points rhs = linked.randomRhs(rng);
+  Points guess(3, b.nodeCount()), orthogonal = Points::Zero(3, b.nodeCount());
   for (Eigen::Index i = 0; i < guess.size(); ++i) guess.data()[i] = 1e-6 * u(rng);
   for (int i = 0; i < b.nodeCount(); ++i) {
     if (box.driven[static_cast<std::size_t>(i)]) {
-      rhs.col(i).setZero();
       guess.col(i).setZero();
     } else if (i % 7 == 0) {
       rhs.col(i).setZero();

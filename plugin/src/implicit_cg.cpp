@@ -148,66 +148,132 @@ void ImplicitSolver::balanceTeam(int parts, std::size_t blocks) {
   for (auto& c : teamClock_) c.seconds = 0.0;
 }
 
+// The shared view of a blocked solve's region (teamIterations, teamStart), on the body's
+// rows cut at block boundaries (teamCut_, balanced by balanceTeam). Called from inside the
+// region by every thread; `lead` is the team's first thread.
+struct ImplicitSolver::Team {
+  Team(ImplicitSolver& solver, const FemBody& body, bool balance)
+      : s(solver),
+        b(body),
+        N(static_cast<std::size_t>(body.nodes_.positions.cols())),
+        blocks((N + kDotBlockNodes - 1) / kDotBlockNodes),
+        parts(std::max(1, std::min(solver.rowParts(body), static_cast<int>(blocks)))),
+        P(static_cast<std::size_t>(parts)),
+        G(static_cast<std::size_t>(solver.aggregates_)),
+        // The adapters' loose blocks and rigid links add across rows after the product (one thread).
+        external(!solver.extLoose_.empty() || !body.externalRigid_.empty()),
+        coarse(solver.coarseActive_) {
+    if (balance) {
+      s.balanceTeam(parts, blocks);
+    } else if (s.teamCut_.size() != P + 1 || s.teamCut_.back() != blocks) {
+      s.balanceTeam(parts, blocks);  // (fresh cuts only)
+    }
+    growResize(s.dotPartial_, blocks);
+    growResize(s.dotPartial2_, blocks);
+    growResize(s.dotPartial3_, blocks);
+    prod = productOf(s.pattern_, s.blockValues_.data(), b.nodes_.mass.data(), s.fixed_.data(), s.groundCoef_.data());
+    for (int k = 0; k < 3; ++k) prod.normal[k] = s.groundNormal_[k];
+    cut = s.teamCut_.data();
+    clock = s.teamClock_.data();
+    y = coarse ? s.coarseY_.data() : nullptr;
+  }
+
+  // work(k, r0, r1) for this thread's parts k over their rows [r0, r1), timed into the part's
+  // clock (balanceTeam).
+  template <class Work>
+  void onRows(Work&& work) const {
+    forThreadParts(parts, [&](std::size_t k) {
+      const double t0 = partClockNow();
+      work(k, std::min(cut[k] * kDotBlockNodes, N), std::min(cut[k + 1] * kDotBlockNodes, N));
+      clock[k].seconds += partClockNow() - t0;
+    });
+  }
+  // Part k's blocks of a.c into `partial`.
+  void partials(const double* a, const double* c, std::size_t k, double* partial) const {
+    blockPartials(a, c, cut[k], cut[k + 1], N, partial);
+  }
+  // The partials' sum in block order (after a barrier that follows their writing).
+  double sum(const std::vector<double>& partial) const { return sumInOrder(partial, blocks); }
+  // out = A u (apply()'s operations), then partials(k) for every part k: with the rows where
+  // nothing adds across them, else after the adapters' terms.
+  template <class Partials>
+  void product(const double* u, double* out, bool lead, Partials&& partialsOf) const {
+    onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
+      blockRows(prod, u, out, r0, r1);
+      if (!external) partialsOf(k);
+    });
+    if (external) {
+      regionBarrier();
+      if (lead) s.applyExternal(b, u, out, false);
+      regionBarrier();
+      forThreadParts(parts, partialsOf);
+    }
+  }
+  // z = M^-1 r (applyPreconditioner()'s operations) and r.z by block into `partial`.
+  void precondition(const double* r, double* z, double* partial, bool lead) const {
+    if (coarse) {
+      regionBarrier();  // the restriction reads r across the parts
+      forThreadParts(parts, [&](std::size_t k) {
+        restrictRows(true, r, s.coarseD_.data(), s.aggList_.data(), s.aggListBegin_.data(), y, k * G / P, (k + 1) * G / P, N);
+      });
+      regionBarrier();
+      if (lead) s.coarseChol_.solveInPlace(s.coarseY_);
+      regionBarrier();
+    }
+    onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
+      preconditionRows(true, s.diagInv_.data(), r, s.coarseD_.data(), s.aggregate_.data(), s.fixed_.data(), y, z, r0, r1, N);
+      partials(r, z, k, partial);
+    });
+  }
+
+  ImplicitSolver& s;
+  const FemBody& b;
+  const std::size_t N, blocks;
+  const int parts;
+  const std::size_t P, G;
+  const bool external, coarse;
+  BlockProduct prod{};
+  const std::size_t* cut = nullptr;
+  OwnerPlan::PartClock* clock = nullptr;
+  double* y = nullptr;
+};
+
+namespace {
+
+// Inside a parallel region: whether this thread is the team's first.
+bool teamLead() {
+#ifdef _OPENMP
+  return omp_get_thread_num() == 0;
+#else
+  return true;
+#endif
+}
+
+}  // namespace
+
 int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int itTo, double& rz, double stop,
                                    double tolerance, bool& converged, double& relativeResidual) {
-  const auto N = static_cast<std::size_t>(b.nodes_.positions.cols());
-  const std::size_t blocks = (N + kDotBlockNodes - 1) / kDotBlockNodes;
-  const int parts = std::max(1, std::min(rowParts(b), static_cast<int>(blocks)));
-  balanceTeam(parts, blocks);
-  growResize(dotPartial_, blocks);
-  growResize(dotPartial2_, blocks);
-  BlockProduct prod = productOf(pattern_, blockValues_.data(), b.nodes_.mass.data(), fixed_.data(), groundCoef_.data());
-  for (int k = 0; k < 3; ++k) prod.normal[k] = groundNormal_[k];
-  // The adapters' loose blocks and rigid links add across rows after the product (one thread).
-  const bool external = !extLoose_.empty() || !b.externalRigid_.empty();
-  const bool coarse = coarseActive_;
-  const auto P = static_cast<std::size_t>(parts);
-  const auto G = static_cast<std::size_t>(aggregates_);
-  const std::size_t* cut = teamCut_.data();
+  const Team team(*this, b, true);
   double* pq = dotPartial_.data();
   double* rzp = dotPartial2_.data();
   double* p = p_.data();
   double* q = q_.data();
   double* r = r_.data();
   double* z = z_.data();
-  double* y = coarse ? coarseY_.data() : nullptr;
-  OwnerPlan::PartClock* clock = teamClock_.data();
-  // work(k, r0, r1) for this thread's parts k over their rows [r0, r1), timed into the part's
-  // clock (balanceTeam).
-  const auto onRows = [&](auto&& work) {
-    forThreadParts(parts, [&](std::size_t k) {
-      const double t0 = partClockNow();
-      work(k, std::min(cut[k] * kDotBlockNodes, N), std::min(cut[k + 1] * kDotBlockNodes, N));
-      clock[k].seconds += partClockNow() - t0;
-    });
-  };
   int result = -1;
   const double rzStart = rz;
   double rzEnd = rz;
 #ifdef _OPENMP
-#pragma omp parallel num_threads(parts) if (parts > 1)
+#pragma omp parallel num_threads(team.parts) if (team.parts > 1)
 #endif
   {
     // Every thread follows the same decisions: each sums the same partials in the same order.
     double rzAt = rzStart;
-#ifdef _OPENMP
-    const bool lead = omp_get_thread_num() == 0;
-#else
-    const bool lead = true;
-#endif
+    const bool lead = teamLead();
     for (int it = itFrom; it <= itTo; ++it) {
-      onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
-        blockRows(prod, p, q, r0, r1);
-        if (!external) blockPartials(p, q, cut[k], cut[k + 1], N, pq);
-      });
-      if (external) {
-        regionBarrier();
-        if (lead) applyExternal(b, p, q, false);
-        regionBarrier();
-        forThreadParts(parts, [&](std::size_t k) { blockPartials(p, q, cut[k], cut[k + 1], N, pq); });
-      }
+      team.product(p, q, lead, [&](std::size_t k) { team.partials(p, q, k, pq); });
       regionBarrier();
-      const double pqSum = sumInOrder(dotPartial_, blocks);
+      const double pqSum = team.sum(dotPartial_);
       if (!(pqSum > 0.0)) {  // cannot happen for a definite matrix; keep the iterate
         if (lead) {
           converged = false;
@@ -217,32 +283,20 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
         break;
       }
       const double alpha = rzAt / pqSum;
-      onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
+      team.onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
         axpyRows(true, alpha, p, x, 3 * r0, 3 * r1);
         axpyRows(true, -alpha, q, r, 3 * r0, 3 * r1);
       });
-      if (coarse) {
-        regionBarrier();  // the restriction reads r across the parts
-        forThreadParts(parts, [&](std::size_t k) {
-          restrictRows(true, r, coarseD_.data(), aggList_.data(), aggListBegin_.data(), y, k * G / P, (k + 1) * G / P, N);
-        });
-        regionBarrier();
-        if (lead) coarseChol_.solveInPlace(coarseY_);
-        regionBarrier();
-      }
-      onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
-        preconditionRows(true, diagInv_.data(), r, coarseD_.data(), aggregate_.data(), fixed_.data(), y, z, r0, r1, N);
-        blockPartials(r, z, cut[k], cut[k + 1], N, rzp);
-      });
+      team.precondition(r, z, rzp, lead);
       regionBarrier();
-      const double rzNew = sumInOrder(dotPartial2_, blocks);
+      const double rzNew = team.sum(dotPartial2_);
       if (lead) relativeResidual = std::sqrt(std::max(rzNew, 0.0) * (tolerance * tolerance) / stop);
       if (rzNew <= stop) {
         if (lead) result = it;
         break;
       }
       const double beta = rzNew / rzAt;
-      onRows([&](std::size_t, std::size_t r0, std::size_t r1) { xpbyRows(true, z, beta, p, 3 * r0, 3 * r1); });
+      team.onRows([&](std::size_t, std::size_t r0, std::size_t r1) { xpbyRows(true, z, beta, p, 3 * r0, 3 * r1); });
       regionBarrier();  // the next product reads p across the parts
       rzAt = rzNew;
     }
@@ -253,20 +307,7 @@ int ImplicitSolver::teamIterations(const FemBody& b, double* x, int itFrom, int 
 }
 
 double ImplicitSolver::teamStart(const FemBody& b, const double* rhs, double* x, bool warmStart, double& rz) {
-  const auto N = static_cast<std::size_t>(b.nodes_.positions.cols());
-  const std::size_t blocks = (N + kDotBlockNodes - 1) / kDotBlockNodes;
-  const int parts = std::max(1, std::min(rowParts(b), static_cast<int>(blocks)));
-  const auto P = static_cast<std::size_t>(parts);
-  if (teamCut_.size() != P + 1 || teamCut_.back() != blocks) balanceTeam(parts, blocks);  // (fresh cuts)
-  growResize(dotPartial_, blocks);
-  growResize(dotPartial2_, blocks);
-  growResize(dotPartial3_, blocks);
-  BlockProduct prod = productOf(pattern_, blockValues_.data(), b.nodes_.mass.data(), fixed_.data(), groundCoef_.data());
-  for (int k = 0; k < 3; ++k) prod.normal[k] = groundNormal_[k];
-  const bool external = !extLoose_.empty() || !b.externalRigid_.empty();
-  const bool coarse = coarseActive_;
-  const auto G = static_cast<std::size_t>(aggregates_);
-  const std::size_t* cut = teamCut_.data();
+  const Team team(*this, b, false);
   // Three buffers of partial sums, so that no thread writes one that another may still be
   // summing (each is written again only after a barrier that follows every sum of it).
   double* p1 = dotPartial_.data();
@@ -276,19 +317,10 @@ double ImplicitSolver::teamStart(const FemBody& b, const double* rhs, double* x,
   double* z = z_.data();
   double* q = q_.data();
   double* p = p_.data();
-  double* y = coarse ? coarseY_.data() : nullptr;
   const std::uint8_t* fixed = fixed_.data();
-  OwnerPlan::PartClock* clock = teamClock_.data();
-  const auto onRows = [&](auto&& work) {
-    forThreadParts(parts, [&](std::size_t k) {
-      const double t0 = partClockNow();
-      work(k, std::min(cut[k] * kDotBlockNodes, N), std::min(cut[k + 1] * kDotBlockNodes, N));
-      clock[k].seconds += partClockNow() - t0;
-    });
-  };
   // r = rhs, zero in constrained rows; x zero, or the guess zero there.
   const auto startRows = [&](bool keepGuess) {
-    onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
+    team.onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
       for (std::size_t i = r0; i < r1; ++i)
         for (std::size_t c = 0; c < 3; ++c) {
           r[3 * i + c] = fixed[i] ? 0.0 : rhs[3 * i + c];
@@ -296,79 +328,47 @@ double ImplicitSolver::teamStart(const FemBody& b, const double* rhs, double* x,
         }
     });
   };
-  // z = M^-1 r (applyPreconditioner's operations) and, into `partial`, r.z by block.
-  const auto precondition = [&](double* partial, bool lead) {
-    if (coarse) {
-      regionBarrier();  // the restriction reads r across the parts
-      forThreadParts(parts, [&](std::size_t k) {
-        restrictRows(true, r, coarseD_.data(), aggList_.data(), aggListBegin_.data(), y, k * G / P, (k + 1) * G / P, N);
-      });
-      regionBarrier();
-      if (lead) coarseChol_.solveInPlace(coarseY_);
-      regionBarrier();
-    }
-    onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
-      preconditionRows(true, diagInv_.data(), r, coarseD_.data(), aggregate_.data(), fixed, y, z, r0, r1, N);
-      blockPartials(r, z, cut[k], cut[k + 1], N, partial);
-    });
-  };
   double rz0 = 0.0, rzEnd = 0.0;
 #ifdef _OPENMP
-#pragma omp parallel num_threads(parts) if (parts > 1)
+#pragma omp parallel num_threads(team.parts) if (team.parts > 1)
 #endif
   {
     // Every thread takes the same decisions: each sums the same partials in the same order.
-#ifdef _OPENMP
-    const bool lead = omp_get_thread_num() == 0;
-#else
-    const bool lead = true;
-#endif
+    const bool lead = teamLead();
     startRows(warmStart);
-    precondition(p1, lead);
+    team.precondition(r, z, p1, lead);
     regionBarrier();
-    const double rzStart = sumInOrder(dotPartial_, blocks);
+    const double rzStart = team.sum(dotPartial_);
     double rzAt = rzStart;
     if (!(rzStart > 0.0)) {
-      onRows([&](std::size_t, std::size_t r0, std::size_t r1) { std::fill(x + 3 * r0, x + 3 * r1, 0.0); });
+      team.onRows([&](std::size_t, std::size_t r0, std::size_t r1) { std::fill(x + 3 * r0, x + 3 * r1, 0.0); });
     } else {
       if (warmStart) {
-        // q = A x (apply()'s operations; x's rows were written before the last barrier).
-        onRows([&](std::size_t k, std::size_t r0, std::size_t r1) {
-          blockRows(prod, x, q, r0, r1);
-          if (!external) {
-            blockPartials(x, q, cut[k], cut[k + 1], N, p2);
-            blockPartials(r, x, cut[k], cut[k + 1], N, p3);
-          }
+        // q = A x (x's rows were written before the last barrier), x.q and r.x.
+        team.product(x, q, lead, [&](std::size_t k) {
+          team.partials(x, q, k, p2);
+          team.partials(r, x, k, p3);
         });
-        if (external) {
-          regionBarrier();
-          if (lead) applyExternal(b, x, q, false);
-          regionBarrier();
-          forThreadParts(parts, [&](std::size_t k) {
-            blockPartials(x, q, cut[k], cut[k + 1], N, p2);
-            blockPartials(r, x, cut[k], cut[k + 1], N, p3);
-          });
-        }
         regionBarrier();
-        const double xax = sumInOrder(dotPartial2_, blocks);
-        const double a = xax > 0.0 ? sumInOrder(dotPartial3_, blocks) / xax : 0.0;
-        onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
+        const double xax = team.sum(dotPartial2_);
+        const double a = xax > 0.0 ? team.sum(dotPartial3_) / xax : 0.0;
+        team.onRows([&](std::size_t, std::size_t r0, std::size_t r1) {
           for (std::size_t i = 3 * r0; i < 3 * r1; ++i) {
             x[i] *= a;
             r[i] -= a * q[i];
           }
         });
-        precondition(p1, lead);
+        team.precondition(r, z, p1, lead);
         regionBarrier();
-        rzAt = sumInOrder(dotPartial_, blocks);
+        rzAt = team.sum(dotPartial_);
         if (!(rzAt < rzStart)) {
           regionBarrier();  // (every thread has summed p1 before the start writes it again)
           startRows(false);
-          precondition(p1, lead);
+          team.precondition(r, z, p1, lead);
           rzAt = rzStart;
         }
       }
-      onRows([&](std::size_t, std::size_t r0, std::size_t r1) { std::copy(z + 3 * r0, z + 3 * r1, p + 3 * r0); });
+      team.onRows([&](std::size_t, std::size_t r0, std::size_t r1) { std::copy(z + 3 * r0, z + 3 * r1, p + 3 * r0); });
     }
     if (lead) {
       rz0 = rzStart;

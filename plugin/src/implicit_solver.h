@@ -191,6 +191,9 @@ class ImplicitSolver {
   double blockedDot(const double* u, const double* w, std::size_t nodes, int parts);
   // Makes or moves the cuts of `blocks` blocks into `parts` parts (by the measured speeds).
   void balanceTeam(int parts, std::size_t blocks);
+  // What a blocked solve's parallel regions share (implicit_cg.cpp): the rows cut at block
+  // boundaries, the product, the preconditioner pass and the partial sums.
+  struct Team;
   // CG iterations [itFrom, itTo] of a blocked solve, each one parallel region: returns what
   // solve() returns if the solve ends within them, else -1 (rz carried over).
   int teamIterations(const FemBody& b, double* x, int itFrom, int itTo, double& rz, double stop, double tolerance,

@@ -138,21 +138,7 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
     ownedNodes[fill[static_cast<std::size_t>(owner[v])]++] = static_cast<std::int32_t>(v);
   segmentRuns(tets);
   // The same corners by writer: each node's in the list of the part that deferred its first.
-  writerBegin.assign(T + 1, 0);
-  for (std::size_t v = 0; v < nn; ++v)
-    if (writer[v] >= 0) writerBegin[static_cast<std::size_t>(writer[v]) + 1] += nodeDeferred[v];
-  for (std::size_t k = 0; k < T; ++k) writerBegin[k + 1] += writerBegin[k];
-  writerNode.resize(writerBegin[T]);
-  writerSlot.resize(writerBegin[T]);
-  fill.assign(writerBegin.begin(), writerBegin.end() - 1);
-  for (std::size_t e = 0; e < ne; ++e)
-    for (int c = 0; c < 4; ++c) {
-      if (!(deferMask[e] & (1u << c))) continue;
-      const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
-      const std::size_t at = fill[static_cast<std::size_t>(writer[static_cast<std::size_t>(v)])]++;
-      writerNode[at] = v;
-      writerSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
-    }
+  listDeferred(tets, writer, writerBegin, writerNode, writerSlot, nullptr);
   // The tails' node runs: node v goes to its writer if it has one, else to the part whose share
   // [ownedBegin[k], ownedBegin[k + 1]) of the node numbers holds it. Counted, then written.
   const auto tailPart = [&](std::size_t v) {
@@ -184,7 +170,7 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
 }
 
 void OwnerPlan::segmentRuns(const std::vector<Tet>& tets) {
-  const std::size_t ne = elements, nn = nodes;
+  const std::size_t nn = nodes;
   const auto T = static_cast<std::size_t>(threads);
   const std::vector<std::size_t>& nodeDeferred = count_;  // (from cut())
   const std::size_t deferredTotal = deferredTotal_;
@@ -195,7 +181,6 @@ void OwnerPlan::segmentRuns(const std::vector<Tet>& tets) {
   // first), and part k adds the corners of its run (segment k of the lists). Each node's
   // corners stay in ascending element order, so every node's sum is still the one-thread one.
   std::vector<std::int32_t>& segment = owner_;  // (the owners are not needed after cut())
-  deferBegin.assign(T + 1, 0);
   std::size_t before = 0, seg = 0;
   for (std::size_t v = 0; v < nn; ++v) {
     if (deferredTotal > 0) {
@@ -204,22 +189,33 @@ void OwnerPlan::segmentRuns(const std::vector<Tet>& tets) {
     }
     segment[v] = static_cast<std::int32_t>(seg);
     before += nodeDeferred[v];
-    deferBegin[seg + 1] += nodeDeferred[v];
   }
-  for (std::size_t k = 0; k < T; ++k) deferBegin[k + 1] += deferBegin[k];
-  deferNode.resize(deferBegin[T]);
-  deferSlot.resize(deferBegin[T]);
-  deferIndex.assign(4 * ne, -1);
+  listDeferred(tets, segment, deferBegin, deferNode, deferSlot, &deferIndex);
+}
+
+void OwnerPlan::listDeferred(const std::vector<Tet>& tets, const std::vector<std::int32_t>& part,
+                             std::vector<std::size_t>& begin, std::vector<std::int32_t>& node,
+                             std::vector<std::int32_t>& slot, std::vector<std::int32_t>* index) {
+  const std::size_t ne = elements, nn = nodes;
+  const auto T = static_cast<std::size_t>(threads);
+  const std::vector<std::size_t>& nodeDeferred = count_;  // (from cut())
+  begin.assign(T + 1, 0);
+  for (std::size_t v = 0; v < nn; ++v)
+    if (nodeDeferred[v] > 0) begin[static_cast<std::size_t>(part[v]) + 1] += nodeDeferred[v];
+  for (std::size_t k = 0; k < T; ++k) begin[k + 1] += begin[k];
+  node.resize(begin[T]);
+  slot.resize(begin[T]);
+  if (index != nullptr) index->assign(4 * ne, -1);
   std::vector<std::size_t>& fill = fill_;
-  fill.assign(deferBegin.begin(), deferBegin.end() - 1);
-  for (std::size_t e = 0; e < ne; ++e)  // ascending e: each segment's list in element order
+  fill.assign(begin.begin(), begin.end() - 1);
+  for (std::size_t e = 0; e < ne; ++e)  // ascending e: each part's list in element order
     for (int c = 0; c < 4; ++c) {
       if (!(deferMask[e] & (1u << c))) continue;
       const std::int32_t v = tets[e][static_cast<std::size_t>(c)];
-      const std::size_t at = fill[static_cast<std::size_t>(segment[static_cast<std::size_t>(v)])]++;
-      deferNode[at] = v;
-      deferSlot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
-      deferIndex[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
+      const std::size_t at = fill[static_cast<std::size_t>(part[static_cast<std::size_t>(v)])]++;
+      node[at] = v;
+      slot[at] = static_cast<std::int32_t>(4 * e + static_cast<std::size_t>(c));
+      if (index != nullptr) (*index)[4 * e + static_cast<std::size_t>(c)] = static_cast<std::int32_t>(at);
     }
 }
 

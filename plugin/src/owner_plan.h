@@ -119,6 +119,11 @@ struct OwnerPlan {
   /// The equal runs' lists (deferBegin, deferNode, deferSlot, deferIndex) from the last cut's
   /// deferred corners and runBoundary.
   void segmentRuns(const std::vector<Tet>& tets);
+  /// The last cut's deferred corners grouped by part, part[v] the one that adds node v's:
+  /// offsets `begin` (threads + 1) into `node` and `slot` (4 e + c), each part's in ascending
+  /// element order; with `index`, each slot's place in the lists (-1 if not deferred).
+  void listDeferred(const std::vector<Tet>& tets, const std::vector<std::int32_t>& part, std::vector<std::size_t>& begin,
+                    std::vector<std::int32_t>& node, std::vector<std::int32_t>& slot, std::vector<std::int32_t>* index);
 };
 
 }  // namespace bf::detail
