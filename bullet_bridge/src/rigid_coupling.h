@@ -267,6 +267,26 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
     bool rider = false;  // the upper body rides the lower (gatherRiders)
   };
   std::vector<Rest> rests_;
+  // rests_ by body (indexRests): the bodies in some rest, sorted by address (for lookups only;
+  // nothing iterates over them), and per body the number of rests it is the upper body of and
+  // the rests it is the lower body of, in ascending rest order. So a stack's walk costs what it
+  // visits, not the world's resting contacts at every step.
+  std::vector<const btCollisionObject*> restBodies_;
+  std::vector<int> restsUnder_;             // per body: rests it is the upper body of
+  std::vector<std::size_t> restsOnBegin_;   // per body + 1: offsets into restsOn_
+  std::vector<std::size_t> restsOn_;        // rest indices, by lower body, ascending
+  std::vector<std::size_t> restsOnFill_;    // (indexRests' scratch)
+  void indexRests();
+  // The body's place in restBodies_, -1 if it is in no rest.
+  int restBodyId(const btCollisionObject* body) const;
+  // f(rest) for the rests whose lower body is `body`, in rests_ order.
+  template <class F>
+  void forRestsOn(const btCollisionObject* body, F&& f) const {
+    const int id = restBodyId(body);
+    if (id < 0) return;
+    for (std::size_t a = restsOnBegin_[static_cast<std::size_t>(id)]; a < restsOnBegin_[static_cast<std::size_t>(id) + 1]; ++a)
+      f(rests_[restsOn_[a]]);
+  }
   // Whether p moves `rest`'s upper body with it in the coupling (gatherPassengers): it rests on
   // p, rides no one and is no dynamic proxy itself.
   bool carries(const Proxy& p, const Rest& rest) const;

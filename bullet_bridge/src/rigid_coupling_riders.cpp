@@ -58,14 +58,19 @@ void RigidCoupling::gatherRiders() {
         const Proxy& p = proxies_[static_cast<std::size_t>(it->second)];
         if (!p.stacked || !p.dynamic || p.body == nullptr || !(p.invMass > 0.0)) continue;
         // Resting on this body alone (gatherPassengers' rests), touching no fracture body.
-        const auto rest = std::find_if(rests_.begin(), rests_.end(), [&](const Rest& r) {
-          return r.upper == other && r.lower == p.object;
+        std::size_t restAt = rests_.size();  // its first rest on this body
+        forRestsOn(p.object, [&](const Rest& r) {
+          if (restAt == rests_.size() && r.upper == other) restAt = static_cast<std::size_t>(&r - rests_.data());
         });
-        if (rest == rests_.end() || !rest->touching || supportCount(other) != 1) continue;
+        if (restAt == rests_.size()) continue;
+        Rest* rest = &rests_[restAt];
+        if (!rest->touching || supportCount(other) != 1) continue;
         // Nothing resting on it in turn: such a column is carried by its mass along up instead
         // (a 2 kg box on a rider of a 0.5 kg one was carried by neither, and the lowest box
         // walked 8 mm, against 1.5 mm so).
-        if (std::any_of(rests_.begin(), rests_.end(), [&](const Rest& r) { return r.lower == other; })) continue;
+        bool carriesMore = false;
+        forRestsOn(other, [&](const Rest&) { carriesMore = true; });
+        if (carriesMore) continue;
         if (proxyIndex_.find(other) != proxyIndex_.end()) continue;
         btRigidBody* body = const_cast<btRigidBody*>(btRigidBody::upcast(other));
         if (body == nullptr || !body->isActive() || !(body->getInvMass() > 0) ||

@@ -10,6 +10,7 @@
 // the point's velocity relative to the ground, solved with the box's own update: it may only
 // push, and along the surface only up to the contact's friction times its push.
 #include <algorithm>
+#include <functional>
 
 #include <BulletCollision/BroadphaseCollision/btDispatcher.h>
 #include <BulletCollision/CollisionShapes/btEmptyShape.h>
@@ -309,6 +310,7 @@ void RigidCoupling::handOverLoads(FractureBody* body, const std::vector<std::uin
 
 void RigidCoupling::gatherPassengers() {
   rests_.clear();
+  indexRests();
   riders_.clear();
   riderContacts_.clear();
   riderBegin_.clear();
@@ -348,14 +350,14 @@ void RigidCoupling::gatherPassengers() {
       rest.touching = mf->getContactPoint(i).getDistance() + tick_ * apart < 0.01 * def_.contact.margin;
   }
   if (rests_.empty()) return;
+  indexRests();
   gatherRiders();
   for (Proxy& p : proxies_) {
     if (!p.stacked || !(p.invMass > 0.0)) continue;
     double carried = 0.0;
-    for (const Rest& rest : rests_) {
-      if (!carries(p, rest)) continue;
-      carried += supportedMass(rest.upper, 0) / supportCount(rest.upper);
-    }
+    forRestsOn(p.object, [&](const Rest& rest) {
+      if (carries(p, rest)) carried += supportedMass(rest.upper, 0) / supportCount(rest.upper);
+    });
     if (!(carried > 0.0)) continue;
     // Their weight moves with it: their mass is added along up only. (Added in every direction,
     // the coupling's friction stopped both sideways through the lower body alone, and Bullet's
@@ -377,8 +379,9 @@ double RigidCoupling::supportedMass(const btCollisionObject* body, int depth) co
   // Its own mass and its share of what rests on it, a few bodies up.
   double m = 1.0 / static_cast<double>(btRigidBody::upcast(body)->getInvMass());
   if (depth >= 4) return m;
-  for (const Rest& rest : rests_)
-    if (rest.lower == body && rest.upper != body) m += supportedMass(rest.upper, depth + 1) / supportCount(rest.upper);
+  forRestsOn(body, [&](const Rest& rest) {
+    if (rest.upper != body) m += supportedMass(rest.upper, depth + 1) / supportCount(rest.upper);
+  });
   return m;
 }
 
@@ -387,11 +390,11 @@ Vec3 RigidCoupling::shareCarried(const Proxy& p, double along, double dt) {
   // mass over the stack's, so the stack's mass is the proxy's over 1 - carriedShare.
   const double perMass = along * (p.invMass * (1.0 - p.carriedShare));
   Vec3 taken = Vec3::Zero();
-  for (const Rest& rest : rests_) {
-    if (!rest.touching || !carries(p, rest)) continue;
+  forRestsOn(p.object, [&](const Rest& rest) {
+    if (!rest.touching || !carries(p, rest)) return;
     const Carried c = giveCarried(p, rest, 1.0 / p.invMass, perMass, 1.0 / supportCount(rest.upper), dt, 0);
     taken += c.normal * p.up + c.friction;
-  }
+  });
   return taken;
 }
 
@@ -415,12 +418,12 @@ RigidCoupling::Carried RigidCoupling::giveCarried(const Proxy& p, const Rest& re
   // What rests on it first: their friction pushes it too, and their share presses it on the
   // body below (the friction there is limited by all of it).
   if (depth < 4)
-    for (const Rest& on : rests_) {
-      if (on.lower != rest.upper || on.upper == rest.upper || !on.touching) continue;
+    forRestsOn(rest.upper, [&](const Rest& on) {
+      if (on.upper == rest.upper || !on.touching) return;
       const Carried c = giveCarried(p, on, m, perMass, weight / supportCount(on.upper), dt, depth + 1);
       out.normal += c.normal;
       rb->applyCentralImpulse(toBullet(Vec3(-c.friction)));
-    }
+    });
   const Vec3 slip = (bf::Mat3::Identity() - p.up * p.up.transpose()) * (toEigen(rb->getLinearVelocity()) - target);
   out.friction = -(m * belowMass / (m + belowMass)) * slip;
   const double limit = rest.friction * out.normal;
@@ -430,9 +433,35 @@ RigidCoupling::Carried RigidCoupling::giveCarried(const Proxy& p, const Rest& re
 }
 
 int RigidCoupling::supportCount(const btCollisionObject* body) const {
-  int n = 0;
-  for (const Rest& rest : rests_) n += rest.upper == body ? 1 : 0;
-  return std::max(1, n);
+  const int id = restBodyId(body);
+  return std::max(1, id < 0 ? 0 : restsUnder_[static_cast<std::size_t>(id)]);
+}
+
+void RigidCoupling::indexRests() {
+  restBodies_.clear();
+  for (const Rest& r : rests_) {
+    restBodies_.push_back(r.upper);
+    restBodies_.push_back(r.lower);
+  }
+  std::sort(restBodies_.begin(), restBodies_.end(), std::less<const btCollisionObject*>());
+  restBodies_.erase(std::unique(restBodies_.begin(), restBodies_.end()), restBodies_.end());
+  const std::size_t nb = restBodies_.size();
+  restsUnder_.assign(nb, 0);
+  restsOnBegin_.assign(nb + 1, 0);
+  for (const Rest& r : rests_) {
+    ++restsUnder_[static_cast<std::size_t>(restBodyId(r.upper))];
+    ++restsOnBegin_[static_cast<std::size_t>(restBodyId(r.lower)) + 1];
+  }
+  for (std::size_t k = 0; k < nb; ++k) restsOnBegin_[k + 1] += restsOnBegin_[k];
+  restsOn_.resize(rests_.size());
+  restsOnFill_.assign(restsOnBegin_.begin(), restsOnBegin_.end() - 1);
+  for (std::size_t i = 0; i < rests_.size(); ++i)
+    restsOn_[restsOnFill_[static_cast<std::size_t>(restBodyId(rests_[i].lower))]++] = i;
+}
+
+int RigidCoupling::restBodyId(const btCollisionObject* body) const {
+  const auto it = std::lower_bound(restBodies_.begin(), restBodies_.end(), body, std::less<const btCollisionObject*>());
+  return it != restBodies_.end() && *it == body ? static_cast<int>(it - restBodies_.begin()) : -1;
 }
 
 BF_BULLET_END
