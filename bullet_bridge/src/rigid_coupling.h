@@ -272,20 +272,24 @@ class RigidCoupling : public bf::SubstepListener, public bf::ExternalEndCheck {
   // the rests it is the lower body of, in ascending rest order. So a stack's walk costs what it
   // visits, not the world's resting contacts at every step.
   std::vector<const btCollisionObject*> restBodies_;
-  std::vector<int> restsUnder_;             // per body: rests it is the upper body of
-  std::vector<std::size_t> restsOnBegin_;   // per body + 1: offsets into restsOn_
-  std::vector<std::size_t> restsOn_;        // rest indices, by lower body, ascending
-  std::vector<std::size_t> restsOnFill_;    // (indexRests' scratch)
+  std::vector<int> restsUnder_;    // per body: rests it is the upper body of
+  std::vector<int> restsOnBegin_;  // per body + 1: offsets into restsOn_ (groupByKey)
+  std::vector<int> restsOn_;       // rest indices, by lower body, ascending
   void indexRests();
   // The body's place in restBodies_, -1 if it is in no rest.
   int restBodyId(const btCollisionObject* body) const;
+  // f(rest index) for the rests whose lower body is `body`, in rests_ order.
+  template <class F>
+  void forRestIndicesOn(const btCollisionObject* body, F&& f) const {
+    const int id = restBodyId(body);
+    if (id < 0) return;
+    for (int a = restsOnBegin_[static_cast<std::size_t>(id)]; a < restsOnBegin_[static_cast<std::size_t>(id) + 1]; ++a)
+      f(static_cast<std::size_t>(restsOn_[static_cast<std::size_t>(a)]));
+  }
   // f(rest) for the rests whose lower body is `body`, in rests_ order.
   template <class F>
   void forRestsOn(const btCollisionObject* body, F&& f) const {
-    const int id = restBodyId(body);
-    if (id < 0) return;
-    for (std::size_t a = restsOnBegin_[static_cast<std::size_t>(id)]; a < restsOnBegin_[static_cast<std::size_t>(id) + 1]; ++a)
-      f(rests_[restsOn_[a]]);
+    forRestIndicesOn(body, [&](std::size_t i) { f(rests_[i]); });
   }
   // Whether p moves `rest`'s upper body with it in the coupling (gatherPassengers): it rests on
   // p, rides no one and is no dynamic proxy itself.

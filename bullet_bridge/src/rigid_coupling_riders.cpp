@@ -59,8 +59,8 @@ void RigidCoupling::gatherRiders() {
         if (!p.stacked || !p.dynamic || p.body == nullptr || !(p.invMass > 0.0)) continue;
         // Resting on this body alone (gatherPassengers' rests), touching no fracture body.
         std::size_t restAt = rests_.size();  // its first rest on this body
-        forRestsOn(p.object, [&](const Rest& r) {
-          if (restAt == rests_.size() && r.upper == other) restAt = static_cast<std::size_t>(&r - rests_.data());
+        forRestIndicesOn(p.object, [&](std::size_t i) {
+          if (restAt == rests_.size() && rests_[i].upper == other) restAt = i;
         });
         if (restAt == rests_.size()) continue;
         Rest* rest = &rests_[restAt];

@@ -445,18 +445,10 @@ void RigidCoupling::indexRests() {
   }
   std::sort(restBodies_.begin(), restBodies_.end(), std::less<const btCollisionObject*>());
   restBodies_.erase(std::unique(restBodies_.begin(), restBodies_.end()), restBodies_.end());
-  const std::size_t nb = restBodies_.size();
-  restsUnder_.assign(nb, 0);
-  restsOnBegin_.assign(nb + 1, 0);
-  for (const Rest& r : rests_) {
-    ++restsUnder_[static_cast<std::size_t>(restBodyId(r.upper))];
-    ++restsOnBegin_[static_cast<std::size_t>(restBodyId(r.lower)) + 1];
-  }
-  for (std::size_t k = 0; k < nb; ++k) restsOnBegin_[k + 1] += restsOnBegin_[k];
-  restsOn_.resize(rests_.size());
-  restsOnFill_.assign(restsOnBegin_.begin(), restsOnBegin_.end() - 1);
-  for (std::size_t i = 0; i < rests_.size(); ++i)
-    restsOn_[restsOnFill_[static_cast<std::size_t>(restBodyId(rests_[i].lower))]++] = i;
+  restsUnder_.assign(restBodies_.size(), 0);
+  for (const Rest& r : rests_) ++restsUnder_[static_cast<std::size_t>(restBodyId(r.upper))];
+  groupByKey(rests_.size(), restBodies_.size(), [&](std::size_t i) { return restBodyId(rests_[i].lower); }, restsOnBegin_,
+             restsOn_, groupNext_);
 }
 
 int RigidCoupling::restBodyId(const btCollisionObject* body) const {

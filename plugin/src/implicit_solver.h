@@ -180,7 +180,8 @@ class ImplicitSolver {
   int vectorRowParts(const FemBody& b) const;
   std::size_t vectorRowsPerThread_ = kVectorRowsPerThread;
   // The blocked solve (kBlockedSolveNodes, implicit_cg.cpp): the node count from which it is
-  // used; per block the partial sums of CG's two dot products; per part its first block
+  // used; per block the partial sums of up to three dot products (CG's two; the start's three,
+  // teamStart); per part its first block
   // (parts + 1 offsets, balanced by balanceTeam) and its seconds of work since the last balance.
   std::size_t blockedSolveNodes_ = kBlockedSolveNodes;
   std::vector<double> dotPartial_, dotPartial2_, dotPartial3_;

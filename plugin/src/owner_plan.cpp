@@ -140,12 +140,13 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
   // The same corners by writer: each node's in the list of the part that deferred its first.
   listDeferred(tets, writer, writerBegin, writerNode, writerSlot, nullptr);
   // The tails' node runs: node v goes to its writer if it has one, else to the part whose share
-  // [ownedBegin[k], ownedBegin[k + 1]) of the node numbers holds it. Counted, then written.
-  const auto tailPart = [&](std::size_t v) {
-    if (writer[v] >= 0) return static_cast<std::size_t>(writer[v]);
-    return static_cast<std::size_t>(std::upper_bound(ownedBegin.begin() + 1, ownedBegin.end() - 1, v) -
-                                    (ownedBegin.begin() + 1));
-  };
+  // [ownedBegin[k], ownedBegin[k + 1]) of the node numbers holds it; the maximal runs of one
+  // part, counted, then written.
+  std::vector<std::int32_t>& tailPart = owner_;  // (free again after segmentRuns)
+  for (std::size_t v = 0, share = 0; v < nn; ++v) {
+    while (share + 1 < T && v >= ownedBegin[share + 1]) ++share;
+    tailPart[v] = writer[v] >= 0 ? writer[v] : static_cast<std::int32_t>(share);
+  }
   tailBegin.assign(T + 1, 0);
   for (int pass = 0; pass < 2; ++pass) {
     if (pass == 1) {
@@ -154,9 +155,9 @@ void OwnerPlan::cut(const std::vector<Tet>& tets, const std::vector<std::size_t>
       fill.assign(tailBegin.begin(), tailBegin.end() - 1);
     }
     for (std::size_t v = 0; v < nn;) {
-      const std::size_t k = tailPart(v);
+      const auto k = static_cast<std::size_t>(tailPart[v]);
       std::size_t end = v + 1;
-      while (end < nn && tailPart(end) == k) ++end;
+      while (end < nn && tailPart[end] == tailPart[v]) ++end;
       if (pass == 0) {
         ++tailBegin[k + 1];
       } else {
