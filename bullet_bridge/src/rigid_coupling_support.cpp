@@ -310,7 +310,7 @@ void RigidCoupling::handOverLoads(FractureBody* body, const std::vector<std::uin
 
 void RigidCoupling::gatherPassengers() {
   rests_.clear();
-  indexRests();
+  indexRests();  // (empty, for the returns before the rests are gathered)
   riders_.clear();
   riderContacts_.clear();
   riderBegin_.clear();
